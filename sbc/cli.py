@@ -1,0 +1,101 @@
+"""The ``sbc`` command line: one entry point, one module per subcommand.
+
+Each module in :mod:`sbc.commands` exposes ``HELP`` (one line), ``add_arguments(parser)``
+and ``execute(args) -> dict``; the returned mapping is printed last as ``key: value``
+lines (or one JSON object with ``--json``). Errors derived from :class:`sbc.errors.SBCError`
+become one line on stderr and exit code 2 (tracebacks only with ``--debug``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from sbc.errors import SBCError
+
+#: Subcommand name -> module under sbc.commands (imported lazily: fast --help, and a
+#: command whose optional dependency is missing does not break the others).
+COMMANDS: dict[str, str] = {
+    "states": "states",
+    "solve": "solve",
+    "learn": "learn",
+    "evaluate": "evaluate",
+    "run": "run",
+    "demo": "demo",
+    "study": "study",
+    "serve": "serve",
+}
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports bad arguments as one line with exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"sbc: error: {message}\n")
+        raise SystemExit(2)
+
+
+def _available() -> dict[str, Any]:
+    mods = {}
+    for name, mod in COMMANDS.items():
+        try:
+            mods[name] = importlib.import_module(f"sbc.commands.{mod}")
+        except ModuleNotFoundError as exc:
+            if exc.name and exc.name.startswith("sbc.commands"):
+                continue  # not built yet
+            raise
+    return mods
+
+
+def build_parser() -> tuple[argparse.ArgumentParser, dict[str, Any]]:
+    """The argument parser and the command modules it dispatches to."""
+    parser = _Parser(prog="sbc", description="Simulation-Based Control of robot assembly cells.")
+    parser.add_argument("--json", action="store_true", help="print the results as one JSON object")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks for errors")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    mods = _available()
+    for name, mod in mods.items():
+        p = sub.add_parser(name, help=mod.HELP, description=mod.HELP)
+        p.add_argument("--json", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+        mod.add_arguments(p)
+    return parser, mods
+
+
+def format_value(value: Any) -> str:
+    """How one result value is printed in ``key: value`` form."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the process exit code."""
+    parser, mods = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        result = mods[args.command].execute(args)
+    except SBCError as exc:
+        if args.debug:
+            raise
+        sys.stderr.write(f"sbc {args.command}: error: {exc}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write(f"sbc {args.command}: interrupted\n")
+        return 130
+    if args.json:
+        print(json.dumps(result, allow_nan=False))
+    else:
+        for key, value in result.items():
+            print(f"{key}: {format_value(value)}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
