@@ -1,0 +1,258 @@
+"""The runtime loop: a control model drives a cell through an interface, once per belt cycle.
+
+Each cycle::
+
+    observe (IM) -> state vector (PM) -> action (CM) -> guard + plan (PM) -> execute (IM)
+    -> belt advances (IM)
+
+When the observed state is the target (every part mounted), the process model's stop
+plan (robot to home) is executed and the run ends. The loop depends only on the small
+protocols below, never on a concrete layer, so any control model, process model and
+backend compose.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+from sbc.contracts import CellObservation, Interface, JointState, MotionPlan
+from sbc.errors import (
+    ConfigError,
+    ControlModelError,
+    ForbiddenTaskError,
+    InterfaceError,
+    PlanningError,
+    SBCError,
+)
+from sbc.product import Product
+from sbc.tasks import Task
+
+log = logging.getLogger("sbc.runtime")
+
+#: Cap on belt cycles when the caller gives none: far beyond any sensible assembly
+#: (the module needs ~10-40 cycles), small enough to end a run that never finishes.
+DEFAULT_MAX_CYCLES = 1000
+
+
+@runtime_checkable
+class ControlModelLike(Protocol):
+    """What the runtime needs from a control model (``control_models.ControlModel``)."""
+
+    product: Product
+    tls: int
+
+    def action_for(self, state: tuple[int, ...]) -> int:
+        """The action (0 = None, k = Pick&Place TL k) for a non-target state."""
+        ...
+
+
+@runtime_checkable
+class ProcessModelLike(Protocol):
+    """What the runtime needs from a process model (``process_models.ProcessModel``)."""
+
+    def state_vector(self, obs: CellObservation) -> tuple[int, ...]:
+        """Map an observation to ``[a_1..a_n, tl_1..tl_c]``."""
+        ...
+
+    def check_action(self, action: int, state: tuple[int, ...]) -> None:
+        """Raise ForbiddenTaskError if ``action`` is forbidden in ``state``."""
+        ...
+
+    def plan_action(
+        self, action: int, state: tuple[int, ...], joint_state: JointState
+    ) -> MotionPlan:
+        """Turn an action into motion starting at ``joint_state``."""
+        ...
+
+    def plan_stop(self, joint_state: JointState) -> MotionPlan:
+        """Motion back to home (the task ``stop``)."""
+        ...
+
+
+@dataclass(frozen=True)
+class TaskRecord:
+    """One basic task sent to the interface.
+
+    Attributes:
+        cycle: Belt cycle (1-based) in which the task was sent.
+        state: The state vector observed at the start of the cycle.
+        action: The control model's action (0 = None, k = Pick&Place TL k; -1 for stop).
+        task: The basic task.
+        sim_time_s: Interface clock when the task's plan started.
+    """
+
+    cycle: int
+    state: tuple[int, ...]
+    action: int
+    task: Task
+    sim_time_s: float
+
+    def key(self) -> tuple[int, tuple[int, ...], int, dict[str, Any]]:
+        """The backend-independent part of the record (no timing), for comparisons."""
+        return (self.cycle, self.state, self.action, self.task.to_dict())
+
+
+#: Action code logged for the final ``stop``.
+STOP_ACTION = -1
+
+
+@dataclass
+class RunResult:
+    """Outcome of :func:`run`.
+
+    Attributes:
+        assembled: Whether the target state was observed (and the robot stopped at home).
+        cycles: Belt cycles started (the final, stopping cycle included).
+        sim_seconds: Interface clock at the end.
+        wall_seconds: Wall time of the loop.
+        realtime_factor: ``sim_seconds / wall_seconds``.
+        log: Every task sent, in order.
+        final_state: The last observed state vector.
+    """
+
+    assembled: bool
+    cycles: int
+    sim_seconds: float
+    wall_seconds: float
+    realtime_factor: float
+    log: list[TaskRecord] = field(default_factory=list)
+    final_state: tuple[int, ...] = ()
+
+    def summary(self) -> dict[str, Any]:
+        """The CLI's result mapping."""
+        return {
+            "assembled": self.assembled,
+            "cycles": self.cycles,
+            "sim_seconds": round(self.sim_seconds, 3),
+            "wall_seconds": round(self.wall_seconds, 3),
+            "realtime_factor": round(self.realtime_factor, 1),
+        }
+
+
+def is_target(state: tuple[int, ...], n_parts: int) -> bool:
+    """Whether every part 1..n is mounted (``a_p == p``)."""
+    return all(state[p - 1] == p for p in range(1, n_parts + 1))
+
+
+def run(
+    control_model: ControlModelLike,
+    process_model: ProcessModelLike,
+    interface: Interface,
+    *,
+    max_cycles: int = DEFAULT_MAX_CYCLES,
+    on_cycle: Callable[[int, tuple[int, ...], int], None] | None = None,
+) -> RunResult:
+    """Run the control model on a connected interface until the target or ``max_cycles``.
+
+    Args:
+        control_model: Chooses the action per state.
+        process_model: Maps observations to states, guards and plans actions.
+        interface: A connected backend (the caller owns ``connect``/``close``).
+        max_cycles: Maximum number of belt cycles; the run ends unassembled after them.
+        on_cycle: Called as ``on_cycle(cycle, state, action)`` before each plan is sent
+            (progress bars); ``action`` is ``STOP_ACTION`` for the final stop.
+
+    Returns:
+        The :class:`RunResult`; ``assembled`` is False if ``max_cycles`` ran out.
+
+    Raises:
+        ConfigError: for a bad ``max_cycles``.
+        ForbiddenTaskError: "cycle N: ..." if the control model chose a forbidden task;
+            nothing of that task was sent.
+        PlanningError: "cycle N: ..." if the process model could not plan the task.
+        InterfaceError: "cycle N: ..." if the backend failed; the run stops there.
+        ControlModelError: if the control model has no action for an observed state.
+    """
+    if type(max_cycles) is not int or max_cycles < 1:
+        raise ConfigError(f"max_cycles: expected a positive integer, got {max_cycles!r}")
+    n = control_model.product.n_parts
+    records: list[TaskRecord] = []
+    assembled = False
+    state: tuple[int, ...] = ()
+    cycle = 0
+    start_wall = time.perf_counter()
+    while cycle < max_cycles:
+        cycle += 1
+        obs = _call(cycle, "observe", interface.observe)
+        state = tuple(int(x) for x in process_model.state_vector(obs))
+        joints = _call(cycle, "read_joint_state", interface.read_joint_state)
+        if is_target(state, n):
+            plan = _plan(cycle, lambda js=joints: process_model.plan_stop(js))
+            _send(cycle, state, STOP_ACTION, plan, interface, records, on_cycle)
+            assembled = True
+            break
+        try:
+            action = int(control_model.action_for(state))
+        except ControlModelError as exc:
+            raise ControlModelError(f"cycle {cycle}: {exc}") from exc
+        try:
+            # The guard runs before anything of the task reaches the interface.
+            process_model.check_action(action, state)
+        except ForbiddenTaskError as exc:
+            log.error(
+                "cycle %d: state %s: refused forbidden action %d: %s", cycle, state, action, exc
+            )
+            raise ForbiddenTaskError(
+                f"cycle {cycle}: state {list(state)}: action {action} refused: {exc}"
+            ) from exc
+        plan = _plan(
+            cycle, lambda a=action, s=state, js=joints: process_model.plan_action(a, s, js)
+        )
+        _send(cycle, state, action, plan, interface, records, on_cycle)
+        _call(cycle, "advance_belt", interface.advance_belt)
+    wall = time.perf_counter() - start_wall
+    sim = float(_call(cycle, "sim_time_s", lambda: interface.sim_time_s))
+    if not assembled:
+        log.warning("no assembly after %d cycles (state %s)", cycle, state)
+    return RunResult(
+        assembled=assembled,
+        cycles=cycle,
+        sim_seconds=sim,
+        wall_seconds=wall,
+        realtime_factor=sim / wall if wall > 0 else float("inf"),
+        log=records,
+        final_state=state,
+    )
+
+
+def _send(
+    cycle: int,
+    state: tuple[int, ...],
+    action: int,
+    plan: MotionPlan,
+    interface: Interface,
+    records: list[TaskRecord],
+    on_cycle: Callable[[int, tuple[int, ...], int], None] | None,
+) -> None:
+    t = float(interface.sim_time_s)
+    for task in plan.tasks:
+        records.append(TaskRecord(cycle, state, action, task, t))
+        log.info("cycle %d: state %s: action %d: %s", cycle, list(state), action, task.to_dict())
+    if on_cycle is not None:
+        on_cycle(cycle, state, action)
+    _call(cycle, "execute", lambda: interface.execute(plan))
+
+
+def _plan(cycle: int, fn: Callable[[], MotionPlan]) -> MotionPlan:
+    try:
+        return fn()
+    except PlanningError as exc:
+        raise type(exc)(f"cycle {cycle}: {exc}") from exc
+
+
+def _call(cycle: int, what: str, fn: Callable[[], Any]) -> Any:
+    """Call an interface method; any failure becomes InterfaceError naming the cycle."""
+    try:
+        return fn()
+    except InterfaceError as exc:
+        log.error("cycle %d: interface failed in %s: %s", cycle, what, exc)
+        raise type(exc)(f"cycle {cycle}: {what}: {exc}") from exc
+    except SBCError:
+        raise
+    except Exception as exc:  # backend-specific errors (pybullet.error, OSError, ...)
+        log.error("cycle %d: interface failed in %s: %r", cycle, what, exc)
+        raise InterfaceError(f"cycle {cycle}: {what}: {type(exc).__name__}: {exc}") from exc
