@@ -1,0 +1,266 @@
+"""Robot models: a URDF from example-robot-data plus a small TOML configuration.
+
+A robot configuration (``process_models/data/robots/<name>.toml``) names the URDF, the
+TCP link, the arm and gripper joints, the home configuration, the base pose, and the
+acceleration and jerk limits that URDFs do not carry. Position and velocity limits come
+from the URDF unless the configuration overrides them. See ``data/robots/README.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yourdfpy
+
+from process_models import urdf as urdf_files
+from process_models.kinematics import JointChain, extract_chain, pose_from_xyz_rpy
+from sbc.errors import CellError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+#: Robots shipped in ``process_models/data/robots``.
+BUILTIN_ROBOTS = ("panda", "ur5")
+
+
+def _frozen(values: Any) -> np.ndarray:
+    arr = np.array(values, dtype=float)
+    arr.flags.writeable = False
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class RobotModel:
+    """The kinematic model of one jointed-arm robot with its gripper.
+
+    Joint vectors are in the order of ``joint_names``; arrays are read-only.
+
+    Attributes:
+        name: Robot name (``panda``, ``ur5``, ...).
+        urdf_path: The original URDF (mesh paths as ``package://`` URIs).
+        config_path: The TOML configuration it was loaded from.
+        joint_names: Actuated arm joints, root to tip.
+        lower_rad: Lower position limits.
+        upper_rad: Upper position limits.
+        max_velocity_rad_s: Velocity limits.
+        max_acceleration_rad_s2: Acceleration limits.
+        max_jerk_rad_s3: Jerk limits.
+        tcp_link: URDF link of the tool centre point.
+        tcp_offset: Fixed 4x4 transform from ``tcp_link`` to the TCP.
+        gripper_joint_names: Finger joints (empty for a rigid gripper).
+        gripper_open_positions: Finger positions [m or rad] when open.
+        gripper_closed_positions: Finger positions when fully closed.
+        home_rad: The home configuration.
+        base_pose: 4x4 pose of the URDF root link in the world frame.
+    """
+
+    name: str
+    urdf_path: Path
+    config_path: Path
+    joint_names: tuple[str, ...]
+    lower_rad: np.ndarray
+    upper_rad: np.ndarray
+    max_velocity_rad_s: np.ndarray
+    max_acceleration_rad_s2: np.ndarray
+    max_jerk_rad_s3: np.ndarray
+    tcp_link: str
+    tcp_offset: np.ndarray
+    gripper_joint_names: tuple[str, ...]
+    gripper_open_positions: tuple[float, ...]
+    gripper_closed_positions: tuple[float, ...]
+    home_rad: np.ndarray
+    base_pose: np.ndarray
+    chain: JointChain = field(repr=False)
+
+    @property
+    def dof(self) -> int:
+        """Number of arm joints."""
+        return len(self.joint_names)
+
+    def fk(self, q: np.ndarray | tuple[float, ...]) -> np.ndarray:
+        """World pose (4x4) of the TCP for arm joint positions ``q`` [rad]."""
+        return self.chain.fk(np.asarray(q, dtype=float))
+
+    def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> bool:
+        """Whether ``q`` respects the position limits (with tolerance ``tol``)."""
+        return bool(np.all(q >= self.lower_rad - tol) and np.all(q <= self.upper_rad + tol))
+
+    def with_base_pose(self, base_pose: np.ndarray) -> RobotModel:
+        """A copy of this robot mounted at ``base_pose`` (4x4, world frame)."""
+        base = _frozen(base_pose)
+        chain = self.chain.with_base(np.asarray(base), np.asarray(self.base_pose))
+        return dataclasses.replace(self, base_pose=base, chain=chain)
+
+    def resolved_urdf_path(self, cache_dir: Path | str | None = None) -> Path:
+        """A copy of the URDF with absolute mesh paths (for pybullet), written atomically.
+
+        Args:
+            cache_dir: Where to write it; default ``$SBC_CACHE_DIR`` or ``~/.cache/sbc``.
+        """
+        return urdf_files.write_resolved_urdf(
+            self.urdf_path, Path(cache_dir) if cache_dir is not None else None
+        )
+
+
+def load_robot(name_or_path: str | Path) -> RobotModel:
+    """Load a robot by built-in name (``panda``, ``ur5``) or from a TOML file path.
+
+    Raises:
+        CellError: for an unknown name, a missing or malformed file, or a configuration
+            inconsistent with its URDF; the message names the file and field.
+    """
+    text_name = str(name_or_path)
+    if text_name in BUILTIN_ROBOTS:
+        res = resources.files("process_models").joinpath(f"data/robots/{text_name}.toml")
+        path = Path(str(res))
+    else:
+        path = Path(name_or_path)
+        if path.suffix != ".toml" and not path.exists():
+            raise CellError(
+                f"robot {text_name!r}: unknown; expected one of {list(BUILTIN_ROBOTS)} or a TOML path"
+            )
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise CellError(f"{path}: cannot read robot file ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise CellError(f"{path}: TOML syntax error: {exc}") from None
+    return _parse_robot(data, path)
+
+
+class _Fields:
+    """Typed access to one TOML table with errors naming file and field."""
+
+    def __init__(self, data: Any, table: str, source: Path) -> None:
+        if not isinstance(data, dict):
+            raise CellError(f"{source}: field {table!r} must be a table")
+        self.data, self.table, self.source = data, table, source
+
+    def where(self, key: str) -> str:
+        return f"{self.source}: field '{self.table}.{key}'"
+
+    def text(self, key: str, default: str | None = None) -> str:
+        value = self.data.get(key, default)
+        if not isinstance(value, str) or not value:
+            raise CellError(f"{self.where(key)}: expected a non-empty string, got {value!r}")
+        return value
+
+    def texts(self, key: str, default: list[str] | None = None) -> tuple[str, ...]:
+        value = self.data.get(key, default)
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise CellError(f"{self.where(key)}: expected a list of strings, got {value!r}")
+        return tuple(value)
+
+    def floats(self, key: str, n: int | None, default: list[float] | None = None) -> np.ndarray:
+        value = self.data.get(key, default)
+        if (
+            not isinstance(value, list)
+            or not all(type(v) in (int, float) for v in value)
+            or (n is not None and len(value) != n)
+        ):
+            size = f"{n} " if n is not None else ""
+            raise CellError(f"{self.where(key)}: expected a list of {size}numbers, got {value!r}")
+        return np.array(value, dtype=float)
+
+    def positive(self, key: str, n: int, default: np.ndarray | None = None) -> np.ndarray:
+        if key not in self.data and default is not None:
+            return default
+        arr = self.floats(key, n)
+        if not np.all(arr > 0):
+            raise CellError(f"{self.where(key)}: every value must be > 0, got {arr.tolist()}")
+        return arr
+
+
+def _find_urdf(ref: str, source: Path) -> Path:
+    if ref.startswith("package://"):
+        path = urdf_files.resolve_uri(ref, source.parent)
+    elif Path(ref).is_absolute():
+        path = Path(ref)
+    else:
+        # Relative to example-robot-data's robots/ first, then to the config file.
+        path = urdf_files.robots_dir() / ref
+        if not path.exists():
+            path = source.parent / ref
+    if not path.is_file():
+        raise CellError(f"{source}: field 'robot.urdf': URDF {ref!r} not found")
+    return path
+
+
+def _parse_robot(data: dict[str, Any], source: Path) -> RobotModel:
+    rob = _Fields(data.get("robot"), "robot", source)
+    lim = _Fields(data.get("limits", {}), "limits", source)
+    grip = _Fields(data.get("gripper", {}), "gripper", source)
+    urdf_path = _find_urdf(rob.text("urdf"), source)
+    try:
+        model = yourdfpy.URDF.load(
+            str(urdf_path),
+            build_scene_graph=False,
+            build_collision_scene_graph=False,
+            load_meshes=False,
+            load_collision_meshes=False,
+        )
+    except Exception as exc:  # yourdfpy raises assorted XML/validation errors
+        raise CellError(f"{urdf_path}: cannot parse URDF ({exc})") from None
+    joints = rob.texts("arm_joints")
+    m = len(joints)
+    for name in joints:
+        if name not in model.joint_map:
+            raise CellError(f"{rob.where('arm_joints')}: joint {name!r} not in {urdf_path.name}")
+    urdf_joints = [model.joint_map[n] for n in joints]
+    for j in urdf_joints:
+        if j.limit is None and j.type != "continuous":
+            raise CellError(f"{urdf_path}: joint {j.name!r} has no <limit>")
+    lower = lim.floats("lower_rad", m, [j.limit.lower if j.limit else -np.pi for j in urdf_joints])
+    upper = lim.floats("upper_rad", m, [j.limit.upper if j.limit else np.pi for j in urdf_joints])
+    if not np.all(lower < upper):
+        raise CellError(f"{lim.where('lower_rad')}: every lower limit must be below the upper")
+    vel_urdf = np.array([j.limit.velocity if j.limit else 0.0 for j in urdf_joints])
+    velocity = lim.positive("max_velocity_rad_s", m, vel_urdf if np.all(vel_urdf > 0) else None)
+    accel = lim.positive("max_acceleration_rad_s2", m)
+    jerk = lim.positive("max_jerk_rad_s3", m)
+    home = rob.floats("home_rad", m)
+    if not (np.all(home >= lower) and np.all(home <= upper)):
+        raise CellError(f"{rob.where('home_rad')}: {home.tolist()} is outside the joint limits")
+    base = pose_from_xyz_rpy(
+        tuple(rob.floats("base_xyz_m", 3, [0.0, 0.0, 0.0])),
+        tuple(rob.floats("base_rpy_rad", 3, [0.0, 0.0, 0.0])),
+    )
+    tcp_offset = pose_from_xyz_rpy(
+        tuple(rob.floats("tcp_offset_xyz_m", 3, [0.0, 0.0, 0.0])),
+        tuple(rob.floats("tcp_offset_rpy_rad", 3, [0.0, 0.0, 0.0])),
+    )
+    tcp_link = rob.text("tcp_link")
+    chain = extract_chain(model, tcp_link, joints, base, tcp_offset, str(source))
+    g_joints = grip.texts("joints", [])
+    for name in g_joints:
+        if name not in model.joint_map:
+            raise CellError(f"{grip.where('joints')}: joint {name!r} not in {urdf_path.name}")
+    g_open = grip.floats("open", len(g_joints), [])
+    g_closed = grip.floats("closed", len(g_joints), [])
+    return RobotModel(
+        name=rob.text("name"),
+        urdf_path=urdf_path,
+        config_path=source,
+        joint_names=joints,
+        lower_rad=_frozen(lower),
+        upper_rad=_frozen(upper),
+        max_velocity_rad_s=_frozen(velocity),
+        max_acceleration_rad_s2=_frozen(accel),
+        max_jerk_rad_s3=_frozen(jerk),
+        tcp_link=tcp_link,
+        tcp_offset=_frozen(tcp_offset),
+        gripper_joint_names=g_joints,
+        gripper_open_positions=tuple(float(x) for x in g_open),
+        gripper_closed_positions=tuple(float(x) for x in g_closed),
+        home_rad=_frozen(home),
+        base_pose=_frozen(base),
+        chain=chain,
+    )
