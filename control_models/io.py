@@ -1,0 +1,177 @@
+"""Control-model files: strict JSON (no NaN/Infinity), versioned, written atomically,
+validated on load against the product, the belt and the rules."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from control_models.model import CANCEL, FORMAT, ControlModel, action_names
+from control_models.strategy import State, closure
+from learning.counting import feasible_masks
+from learning.model import CellModel
+from sbc.atomic import atomic_write_text
+from sbc.errors import ControlModelError, InputError
+from sbc.product import Product, validate_tls
+from sbc.tasks import task_from_dict
+
+
+def _entries(table: dict[State, int]) -> list[dict[str, Any]]:
+    return [{"state": list(s), "action": a} for s, a in sorted(table.items())]
+
+
+def _finite(obj: Any) -> Any:
+    """Replace non-finite floats in metadata by None so the file stays strict JSON."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def to_json_dict(cm: ControlModel) -> dict[str, Any]:
+    """The file's JSON document."""
+    doc: dict[str, Any] = {
+        "format": FORMAT,
+        "product": cm.product.to_dict(),
+        "tls": cm.tls,
+        "learner": _finite(cm.learner),
+        "actions": action_names(cm.tls),
+        "strategy": _entries(cm.strategy),
+        "sequence": [t.to_dict() for t in cm.sequence],
+        "trace": [{"state": list(s), "action": a} for s, a in cm.trace],
+    }
+    if cm.agent_strategies is not None:
+        doc["agents"] = [
+            {"agent": i + 1, "strategy": _entries(t)} for i, t in enumerate(cm.agent_strategies)
+        ]
+    if cm.metadata:
+        doc["metadata"] = _finite(cm.metadata)
+    return doc
+
+
+def save_control_model(cm: ControlModel, path: str | Path) -> None:
+    """Write ``cm`` to ``path`` atomically as strict JSON."""
+    text = json.dumps(to_json_dict(cm), allow_nan=False, separators=(",", ":"))
+    atomic_write_text(path, text + "\n")
+
+
+def _reject_constant(name: str) -> None:
+    raise ValueError(f"non-finite number {name} is not allowed")
+
+
+def _table(raw: Any, where: str, model: CellModel, agent: bool = False) -> dict[State, int]:
+    if not isinstance(raw, list):
+        raise ControlModelError(f"{where}: expected a list of {{state, action}} entries")
+    n, c = model.n_parts, model.tls
+    masks = set(feasible_masks(model.product))
+    max_action = 1 if agent else c
+    table: dict[State, int] = {}
+    for i, e in enumerate(raw):
+        w = f"{where}[{i}]"
+        if not isinstance(e, dict) or set(e) != {"state", "action"}:
+            raise ControlModelError(f"{w}: expected an object with exactly 'state' and 'action'")
+        s, a = e["state"], e["action"]
+        if not isinstance(s, list) or len(s) != n + c or not all(type(x) is int for x in s):
+            raise ControlModelError(f"{w}.state: expected {n + c} integers (n = {n} parts, c = {c} TLs)")
+        for p in range(n):
+            if s[p] not in (0, p + 1):
+                raise ControlModelError(f"{w}.state[{p}]: expected 0 or {p + 1}, got {s[p]}")
+        for k in range(c):
+            if not 0 <= s[n + k] <= n:
+                raise ControlModelError(f"{w}.state[{n + k}]: expected a part 0..{n}, got {s[n + k]}")
+        state = tuple(s)
+        if model.mask_of(state) not in masks:
+            raise ControlModelError(f"{w}.state: assembly {s[:n]} breaks the precedence rules")
+        if model.is_target(state):
+            raise ControlModelError(f"{w}.state: the target state needs no entry")
+        if type(a) is not int or not 0 <= a <= max_action:
+            raise ControlModelError(f"{w}.action: expected an integer 0..{max_action}, got {a!r}")
+        if not agent and model.forbidden_reason(state, a) is not None:
+            raise ControlModelError(f"{w}.action: {a} is forbidden here ({model.forbidden_reason(state, a)})")
+        if state in table:
+            raise ControlModelError(f"{w}.state: duplicate entry for {s}")
+        table[state] = a
+    return table
+
+
+def from_json_dict(doc: Any, source: str = "<control model>") -> ControlModel:
+    """Validate a parsed document and build the control model."""
+    if not isinstance(doc, dict):
+        raise ControlModelError(f"{source}: expected a JSON object")
+    if doc.get("format") != FORMAT:
+        raise ControlModelError(f"{source}: field 'format': expected {FORMAT!r}, got {doc.get('format')!r}")
+    for key in ("product", "tls", "actions", "strategy", "sequence"):
+        if key not in doc:
+            raise ControlModelError(f"{source}: field {key!r} is missing")
+    try:
+        product = Product.from_dict(doc["product"], f"{source}: product")
+        tls = validate_tls(doc["tls"], f"{source}: field 'tls'")
+    except InputError as exc:
+        raise ControlModelError(str(exc)) from None
+    if doc["actions"] != action_names(tls):
+        raise ControlModelError(f"{source}: field 'actions': expected {action_names(tls)}")
+    model = CellModel(product, tls)
+    table = _table(doc["strategy"], f"{source}: field 'strategy'", model)
+
+    def missing(state: State) -> int:
+        if state not in table:
+            raise ControlModelError(
+                f"{source}: field 'strategy' misses state {list(state)}, which the strategy can reach"
+            )
+        return table[state]
+
+    closure(model, missing, lambda s, a: None)
+    seq_raw = doc["sequence"]
+    if not isinstance(seq_raw, list) or not seq_raw:
+        raise ControlModelError(f"{source}: field 'sequence': expected a non-empty list of tasks")
+    sequence = tuple(task_from_dict(t, f"{source}: field 'sequence[{i}]'") for i, t in enumerate(seq_raw))
+    if sequence[-1].kind != "stop":
+        raise ControlModelError(f"{source}: field 'sequence': must end with a 'stop' task")
+    trace: list[tuple[State, int | str]] = []
+    for i, e in enumerate(doc.get("trace", [])):
+        if not isinstance(e, dict) or not isinstance(e.get("state"), list):
+            raise ControlModelError(f"{source}: field 'trace[{i}]': expected {{state, action}}")
+        a = e.get("action")
+        if not (a == CANCEL or (type(a) is int and 0 <= a <= tls)):
+            raise ControlModelError(f"{source}: field 'trace[{i}].action': bad action {a!r}")
+        trace.append((tuple(e["state"]), a))
+    agents = None
+    if "agents" in doc:
+        raw = doc["agents"]
+        if not isinstance(raw, list):
+            raise ControlModelError(f"{source}: field 'agents': expected a list")
+        one = CellModel(product, 1)
+        agents = []
+        for i, ag in enumerate(raw):
+            if not isinstance(ag, dict):
+                raise ControlModelError(f"{source}: field 'agents[{i}]': expected an object")
+            agents.append(_table(ag.get("strategy"), f"{source}: field 'agents[{i}].strategy'", one, True))
+    learner = doc.get("learner", {})
+    meta = doc.get("metadata", {})
+    if not isinstance(learner, dict) or not isinstance(meta, dict):
+        raise ControlModelError(f"{source}: fields 'learner' and 'metadata' must be objects")
+    return ControlModel(product, tls, table, sequence, trace, learner, agents, meta)
+
+
+def load_control_model(path: str | Path) -> ControlModel:
+    """Read and validate a control-model file.
+
+    Raises:
+        ControlModelError: naming the file and the field for anything invalid.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) else "not UTF-8 text"
+        raise ControlModelError(f"{p}: cannot read control model ({reason})") from None
+    try:
+        doc = json.loads(text, parse_constant=_reject_constant)
+    except (ValueError, RecursionError) as exc:
+        raise ControlModelError(f"{p}: not valid JSON ({exc})") from None
+    return from_json_dict(doc, str(p))

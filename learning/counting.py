@@ -1,0 +1,56 @@
+"""Counting the states of the environment, with and without the assembly rules.
+
+With rules, an assembly state is a set of mounted parts closed under the precedence
+relation (an order ideal); there are F of them, including the empty and the complete
+assembly, and each combines with any of the (n + 1)^c belt allocations:
+
+    states_with_rules = F * (n + 1)^c          (module: 16 * 9 = 144, 16 * 9^3 = 11664)
+
+Without rules every subset of the n parts is an assembly state. The paper's formula
+2^n (n + 1) - n for one TL counts the complete assembly once, whatever the TL holds
+(its target state "X"). Generalised to c TLs:
+
+    states_without_rules = (2^n - 1) * (n + 1)^c + 1   (module, c = 1: 2296)
+
+The two counts follow the paper's two conventions (with rules it keeps the target's
+belt variants, without rules it merges them), so that both reproduce its figures.
+One agent of the multi-agent learner sees ``[a_1 .. a_n, tl_i]``: F * (n + 1) states.
+"""
+
+from __future__ import annotations
+
+from sbc.product import Product
+
+
+def feasible_masks(product: Product) -> list[int]:
+    """Every assembly state reachable under the rules, as sorted bit masks."""
+    pre = product.prerequisite_masks
+    n = product.n_parts
+    seen = {0}
+    frontier = [0]
+    while frontier:
+        nxt = []
+        for mask in frontier:
+            for p in range(n):
+                bit = 1 << p
+                if not mask & bit and (mask & pre[p]) == pre[p]:
+                    m2 = mask | bit
+                    if m2 not in seen:
+                        seen.add(m2)
+                        nxt.append(m2)
+        frontier = nxt
+    return sorted(seen)
+
+
+def count_states(product: Product, tls: int, rules: bool = True) -> int:
+    """Number of environment states for ``tls`` transfer locations (see module doc)."""
+    n = product.n_parts
+    belt = (n + 1) ** tls
+    if rules:
+        return len(feasible_masks(product)) * belt
+    return (2**n - 1) * belt + 1
+
+
+def count_agent_states(product: Product, rules: bool = True) -> int:
+    """States one agent of the multi-agent learner can see (one TL), whatever c is."""
+    return count_states(product, 1, rules)

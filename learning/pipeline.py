@@ -1,0 +1,62 @@
+"""From a trained learner to a control model: the learner-side glue of the CM layer."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from control_models.model import ControlModel, build_control_model
+from learning.trainer import Learner
+
+
+def full_state_policy(learner: Learner):  # noqa: ANN201
+    """The learner's overall strategy as a function of a full state vector."""
+    n = learner.n_parts
+
+    def policy(state: tuple[int, ...]) -> int:
+        mask = sum(1 << p for p in range(n) if state[p])
+        return learner.action(mask, state[n:])
+
+    return policy
+
+
+def agent_policies(learner: Learner):  # noqa: ANN201
+    """Each agent's strategy on its reduced state ``[a_1..a_n, tl_i]`` (multi only)."""
+    n = learner.n_parts
+
+    def make(agent: int):  # noqa: ANN202
+        def policy(state: tuple[int, ...]) -> int:
+            mask = sum(1 << p for p in range(n) if state[p])
+            return learner.agent_action(agent, mask, state[n])
+
+        return policy
+
+    return [make(i + 1) for i in range(learner.tls)]
+
+
+def learner_record(learner: Learner) -> dict[str, Any]:
+    """What a control model records about how it was learned."""
+    cfg = learner.config.to_dict()
+    cfg["episodes"] = learner.episode
+    rec: dict[str, Any] = {
+        **cfg,
+        "agents_count": learner.tls if learner.multi else 1,
+        "steps": int(learner.stats[1]),
+        "explored_states": learner.explored_states,
+        "train_seconds": learner.train_seconds,
+    }
+    return rec
+
+
+def control_model_from_learner(
+    learner: Learner, metadata: dict[str, Any] | None = None, seed: int | None = None
+) -> ControlModel:
+    """Write down the learner's overall strategy (and, for c agents, each agent's)."""
+    return build_control_model(
+        learner.product,
+        learner.tls,
+        full_state_policy(learner),
+        seed=learner.config.seed if seed is None else seed,
+        learner=learner_record(learner),
+        agent_policies=agent_policies(learner) if learner.multi else None,
+        metadata=metadata,
+    )

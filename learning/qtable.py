@@ -1,0 +1,79 @@
+"""Growable Q-matrices with their data structure DS (hash table of explored states)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from learning.kernel import get_row
+
+#: Initial rows per table; tables double when a batch of episodes might overflow them.
+INITIAL_ROWS = 2048
+
+
+@njit(cache=True)
+def _rehash(old_keys, old_rows, keys, rows, n_rows, shift):  # noqa: ANN001
+    counter = np.zeros(keys.shape[0], dtype=np.int64)
+    for t in range(old_keys.shape[0]):
+        # Re-insert in row order so rows keep their numbers.
+        order = np.argsort(np.where(old_keys[t] == -1, np.int64(1) << 62, old_rows[t]))
+        for j in order[: n_rows[t]]:
+            get_row(keys, rows, counter, t, old_keys[t, j], shift)
+
+
+class QTables:
+    """``tables`` Q-matrices with ``n_actions`` columns, each with its own DS.
+
+    Attributes:
+        keys: ``(tables, capacity)`` hash slots holding state keys (-1 = free).
+        rows: ``(tables, capacity)`` row of the key in each slot.
+        n_rows: ``(tables,)`` explored states per table (= rows in use).
+        q: ``(tables, row_capacity, n_actions)`` Q-values; rows beyond ``n_rows`` are 0.
+    """
+
+    def __init__(self, tables: int, n_actions: int, row_capacity: int = INITIAL_ROWS) -> None:
+        self.n_actions = n_actions
+        self.q = np.zeros((tables, row_capacity, n_actions))
+        self.n_rows = np.zeros(tables, dtype=np.int64)
+        self._alloc_hash(row_capacity)
+
+    def _alloc_hash(self, row_capacity: int) -> None:
+        # Twice as many slots as rows keeps the load factor <= 0.5 (short probes).
+        slots = 2 * row_capacity
+        self.keys = np.full((self.q.shape[0], slots), -1, dtype=np.int64)
+        self.rows = np.zeros((self.q.shape[0], slots), dtype=np.int64)
+
+    @property
+    def shift(self) -> int:
+        """Right shift that maps a 64-bit hash to a slot index."""
+        return 64 - int(self.keys.shape[1]).bit_length() + 1
+
+    @property
+    def tables(self) -> int:
+        return int(self.q.shape[0])
+
+    def grow(self) -> None:
+        """Double the capacity, keeping every row and its number."""
+        old_keys, old_rows = self.keys, self.rows
+        cap = self.q.shape[1] * 2
+        q = np.zeros((self.tables, cap, self.n_actions))
+        q[:, : self.q.shape[1]] = self.q
+        self.q = q
+        self._alloc_hash(cap)
+        _rehash(old_keys, old_rows, self.keys, self.rows, self.n_rows, self.shift)
+
+    def explored(self) -> list[dict[int, int]]:
+        """Per table: ``{state key: row}`` of every explored state."""
+        out = []
+        for t in range(self.tables):
+            used = self.keys[t] != -1
+            out.append(dict(zip(self.keys[t][used].tolist(), self.rows[t][used].tolist())))
+        return out
+
+    @staticmethod
+    def from_arrays(keys: np.ndarray, rows: np.ndarray, n_rows: np.ndarray, q: np.ndarray) -> QTables:
+        """Rebuild from saved arrays (checkpoints)."""
+        obj = QTables.__new__(QTables)
+        obj.n_actions = int(q.shape[2])
+        obj.keys, obj.rows, obj.n_rows, obj.q = keys, rows, n_rows, q
+        return obj
