@@ -1,0 +1,118 @@
+"""Cell geometry shared by the built-in backends: where parts lie, when they count as
+grasped or mounted.
+
+The process model's :class:`~process_models.layout.CellLayout` gives the positions; this
+module fixes the *measurement* rules, so the kinematic and the PyBullet backends report
+the same observation for the same physical situation.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from sbc.errors import CellError
+
+#: A mounted part must lie within this distance of its mount position (acceptance).
+MOUNT_TOL_M = 0.005
+#: ... and within this rotation of its mount orientation.
+MOUNT_TOL_RAD = math.radians(3.0)
+#: The station fixture takes hold of a released part within this distance of its mount
+#: position (it then stays exactly where it was released).
+CAPTURE_TOL_M = 0.010
+#: ... and within this rotation.
+CAPTURE_TOL_RAD = math.radians(5.0)
+#: The gripper grasps a part when the TCP lies inside the part's box grown by this margin.
+GRASP_MARGIN_M = 0.005
+
+
+def rotation_angle(r: np.ndarray) -> float:
+    """Angle [rad] of the rotation matrix ``r`` (0 = identity)."""
+    c = (float(np.trace(r[:3, :3])) - 1.0) / 2.0
+    return math.acos(max(-1.0, min(1.0, c)))
+
+
+def pose(position: Any, rotation: Any | None = None) -> np.ndarray:
+    """A 4x4 pose from a position and an optional 3x3 rotation."""
+    t = np.eye(4)
+    t[:3, 3] = np.asarray(position, dtype=float)
+    if rotation is not None:
+        t[:3, :3] = np.asarray(rotation, dtype=float)
+    return t
+
+
+class CellGeometry:
+    """Positions and measurement rules of one cell layout.
+
+    Part poses are the poses of a part's box centre, axis-aligned with the world when it
+    lies on the belt or sits at the station (identity orientation).
+
+    Args:
+        layout: The process model's cell layout (``process_models.layout.CellLayout``).
+        n_parts: Number of parts n of the product.
+
+    Raises:
+        CellError: if the layout does not describe every part.
+    """
+
+    def __init__(self, layout: Any, n_parts: int) -> None:
+        self.layout = layout
+        self.tls = int(layout.tls)
+        self.n_parts = n_parts
+        if len(layout.parts) < n_parts:
+            raise CellError(
+                f"layout {layout.source}: describes {len(layout.parts)} parts, need {n_parts}"
+            )
+        self.sizes = {
+            p: np.asarray(layout.part_geometry(p).size_m, dtype=float)
+            for p in range(1, n_parts + 1)
+        }
+        self.colours = {p: tuple(layout.part_geometry(p).rgba) for p in range(1, n_parts + 1)}
+        self.tl_surface = [np.asarray(x, dtype=float) for x in layout.tl_positions_m]
+        self.mount_centres = {
+            p: np.asarray(layout.mount_part_center_m(p), dtype=float) for p in range(1, n_parts + 1)
+        }
+        pitch = (
+            float(np.linalg.norm(self.tl_surface[1] - self.tl_surface[0])) if self.tls > 1 else 0.1
+        )
+        #: A part lies on TL k when its centre is this close (horizontally) to TL k.
+        self.tl_radius_m = min(0.4 * pitch, 0.03)
+
+    def tl_part_pose(self, tl: int, part: int) -> np.ndarray:
+        """Pose of ``part`` lying on transfer location ``tl`` (1-based)."""
+        return pose(self.layout.tl_part_center_m(tl, part))
+
+    def mount_part_pose(self, part: int) -> np.ndarray:
+        """Pose of ``part`` mounted at the station."""
+        return pose(self.mount_centres[part])
+
+    def tl_of(self, part: int, part_pose: np.ndarray) -> int:
+        """The TL (1-based) a free part at ``part_pose`` lies on, or 0 if none."""
+        c = part_pose[:3, 3]
+        for k, s in enumerate(self.tl_surface, start=1):
+            dz = c[2] - s[2]
+            if np.hypot(c[0] - s[0], c[1] - s[1]) <= self.tl_radius_m and 0.0 <= dz <= 0.1:
+                return k
+        return 0
+
+    def mount_error(self, part: int, part_pose: np.ndarray) -> tuple[float, float]:
+        """Position [m] and rotation [rad] error of ``part`` against its mount pose."""
+        dist = float(np.linalg.norm(part_pose[:3, 3] - self.mount_centres[part]))
+        return dist, rotation_angle(part_pose[:3, :3])
+
+    def is_mounted(self, part: int, part_pose: np.ndarray) -> bool:
+        """Whether ``part`` at ``part_pose`` counts as mounted (5 mm, 3 degrees)."""
+        d, a = self.mount_error(part, part_pose)
+        return d <= MOUNT_TOL_M and a <= MOUNT_TOL_RAD
+
+    def is_captured(self, part: int, part_pose: np.ndarray) -> bool:
+        """Whether the station fixture takes hold of ``part`` released at ``part_pose``."""
+        d, a = self.mount_error(part, part_pose)
+        return d <= CAPTURE_TOL_M and a <= CAPTURE_TOL_RAD
+
+    def tcp_in_part(self, part: int, part_pose: np.ndarray, tcp: np.ndarray) -> bool:
+        """Whether the TCP position lies inside the part's box grown by the grasp margin."""
+        local = part_pose[:3, :3].T @ (np.asarray(tcp[:3, 3]) - part_pose[:3, 3])
+        return bool(np.all(np.abs(local) <= self.sizes[part] / 2 + GRASP_MARGIN_M))

@@ -1,0 +1,170 @@
+"""The kinematic backend: the interface contract without physics.
+
+Joint states follow every commanded segment exactly; parts move by bookkeeping, but by
+the same geometric rules as in the simulation: the gripper takes the part whose box
+contains the TCP (forward kinematics of the commanded joints), a released part stays at
+the pose the TCP carried it to, and it counts as mounted only within 5 mm / 3 degrees of
+its mount pose. It is therefore a fast but honest dry run of a process model's plans.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import numpy as np
+
+from interfaces._cell import CellGeometry
+from sbc.contracts import CellObservation, Interface, JointState, TrajectorySegment
+from sbc.errors import ConfigError, InterfaceError
+from sbc.feed import PartFeed, shift_belt
+from sbc.product import Product
+
+log = logging.getLogger("sbc.interfaces.kinematic")
+
+#: A segment must start within this distance [rad] of the current joint state.
+START_TOL_RAD = 0.05
+
+
+class KinematicInterface(Interface):
+    """Kinematic cell: exact joint tracking, bookkeeping of parts.
+
+    Args:
+        product: The product.
+        layout: The cell layout (``process_models.layout.CellLayout``).
+        robot: The robot model (``process_models.robot.RobotModel``).
+        seed: Seed of the belt's part feed.
+        belt_cycle_s: Simulated duration of one belt advance.
+        gripper_s: Simulated duration of one gripper command.
+    """
+
+    name = "kinematic"
+
+    def __init__(
+        self,
+        *,
+        product: Product,
+        layout: Any,
+        robot: Any,
+        seed: int,
+        belt_cycle_s: float = 0.5,
+        gripper_s: float = 0.2,
+    ) -> None:
+        if not belt_cycle_s > 0 or not gripper_s >= 0:
+            raise ConfigError("kinematic interface: belt_cycle_s must be > 0 and gripper_s >= 0")
+        self.product = product
+        self.geometry = CellGeometry(layout, product.n_parts)
+        base = np.asarray(layout.robot_base_pose)
+        self.robot = robot if np.allclose(robot.base_pose, base) else robot.with_base_pose(base)
+        self.seed = seed
+        self.belt_cycle_s = float(belt_cycle_s)
+        self.gripper_s = float(gripper_s)
+        self._names = tuple(robot.joint_names)
+        self._connected = False
+        self._reset()
+
+    def _reset(self) -> None:
+        self._q = np.asarray(self.robot.home_rad, dtype=float).copy()
+        self._t = 0.0
+        self._feed = PartFeed(self.product.n_parts, self.geometry.tls, self.seed)
+        self._belt: tuple[int, ...] = self._feed.initial()
+        self._held = 0
+        self._held_offset = np.eye(4)  # part pose in the TCP frame while held
+        self._placed: dict[int, np.ndarray] = {}  # part -> pose where released and fixed
+        self.dropped: list[tuple[int, np.ndarray]] = []  # parts released outside a fixture
+
+    # -- lifecycle -----------------------------------------------------------------------
+    def connect(self) -> None:
+        """Build the cell afresh (idempotent while connected)."""
+        if not self._connected:
+            self._reset()
+            self._connected = True
+
+    def close(self) -> None:
+        """Disconnect (idempotent)."""
+        self._connected = False
+
+    def _check(self) -> None:
+        if not self._connected:
+            raise InterfaceError(f"{self.name} interface: not connected (call connect() first)")
+
+    # -- robot ----------------------------------------------------------------------------
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return self._names
+
+    def read_joint_state(self) -> JointState:
+        self._check()
+        return JointState(tuple(float(x) for x in self._q), (0.0,) * len(self._q))
+
+    def execute_segment(self, segment: TrajectorySegment) -> None:
+        self._check()
+        if tuple(segment.joint_names) != self._names:
+            raise InterfaceError(
+                f"segment joints {tuple(segment.joint_names)} do not match the robot's {self._names}"
+            )
+        q0, _, _ = segment.sample(0.0)
+        err = float(np.max(np.abs(np.asarray(q0) - self._q)))
+        if err > START_TOL_RAD:
+            raise InterfaceError(
+                f"segment starts {err:.3f} rad away from the current joint state "
+                f"(limit {START_TOL_RAD} rad)"
+            )
+        q1, _, _ = segment.sample(segment.duration_s)
+        self._q = np.asarray(q1, dtype=float).copy()
+        self._t += float(segment.duration_s)
+
+    def tcp_pose(self) -> np.ndarray:
+        """World pose of the TCP at the current joint state."""
+        return np.asarray(self.robot.fk(self._q))
+
+    def close_gripper(self, part: int) -> None:
+        self._check()
+        self._t += self.gripper_s
+        if self._held:
+            return
+        tcp = self.tcp_pose()
+        for k, p in enumerate(self._belt, start=1):
+            if p and self.geometry.tcp_in_part(p, self.geometry.tl_part_pose(k, p), tcp):
+                if part and p != part:
+                    log.warning("close_gripper(%d): grasped part %d on TL %d instead", part, p, k)
+                self._held = p
+                self._held_offset = np.linalg.inv(tcp) @ self.geometry.tl_part_pose(k, p)
+                self._belt = self._belt[: k - 1] + (0,) + self._belt[k:]
+                return
+        if part:
+            log.warning("close_gripper(%d): no part under the TCP; gripper closed empty", part)
+
+    def open_gripper(self) -> None:
+        self._check()
+        self._t += self.gripper_s
+        if not self._held:
+            return
+        part, self._held = self._held, 0
+        part_pose = self.tcp_pose() @ self._held_offset
+        if part not in self._placed and self.geometry.is_captured(part, part_pose):
+            self._placed[part] = part_pose
+        else:
+            log.warning("open_gripper: part %d released away from its mount pose", part)
+            self.dropped.append((part, part_pose))
+
+    # -- cell -----------------------------------------------------------------------------
+    def observe(self) -> CellObservation:
+        self._check()
+        mounted = tuple(
+            sorted(p for p, t in self._placed.items() if self.geometry.is_mounted(p, t))
+        )
+        return CellObservation(tuple(self._belt), mounted, self._held)
+
+    def part_poses(self) -> dict[int, np.ndarray]:
+        """Pose of every part placed at the station (for accuracy checks)."""
+        return {p: t.copy() for p, t in self._placed.items()}
+
+    def advance_belt(self) -> None:
+        self._check()
+        self._belt = shift_belt(self._belt, self._feed.next_part())
+        self._t += self.belt_cycle_s
+
+    @property
+    def sim_time_s(self) -> float:
+        return float(self._t)

@@ -1,0 +1,618 @@
+"""The PyBullet backend: the stand-in for the RCV middleware.
+
+The cell is built from the layout (table, belt, TL markers, assembly station) and the
+robot from its URDF (mesh paths resolved by the process model). Parts are box bodies
+with their layout geometry; the seeded :class:`~sbc.feed.PartFeed` puts a new random
+part on TL 1 every belt cycle, parts move TL 1 -> ... -> TL c and are removed when they
+leave. The robot follows each trajectory under ``POSITION_CONTROL``, sampled at every
+fixed simulation step (240 Hz by default). Observations are measured from body poses.
+
+Decisions that keep it fast and reliable (the belt and contact dynamics are not what the
+simulation is for):
+
+- The robot does not collide (its motion is planned collision-free by the process
+  model); parts collide only with the belt and the table, not with each other, the
+  station or the robot. One step costs ~30 us.
+- The belt transports by teleporting parts to the next TL, then lets them settle.
+- Grasping is a fixed constraint to the TCP link, created when the gripper closes while
+  the TCP lies inside a part's box (+5 mm); releasing removes it. The station fixture
+  takes hold of a part released within 10 mm / 5 degrees of its mount pose by a fixed
+  constraint at the pose where it was released, so placed parts stay where they were
+  put (mounting is then *measured*: within 5 mm / 3 degrees of the mount pose).
+- No sleeps in DIRECT mode; in GUI mode the loop is paced to real time.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pybullet as pb
+
+from interfaces._cell import CellGeometry
+from sbc.contracts import CellObservation, Interface, JointState, TrajectorySegment
+from sbc.errors import ConfigError, ConnectionLostError, InterfaceError
+from sbc.feed import PartFeed
+from sbc.product import Product
+
+log = logging.getLogger("sbc.interfaces.pybullet")
+
+#: A segment must start within this distance [rad] of the measured joint state.
+START_TOL_RAD = 0.05
+#: After a segment, hold its end point until every joint is this close [rad] ...
+SETTLE_TOL_RAD = 1e-4
+#: ... or at most this long [s].
+SETTLE_MAX_S = 0.25
+
+# Collision groups: environment (belt, table) and parts; the robot collides with nothing.
+_ENV, _PART = 1, 2
+_PART_MASS_KG = 0.05
+
+
+def _mat_from_quat(q: Any) -> np.ndarray:
+    return np.array(pb.getMatrixFromQuaternion(q)).reshape(3, 3)
+
+
+def _quat_from_mat(r: np.ndarray) -> tuple[float, float, float, float]:
+    """Quaternion (x, y, z, w) of a rotation matrix (Shepperd's method)."""
+    m = r
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    if tr > 0:
+        s = math.sqrt(tr + 1.0) * 2
+        q = ((m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s)
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
+        q = (0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s)
+    elif m[1, 1] > m[2, 2]:
+        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
+        q = ((m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s)
+    else:
+        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
+        q = ((m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s)
+    return tuple(float(x) for x in q)  # type: ignore[return-value]
+
+
+def _pose(pos: Any, quat: Any) -> np.ndarray:
+    t = np.eye(4)
+    t[:3, :3] = _mat_from_quat(quat)
+    t[:3, 3] = pos
+    return t
+
+
+class PyBulletInterface(Interface):
+    """The cell simulated in PyBullet.
+
+    Args:
+        product: The product.
+        layout: The cell layout (``process_models.layout.CellLayout``).
+        robot: The robot model (``process_models.robot.RobotModel``).
+        seed: Seed of the belt's part feed.
+        gui: Open the PyBullet GUI instead of DIRECT mode (needs a display).
+        rate_hz: Simulation rate; trajectories are sampled at every step.
+        belt_cycle_s: Simulated duration of one belt advance (parts settle meanwhile).
+        gripper_s: Simulated duration of one gripper command.
+        position_gain: POSITION_CONTROL gain of the arm joints.
+        force_scale: Motor force limit as a multiple of the URDF effort limits.
+    """
+
+    name = "pybullet"
+
+    def __init__(
+        self,
+        *,
+        product: Product,
+        layout: Any,
+        robot: Any,
+        seed: int,
+        gui: bool = False,
+        rate_hz: float = 240.0,
+        belt_cycle_s: float = 0.5,
+        gripper_s: float = 0.2,
+        position_gain: float = 1.0,
+        force_scale: float = 2.0,
+    ) -> None:
+        if not 30.0 <= rate_hz <= 10000.0:
+            raise ConfigError(f"pybullet interface: rate_hz must lie in 30..10000, got {rate_hz}")
+        if not belt_cycle_s > 0 or not gripper_s >= 0:
+            raise ConfigError("pybullet interface: belt_cycle_s must be > 0 and gripper_s >= 0")
+        self.product = product
+        self.layout = layout
+        self.geometry = CellGeometry(layout, product.n_parts)
+        base = np.asarray(layout.robot_base_pose)
+        self.robot = robot if np.allclose(robot.base_pose, base) else robot.with_base_pose(base)
+        self.seed = seed
+        self.gui = bool(gui)
+        self.dt = 1.0 / float(rate_hz)
+        self.belt_cycle_s = float(belt_cycle_s)
+        self.gripper_s = float(gripper_s)
+        self.position_gain = float(position_gain)
+        self.force_scale = float(force_scale)
+        self._names = tuple(robot.joint_names)
+        self._cid: int | None = None
+        self._listeners: list[Callable[[float], None]] = []
+        self._urdf = str(self.robot.resolved_urdf_path())
+
+    # -- lifecycle -----------------------------------------------------------------------
+    def connect(self) -> None:
+        """Start PyBullet and build the cell (idempotent while connected)."""
+        if self._cid is not None:
+            return
+        try:
+            cid = pb.connect(pb.GUI if self.gui else pb.DIRECT)
+        except pb.error as exc:
+            raise ConnectionLostError(f"pybullet: cannot connect ({exc})") from None
+        if cid < 0:
+            mode = "GUI (is there a display?)" if self.gui else "DIRECT"
+            raise ConnectionLostError(f"pybullet: cannot connect in {mode} mode")
+        self._cid = cid
+        try:
+            self._build()
+        except pb.error as exc:
+            self.close()
+            raise InterfaceError(f"pybullet: cannot build the cell: {exc}") from None
+
+    def close(self) -> None:
+        """Disconnect PyBullet (idempotent)."""
+        if self._cid is None:
+            return
+        cid, self._cid = self._cid, None
+        try:
+            pb.disconnect(physicsClientId=cid)
+        except pb.error:
+            pass  # already gone (e.g. the GUI window was closed)
+
+    def _c(self) -> int:
+        if self._cid is None:
+            raise InterfaceError("pybullet interface: not connected (call connect() first)")
+        if not pb.isConnected(physicsClientId=self._cid):
+            raise ConnectionLostError("pybullet: the physics server is gone")
+        return self._cid
+
+    def _build(self) -> None:
+        c = self._cid
+        pb.resetSimulation(physicsClientId=c)
+        pb.setGravity(0, 0, -9.81, physicsClientId=c)
+        # Fixed step, deterministic pair order; same commands give the same run.
+        pb.setPhysicsEngineParameter(
+            fixedTimeStep=self.dt,
+            numSubSteps=0,
+            numSolverIterations=50,
+            deterministicOverlappingPairs=1,
+            physicsClientId=c,
+        )
+        if self.gui:
+            pb.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0, physicsClientId=c)
+        lay = self.layout
+        self._table = self._static_box(lay.table, collide=True)
+        self._belt_body = self._static_box(lay.belt, collide=True)
+        self._station = self._static_box(lay.station, collide=False)
+        for k in range(1, self.geometry.tls + 1):
+            # Thin visual markers on the belt surface (no collision).
+            x, y, z = self.geometry.tl_surface[k - 1]
+            vis = pb.createVisualShape(
+                pb.GEOM_BOX,
+                halfExtents=[0.025, 0.025, 0.0005],
+                rgbaColor=[0.95, 0.95, 0.95, 1.0],
+                physicsClientId=c,
+            )
+            pb.createMultiBody(0, -1, vis, [x, y, z + 0.0005], physicsClientId=c)
+        # The robot.
+        base = np.asarray(self.robot.base_pose)
+        self._robot = pb.loadURDF(
+            self._urdf,
+            basePosition=base[:3, 3].tolist(),
+            baseOrientation=_quat_from_mat(base[:3, :3]),
+            useFixedBase=True,
+            flags=pb.URDF_ENABLE_CACHED_GRAPHICS_SHAPES,
+            physicsClientId=c,
+        )
+        joints: dict[str, int] = {}
+        links: dict[str, int] = {}
+        efforts: dict[str, float] = {}
+        for i in range(pb.getNumJoints(self._robot, physicsClientId=c)):
+            info = pb.getJointInfo(self._robot, i, physicsClientId=c)
+            joints[info[1].decode()] = i
+            links[info[12].decode()] = i
+            efforts[info[1].decode()] = float(info[10])
+            pb.setCollisionFilterGroupMask(self._robot, i, 0, 0, physicsClientId=c)
+            pb.changeDynamics(
+                self._robot, i, linearDamping=0.0, angularDamping=0.0, physicsClientId=c
+            )
+        pb.setCollisionFilterGroupMask(self._robot, -1, 0, 0, physicsClientId=c)
+        missing = [n for n in (*self._names, *self.robot.gripper_joint_names) if n not in joints]
+        if missing:
+            raise InterfaceError(f"pybullet: joints {missing} not in {self._urdf}")
+        if self.robot.tcp_link not in links:
+            raise InterfaceError(f"pybullet: TCP link {self.robot.tcp_link!r} not in {self._urdf}")
+        self._arm = [joints[n] for n in self._names]
+        self._fingers = [joints[n] for n in self.robot.gripper_joint_names]
+        self._tcp_link = links[self.robot.tcp_link]
+        self._tcp_offset = np.asarray(self.robot.tcp_offset, dtype=float)
+        self._forces = [max(efforts[n], 1.0) * self.force_scale for n in self._names]
+        self._finger_forces = [max(efforts[n], 1.0) for n in self.robot.gripper_joint_names]
+        self._target = np.asarray(self.robot.home_rad, dtype=float).copy()
+        self._target_vel = [0.0] * len(self._arm)
+        self._finger_target = list(self.robot.gripper_open_positions)
+        for j, q in zip(self._arm, self._target, strict=True):
+            pb.resetJointState(self._robot, j, float(q), 0.0, physicsClientId=c)
+        for j, q in zip(self._fingers, self._finger_target, strict=True):
+            pb.resetJointState(self._robot, j, float(q), 0.0, physicsClientId=c)
+        self._command()
+        # Part shapes, one per part number; bodies are created as parts arrive.
+        self._shapes: dict[int, tuple[int, int]] = {}
+        for p in range(1, self.product.n_parts + 1):
+            half = (self.geometry.sizes[p] / 2).tolist()
+            col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
+            vis = pb.createVisualShape(
+                pb.GEOM_BOX,
+                halfExtents=half,
+                rgbaColor=list(self.geometry.colours[p]),
+                physicsClientId=c,
+            )
+            self._shapes[p] = (col, vis)
+        self._parts: dict[int, int] = {}  # body id -> part number
+        self._grasp: tuple[int, int] | None = None  # (body, constraint) while holding
+        self._fixed: dict[int, int] = {}  # body -> fixture constraint at the station
+        self._steps = 0
+        self._feed = PartFeed(self.product.n_parts, self.geometry.tls, self.seed)
+        for k, p in enumerate(self._feed.initial(), start=1):
+            if p:
+                self._spawn(p, k)
+        self._wall0 = time.perf_counter()
+
+    def _static_box(self, box: Any, *, collide: bool) -> int:
+        c = self._cid
+        half = [s / 2 for s in box.size_m]
+        col = (
+            pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
+            if collide
+            else -1
+        )
+        vis = pb.createVisualShape(
+            pb.GEOM_BOX, halfExtents=half, rgbaColor=list(box.rgba), physicsClientId=c
+        )
+        body = pb.createMultiBody(
+            0,
+            col,
+            vis,
+            list(box.center_xyz_m),
+            pb.getQuaternionFromEuler([0, 0, box.yaw_rad]),
+            physicsClientId=c,
+        )
+        if collide:
+            pb.setCollisionFilterGroupMask(body, -1, _ENV, _PART, physicsClientId=c)
+        return body
+
+    def _spawn(self, part: int, tl: int) -> int:
+        c = self._cid
+        col, vis = self._shapes[part]
+        centre = self.geometry.tl_part_pose(tl, part)[:3, 3]
+        body = pb.createMultiBody(_PART_MASS_KG, col, vis, centre.tolist(), physicsClientId=c)
+        pb.setCollisionFilterGroupMask(body, -1, _PART, _ENV, physicsClientId=c)
+        pb.changeDynamics(body, -1, lateralFriction=0.8, physicsClientId=c)
+        self._parts[body] = part
+        return body
+
+    # -- stepping -------------------------------------------------------------------------
+    def _command(self) -> None:
+        c = self._cid
+        pb.setJointMotorControlArray(
+            self._robot,
+            self._arm,
+            pb.POSITION_CONTROL,
+            targetPositions=self._target.tolist(),
+            targetVelocities=self._target_vel,
+            forces=self._forces,
+            positionGains=[self.position_gain] * len(self._arm),
+            velocityGains=[1.0] * len(self._arm),
+            physicsClientId=c,
+        )
+        if self._fingers:
+            pb.setJointMotorControlArray(
+                self._robot,
+                self._fingers,
+                pb.POSITION_CONTROL,
+                targetPositions=self._finger_target,
+                forces=self._finger_forces,
+                physicsClientId=c,
+            )
+
+    def _step(self) -> None:
+        pb.stepSimulation(physicsClientId=self._cid)
+        self._steps += 1
+        t = self._steps * self.dt
+        for fn in tuple(self._listeners):
+            fn(t)
+        if self.gui:
+            # Pace the GUI to real time; DIRECT mode never sleeps.
+            lag = t - (time.perf_counter() - self._wall0)
+            if lag > 0:
+                time.sleep(lag)
+
+    def _hold(self, duration_s: float) -> None:
+        """Step for ``duration_s`` holding the current targets."""
+        self._target_vel = [0.0] * len(self._arm)
+        self._command()
+        for _ in range(max(0, int(round(duration_s / self.dt)))):
+            self._step()
+
+    def add_step_listener(self, fn: Callable[[float], None]) -> None:
+        """Call ``fn(sim_time_s)`` after every simulation step (recording)."""
+        self._listeners.append(fn)
+
+    def remove_step_listener(self, fn: Callable[[float], None]) -> None:
+        """Undo :meth:`add_step_listener`."""
+        if fn in self._listeners:
+            self._listeners.remove(fn)
+
+    # -- robot ----------------------------------------------------------------------------
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return self._names
+
+    def read_joint_state(self) -> JointState:
+        c = self._c()
+        try:
+            states = pb.getJointStates(self._robot, self._arm, physicsClientId=c)
+        except pb.error as exc:
+            raise InterfaceError(f"pybullet: read_joint_state: {exc}") from None
+        return JointState(tuple(float(s[0]) for s in states), tuple(float(s[1]) for s in states))
+
+    def _q(self) -> np.ndarray:
+        states = pb.getJointStates(self._robot, self._arm, physicsClientId=self._cid)
+        return np.array([s[0] for s in states])
+
+    def execute_segment(self, segment: TrajectorySegment) -> None:
+        self._c()
+        if tuple(segment.joint_names) != self._names:
+            raise InterfaceError(
+                f"segment joints {tuple(segment.joint_names)} do not match the robot's {self._names}"
+            )
+        try:
+            q0, _, _ = segment.sample(0.0)
+            err = float(np.max(np.abs(np.asarray(q0) - self._q())))
+            if err > START_TOL_RAD:
+                raise InterfaceError(
+                    f"segment starts {err:.3f} rad away from the measured joint state "
+                    f"(limit {START_TOL_RAD} rad)"
+                )
+            duration = float(segment.duration_s)
+            n = int(math.ceil(duration / self.dt - 1e-9))
+            for i in range(1, n + 1):
+                q, dq, _ = segment.sample(min(i * self.dt, duration))
+                self._target = np.asarray(q, dtype=float)
+                self._target_vel = [float(x) for x in dq]
+                self._command()
+                self._step()
+            # Hold the end point until the joints have settled on it.
+            self._target_vel = [0.0] * len(self._arm)
+            self._command()
+            for _ in range(int(SETTLE_MAX_S / self.dt)):
+                if float(np.max(np.abs(self._q() - self._target))) <= SETTLE_TOL_RAD:
+                    break
+                self._step()
+        except pb.error as exc:
+            raise InterfaceError(f"pybullet: execute_segment: {exc}") from None
+
+    def tcp_pose(self) -> np.ndarray:
+        """Measured world pose of the TCP."""
+        st = pb.getLinkState(
+            self._robot, self._tcp_link, computeForwardKinematics=True, physicsClientId=self._c()
+        )
+        return _pose(st[4], st[5]) @ self._tcp_offset
+
+    def _body_pose(self, body: int) -> np.ndarray:
+        pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=self._cid)
+        return _pose(pos, orn)
+
+    def close_gripper(self, part: int) -> None:
+        c = self._c()
+        try:
+            if self._grasp is not None:
+                self._hold(self.gripper_s)
+                return
+            tcp = self.tcp_pose()
+            found = None
+            for body, p in self._parts.items():
+                if body in self._fixed:
+                    continue
+                if self.geometry.tcp_in_part(p, self._body_pose(body), tcp):
+                    found = body
+                    break
+            if found is not None and self._fingers:
+                # Close the fingers onto the part's faces rather than through it.
+                width = float(min(self.geometry.sizes[self._parts[found]][:2]))
+                lo, hi = self.robot.gripper_closed_positions, self.robot.gripper_open_positions
+                self._finger_target = [
+                    float(min(max(width / 2, a), b)) for a, b in zip(lo, hi, strict=True)
+                ]
+            elif self._fingers:
+                self._finger_target = list(self.robot.gripper_closed_positions)
+            self._hold(self.gripper_s)
+            if found is None:
+                if part:
+                    log.warning("close_gripper(%d): no part under the TCP; closed empty", part)
+                return
+            if part and self._parts[found] != part:
+                log.warning("close_gripper(%d): grasped part %d instead", part, self._parts[found])
+            # Fixed constraint in the TCP link's inertial frame, at the current relative pose.
+            st = pb.getLinkState(
+                self._robot, self._tcp_link, computeForwardKinematics=True, physicsClientId=c
+            )
+            link = _pose(st[0], st[1])
+            rel = np.linalg.inv(link) @ self._body_pose(found)
+            cons = pb.createConstraint(
+                self._robot,
+                self._tcp_link,
+                found,
+                -1,
+                pb.JOINT_FIXED,
+                [0, 0, 0],
+                rel[:3, 3].tolist(),
+                [0, 0, 0],
+                parentFrameOrientation=_quat_from_mat(rel[:3, :3]),
+                physicsClientId=c,
+            )
+            pb.changeConstraint(cons, maxForce=1000.0, physicsClientId=c)
+            self._grasp = (found, cons)
+        except pb.error as exc:
+            raise InterfaceError(f"pybullet: close_gripper: {exc}") from None
+
+    def open_gripper(self) -> None:
+        c = self._c()
+        try:
+            if self._fingers:
+                self._finger_target = list(self.robot.gripper_open_positions)
+            if self._grasp is not None:
+                body, cons = self._grasp
+                self._grasp = None
+                part_pose = self._body_pose(body)
+                pb.removeConstraint(cons, physicsClientId=c)
+                part = self._parts[body]
+                mounted_already = any(self._parts[b] == part for b in self._fixed)
+                if not mounted_already and self.geometry.is_captured(part, part_pose):
+                    pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=c)
+                    fix = pb.createConstraint(
+                        body,
+                        -1,
+                        -1,
+                        -1,
+                        pb.JOINT_FIXED,
+                        [0, 0, 0],
+                        [0, 0, 0],
+                        list(pos),
+                        childFrameOrientation=orn,
+                        physicsClientId=c,
+                    )
+                    pb.changeConstraint(fix, maxForce=1000.0, physicsClientId=c)
+                    pb.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=c)
+                    self._fixed[body] = fix
+                else:
+                    log.warning("open_gripper: part %d released away from its mount pose", part)
+            self._hold(self.gripper_s)
+        except pb.error as exc:
+            raise InterfaceError(f"pybullet: open_gripper: {exc}") from None
+
+    # -- cell -----------------------------------------------------------------------------
+    def _free_parts_on_tls(self) -> dict[int, list[int]]:
+        """TL k -> bodies of free parts lying on it (measured)."""
+        held = self._grasp[0] if self._grasp else None
+        out: dict[int, list[int]] = {}
+        for body, p in self._parts.items():
+            if body == held or body in self._fixed:
+                continue
+            k = self.geometry.tl_of(p, self._body_pose(body))
+            if k:
+                out.setdefault(k, []).append(body)
+        return out
+
+    def observe(self) -> CellObservation:
+        self._c()
+        try:
+            on_tl = self._free_parts_on_tls()
+            tl_parts = tuple(
+                self._parts[on_tl[k][0]] if k in on_tl else 0
+                for k in range(1, self.geometry.tls + 1)
+            )
+            held = self._grasp[0] if self._grasp else None
+            mounted = sorted(
+                {
+                    p
+                    for body, p in self._parts.items()
+                    if body != held and self.geometry.is_mounted(p, self._body_pose(body))
+                }
+            )
+            held_part = 0
+            if held is not None:
+                # Measured: the constrained part must still be at the gripper.
+                d = np.linalg.norm(self._body_pose(held)[:3, 3] - self.tcp_pose()[:3, 3])
+                held_part = self._parts[held] if d < 0.05 else 0
+        except pb.error as exc:
+            raise InterfaceError(f"pybullet: observe: {exc}") from None
+        return CellObservation(tl_parts, tuple(mounted), held_part)
+
+    def part_poses(self) -> dict[int, np.ndarray]:
+        """Measured pose of every part held by the station fixture."""
+        self._c()
+        return {self._parts[b]: self._body_pose(b) for b in self._fixed}
+
+    def loose_parts(self) -> list[tuple[int, np.ndarray]]:
+        """Parts neither on a TL, nor held, nor fixed at the station (dropped)."""
+        self._c()
+        held = self._grasp[0] if self._grasp else None
+        out = []
+        for body, p in self._parts.items():
+            if body == held or body in self._fixed:
+                continue
+            t = self._body_pose(body)
+            if not self.geometry.tl_of(p, t):
+                out.append((p, t))
+        return out
+
+    def advance_belt(self) -> None:
+        c = self._c()
+        try:
+            on_tl = self._free_parts_on_tls()
+            tls = self.geometry.tls
+            for body in on_tl.get(tls, []):
+                # The part on TL c leaves the cell.
+                pb.removeBody(body, physicsClientId=c)
+                del self._parts[body]
+            for k in range(tls - 1, 0, -1):
+                # Teleport keeping the offset from the TL: the belt carries what lies on it.
+                shift = self.geometry.tl_surface[k] - self.geometry.tl_surface[k - 1]
+                for body in on_tl.get(k, []):
+                    pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=c)
+                    pb.resetBasePositionAndOrientation(
+                        body, (np.asarray(pos) + shift).tolist(), orn, physicsClientId=c
+                    )
+                    pb.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=c)
+            p = self._feed.next_part()
+            if p:
+                self._spawn(p, 1)
+            self._hold(self.belt_cycle_s)
+        except pb.error as exc:
+            raise InterfaceError(f"pybullet: advance_belt: {exc}") from None
+
+    @property
+    def sim_time_s(self) -> float:
+        self._c()
+        return float(self._steps * self.dt)
+
+    # -- rendering ------------------------------------------------------------------------
+    def camera(self, view: str = "cell") -> tuple[list[float], list[float]]:
+        """Eye and target of the fixed cameras: ``cell`` (belt, robot, station) or
+        ``station`` (close-up of the assembly)."""
+        st = np.asarray(self.layout.station.center_xyz_m, dtype=float)
+        if view == "station":
+            target = st + np.array([0.0, 0.0, 0.05])
+            return (target + np.array([0.25, -0.25, 0.2])).tolist(), target.tolist()
+        pts = [np.asarray(self.robot.base_pose)[:3, 3], st, *self.geometry.tl_surface]
+        target = np.mean(pts, axis=0) + np.array([0.0, 0.0, 0.15])
+        return (target + np.array([1.25, -0.45, 0.75])).tolist(), target.tolist()
+
+    def render_rgb(self, width: int, height: int, view: str = "cell") -> np.ndarray:
+        """An RGB image (h, w, 3) from a fixed camera, rendered with TinyRenderer."""
+        c = self._c()
+        eye, target = self.camera(view)
+        vm = pb.computeViewMatrix(eye, target, [0, 0, 1], physicsClientId=c)
+        pm = pb.computeProjectionMatrixFOV(50.0, width / height, 0.05, 5.0, physicsClientId=c)
+        try:
+            _, _, rgba, _, _ = pb.getCameraImage(
+                width,
+                height,
+                vm,
+                pm,
+                renderer=pb.ER_TINY_RENDERER,
+                flags=pb.ER_NO_SEGMENTATION_MASK,
+                shadow=0,
+                lightDirection=[0.4, -0.6, 1.0],
+                physicsClientId=c,
+            )
+        except pb.error as exc:
+            raise InterfaceError(f"pybullet: render: {exc}") from None
+        return np.reshape(np.asarray(rgba, dtype=np.uint8), (height, width, 4))[:, :, :3]

@@ -1,0 +1,125 @@
+"""``sbc run``: execute a control model on a robot-cell interface until the module is built."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+from typing import Any
+
+from sbc.errors import ConfigError
+
+HELP = "run a control model on an interface (pybullet simulation, kinematic dry run, ...)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Flags of ``sbc run``."""
+    parser.add_argument("file", help="control-model JSON file (from 'sbc learn')")
+    parser.add_argument(
+        "--interface",
+        default="pybullet",
+        help="backend by registered name: pybullet (default), kinematic, or a plugin",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the belt's part feed")
+    parser.add_argument(
+        "--gui", action="store_true", help="open the PyBullet GUI (needs a display)"
+    )
+    parser.add_argument("--record", metavar="OUT.gif", help="write a GIF of the run and a PNG")
+    parser.add_argument("--max-cycles", type=int, default=None, help="cap on belt cycles")
+    parser.add_argument("--robot", default="panda", help="robot: panda, ur5 or a URDF path")
+    parser.add_argument("--layout", default=None, help="cell layout TOML (default: built-in)")
+    parser.add_argument("--log", metavar="FILE", help="also write the task log (JSON lines)")
+
+
+def execute(args: argparse.Namespace) -> dict[str, Any]:
+    """Run the control model; returns the run's figures.
+
+    Raises:
+        SBCError subclasses for bad input (file, flags) and failures (interface, planning).
+    """
+    from interfaces import create_interface
+    from sbc.runtime import DEFAULT_MAX_CYCLES, run
+
+    if args.seed < 0:
+        raise ConfigError(f"--seed: expected a non-negative integer, got {args.seed}")
+    max_cycles = DEFAULT_MAX_CYCLES if args.max_cycles is None else args.max_cycles
+    if max_cycles < 1:
+        raise ConfigError(f"--max-cycles: expected a positive integer, got {max_cycles}")
+    if args.gui and args.interface != "pybullet":
+        raise ConfigError("--gui: only the pybullet interface has a GUI")
+
+    cm = _load_control_model(args.file)
+    from process_models import ProcessModel
+
+    pm = ProcessModel.create(cm.product, cm.tls, robot=args.robot, layout_path=args.layout)
+    options: dict[str, Any] = {"gui": True} if args.gui else {}
+    recorder = None
+    if args.record:
+        from sbc.recording import Recorder
+
+        recorder = Recorder(args.record)
+    iface = create_interface(
+        args.interface,
+        product=pm.product,
+        layout=pm.layout,
+        robot=pm.robot,
+        seed=args.seed,
+        **options,
+    )
+    extra: dict[str, Any] = {}
+    with iface:
+        if recorder is not None:
+            recorder.attach(iface)
+        with _progress() as bar:
+
+            def on_cycle(cycle: int, state: tuple[int, ...], action: int) -> None:
+                bar.update(1)
+
+            result = run(cm, pm, iface, max_cycles=max_cycles, on_cycle=on_cycle)
+        if recorder is not None:
+            extra = recorder.finish()
+    if args.log:
+        _write_log(Path(args.log), result.log)
+        extra["log"] = args.log
+    return {**result.summary(), **extra}
+
+
+def _load_control_model(path: str) -> Any:
+    from control_models import load_control_model
+
+    return load_control_model(path)
+
+
+def _progress() -> Any:
+    from tqdm import tqdm
+
+    # Only on a terminal: piped output stays clean key: value lines.
+    return tqdm(unit="cycle", desc="run", leave=False, disable=not sys.stderr.isatty())
+
+
+def _write_log(path: Path, records: list[Any]) -> None:
+    import json
+    import os
+    import tempfile
+
+    lines = [
+        json.dumps(
+            {
+                "cycle": r.cycle,
+                "state": list(r.state),
+                "action": r.action,
+                "task": r.task.to_dict(),
+                "sim_time_s": round(r.sim_time_s, 6),
+            }
+        )
+        for r in records
+    ]
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or Path("."))
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write("\n".join(lines) + "\n")
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise ConfigError(f"--log: cannot write {str(path)!r} ({exc.strerror})") from None
+    logging.getLogger("sbc.runtime").info("task log written to %s", path)
