@@ -24,6 +24,7 @@ simulation is for):
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import time
@@ -160,10 +161,8 @@ class PyBulletInterface(Interface):
         if self._cid is None:
             return
         cid, self._cid = self._cid, None
-        try:
+        with contextlib.suppress(pb.error):  # already gone (e.g. the GUI window was closed)
             pb.disconnect(physicsClientId=cid)
-        except pb.error:
-            pass  # already gone (e.g. the GUI window was closed)
 
     def _c(self) -> int:
         if self._cid is None:
