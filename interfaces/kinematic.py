@@ -56,6 +56,9 @@ class KinematicInterface(Interface):
         self.geometry = CellGeometry(layout, product.n_parts)
         base = np.asarray(layout.robot_base_pose)
         self.robot = robot if np.allclose(robot.base_pose, base) else robot.with_base_pose(base)
+        # The layout may override the robot file's home configuration.
+        override = layout.home_rad(robot.name) if hasattr(layout, "home_rad") else None
+        self.home_rad = np.asarray(override if override is not None else robot.home_rad, float)
         self.seed = seed
         self.belt_cycle_s = float(belt_cycle_s)
         self.gripper_s = float(gripper_s)
@@ -64,7 +67,7 @@ class KinematicInterface(Interface):
         self._reset()
 
     def _reset(self) -> None:
-        self._q = np.asarray(self.robot.home_rad, dtype=float).copy()
+        self._q = self.home_rad.copy()
         self._t = 0.0
         self._feed = PartFeed(self.product.n_parts, self.geometry.tls, self.seed)
         self._belt: tuple[int, ...] = self._feed.initial()

@@ -125,6 +125,9 @@ class PyBulletInterface(Interface):
         self.geometry = CellGeometry(layout, product.n_parts)
         base = np.asarray(layout.robot_base_pose)
         self.robot = robot if np.allclose(robot.base_pose, base) else robot.with_base_pose(base)
+        # The layout may override the robot file's home configuration.
+        override = layout.home_rad(robot.name) if hasattr(layout, "home_rad") else None
+        self.home_rad = np.asarray(override if override is not None else robot.home_rad, float)
         self.seed = seed
         self.gui = bool(gui)
         self.dt = 1.0 / float(rate_hz)
@@ -233,7 +236,7 @@ class PyBulletInterface(Interface):
         self._tcp_offset = np.asarray(self.robot.tcp_offset, dtype=float)
         self._forces = [max(efforts[n], 1.0) * self.force_scale for n in self._names]
         self._finger_forces = [max(efforts[n], 1.0) for n in self.robot.gripper_joint_names]
-        self._target = np.asarray(self.robot.home_rad, dtype=float).copy()
+        self._target = self.home_rad.copy()
         self._target_vel = [0.0] * len(self._arm)
         self._finger_target = list(self.robot.gripper_open_positions)
         for j, q in zip(self._arm, self._target, strict=True):

@@ -1,0 +1,83 @@
+"""The backend registry: names pick backends, plugins register without touching the core."""
+
+from __future__ import annotations
+
+import pytest
+
+import interfaces
+from interfaces import available_interfaces, create_interface, register_interface
+from interfaces.kinematic import KinematicInterface
+from sbc.errors import ConfigError, InterfaceError
+
+
+def test_builtin_backends_are_registered():
+    assert {"kinematic", "pybullet"} <= set(available_interfaces())
+
+
+def test_create_by_name_returns_unconnected_backend(product, layout, panda):
+    iface = create_interface("kinematic", product=product, layout=layout, robot=panda, seed=4)
+    assert isinstance(iface, KinematicInterface)
+    assert iface.joint_names == panda.joint_names
+    with pytest.raises(InterfaceError, match="not connected"):
+        iface.observe()
+
+
+def test_unknown_name_lists_the_known_ones(product, layout, panda):
+    with pytest.raises(ConfigError, match="unknown interface 'opcua'.*kinematic.*pybullet"):
+        create_interface("opcua", product=product, layout=layout, robot=panda, seed=0)
+
+
+def test_bad_seed_and_bad_options_are_config_errors(product, layout, panda):
+    with pytest.raises(ConfigError, match="seed"):
+        create_interface("kinematic", product=product, layout=layout, robot=panda, seed=-1)
+    with pytest.raises(ConfigError, match="bad options"):
+        create_interface(
+            "kinematic", product=product, layout=layout, robot=panda, seed=0, warp_drive=True
+        )
+
+
+@pytest.fixture
+def clean_registry(monkeypatch):
+    monkeypatch.setattr(interfaces, "_REGISTRY", dict(interfaces._REGISTRY))
+
+
+def test_plugin_backend_registers_and_is_created_with_options(
+    clean_registry, product, layout, panda
+):
+    seen = {}
+
+    class FakeDriver(KinematicInterface):
+        name = "fake-driver"
+
+        def __init__(self, *, host: str, **kwargs):
+            seen["host"] = host
+            super().__init__(**kwargs)
+
+    register_interface("fake-driver", FakeDriver)
+    assert "fake-driver" in available_interfaces()
+    iface = create_interface(
+        "fake-driver", product=product, layout=layout, robot=panda, seed=1, host="10.0.0.2"
+    )
+    assert isinstance(iface, FakeDriver) and seen == {"host": "10.0.0.2"}
+    with pytest.raises(ConfigError, match="already registered"):
+        register_interface("fake-driver", FakeDriver)
+    register_interface("fake-driver", KinematicInterface, replace=True)
+
+
+def test_lazy_string_registration_and_bad_factories(clean_registry, product, layout, panda):
+    register_interface("dry", "interfaces.kinematic:KinematicInterface")
+    assert isinstance(
+        create_interface("dry", product=product, layout=layout, robot=panda, seed=0),
+        KinematicInterface,
+    )
+    register_interface("broken", "interfaces.nope:Missing")
+    with pytest.raises(InterfaceError, match="cannot load"):
+        create_interface("broken", product=product, layout=layout, robot=panda, seed=0)
+    register_interface("not-an-interface", lambda **kw: object())
+    with pytest.raises(InterfaceError, match="not an Interface"):
+        create_interface("not-an-interface", product=product, layout=layout, robot=panda, seed=0)
+    for bad in ("", " x", 3):
+        with pytest.raises(ConfigError):
+            register_interface(bad, KinematicInterface)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="factory"):
+        register_interface("nothing", 42)  # type: ignore[arg-type]
