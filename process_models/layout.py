@@ -94,6 +94,8 @@ class CellLayout:
         approach_height_m: Height of the taught points above grasp poses.
         grasp_height_m: Height of the TCP above a part's bottom face when grasping.
         grasp_yaw_rad: Rotation of the grasp about world z (0: TCP x = world x).
+        approach_waypoints: IK waypoints between a taught point and its grasp pose, so
+            that the vertical approach and retreat stay close to a straight line.
         parts: Geometry of parts 1..n, index p - 1.
         mount_order: Topological order of the product used to stack the parts.
         home_overrides: Optional per-robot home configuration ``(robot name, q)``.
@@ -111,6 +113,7 @@ class CellLayout:
     approach_height_m: float
     grasp_height_m: float
     grasp_yaw_rad: float
+    approach_waypoints: int
     parts: tuple[PartGeometry, ...]
     mount_order: tuple[int, ...]
     home_overrides: tuple[tuple[str, tuple[float, ...]], ...] = ()
@@ -314,10 +317,18 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
         approach_height_m=motion.num("approach_height_m", 0.10, lo=0.01),
         grasp_height_m=motion.num("grasp_height_m", 0.011, lo=0.0),
         grasp_yaw_rad=motion.num("grasp_yaw_rad", 0.0),
+        approach_waypoints=_count(motion, "approach_waypoints", 1),
         parts=parts,
         mount_order=mount_order(product),
         home_overrides=tuple((k, tuple(float(x) for x in v)) for k, v in homes.items()),
     )
+
+
+def _count(reader: _Reader, key: str, default: int) -> int:
+    v = reader.data.get(key, default)
+    if type(v) is not int or not 0 <= v <= 10:
+        raise CellError(f"{reader.where}.{key}': expected an integer 0..10, got {v!r}")
+    return v
 
 
 def _parts(data: dict[str, Any], source: str, product: Product) -> tuple[PartGeometry, ...]:

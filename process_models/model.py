@@ -1,0 +1,191 @@
+"""The process-model facade: product rules, cell layout, robot, and task planning."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from process_models import guard, state
+from process_models.contract import TaskTransformer, final_configuration
+from process_models.layout import CellLayout, load_layout
+from process_models.planning import PlanningContext
+from process_models.robot import RobotModel, load_robot
+from process_models.tasks import build_transformers
+from sbc.contracts import CellObservation, JointState, MotionPlan
+from sbc.errors import CellError, PlanningError
+from sbc.product import Product
+from sbc.tasks import Stop, Task, action_tasks
+
+
+class ProcessModel:
+    """Turns learned actions and basic tasks into motion plans for one robot cell.
+
+    Every taught point (home, above and at each TL, above and at each mount pose) is
+    solved by IK when the model is built, so an unreachable layout fails at once with
+    :class:`sbc.errors.UnreachablePoseError` and planning afterwards only runs ruckig.
+
+    Args:
+        product: The product and its precedence rules.
+        layout: The cell layout for this product and number of TLs.
+        robot: The robot; it is re-mounted at the layout's robot base pose.
+        speed_scale: Fraction (0, 1] of the velocity limits to plan with.
+
+    Attributes:
+        product: The product.
+        layout: The cell layout.
+        robot: The robot at the layout's base pose (its ``fk`` is in the world frame).
+        joint_names: The robot's arm joints, in the order of every joint vector.
+        home_configuration_rad: Home configuration (the layout's override, else the robot's).
+        transformers: One transformer per task kind.
+
+    Raises:
+        CellError: if the layout does not fit the product or the home configuration is bad.
+        UnreachablePoseError: if a taught point of the cell is out of reach.
+    """
+
+    def __init__(
+        self, product: Product, layout: CellLayout, robot: RobotModel, speed_scale: float = 1.0
+    ) -> None:
+        if len(layout.parts) != product.n_parts:
+            raise CellError(
+                f"{layout.source}: layout describes {len(layout.parts)} parts, product "
+                f"{product.name!r} has {product.n_parts}"
+            )
+        self.product = product
+        self.layout = layout
+        self.robot = robot.with_base_pose(layout.robot_base_pose)
+        override = layout.home_rad(robot.name)
+        home = np.array(override if override is not None else robot.home_rad, dtype=float)
+        if home.shape != (robot.dof,) or not self.robot.within_limits(home):
+            raise CellError(
+                f"{layout.source}: field 'home.{robot.name}': expected {robot.dof} joint "
+                f"angles within the limits, got {home.tolist()}"
+            )
+        home.flags.writeable = False
+        self.home_configuration_rad = home
+        self.joint_names: tuple[str, ...] = self.robot.joint_names
+        self.context = PlanningContext(self.robot, layout, home, speed_scale)
+        self.transformers: dict[str, TaskTransformer] = build_transformers(self.context)
+        self.context.taught.teach_all()
+
+    @classmethod
+    def create(
+        cls,
+        product: Product,
+        tls: int,
+        robot: str = "panda",
+        layout_path: str | Path | None = None,
+    ) -> ProcessModel:
+        """Build from a robot name or TOML path and a layout file (None: the default).
+
+        Raises:
+            CellError: for a bad robot or layout file.
+            UnreachablePoseError: if a taught point is out of reach.
+        """
+        return cls(product, load_layout(layout_path, product, tls), load_robot(robot))
+
+    @property
+    def tls(self) -> int:
+        """Number of transfer locations c."""
+        return self.layout.tls
+
+    # --- state mapping -------------------------------------------------------------
+
+    def state_vector(self, obs: CellObservation) -> tuple[int, ...]:
+        """``[a_1..a_n, tl_1..tl_c]`` of an observation (see :mod:`process_models.state`)."""
+        return state.state_vector(self.product, self.tls, obs)
+
+    def expected_state(self, sv: Sequence[int], action: int) -> tuple[int, ...]:
+        """State after ``action``; TL 1 holds ``state.UNKNOWN_PART`` (-1)."""
+        return state.expected_state(self.product, self.tls, sv, action)
+
+    def expected_observation(self, obs: CellObservation, action: int) -> CellObservation:
+        """Observation expected after ``action``; TL 1 holds ``state.UNKNOWN_PART`` (-1)."""
+        return state.expected_observation(self.product, self.tls, obs, action)
+
+    # --- rule guard ----------------------------------------------------------------
+
+    def check_action(self, action: int, state_vector: Sequence[int]) -> None:
+        """Refuse a forbidden action.
+
+        Raises:
+            ForbiddenTaskError: empty TL, mounted part, precedence, or no such action.
+            CellError: for a malformed state vector.
+        """
+        guard.check_action(self.product, self.tls, action, state_vector)
+
+    def check_task(self, task: Task, state_vector: Sequence[int]) -> None:
+        """Refuse a ``pick``/``place`` the rules forbid in ``state_vector``.
+
+        Raises:
+            ForbiddenTaskError: naming the task and the rule.
+        """
+        guard.check_task(self.product, self.tls, task, state_vector)
+
+    # --- planning ------------------------------------------------------------------
+
+    def plan_action(
+        self,
+        action: int,
+        state_vector: Sequence[int],
+        joint_state: JointState | np.ndarray | Sequence[float],
+    ) -> MotionPlan:
+        """One plan for a learned action: 0 = wait, k = Pick&Place of the part on TL k.
+
+        The rule guard runs first, so a forbidden action never produces motion.
+
+        Raises:
+            ForbiddenTaskError: if the rules forbid ``action``.
+        """
+        self.check_action(action, state_vector)
+        belt = tuple(int(v) for v in tuple(state_vector)[self.product.n_parts :])
+        return self.plan_tasks(action_tasks(int(action), belt), joint_state)
+
+    def plan_task(
+        self,
+        task: Task,
+        joint_state: JointState | np.ndarray | Sequence[float],
+        state_vector: Sequence[int] | None = None,
+    ) -> MotionPlan:
+        """Plan one basic task from ``joint_state``.
+
+        Args:
+            task: ``Move``, ``Pick``, ``Place``, ``Wait`` or ``Stop``.
+            joint_state: Current joint positions (the robot at rest).
+            state_vector: If given, the rule guard checks ``task`` against it first.
+
+        Raises:
+            ForbiddenTaskError: if ``state_vector`` is given and the rules forbid ``task``.
+            PlanningError: for an unknown task type or a bad joint state.
+        """
+        if state_vector is not None:
+            self.check_task(task, state_vector)
+        transformer = self.transformers.get(task.kind)
+        if transformer is None or not isinstance(task, transformer.task_type):
+            raise PlanningError(f"no transformer for task {task!r}")
+        return transformer.transform(task, self._start(joint_state))
+
+    def plan_tasks(
+        self, tasks: Iterable[Task], joint_state: JointState | np.ndarray | Sequence[float]
+    ) -> MotionPlan:
+        """Plan tasks one after another (each from where the previous ends) as one plan."""
+        q = self._start(joint_state)
+        done: list[Task] = []
+        steps: list = []
+        for task in tasks:
+            plan = self.plan_task(task, q)
+            done.extend(plan.tasks)
+            steps.extend(plan.steps)
+            q = final_configuration(plan, q)
+        return MotionPlan(tuple(done), tuple(steps))
+
+    def plan_stop(self, joint_state: JointState | np.ndarray | Sequence[float]) -> MotionPlan:
+        """Plan the final ``stop``: back to home."""
+        return self.plan_task(Stop(), joint_state)
+
+    def _start(self, joint_state: JointState | np.ndarray | Sequence[float]) -> np.ndarray:
+        if isinstance(joint_state, JointState):
+            joint_state = joint_state.positions_rad
+        return self.context.start_configuration(joint_state)

@@ -1,0 +1,101 @@
+"""Mapping between cell observations and the state vector ``SV = [a_1..a_n, tl_1..tl_c]``.
+
+``a_p`` is ``p`` when part p is mounted, else 0; ``tl_k`` is the part on TL k, 0 when
+empty (DESIGN.md). After an action the part arriving on TL 1 is not known in advance;
+expected states and observations mark it with :data:`UNKNOWN_PART` (-1), an ``int`` so
+that vectors stay integer tuples, and :func:`matches` treats it as a wildcard.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from process_models.guard import check_action, split_state
+from sbc.contracts import CellObservation
+from sbc.errors import CellError
+from sbc.feed import shift_belt
+from sbc.product import Product
+
+#: Marks the part that will arrive on TL 1 after a belt shift (not known beforehand).
+UNKNOWN_PART = -1
+
+
+def state_vector(product: Product, tls: int, obs: CellObservation) -> tuple[int, ...]:
+    """The state vector of an observation.
+
+    Raises:
+        CellError: for a belt of the wrong length or part numbers out of range.
+    """
+    n = product.n_parts
+    belt = tuple(obs.tl_parts)
+    if len(belt) != tls:
+        raise CellError(f"observation: expected {tls} transfer locations, got {len(belt)}")
+    for k, part in enumerate(belt, start=1):
+        if type(part) is not int or not 0 <= part <= n:
+            raise CellError(f"observation: TL {k} holds {part!r}; expected a part 0..{n}")
+    assembly = [0] * n
+    for part in obs.mounted_parts:
+        if type(part) is not int or not 1 <= part <= n:
+            raise CellError(f"observation: mounted part {part!r} not in 1..{n}")
+        assembly[part - 1] = part
+    return (*assembly, *belt)
+
+
+def observation_from_state(product: Product, tls: int, state: Sequence[int]) -> CellObservation:
+    """The observation a state vector describes (``UNKNOWN_PART`` allowed on TL 1)."""
+    values = tuple(int(v) for v in state)
+    n = product.n_parts
+    checked = (*values[:n], *(0 if v == UNKNOWN_PART else v for v in values[n:]))
+    mask, _ = split_state(product, tls, checked)
+    mounted = tuple(p for p in range(1, product.n_parts + 1) if mask & (1 << (p - 1)))
+    return CellObservation(tl_parts=values[n:], mounted_parts=mounted)
+
+
+def expected_state(
+    product: Product, tls: int, state: Sequence[int], action: int
+) -> tuple[int, ...]:
+    """The state after a permitted ``action``: part mounted, TL emptied, belt shifted.
+
+    TL 1 holds :data:`UNKNOWN_PART`.
+
+    Raises:
+        ForbiddenTaskError: if the rules forbid ``action`` in ``state``.
+    """
+    check_action(product, tls, action, state)
+    n = product.n_parts
+    assembly = [int(v) for v in tuple(state)[:n]]
+    belt = [int(v) for v in tuple(state)[n:]]
+    if action:
+        part = belt[action - 1]
+        assembly[part - 1] = part
+        belt[action - 1] = 0
+    return (*assembly, *shift_belt(tuple(belt), UNKNOWN_PART))
+
+
+def expected_observation(
+    product: Product, tls: int, obs: CellObservation, action: int
+) -> CellObservation:
+    """The observation expected after ``action`` in ``obs`` (TL 1 = ``UNKNOWN_PART``)."""
+    nxt = expected_state(product, tls, state_vector(product, tls, obs), action)
+    return observation_from_state(product, tls, nxt)
+
+
+def matches(expected: CellObservation, observed: CellObservation) -> bool:
+    """Whether ``observed`` agrees with ``expected`` (``UNKNOWN_PART`` matches anything)."""
+    if tuple(expected.mounted_parts) != tuple(observed.mounted_parts):
+        return False
+    if len(expected.tl_parts) != len(observed.tl_parts):
+        return False
+    return all(
+        e in (UNKNOWN_PART, o) for e, o in zip(expected.tl_parts, observed.tl_parts, strict=True)
+    )
+
+
+__all__ = [
+    "UNKNOWN_PART",
+    "expected_observation",
+    "expected_state",
+    "matches",
+    "observation_from_state",
+    "state_vector",
+]
