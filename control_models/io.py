@@ -77,13 +77,17 @@ def _table(raw: Any, where: str, model: CellModel, agent: bool = False) -> dict[
             raise ControlModelError(f"{w}: expected an object with exactly 'state' and 'action'")
         s, a = e["state"], e["action"]
         if not isinstance(s, list) or len(s) != n + c or not all(type(x) is int for x in s):
-            raise ControlModelError(f"{w}.state: expected {n + c} integers (n = {n} parts, c = {c} TLs)")
+            raise ControlModelError(
+                f"{w}.state: expected {n + c} integers (n = {n} parts, c = {c} TLs)"
+            )
         for p in range(n):
             if s[p] not in (0, p + 1):
                 raise ControlModelError(f"{w}.state[{p}]: expected 0 or {p + 1}, got {s[p]}")
         for k in range(c):
             if not 0 <= s[n + k] <= n:
-                raise ControlModelError(f"{w}.state[{n + k}]: expected a part 0..{n}, got {s[n + k]}")
+                raise ControlModelError(
+                    f"{w}.state[{n + k}]: expected a part 0..{n}, got {s[n + k]}"
+                )
         state = tuple(s)
         if model.mask_of(state) not in masks:
             raise ControlModelError(f"{w}.state: assembly {s[:n]} breaks the precedence rules")
@@ -92,7 +96,9 @@ def _table(raw: Any, where: str, model: CellModel, agent: bool = False) -> dict[
         if type(a) is not int or not 0 <= a <= max_action:
             raise ControlModelError(f"{w}.action: expected an integer 0..{max_action}, got {a!r}")
         if not agent and model.forbidden_reason(state, a) is not None:
-            raise ControlModelError(f"{w}.action: {a} is forbidden here ({model.forbidden_reason(state, a)})")
+            raise ControlModelError(
+                f"{w}.action: {a} is forbidden here ({model.forbidden_reason(state, a)})"
+            )
         if state in table:
             raise ControlModelError(f"{w}.state: duplicate entry for {s}")
         table[state] = a
@@ -104,7 +110,9 @@ def from_json_dict(doc: Any, source: str = "<control model>") -> ControlModel:
     if not isinstance(doc, dict):
         raise ControlModelError(f"{source}: expected a JSON object")
     if doc.get("format") != FORMAT:
-        raise ControlModelError(f"{source}: field 'format': expected {FORMAT!r}, got {doc.get('format')!r}")
+        raise ControlModelError(
+            f"{source}: field 'format': expected {FORMAT!r}, got {doc.get('format')!r}"
+        )
     for key in ("product", "tls", "actions", "strategy", "sequence"):
         if key not in doc:
             raise ControlModelError(f"{source}: field {key!r} is missing")
@@ -129,7 +137,9 @@ def from_json_dict(doc: Any, source: str = "<control model>") -> ControlModel:
     seq_raw = doc["sequence"]
     if not isinstance(seq_raw, list) or not seq_raw:
         raise ControlModelError(f"{source}: field 'sequence': expected a non-empty list of tasks")
-    sequence = tuple(task_from_dict(t, f"{source}: field 'sequence[{i}]'") for i, t in enumerate(seq_raw))
+    sequence = tuple(
+        task_from_dict(t, f"{source}: field 'sequence[{i}]'") for i, t in enumerate(seq_raw)
+    )
     if sequence[-1].kind != "stop":
         raise ControlModelError(f"{source}: field 'sequence': must end with a 'stop' task")
     trace: list[tuple[State, int | str]] = []
@@ -150,7 +160,9 @@ def from_json_dict(doc: Any, source: str = "<control model>") -> ControlModel:
         for i, ag in enumerate(raw):
             if not isinstance(ag, dict):
                 raise ControlModelError(f"{source}: field 'agents[{i}]': expected an object")
-            agents.append(_table(ag.get("strategy"), f"{source}: field 'agents[{i}].strategy'", one, True))
+            agents.append(
+                _table(ag.get("strategy"), f"{source}: field 'agents[{i}].strategy'", one, True)
+            )
     learner = doc.get("learner", {})
     meta = doc.get("metadata", {})
     if not isinstance(learner, dict) or not isinstance(meta, dict):

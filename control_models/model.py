@@ -72,7 +72,10 @@ class ControlModel:
 
 
 def rollout(
-    model: CellModel, policy: Callable[[State], int], seed: int, max_cycles: int = DEFAULT_MAX_CYCLES
+    model: CellModel,
+    policy: Callable[[State], int],
+    seed: int,
+    max_cycles: int = DEFAULT_MAX_CYCLES,
 ) -> list[tuple[State, int | str]]:
     """The (state, action) trace of formula (1) for one episode fed by ``PartFeed(seed)``.
 
@@ -90,10 +93,15 @@ def rollout(
         res = model.step(state, action, feed.next_part())
         if res.forbidden:
             reason = model.forbidden_reason(state, action)
-            raise ControlModelError(f"strategy picks forbidden action {action} in {list(state)}: {reason}")
+            raise ControlModelError(
+                f"strategy picks forbidden action {action} in {list(state)}: {reason}"
+            )
         trace.append((state, action))
         state = res.state
-    raise ControlModelError(f"rollout with seed {seed} did not finish within {max_cycles} cycles")
+    raise ControlModelError(
+        f"the strategy did not complete the assembly in the rollout with seed {seed} within "
+        f"{max_cycles} cycles; train longer (more episodes)"
+    )
 
 
 def sequence_from_trace(model: CellModel, trace: list[tuple[State, int | str]]) -> tuple[Task, ...]:

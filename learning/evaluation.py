@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from learning import kernel as K
+from learning.model import DEFAULT_MAX_CYCLES
 from learning.qtable import QTables
 from learning.seeding import EVAL, kernel_rng
 from learning.trainer import Evaluation
-from learning.model import DEFAULT_MAX_CYCLES
 from sbc.product import Product
 
 

@@ -67,11 +67,13 @@ class QTables:
         out = []
         for t in range(self.tables):
             used = self.keys[t] != -1
-            out.append(dict(zip(self.keys[t][used].tolist(), self.rows[t][used].tolist())))
+            out.append(dict(zip(self.keys[t][used].tolist(), self.rows[t][used].tolist(), strict=True)))
         return out
 
     @staticmethod
-    def from_arrays(keys: np.ndarray, rows: np.ndarray, n_rows: np.ndarray, q: np.ndarray) -> QTables:
+    def from_arrays(
+        keys: np.ndarray, rows: np.ndarray, n_rows: np.ndarray, q: np.ndarray
+    ) -> QTables:
         """Rebuild from saved arrays (checkpoints)."""
         obj = QTables.__new__(QTables)
         obj.n_actions = int(q.shape[2])

@@ -189,7 +189,15 @@ class Learner:
         tls = np.asarray(tl_parts, dtype=np.int64)
         return int(
             K.policy_action(
-                mode, mask, tls, self.n_parts, self.bits, t.shift, t.keys, t.rows, t.q,
+                mode,
+                mask,
+                tls,
+                self.n_parts,
+                self.bits,
+                t.shift,
+                t.keys,
+                t.rows,
+                t.q,
                 self.config.shared_q,
             )  # fmt: skip
         )

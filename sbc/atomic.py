@@ -44,6 +44,23 @@ def atomic_open(path: str | Path, mode: str = "w") -> Iterator[IO]:
         raise
 
 
+def check_writable(path: str | Path) -> Path:
+    """Fail early (before long work) if ``path`` cannot be written.
+
+    Raises:
+        ConfigError: if its folder is missing or not writable, or it is a folder.
+    """
+    target = Path(path)
+    folder = target.parent if str(target.parent) else Path(".")
+    if target.is_dir():
+        raise ConfigError(f"{target}: is a folder; expected a file name")
+    if not folder.is_dir():
+        raise ConfigError(f"{target}: cannot write here (folder {folder} does not exist)")
+    if not os.access(folder, os.W_OK):
+        raise ConfigError(f"{target}: cannot write here (folder {folder} is not writable)")
+    return target
+
+
 def atomic_write_text(path: str | Path, text: str) -> None:
     """Write ``text`` to ``path`` atomically."""
     with atomic_open(path, "w") as fh:

@@ -223,18 +223,18 @@ def _build(meta: dict[str, Any], parts_raw: Any, source: str) -> Product:
     parts: list[Part] = []
     seen: set[int] = set()
     for i, entry in enumerate(parts_raw):
-        where = f"{source}: field 'parts[{i}]'"
+        where = f"{source}: field 'parts[{i}]"
         if not isinstance(entry, dict):
-            raise ProductError(f"{where} must be a table with 'number' and 'name'")
+            raise ProductError(f"{where}' must be a table with 'number' and 'name'")
         num = entry.get("number")
         if type(num) is not int:
-            raise ProductError(f"{where}.number: expected an integer, got {num!r}")
+            raise ProductError(f"{where}.number': expected an integer, got {num!r}")
         if num in seen:
-            raise ProductError(f"{where}.number: duplicate part number {num}")
+            raise ProductError(f"{where}.number': duplicate part number {num}")
         seen.add(num)
         name = entry.get("name", f"part {num}")
         if not isinstance(name, str):
-            raise ProductError(f"{where}.name: expected a string, got {name!r}")
+            raise ProductError(f"{where}.name': expected a string, got {name!r}")
         parts.append(Part(num, name))
     n = len(parts)
     if n > MAX_PARTS:
@@ -256,7 +256,9 @@ def _build(meta: dict[str, Any], parts_raw: Any, source: str) -> Product:
     cycle = _find_cycle(n, pairs)
     if cycle:
         path = " -> ".join(str(p) for p in cycle)
-        raise ProductError(f"{source}: field 'product.rules' is cyclic ({path}); no assembly order exists")
+        raise ProductError(
+            f"{source}: field 'product.rules' is cyclic ({path}); no assembly order exists"
+        )
     name = meta.get("name", "product")
     if not isinstance(name, str):
         raise ProductError(f"{source}: field 'product.name': expected a string, got {name!r}")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 from typing import Any
 
 from control_models import save_control_model
@@ -14,7 +13,15 @@ from learning.pipeline import control_model_from_learner
 from learning.plots import plot_learning_curve
 from learning.solver import solve
 from learning.trainer import Learner
-from sbc.commands._common import add_product_args, gap, non_negative, positive, product_and_tls, progress_bar
+from sbc.atomic import check_writable
+from sbc.commands._common import (
+    add_product_args,
+    gap,
+    non_negative,
+    positive,
+    product_and_tls,
+    progress_bar,
+)
 from sbc.errors import ConfigError
 
 HELP = "learn an assembly strategy by Q-learning and write it as a control model"
@@ -24,14 +31,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_product_args(p)
     p.add_argument("--agents", choices=["single", "multi"], default="single")
     p.add_argument("--shared-q", action="store_true", help="multi: agents share one Q-matrix")
-    p.add_argument("--episodes", type=int, help="training episodes (default depends on learner and c)")
+    p.add_argument(
+        "--episodes", type=int, help="training episodes (default depends on learner and c)"
+    )
     p.add_argument("--seed", type=int, default=1, help="the one seed of the run (default 1)")
     p.add_argument("--out", default="cm.json", help="control-model file to write (default cm.json)")
     p.add_argument("--curve", help="learning-curve PNG (default: next to --out, .png)")
     p.add_argument("--alpha", type=float, help="learning rate")
     p.add_argument("--gamma", type=float, help="discount factor")
     p.add_argument("--epsilon-end", type=float, help="final exploration rate")
-    p.add_argument("--exploration-fraction", type=float, help="fraction of episodes of epsilon decay")
+    p.add_argument(
+        "--exploration-fraction", type=float, help="fraction of episodes of epsilon decay"
+    )
     p.add_argument("--max-cycles", type=int, help="cycle cap per episode")
 
 
@@ -54,8 +65,8 @@ def config_from_args(args: argparse.Namespace) -> LearnerConfig:
 def execute(args: argparse.Namespace) -> dict[str, Any]:
     product, tls = product_and_tls(args)
     config = config_from_args(args)
-    out = Path(args.out)
-    curve_path = Path(args.curve) if args.curve else out.with_suffix(".png")
+    out = check_writable(args.out)
+    curve_path = check_writable(args.curve) if args.curve else out.with_suffix(".png")
     learner = Learner.create(product, tls, config)
     optimum = solve(product, tls).optimal_mean_cycles
     t0 = time.perf_counter()
@@ -65,7 +76,11 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     cm = control_model_from_learner(
         learner,
         metadata={
-            "evaluation": {"episodes": final.episodes, "success": final.success, "mean_cycles": final.mean_cycles},
+            "evaluation": {
+                "episodes": final.episodes,
+                "success": final.success,
+                "mean_cycles": final.mean_cycles,
+            },
             "optimal_mean_cycles": optimum,
         },
     )

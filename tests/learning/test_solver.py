@@ -1,0 +1,58 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from learning.evaluation import evaluate_strategy
+from learning.model import CellModel
+from learning.solver import solve
+from tests.conftest import make_product
+
+
+def test_one_part_by_hand():
+    # each cycle TL 1 holds part 1 with probability 1/2: geometric, mean 2 cycles
+    assert solve(make_product(1, []), 1).optimal_mean_cycles == pytest.approx(2.0)
+
+
+def test_two_free_parts_by_hand(free2):
+    # first useful part w.p. 2/3 (1.5 cycles), then the other w.p. 1/3 (3 cycles)
+    assert solve(free2, 1).optimal_mean_cycles == pytest.approx(4.5)
+
+
+def test_chain_by_hand(chain3):
+    # one TL: each needed part arrives w.p. 1/4 -> 4 cycles per part
+    assert solve(chain3, 1).optimal_mean_cycles == pytest.approx(12.0)
+
+
+def test_second_tl_helps_by_hand():
+    # one part, two TLs: at the start either TL may hold it (P = 3/4 -> 1 cycle);
+    # otherwise TL2 then holds the old (empty) TL1 and each new TL1 part is 1/2.
+    # E = 3/4 * 1 + 1/4 * (1 + 2) = 1.5
+    assert solve(make_product(1, []), 2).optimal_mean_cycles == pytest.approx(1.5)
+
+
+def test_more_tls_never_hurt(module):
+    values = [solve(module, c).optimal_mean_cycles for c in (1, 2, 3)]
+    assert values[0] >= values[1] >= values[2]
+
+
+def test_optimal_policy_attains_its_value_by_simulation(module):
+    sol = solve(module, 3)
+    m = CellModel(module, 3)
+    from control_models.strategy import closure
+
+    table = closure(m, lambda s: sol.action(m.mask_of(s), s[8:]), lambda s, a: None)
+    ev = evaluate_strategy(module, 3, table, episodes=20_000, seed=3)
+    assert ev.success == 1.0
+    assert ev.mean_cycles == pytest.approx(sol.optimal_mean_cycles, rel=0.01)
+
+
+def test_policy_is_permitted_everywhere(module):
+    sol = solve(module, 2)
+    m = CellModel(module, 2)
+    rng = np.random.default_rng(1)
+    for mi, mask in enumerate(sol.masks[:-1]):
+        for b in rng.integers(0, 81, size=20):
+            belt = (int(b) % 9, int(b) // 9)
+            s = m.make_state(int(mask), belt)
+            assert m.forbidden_reason(s, sol.action(int(mask), belt)) is None, (mi, belt)

@@ -1,0 +1,101 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from learning import qtable
+from learning.config import LearnerConfig
+from learning.solver import solve
+from learning.trainer import Learner
+from sbc.errors import ConfigError
+from tests.conftest import make_product
+
+
+def train(product, tls, **kw) -> Learner:
+    cfg = LearnerConfig(**{"episodes": 20_000, "eval_episodes": 2000, "curve_points": 5, **kw})
+    learner = Learner.create(product, tls, cfg)
+    learner.train()
+    return learner
+
+
+@pytest.mark.parametrize("agents", ["single", "multi"])
+def test_same_seed_same_run(chain3, agents):
+    a = train(chain3, 2, agents=agents, seed=5)
+    b = train(chain3, 2, agents=agents, seed=5)
+    assert np.array_equal(a.tables.q, b.tables.q)
+    assert np.array_equal(a.stats, b.stats)
+    assert [p.evaluation for p in a.curve] == [p.evaluation for p in b.curve]
+    c = train(chain3, 2, agents=agents, seed=6)
+    assert not np.array_equal(a.tables.q, c.tables.q)
+
+
+@pytest.mark.parametrize(
+    ("agents", "shared"), [("single", False), ("multi", False), ("multi", True)]
+)
+def test_learns_the_optimum_of_a_small_product(agents, shared):
+    product = make_product(4, ["2 after 1", "3 after 1", "4 after all"])
+    learner = train(product, 2, agents=agents, shared_q=shared, episodes=30_000)
+    ev = learner.evaluate(episodes=20_000)
+    opt = solve(product, 2).optimal_mean_cycles
+    assert ev.success == 1.0
+    assert ev.mean_cycles == pytest.approx(opt, rel=0.03)
+
+
+def test_rows_grow_with_explored_states_only(module):
+    learner = train(module, 3, episodes=2000)
+    explored = learner.explored_states[0]
+    assert 0 < explored < 11664
+    assert learner.tables.q.shape[1] < 4 * max(explored, qtable.INITIAL_ROWS)
+    # rows beyond the explored ones are untouched
+    assert not learner.tables.q[0, explored:].any()
+
+
+def test_growing_tables_does_not_change_the_run(chain3, monkeypatch):
+    big = train(chain3, 3, seed=2)
+    monkeypatch.setattr(qtable, "INITIAL_ROWS", 8)
+    monkeypatch.setattr(Learner, "create", staticmethod(_create_small), raising=True)
+    small = Learner.create(chain3, 3, big.config)
+    small.train()
+    assert small.tables.q.shape[1] > 8  # it had to grow
+    n = big.explored_states[0]
+    assert small.explored_states[0] == n
+    assert np.array_equal(small.tables.q[0, :n], big.tables.q[0, :n])
+
+
+def _create_small(product, tls, config):
+    from learning.seeding import TRAIN, kernel_rng
+
+    tables = qtable.QTables(1, tls + 1, row_capacity=qtable.INITIAL_ROWS)
+    return Learner(product, tls, config, tables, kernel_rng(config.seed, TRAIN))
+
+
+def test_multi_agent_states_are_per_agent(module):
+    learner = train(module, 3, agents="multi", episodes=3000)
+    assert len(learner.explored_states) == 3
+    assert all(0 < x <= 144 for x in learner.explored_states)
+    shared = train(module, 3, agents="multi", shared_q=True, episodes=3000)
+    assert len(shared.explored_states) == 1 and shared.explored_states[0] <= 144
+
+
+def test_curve_is_recorded(chain3):
+    learner = train(chain3, 1)
+    assert [p.episodes for p in learner.curve] == [4000, 8000, 12000, 16000, 20000]
+    assert all(p.evaluation.episodes == 2000 for p in learner.curve)
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"agents": "many"},
+        {"episodes": 0},
+        {"seed": -1},
+        {"alpha": 0},
+        {"gamma": 1.5},
+        {"shared_q": True},
+        {"epsilon_end": 2.0},
+        {"max_cycles": 0},
+    ],
+)
+def test_bad_config_is_refused(kw):
+    with pytest.raises(ConfigError):
+        LearnerConfig(**kw)

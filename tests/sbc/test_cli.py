@@ -1,0 +1,94 @@
+"""The CLI's contract: results as key: value lines last, one-line errors with exit 2."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from sbc.cli import main
+
+
+def run(capsys, *argv: str) -> tuple[int, dict[str, str], str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    lines = dict(line.split(": ", 1) for line in out.strip().splitlines() if ": " in line)
+    return code, lines, err
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["states", "--tls", "1"], "144"),
+        (["states", "--tls", "3"], "11664"),
+        (["states", "--tls", "1", "--no-rules"], "2296"),
+        (["states", "--tls", "3", "--per-agent"], "144"),
+        (["states", "--tls", "6", "--per-agent"], "144"),
+    ],
+)
+def test_states(capsys, argv, expected):
+    code, lines, _ = run(capsys, *argv)
+    assert code == 0 and lines["states"] == expected
+
+
+def test_solve(capsys):
+    code, lines, _ = run(capsys, "solve", "--tls", "1")
+    assert code == 0 and float(lines["optimal_mean_cycles"]) == pytest.approx(58.875)
+
+
+def test_json_output(capsys):
+    assert main(["--json", "states", "--tls", "1"]) == 0
+    assert json.loads(capsys.readouterr().out)["states"] == 144
+
+
+def test_learn_then_evaluate(capsys, tmp_path):
+    out = tmp_path / "cm.json"
+    code, lines, _ = run(
+        capsys, "learn", "--tls", "1", "--agents", "single", "--episodes", "60000",
+        "--seed", "1", "--out", str(out),
+    )  # fmt: skip
+    assert code == 0
+    for key in ("episodes", "steps", "explored_states", "wall_seconds", "steps_per_second",
+                "success", "mean_cycles", "optimal_mean_cycles", "gap"):  # fmt: skip
+        assert key in lines
+    assert (tmp_path / "cm.png").stat().st_size > 1000
+    code, ev, _ = run(capsys, "evaluate", str(out), "--episodes", "5000", "--seed", "3")
+    assert code == 0 and float(ev["success"]) == 1.0
+    assert float(ev["mean_cycles"]) == pytest.approx(58.875, rel=0.05)
+
+
+def test_learn_multi_prints_agent_figures(capsys, tmp_path):
+    code, lines, _ = run(
+        capsys, "learn", "--tls", "3", "--agents", "multi", "--shared-q", "--episodes", "3000",
+        "--out", str(tmp_path / "m.json"),
+    )  # fmt: skip
+    assert code == 0
+    assert lines["agent_states"] == "144"
+    assert lines["shared_q"] == "true"
+    assert 0 < int(lines["agent_explored_states"]) <= 144
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["states", "--tls", "0"], "--tls"),
+        (["learn", "--episodes", "0"], "--episodes"),
+        (["learn", "--seed", "-3"], "--seed"),
+        (["learn", "--shared-q"], "--shared-q"),
+        (["evaluate", "/nonexistent/cm.json"], "cannot read"),
+        (["states", "--product", "/nonexistent.toml"], "cannot read"),
+        (["learn", "--episodes", "10", "--out", "/nonexistent/dir/cm.json"], "cannot write"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2(capsys, argv, needle):
+    code, _, err = run(capsys, *argv)
+    assert code == 2
+    assert needle in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_bad_argument_type_exit_2(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["states", "--tls", "three"])
+    assert e.value.code == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
