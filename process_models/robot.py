@@ -214,6 +214,16 @@ def _parse_robot(data: dict[str, Any], source: Path) -> RobotModel:
     for name in joints:
         if name not in model.joint_map:
             raise CellError(f"{rob.where('arm_joints')}: joint {name!r} not in {urdf_path.name}")
+    base = pose_from_xyz_rpy(
+        tuple(rob.floats("base_xyz_m", 3, [0.0, 0.0, 0.0])),
+        tuple(rob.floats("base_rpy_rad", 3, [0.0, 0.0, 0.0])),
+    )
+    tcp_offset = pose_from_xyz_rpy(
+        tuple(rob.floats("tcp_offset_xyz_m", 3, [0.0, 0.0, 0.0])),
+        tuple(rob.floats("tcp_offset_rpy_rad", 3, [0.0, 0.0, 0.0])),
+    )
+    tcp_link = rob.text("tcp_link")
+    chain = extract_chain(model, tcp_link, joints, base, tcp_offset, str(source))
     urdf_joints = [model.joint_map[n] for n in joints]
     for j in urdf_joints:
         if j.limit is None and j.type != "continuous":
@@ -229,16 +239,6 @@ def _parse_robot(data: dict[str, Any], source: Path) -> RobotModel:
     home = rob.floats("home_rad", m)
     if not (np.all(home >= lower) and np.all(home <= upper)):
         raise CellError(f"{rob.where('home_rad')}: {home.tolist()} is outside the joint limits")
-    base = pose_from_xyz_rpy(
-        tuple(rob.floats("base_xyz_m", 3, [0.0, 0.0, 0.0])),
-        tuple(rob.floats("base_rpy_rad", 3, [0.0, 0.0, 0.0])),
-    )
-    tcp_offset = pose_from_xyz_rpy(
-        tuple(rob.floats("tcp_offset_xyz_m", 3, [0.0, 0.0, 0.0])),
-        tuple(rob.floats("tcp_offset_rpy_rad", 3, [0.0, 0.0, 0.0])),
-    )
-    tcp_link = rob.text("tcp_link")
-    chain = extract_chain(model, tcp_link, joints, base, tcp_offset, str(source))
     g_joints = grip.texts("joints", [])
     for name in g_joints:
         if name not in model.joint_map:

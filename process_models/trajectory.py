@@ -113,7 +113,7 @@ class TrajectoryGenerator:
         traj = ruckig.Trajectory(self._dof)
         try:
             result = self._otg.calculate(self._inp, traj)
-        except RuntimeError as exc:  # ruckig raises RuckigError (a RuntimeError)
+        except (ruckig.RuckigError, RuntimeError) as exc:
             raise TrajectoryError(f"trajectory: ruckig rejected the input ({exc})") from None
         if result not in (ruckig.Result.Working, ruckig.Result.Finished):
             raise TrajectoryError(f"trajectory: ruckig failed with {result.name}")
