@@ -182,7 +182,7 @@ class PyBulletInterface(Interface):
         pb.setPhysicsEngineParameter(
             fixedTimeStep=self.dt,
             numSubSteps=0,
-            numSolverIterations=50,
+            numSolverIterations=10,
             deterministicOverlappingPairs=1,
             physicsClientId=c,
         )
@@ -295,9 +295,21 @@ class PyBulletInterface(Interface):
         centre = self.geometry.tl_part_pose(tl, part)[:3, 3]
         body = pb.createMultiBody(_PART_MASS_KG, col, vis, centre.tolist(), physicsClientId=c)
         pb.setCollisionFilterGroupMask(body, -1, _PART, _ENV, physicsClientId=c)
-        pb.changeDynamics(body, -1, lateralFriction=0.8, physicsClientId=c)
+        # Resting parts may sleep: a part asleep on the belt costs (almost) nothing per step.
+        pb.changeDynamics(
+            body,
+            -1,
+            lateralFriction=0.8,
+            activationState=pb.ACTIVATION_STATE_ENABLE_SLEEPING,
+            physicsClientId=c,
+        )
         self._parts[body] = part
         return body
+
+    def _wake(self, body: int) -> None:
+        pb.changeDynamics(
+            body, -1, activationState=pb.ACTIVATION_STATE_WAKE_UP, physicsClientId=self._cid
+        )
 
     # -- stepping -------------------------------------------------------------------------
     def _command(self) -> None:
@@ -460,6 +472,7 @@ class PyBulletInterface(Interface):
                 physicsClientId=c,
             )
             pb.changeConstraint(cons, maxForce=1000.0, physicsClientId=c)
+            self._wake(found)
             self._grasp = (found, cons)
         except pb.error as exc:
             raise InterfaceError(f"pybullet: close_gripper: {exc}") from None
@@ -573,6 +586,7 @@ class PyBulletInterface(Interface):
                         body, (np.asarray(pos) + shift).tolist(), orn, physicsClientId=c
                     )
                     pb.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=c)
+                    self._wake(body)
             p = self._feed.next_part()
             if p:
                 self._spawn(p, 1)
@@ -594,8 +608,8 @@ class PyBulletInterface(Interface):
             target = st + np.array([0.0, 0.0, 0.05])
             return (target + np.array([0.25, -0.25, 0.2])).tolist(), target.tolist()
         pts = [np.asarray(self.robot.base_pose)[:3, 3], st, *self.geometry.tl_surface]
-        target = np.mean(pts, axis=0) + np.array([0.0, 0.0, 0.15])
-        return (target + np.array([1.25, -0.45, 0.75])).tolist(), target.tolist()
+        target = np.mean(pts, axis=0) + np.array([-0.05, 0.0, 0.2])
+        return (target + np.array([1.15, -0.3, 0.7])).tolist(), target.tolist()
 
     def render_rgb(self, width: int, height: int, view: str = "cell") -> np.ndarray:
         """An RGB image (h, w, 3) from a fixed camera, rendered with TinyRenderer."""

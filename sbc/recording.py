@@ -50,7 +50,7 @@ class Recorder:
         width: int = 320,
         height: int = 240,
         max_frames: int = 150,
-        period_s: float = 0.2,
+        period_s: float = 0.4,
         speedup: float = DEFAULT_SPEEDUP,
     ) -> None:
         self.path = Path(path)
