@@ -50,6 +50,10 @@ class TaughtPoints:
             self._cache[key] = q
         return q
 
+    def __len__(self) -> int:
+        """Number of taught points solved so far."""
+        return len(self._cache)
+
     def tl_above(self, tl: int) -> np.ndarray:
         """Above transfer location ``tl`` (the target of ``move tl:K``)."""
         return self._solve(("above tl", tl, 0, 0), self.layout.tl_approach_pose(tl), self.home_rad)
