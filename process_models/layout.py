@@ -8,14 +8,13 @@ poses with the tool pointing down (TCP z axis = -world z). See ``data/README.md`
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from process_models.kinematics import pose_from_xyz_rpy
+from process_models.cell import Box, CellLayout, PartGeometry, Rgba, mount_order
 from sbc.errors import CellError
 from sbc.product import Product, validate_tls
 
@@ -23,6 +22,8 @@ if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
+
+__all__ = ["Box", "CellLayout", "PartGeometry", "load_layout", "mount_order", "parse_layout"]
 
 #: Widest part the Panda hand can take (its opening is 0.08 m), with some clearance.
 MAX_GRASP_WIDTH_M = 0.075
@@ -36,172 +37,6 @@ _PALETTE = (
     (0.64, 0.08, 0.18, 1.0),
     (0.60, 0.85, 0.95, 0.6),
 )
-
-Vec3 = tuple[float, float, float]
-Rgba = tuple[float, float, float, float]
-
-
-@dataclass(frozen=True)
-class Box:
-    """A box primitive for the simulated scene.
-
-    Attributes:
-        center_xyz_m: Centre of the box in the world.
-        size_m: Full extents along its x, y, z axes.
-        yaw_rad: Rotation about world z.
-        rgba: Colour.
-    """
-
-    center_xyz_m: Vec3
-    size_m: Vec3
-    yaw_rad: float
-    rgba: Rgba
-
-    @property
-    def top_z_m(self) -> float:
-        """Height of the top surface."""
-        return self.center_xyz_m[2] + self.size_m[2] / 2
-
-
-@dataclass(frozen=True)
-class PartGeometry:
-    """Simulation geometry of one part: a box of ``size_m`` with colour ``rgba``."""
-
-    number: int
-    size_m: Vec3
-    rgba: Rgba
-
-    @property
-    def height_m(self) -> float:
-        """Extent along z."""
-        return self.size_m[2]
-
-
-@dataclass(frozen=True)
-class CellLayout:
-    """Where everything is in the cell, for a given product and number of TLs.
-
-    Attributes:
-        source: File the layout was read from.
-        tls: Number of transfer locations c.
-        robot_base_xyz_m: Robot base position (overrides the robot file's base pose).
-        robot_base_rpy_rad: Robot base orientation.
-        table: The table box (its top carries robot, belt and station).
-        belt: The belt box, long enough for every TL.
-        belt_direction: Unit vector in which parts travel (TL1 -> TLc).
-        tl_positions_m: Per TL, the point on the belt surface under a part's centre.
-        station: The assembly station box; parts are stacked on its top centre.
-        approach_height_m: Height of the taught points above grasp poses.
-        grasp_height_m: Height of the TCP above a part's bottom face when grasping.
-        grasp_yaw_rad: Rotation of the grasp about world z (0: TCP x = world x).
-        approach_waypoints: IK waypoints between a taught point and its grasp pose, so
-            that the vertical approach and retreat stay close to a straight line.
-        parts: Geometry of parts 1..n, index p - 1.
-        mount_order: Topological order of the product used to stack the parts.
-        home_overrides: Optional per-robot home configuration ``(robot name, q)``.
-    """
-
-    source: str
-    tls: int
-    robot_base_xyz_m: Vec3
-    robot_base_rpy_rad: Vec3
-    table: Box
-    belt: Box
-    belt_direction: Vec3
-    tl_positions_m: tuple[Vec3, ...]
-    station: Box
-    approach_height_m: float
-    grasp_height_m: float
-    grasp_yaw_rad: float
-    approach_waypoints: int
-    parts: tuple[PartGeometry, ...]
-    mount_order: tuple[int, ...]
-    home_overrides: tuple[tuple[str, tuple[float, ...]], ...] = ()
-
-    @property
-    def robot_base_pose(self) -> np.ndarray:
-        """4x4 world pose of the robot's URDF root link."""
-        return pose_from_xyz_rpy(self.robot_base_xyz_m, self.robot_base_rpy_rad)
-
-    @property
-    def grasp_rotation(self) -> np.ndarray:
-        """3x3 TCP orientation for every grasp: tool down, yawed by ``grasp_yaw_rad``."""
-        c, s = np.cos(self.grasp_yaw_rad), np.sin(self.grasp_yaw_rad)
-        return np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])
-
-    def part_geometry(self, part: int) -> PartGeometry:
-        """Geometry of part ``part`` (1..n)."""
-        self._check_part(part)
-        return self.parts[part - 1]
-
-    def tl_part_center_m(self, tl: int, part: int) -> Vec3:
-        """Centre of ``part`` lying on transfer location ``tl``."""
-        x, y, z = self._tl(tl)
-        return (x, y, z + self.part_geometry(part).height_m / 2)
-
-    def mount_part_center_m(self, part: int) -> Vec3:
-        """Centre of ``part`` when mounted at the station (stacked in mount order)."""
-        self._check_part(part)
-        below = self.mount_order[: self.mount_order.index(part)]
-        z = self.station.top_z_m + sum(self.parts[p - 1].height_m for p in below)
-        x, y, _ = self.station.center_xyz_m
-        return (x, y, z + self.parts[part - 1].height_m / 2)
-
-    def tcp_to_part_center_m(self, part: int) -> float:
-        """Part centre z minus grasping TCP z (the held part's offset along world z)."""
-        return self.part_geometry(part).height_m / 2 - self.grasp_height_m
-
-    def tl_pose(self, tl: int, part: int | None = None) -> np.ndarray:
-        """TCP grasp pose for ``part`` (default: the tallest part) on transfer location ``tl``."""
-        p = part if part is not None else self._tallest()
-        c = self.tl_part_center_m(tl, p)
-        return self._pose(c, p, 0.0)
-
-    def tl_approach_pose(self, tl: int, part: int | None = None) -> np.ndarray:
-        """The taught point above :meth:`tl_pose`."""
-        p = part if part is not None else self._tallest()
-        return self._pose(self.tl_part_center_m(tl, p), p, self.approach_height_m)
-
-    def mount_pose(self, part: int) -> np.ndarray:
-        """TCP pose that holds ``part`` at its mount position on the station."""
-        return self._pose(self.mount_part_center_m(part), part, 0.0)
-
-    def mount_approach_pose(self, part: int) -> np.ndarray:
-        """The taught point above :meth:`mount_pose`."""
-        return self._pose(self.mount_part_center_m(part), part, self.approach_height_m)
-
-    def home_rad(self, robot_name: str) -> tuple[float, ...] | None:
-        """The layout's home configuration for ``robot_name``, or None to use the robot's."""
-        return dict(self.home_overrides).get(robot_name)
-
-    def _pose(self, center: Vec3, part: int, lift: float) -> np.ndarray:
-        pose = np.eye(4)
-        pose[:3, :3] = self.grasp_rotation
-        pose[:3, 3] = (center[0], center[1], center[2] - self.tcp_to_part_center_m(part) + lift)
-        return pose
-
-    def _tallest(self) -> int:
-        return max(self.parts, key=lambda g: g.height_m).number
-
-    def _tl(self, tl: int) -> Vec3:
-        if type(tl) is not int or not 1 <= tl <= self.tls:
-            raise CellError(f"{self.source}: transfer location {tl!r} not in 1..{self.tls}")
-        return self.tl_positions_m[tl - 1]
-
-    def _check_part(self, part: int) -> None:
-        if type(part) is not int or not 1 <= part <= len(self.parts):
-            raise CellError(f"{self.source}: part {part!r} not in 1..{len(self.parts)}")
-
-
-def mount_order(product: Product) -> tuple[int, ...]:
-    """A topological order of the product's precedence (smallest ready part first)."""
-    done = 0
-    order: list[int] = []
-    while len(order) < product.n_parts:
-        ready = [p for p in range(1, product.n_parts + 1) if product.can_mount(p, done)]
-        order.append(ready[0])  # the product validated acyclic, so one is always ready
-        done |= 1 << (ready[0] - 1)
-    return tuple(order)
 
 
 def load_layout(path: str | Path | None, product: Product, tls: int) -> CellLayout:
