@@ -50,7 +50,9 @@ def _run(name, pm, seed):
         loose = iface.loose_parts() if hasattr(iface, "loose_parts") else list(iface.dropped)
         home_err = max(
             abs(a - b)
-            for a, b in zip(iface.read_joint_state().positions_rad, pm.home_configuration_rad)
+            for a, b in zip(
+                iface.read_joint_state().positions_rad, pm.home_configuration_rad, strict=True
+            )
         )
     return result, poses, obs, loose, home_err
 

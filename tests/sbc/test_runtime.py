@@ -9,7 +9,6 @@ import logging
 import pytest
 from PIL import Image
 
-from interfaces import create_interface
 from interfaces.kinematic import KinematicInterface
 from process_models import ProcessModel
 from sbc.cli import main
