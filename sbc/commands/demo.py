@@ -1,0 +1,76 @@
+"""``sbc demo``: the whole pipeline on the paper's module, outputs under ``./sbc-demo/``.
+
+Learn the 3-TL module with three agents and the management component, write the control
+model and its learning curve, evaluate it against the exact optimum, then run it on the
+PyBullet cell and record a GIF of the robot assembling the module.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+from sbc.commands._common import non_negative
+
+HELP = "learn the 3-TL module with multiple agents, run it in PyBullet, record a GIF"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", default="sbc-demo", help="output folder (default ./sbc-demo)")
+    p.add_argument("--seed", type=int, default=1, help="seed of learning and of the run")
+    p.add_argument("--tls", type=int, default=3, help="transfer locations (default 3)")
+    p.add_argument(
+        "--interface", default="pybullet", help="backend for the run (default pybullet)"
+    )
+    p.add_argument("--no-record", action="store_true", help="skip the GIF")
+
+
+def execute(args: argparse.Namespace) -> dict[str, Any]:
+    from sbc.commands import evaluate, learn, run
+
+    seed = non_negative("--seed", args.seed)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    cm_path = out / "control_model.json"
+    curve = out / "learning_curve.png"
+    learned = learn.execute(
+        argparse.Namespace(
+            product=None, tls=args.tls, agents="multi", shared_q=False, episodes=None,
+            seed=seed, out=str(cm_path), curve=str(curve), alpha=None, gamma=None,
+            epsilon_end=None, exploration_fraction=None, max_cycles=None,
+        )  # fmt: skip
+    )
+    ev = evaluate.execute(argparse.Namespace(file=str(cm_path), episodes=10_000, seed=2024))
+    gif = None if args.no_record else out / "assembly.gif"
+    ran = run.execute(
+        argparse.Namespace(
+            file=str(cm_path), interface=args.interface, seed=seed, gui=False,
+            record=str(gif) if gif else None, max_cycles=None, robot="panda", layout=None,
+            log=str(out / "task_log.jsonl"),
+        )  # fmt: skip
+    )
+    result: dict[str, Any] = {
+        "tls": args.tls,
+        "agents": "multi",
+        "episodes": learned["episodes"],
+        "learn_seconds": learned["wall_seconds"],
+        "success": ev["success"],
+        "mean_cycles": ev["mean_cycles"],
+        "optimal_mean_cycles": ev["optimal_mean_cycles"],
+        "gap": ev["gap"],
+        "assembled": ran["assembled"],
+        "cycles": ran["cycles"],
+        "sim_seconds": ran["sim_seconds"],
+        "realtime_factor": ran["realtime_factor"],
+        "control_model": str(cm_path),
+        "learning_curve": str(curve),
+        "task_log": str(out / "task_log.jsonl"),
+    }
+    for key in ("gif", "summary_png", "record", "summary"):
+        if key in ran:
+            result[key] = ran[key]
+    result["wall_seconds"] = time.perf_counter() - t0
+    return result
