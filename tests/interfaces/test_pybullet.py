@@ -38,6 +38,7 @@ def test_pick_holds_and_place_mounts_the_part(pm, name):
         obs = iface.observe()
         assert obs.held_part == 1 and obs.tl_parts == (belt[0], 0, belt[2])
         iface.execute(pm.plan_tasks([Move("station:1"), Place(1)], iface.read_joint_state()))
+        obs = iface.observe()
         assert obs.held_part == 0 and obs.mounted_parts == (1,)
         err, angle = iface.geometry.mount_error(1, iface.part_poses()[1])
         assert err < 1e-3 and angle < np.radians(0.5)
