@@ -1,0 +1,74 @@
+"""Realtime factor of a full assembly on the PyBullet backend in DIRECT mode.
+
+Runs the greedy strategy (highest-index permitted TL) for several seeds and prints, per
+seed and in total, simulated seconds, wall seconds of the runtime loop, and the realtime
+factor (simulated / wall); also the factor including ``connect`` (URDF loading). Target
+(DESIGN.md): >= 50x. Usage::
+
+    python benchmarks/bench_runtime.py [--seeds 5] [--robot panda] [--interface pybullet]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from interfaces import create_interface
+from process_models import ProcessModel
+from sbc.product import default_product
+from sbc.runtime import run
+
+
+class Greedy:
+    """Pick&Place the highest-index TL whose part the rules permit, else wait."""
+
+    def __init__(self, product, tls: int) -> None:
+        self.product = product
+        self.tls = tls
+
+    def action_for(self, state: tuple[int, ...]) -> int:
+        n = self.product.n_parts
+        mask = sum(1 << (p - 1) for p in state[:n] if p)
+        for k in range(self.tls, 0, -1):
+            part = state[n + k - 1]
+            if part and self.product.can_mount(part, mask):
+                return k
+        return 0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--robot", default="panda")
+    ap.add_argument("--interface", default="pybullet")
+    args = ap.parse_args()
+    product = default_product()
+    pm = ProcessModel.create(product, 3, robot=args.robot)
+    cm = Greedy(product, 3)
+    sim = wall = wall_all = 0.0
+    for seed in range(args.seeds):
+        t0 = time.perf_counter()
+        iface = create_interface(
+            args.interface, product=product, layout=pm.layout, robot=pm.robot, seed=seed
+        )
+        with iface:
+            res = run(cm, pm, iface)
+        total = time.perf_counter() - t0
+        sim += res.sim_seconds
+        wall += res.wall_seconds
+        wall_all += total
+        print(
+            f"seed {seed}: assembled={res.assembled} cycles={res.cycles} "
+            f"sim={res.sim_seconds:.1f}s wall={res.wall_seconds:.3f}s "
+            f"realtime_factor={res.realtime_factor:.1f} (with connect {res.sim_seconds / total:.1f})"
+        )
+    print(f"interface: {args.interface}")
+    print(f"robot: {args.robot}")
+    print(f"sim_seconds: {sim:.1f}")
+    print(f"wall_seconds: {wall:.3f}")
+    print(f"realtime_factor: {sim / wall:.1f}")
+    print(f"realtime_factor_with_connect: {sim / wall_all:.1f}")
+
+
+if __name__ == "__main__":
+    main()
