@@ -27,6 +27,8 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import os
+import sys
 import time
 from collections.abc import Callable
 from typing import Any
@@ -145,6 +147,9 @@ class PyBulletInterface(Interface):
         """Start PyBullet and build the cell (idempotent while connected)."""
         if self._cid is not None:
             return
+        if self.gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+            # PyBullet's GUI calls exit() without an X server; fail cleanly instead.
+            raise ConnectionLostError("pybullet: the GUI needs a display (DISPLAY is not set)")
         try:
             cid = pb.connect(pb.GUI if self.gui else pb.DIRECT)
         except pb.error as exc:

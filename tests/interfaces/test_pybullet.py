@@ -104,3 +104,13 @@ def test_same_seed_is_deterministic_and_renders(pm):
             img = iface.render_rgb(64, 48)
     assert poses[0] == poses[1]
     assert img.shape == (48, 64, 3) and img.dtype == np.uint8 and img.std() > 5
+
+
+def test_gui_without_display_fails_cleanly(pm, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    iface = create_interface(
+        "pybullet", product=pm.product, layout=pm.layout, robot=pm.robot, seed=0, gui=True
+    )
+    with pytest.raises(InterfaceError, match="needs a display"):
+        iface.connect()
+    iface.close()
