@@ -112,6 +112,8 @@ class RunResult:
         realtime_factor: ``sim_seconds / wall_seconds``.
         log: Every task sent, in order.
         final_state: The last observed state vector.
+        deviations: Cycles whose observed state differed from the state the process
+            model expected after the previous action (a dropped part, a failed grasp).
     """
 
     assembled: bool
@@ -121,6 +123,7 @@ class RunResult:
     realtime_factor: float
     log: list[TaskRecord] = field(default_factory=list)
     final_state: tuple[int, ...] = ()
+    deviations: list[int] = field(default_factory=list)
 
     def summary(self) -> dict[str, Any]:
         """The CLI's result mapping."""
@@ -173,12 +176,19 @@ def run(
     records: list[TaskRecord] = []
     assembled = False
     state: tuple[int, ...] = ()
+    expected: tuple[int, ...] | None = None
+    deviations: list[int] = []
+    expect = getattr(process_model, "expected_state", None)  # optional PM feature
     cycle = 0
     start_wall = time.perf_counter()
     while cycle < max_cycles:
         cycle += 1
         obs = _call(cycle, "observe", interface.observe)
         state = tuple(int(x) for x in process_model.state_vector(obs))
+        if expected is not None and not _matches(state, expected):
+            # Measured, not predicted: the cell did not do what the plan should have done.
+            log.warning("cycle %d: observed state %s, expected %s", cycle, list(state), expected)
+            deviations.append(cycle)
         joints = _call(cycle, "read_joint_state", interface.read_joint_state)
         if is_target(state, n):
             plan = _plan(cycle, lambda js=joints: process_model.plan_stop(js))
@@ -204,6 +214,7 @@ def run(
         )
         _send(cycle, state, action, plan, interface, records, on_cycle)
         _call(cycle, "advance_belt", interface.advance_belt)
+        expected = tuple(int(x) for x in expect(state, action)) if expect is not None else None
     wall = time.perf_counter() - start_wall
     sim = float(_call(cycle, "sim_time_s", lambda: interface.sim_time_s))
     if not assembled:
@@ -216,6 +227,14 @@ def run(
         realtime_factor=sim / wall if wall > 0 else float("inf"),
         log=records,
         final_state=state,
+        deviations=deviations,
+    )
+
+
+def _matches(state: tuple[int, ...], expected: tuple[int, ...]) -> bool:
+    """Equality where a negative expected entry (the unknown new part on TL 1) matches any."""
+    return len(state) == len(expected) and all(
+        e < 0 or s == e for s, e in zip(state, expected, strict=True)
     )
 
 

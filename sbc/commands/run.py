@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -77,12 +78,27 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
                 bar.update(1)
 
             result = run(cm, pm, iface, max_cycles=max_cycles, on_cycle=on_cycle)
+        extra["deviations"] = len(result.deviations)
+        extra.update(_accuracy(iface))
         if recorder is not None:
-            extra = recorder.finish()
+            extra.update(recorder.finish())
     if args.log:
         _write_log(Path(args.log), result.log)
         extra["log"] = args.log
     return {**result.summary(), **extra}
+
+
+def _accuracy(iface: Any) -> dict[str, Any]:
+    """Worst mount error of the placed parts, if the backend measures part poses."""
+    poses = iface.part_poses() if hasattr(iface, "part_poses") else None
+    geometry = getattr(iface, "geometry", None)
+    if not poses or geometry is None:
+        return {}
+    errors = [geometry.mount_error(p, t) for p, t in poses.items()]
+    return {
+        "max_mount_error_mm": round(1000 * max(e[0] for e in errors), 3),
+        "max_mount_error_deg": round(math.degrees(max(e[1] for e in errors)), 3),
+    }
 
 
 def _load_control_model(path: str) -> Any:

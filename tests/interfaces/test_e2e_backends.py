@@ -83,4 +83,5 @@ def test_pybullet_assembles_like_kinematic(seed, pm, kinematic_runs):
     assert k_result.assembled
     assert [r.key() for r in result.log] == [r.key() for r in k_result.log]
     assert result.cycles == k_result.cycles
+    assert result.deviations == [] and k_result.deviations == []
     assert result.sim_seconds >= k_result.sim_seconds > 0

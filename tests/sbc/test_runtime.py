@@ -211,6 +211,26 @@ def test_max_cycles_ends_unassembled(pm, product):
     assert [r.task for r in result.log] == [Wait(1)] * 5
 
 
+def test_failed_grasp_is_seen_as_a_deviation_and_recovered(pm, product, caplog):
+    class Butterfingers(Spy):
+        """Drops the first part it grasps (opens before carrying it)."""
+
+        dropped_once = False
+
+        def close_gripper(self, part):
+            super().close_gripper(part)
+            if self._held and not self.dropped_once:
+                self.dropped_once = True
+                self._held = 0  # the part slips out: it is gone
+
+    iface = Butterfingers(product=pm.product, layout=pm.layout, robot=pm.robot, seed=3)
+    with caplog.at_level(logging.WARNING, logger="sbc.runtime"), iface:
+        result = run(Greedy(product, 3), pm, iface)
+    assert result.assembled  # part 1 comes again on the belt and is picked then
+    assert len(result.deviations) == 1
+    assert any("expected" in m for m in caplog.messages)
+
+
 def test_same_seed_same_log(pm, product):
     logs = []
     for _ in range(2):
@@ -256,6 +276,7 @@ def test_cli_run_kinematic(cm_file, capsys, tmp_path):
     assert {"wall_seconds", "realtime_factor"} <= set(out)
     lines = [json.loads(x) for x in log.read_text().splitlines()]
     assert lines[-1]["task"] == {"task": "stop"} and lines[0]["cycle"] == 1
+    assert out["deviations"] == 0 and out["max_mount_error_mm"] < 1e-6
 
 
 @pytest.mark.parametrize(
