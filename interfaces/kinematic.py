@@ -163,6 +163,10 @@ class KinematicInterface(Interface):
         """Pose of every part placed at the station (for accuracy checks)."""
         return {p: t.copy() for p, t in self._placed.items()}
 
+    def loose_parts(self) -> list[tuple[int, np.ndarray]]:
+        """Parts released away from a fixture (dropped), with the pose they were let go at."""
+        return [(p, t.copy()) for p, t in self.dropped]
+
     def advance_belt(self) -> None:
         self._check()
         self._belt = shift_belt(self._belt, self._feed.next_part())

@@ -47,7 +47,7 @@ def _run(name, pm, seed):
         result = run(Greedy(pm.product, 3), pm, iface, max_cycles=400)
         poses = iface.part_poses()
         obs = iface.observe()
-        loose = iface.loose_parts() if hasattr(iface, "loose_parts") else list(iface.dropped)
+        loose = iface.loose_parts()
         home_err = max(
             abs(a - b)
             for a, b in zip(
@@ -84,4 +84,5 @@ def test_pybullet_assembles_like_kinematic(seed, pm, kinematic_runs):
     assert [r.key() for r in result.log] == [r.key() for r in k_result.log]
     assert result.cycles == k_result.cycles
     assert result.deviations == [] and k_result.deviations == []
+    assert kinematic_runs[seed][3] == []  # nothing dropped in the dry run either
     assert result.sim_seconds >= k_result.sim_seconds > 0
