@@ -42,8 +42,7 @@ def learner_record(learner: Learner) -> dict[str, Any]:
         "agents_count": learner.tls if learner.multi else 1,
         "steps": int(learner.stats[1]),
         "explored_states": learner.explored_states,
-        "train_seconds": learner.train_seconds,
-    }
+    }  # no wall-clock figures: the same seed must give the same file
     return rec
 
 

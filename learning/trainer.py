@@ -141,31 +141,46 @@ class Learner:
         episodes: int | None = None,
         progress: Callable[[int], None] | None = None,
         stop: Callable[[Learner], bool] | None = None,
+        checkpoint_every: int | None = None,
+        on_checkpoint: Callable[[Learner], None] | None = None,
     ) -> None:
         """Train until ``episodes`` (default: the config's total) have been run.
 
         The learning curve is recorded at ``config.curve_points`` evenly spaced points.
+        Batches end at curve points and at multiples of ``checkpoint_every``, so a run
+        checkpointed and resumed makes exactly the same draws as an uninterrupted one.
 
         Args:
             episodes: Episode count to reach (absolute, so that a resumed run continues).
             progress: Called with the number of episodes just completed.
-            stop: Called after each curve point; training ends early when it returns True.
+            stop: Called after every batch; training ends early when it returns True.
+            checkpoint_every: Call ``on_checkpoint`` every this many episodes.
+            on_checkpoint: Receives the learner at each checkpoint boundary.
         """
         target = self.total_episodes if episodes is None else episodes
         step = max(1, self.total_episodes // self.config.curve_points)
+        every = checkpoint_every or 0
         while self.episode < target:
             nxt = min(target, (self.episode // step + 1) * step)
+            if every:
+                nxt = min(nxt, (self.episode // every + 1) * every)
             before = self.episode
             t0 = time.perf_counter()
             self._run_batch(nxt)
             self.train_seconds += time.perf_counter() - t0
             if progress is not None:
                 progress(self.episode - before)
-            self.curve.append(
-                CurvePoint(
-                    self.episode, int(self.stats[K.ST_STEPS]), self.train_seconds, self.evaluate()
+            if self.episode % step == 0 or self.episode == self.total_episodes:
+                self.curve.append(
+                    CurvePoint(
+                        self.episode,
+                        int(self.stats[K.ST_STEPS]),
+                        self.train_seconds,
+                        self.evaluate(),
+                    )  # fmt: skip
                 )
-            )
+            if on_checkpoint is not None and every and self.episode % every == 0:
+                on_checkpoint(self)
             if stop is not None and stop(self):
                 break
 

@@ -3,10 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
+import sys
+import threading
 import time
+from collections.abc import Iterator
 from typing import Any
 
 from control_models import save_control_model
+from learning.checkpoint import load_checkpoint, save_checkpoint
 from learning.config import LearnerConfig
 from learning.counting import count_agent_states, count_states
 from learning.pipeline import control_model_from_learner
@@ -22,14 +28,14 @@ from sbc.commands._common import (
     product_and_tls,
     progress_bar,
 )
-from sbc.errors import ConfigError
+from sbc.errors import CheckpointError, ConfigError
 
 HELP = "learn an assembly strategy by Q-learning and write it as a control model"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_product_args(p)
-    p.add_argument("--agents", choices=["single", "multi"], default="single")
+    p.add_argument("--agents", choices=["single", "multi"], help="learner (default single)")
     p.add_argument("--shared-q", action="store_true", help="multi: agents share one Q-matrix")
     p.add_argument(
         "--episodes", type=int, help="training episodes (default depends on learner and c)"
@@ -44,6 +50,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--exploration-fraction", type=float, help="fraction of episodes of epsilon decay"
     )
     p.add_argument("--max-cycles", type=int, help="cycle cap per episode")
+    p.add_argument(
+        "--checkpoint",
+        help="checkpoint file (.npz; default: next to --out, removed after a finished run)",
+    )
+    p.add_argument(
+        "--checkpoint-every",
+        type=int,
+        help="episodes between checkpoints (default 1/10 of the run)",
+    )
+    p.add_argument("--resume", metavar="CHECKPOINT", help="continue an interrupted run")
 
 
 def config_from_args(args: argparse.Namespace) -> LearnerConfig:
@@ -51,8 +67,8 @@ def config_from_args(args: argparse.Namespace) -> LearnerConfig:
     if args.episodes is not None:
         positive("--episodes", args.episodes)
     non_negative("--seed", args.seed)
-    kw: dict[str, Any] = {"agents": args.agents, "shared_q": args.shared_q}
-    if args.shared_q and args.agents != "multi":
+    kw: dict[str, Any] = {"agents": args.agents or "single", "shared_q": args.shared_q}
+    if args.shared_q and args.agents not in (None, "multi"):
         raise ConfigError("--shared-q: only valid with --agents multi")
     for name in ("episodes", "alpha", "gamma", "epsilon_end", "exploration_fraction", "max_cycles"):
         value = getattr(args, name)
@@ -62,16 +78,53 @@ def config_from_args(args: argparse.Namespace) -> LearnerConfig:
     return LearnerConfig(**kw)
 
 
+def _resume(args: argparse.Namespace) -> Learner:
+    learner = load_checkpoint(args.resume)
+    if args.tls is not None and args.tls != learner.tls:
+        raise CheckpointError(f"--tls {args.tls}: the checkpoint was made with --tls {learner.tls}")
+    if args.agents is not None and args.agents != learner.config.agents:
+        raise CheckpointError(
+            f"--agents {args.agents}: the checkpoint was made with --agents {learner.config.agents}"
+        )
+    return learner
+
+
 def execute(args: argparse.Namespace) -> dict[str, Any]:
-    product, tls = product_and_tls(args)
-    config = config_from_args(args)
     out = check_writable(args.out)
     curve_path = check_writable(args.curve) if args.curve else out.with_suffix(".png")
-    learner = Learner.create(product, tls, config)
+    if args.resume:
+        learner = _resume(args)
+        product, tls, config = learner.product, learner.tls, learner.config
+    else:
+        product, tls = product_and_tls(args)
+        config = config_from_args(args)
+        learner = Learner.create(product, tls, config)
+    ckpt = check_writable(args.checkpoint or args.resume or out.with_suffix(".ckpt.npz"))
+    every = args.checkpoint_every
+    if every is not None:
+        positive("--checkpoint-every", every)
+    else:
+        every = max(1, learner.total_episodes // 10)
     optimum = solve(product, tls).optimal_mean_cycles
     t0 = time.perf_counter()
-    with progress_bar(learner.total_episodes, f"learn {config.agents} c={tls}") as bar:
-        learner.train(progress=bar.update)
+    with (
+        _sigint_flag() as interrupted,
+        progress_bar(learner.total_episodes, f"learn {config.agents} c={tls}") as bar,
+    ):
+        bar.update(learner.episode)
+        learner.train(
+            progress=bar.update,
+            stop=lambda _: interrupted[0],
+            checkpoint_every=every,
+            on_checkpoint=lambda lr: save_checkpoint(lr, ckpt),
+        )
+    if interrupted[0]:
+        save_checkpoint(learner, ckpt)
+        sys.stderr.write(
+            f"sbc learn: interrupted at episode {learner.episode}; checkpoint {ckpt}; "
+            f"continue with: sbc learn --resume {ckpt} --out {out}\n"
+        )
+        raise KeyboardInterrupt
     final = learner.evaluate()
     cm = control_model_from_learner(
         learner,
@@ -85,6 +138,8 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         },
     )
     save_control_model(cm, out)
+    if not args.checkpoint and ckpt.exists():
+        ckpt.unlink()  # the run finished: its default checkpoint has served its purpose
     wall = time.perf_counter() - t0
     plot_learning_curve(
         learner.curve, optimum, curve_path, f"{product.name}, c = {tls}, {config.agents} agent(s)"
@@ -113,3 +168,24 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     result["out"] = str(out)
     result["curve"] = str(curve_path)
     return result
+
+
+@contextlib.contextmanager
+def _sigint_flag() -> Iterator[list[bool]]:
+    """Turn Ctrl-C into a flag checked between batches, so the learner state is whole
+    when the checkpoint is written (a second Ctrl-C interrupts at once)."""
+    flag = [False]
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        if flag[0]:
+            raise KeyboardInterrupt
+        flag[0] = True
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield flag
+    finally:
+        signal.signal(signal.SIGINT, previous)

@@ -1,0 +1,87 @@
+"""Checkpoints: resuming gives bit for bit the result of an uninterrupted run."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from learning.checkpoint import load_checkpoint, save_checkpoint
+from learning.config import LearnerConfig
+from learning.trainer import Learner
+from sbc.errors import CheckpointError
+
+
+@pytest.mark.parametrize(
+    ("agents", "shared"), [("single", False), ("multi", False), ("multi", True)]
+)
+def test_resume_equals_uninterrupted(module, tmp_path, agents, shared):
+    cfg = LearnerConfig(agents=agents, shared_q=shared, episodes=6000, curve_points=6, seed=4)
+    whole = Learner.create(module, 3, cfg)
+    whole.train()
+    part = Learner.create(module, 3, cfg)
+    part.train(episodes=2500, checkpoint_every=500)  # stops mid-way (not at a curve point)
+    path = tmp_path / "ck.npz"
+    save_checkpoint(part, path)
+    resumed = load_checkpoint(path)
+    resumed.train()
+    assert resumed.episode == whole.episode
+    assert np.array_equal(resumed.tables.n_rows, whole.tables.n_rows)
+    n = int(whole.tables.n_rows.max())
+    assert np.array_equal(resumed.tables.q[:, :n], whole.tables.q[:, :n])
+    assert np.array_equal(resumed.rng, whole.rng)
+    assert np.array_equal(resumed.stats, whole.stats)
+    assert [repr(p.evaluation) for p in resumed.curve] == [repr(p.evaluation) for p in whole.curve]
+
+
+def test_bad_checkpoints_are_refused(tmp_path):
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a zip file")
+    with pytest.raises(CheckpointError, match="not a readable"):
+        load_checkpoint(bad)
+    with pytest.raises(CheckpointError, match="not found"):
+        load_checkpoint(tmp_path / "missing.npz")
+    np.savez(tmp_path / "foreign.npz", x=np.zeros(3))
+    with pytest.raises(CheckpointError, match="missing arrays"):
+        load_checkpoint(tmp_path / "foreign.npz")
+
+
+def _sbc(*args: str) -> list[str]:
+    return [sys.executable, "-m", "sbc.cli", *args]
+
+
+def test_sigint_then_resume_gives_the_same_file(tmp_path):
+    common = ["learn", "--tls", "3", "--agents", "single", "--episodes", "400000", "--seed", "9"]
+    ref = tmp_path / "ref.json"
+    subprocess.run(_sbc(*common, "--out", str(ref)), check=True, capture_output=True)
+
+    out = tmp_path / "cm.json"
+    ckpt = tmp_path / "ck.npz"
+    proc = subprocess.Popen(
+        _sbc(*common, "--out", str(out), "--checkpoint", str(ckpt), "--checkpoint-every", "20000"),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while not ckpt.exists() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.01)
+    assert proc.poll() is None, "the run ended before it could be interrupted"
+    os.kill(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "--resume" in err
+    assert not out.exists()
+    interrupted_at = load_checkpoint(ckpt).episode
+    assert 0 < interrupted_at < 400000
+
+    done = subprocess.run(
+        _sbc("learn", "--resume", str(ckpt), "--out", str(out)), capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr
+    assert out.read_bytes() == ref.read_bytes()
