@@ -68,7 +68,7 @@ def config_from_args(args: argparse.Namespace) -> LearnerConfig:
         positive("--episodes", args.episodes)
     non_negative("--seed", args.seed)
     kw: dict[str, Any] = {"agents": args.agents or "single", "shared_q": args.shared_q}
-    if args.shared_q and args.agents not in (None, "multi"):
+    if args.shared_q and args.agents != "multi":
         raise ConfigError("--shared-q: only valid with --agents multi")
     for name in ("episodes", "alpha", "gamma", "epsilon_end", "exploration_fraction", "max_cycles"):
         value = getattr(args, name)
