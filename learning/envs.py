@@ -1,0 +1,396 @@
+"""Registration and the shared core of the Gymnasium and PettingZoo adapters.
+
+Both adapters (:mod:`learning.gym_env`, :mod:`learning.pettingzoo_env`) are thin views of
+one environment model, :class:`learning.model.CellModel` — the same T and R the compiled
+kernel implements. What they share lives here, so the two views cannot drift apart:
+
+- :func:`cell_settings` validates the constructor arguments (one-line ``sbc.errors``);
+- :class:`CellEpisode` runs one episode: start state, new-part draws, cycle count,
+  truncation at the cycle cap — the episode rules of DESIGN.md;
+- :func:`render_ansi` and :func:`render_rgb` draw a state as text or as a small image.
+
+This module does not import gymnasium or pettingzoo at module level: ``learning``'s
+``__init__`` imports it only when gymnasium is installed, to call :func:`register`.
+
+Random draws (documented so that a run can be replayed outside the adapter): the start
+belt is ``rng.integers(0, n + 1, size=c)`` (``tl_1`` first); every step then draws one
+``rng.integers(0, n + 1)`` for the part arriving on TL 1, *before* the action is checked,
+so a forbidden step consumes a draw too (as the compiled kernel's loops do).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from learning.model import DEFAULT_MAX_CYCLES, FORBIDDEN_REWARD, CellModel, StepResult
+from sbc.errors import ConfigError, InputError
+from sbc.product import Product, load_product
+
+#: Gymnasium id of the single-agent environment.
+ENV_ID = "sbc/AssemblyCell-v0"
+#: Entry point of :data:`ENV_ID` (a string, so registering imports nothing).
+ENTRY_POINT = "learning.gym_env:AssemblyCellEnv"
+#: Render modes of both adapters (no "human": the cell has no display).
+RENDER_MODES = ("ansi", "rgb_array")
+
+
+def register() -> None:
+    """Register :data:`ENV_ID` with gymnasium (idempotent).
+
+    Called by ``import learning`` when gymnasium is installed; registering twice would
+    only make gymnasium warn about overriding the id.
+    """
+    import gymnasium
+
+    if ENV_ID not in gymnasium.registry:
+        gymnasium.register(id=ENV_ID, entry_point=ENTRY_POINT)
+
+
+# -- constructor arguments ---------------------------------------------------------------
+@dataclass(frozen=True)
+class CellSettings:
+    """Validated constructor arguments of an adapter.
+
+    Attributes:
+        model: The environment model (product and number of TLs).
+        max_cycles: Cycle cap; an episode still running after it is truncated.
+        forbidden_reward: Finite reward of a forbidden action (the paper's -inf).
+        render_mode: None, ``"ansi"`` or ``"rgb_array"``.
+    """
+
+    model: CellModel
+    max_cycles: int
+    forbidden_reward: float
+    render_mode: str | None
+
+
+def resolve_product(product: Product | str | Path | None) -> Product:
+    """The product an adapter was given: a Product, a TOML path, or None (the default).
+
+    Raises:
+        ConfigError: for any other type.
+        ProductError: for an unreadable or invalid TOML file.
+    """
+    if product is None:
+        return load_product(None)[0]
+    if isinstance(product, Product):
+        return product
+    if isinstance(product, (str, Path)):
+        return load_product(product)[0]
+    raise ConfigError(
+        f"product: expected a Product, a TOML path or None, got {type(product).__name__}"
+    )
+
+
+def check_max_cycles(max_cycles: Any) -> int:
+    """A positive integer cycle cap.
+
+    Raises:
+        ConfigError: otherwise (bool is rejected although it is an int).
+    """
+    if isinstance(max_cycles, bool) or not isinstance(max_cycles, (int, np.integer)):
+        raise ConfigError(f"max_cycles: expected a positive integer, got {max_cycles!r}")
+    if max_cycles < 1:
+        raise ConfigError(f"max_cycles: expected a positive integer, got {max_cycles!r}")
+    return int(max_cycles)
+
+
+def check_forbidden_reward(forbidden_reward: Any) -> float:
+    """A finite negative reward for forbidden actions.
+
+    The paper's -inf is not allowed: it turns Q-updates and reward sums into NaN and
+    breaks the Gymnasium checker's arithmetic; any finite negative value ends the
+    episode just the same.
+
+    Raises:
+        ConfigError: for a non-number, a non-finite value or a value >= 0.
+    """
+    if isinstance(forbidden_reward, bool) or not isinstance(
+        forbidden_reward, (int, float, np.integer, np.floating)
+    ):
+        raise ConfigError(f"forbidden_reward: expected a number, got {forbidden_reward!r}")
+    value = float(forbidden_reward)
+    if not math.isfinite(value) or value >= 0:
+        raise ConfigError(
+            f"forbidden_reward: expected a finite negative number "
+            f"(it replaces the paper's -inf), got {forbidden_reward!r}"
+        )
+    return value
+
+
+def check_render_mode(render_mode: Any) -> str | None:
+    """None or one of :data:`RENDER_MODES`.
+
+    Raises:
+        ConfigError: otherwise.
+    """
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise ConfigError(f"render_mode: expected None, 'ansi' or 'rgb_array', got {render_mode!r}")
+    return render_mode
+
+
+def cell_settings(
+    tls: Any,
+    product: Any,
+    max_cycles: Any,
+    forbidden_reward: Any,
+    render_mode: Any,
+) -> CellSettings:
+    """Validate every constructor argument of an adapter (see :class:`CellSettings`).
+
+    Raises:
+        CellError: for a bad number of transfer locations.
+        ProductError: for a bad product file.
+        ConfigError: for every other bad argument.
+    """
+    model = CellModel(resolve_product(product), tls)  # validates tls (CellError)
+    return CellSettings(
+        model=model,
+        max_cycles=check_max_cycles(max_cycles),
+        forbidden_reward=check_forbidden_reward(forbidden_reward),
+        render_mode=check_render_mode(render_mode),
+    )
+
+
+DEFAULTS: dict[str, Any] = {
+    "tls": 1,
+    "product": None,
+    "max_cycles": DEFAULT_MAX_CYCLES,
+    "forbidden_reward": FORBIDDEN_REWARD,
+    "render_mode": None,
+}
+
+
+# -- one episode ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Outcome:
+    """One step of an episode as the adapters report it.
+
+    Attributes:
+        result: The model's step result (next state, model reward, termination).
+        reward: The reward to report: ``result.reward``, or the configured
+            ``forbidden_reward`` when the action was forbidden.
+        truncated: True when the episode hit the cycle cap without terminating.
+        reason: Why the action was forbidden, else None.
+        new_part: The part drawn for TL 1 (unused when the action was forbidden).
+    """
+
+    result: StepResult
+    reward: float
+    truncated: bool
+    reason: str | None
+    new_part: int
+
+
+class CellEpisode:
+    """The running episode of an adapter: state, cycle count, and whether it is over.
+
+    Args:
+        model: The environment model.
+    """
+
+    def __init__(self, model: CellModel) -> None:
+        self.model = model
+        self.state: tuple[int, ...] | None = None
+        self.cycles = 0
+        self.over = True
+        #: What ended the episode: "complete", "forbidden", "truncated", or None.
+        self.end: str | None = None
+        #: (environment action, reward) of the last step, for rendering.
+        self.last: tuple[int, float] | None = None
+
+    def reset(self, rng: np.random.Generator) -> tuple[int, ...]:
+        """Start an episode: empty assembly, every TL uniform in 0..n (one vector draw)."""
+        self.state = self.model.start_state(rng)
+        self.cycles = 0
+        self.over = False
+        self.end = None
+        self.last = None
+        return self.state
+
+    def step(
+        self, action: int, rng: np.random.Generator, max_cycles: int, forbidden_reward: float
+    ) -> Outcome:
+        """Apply environment ``action`` (0 = None, k = Pick&Place on TL k).
+
+        Raises:
+            InputError: before the first reset or after the episode ended.
+        """
+        if self.state is None or self.over:
+            raise InputError("step(): the episode is over (or never started); call reset() first")
+        # Draw before checking the action: one draw per step, forbidden or not, as the
+        # kernel's loops do, so a seeded run is easy to replay.
+        new_part = int(rng.integers(0, self.model.n_parts + 1))
+        reason = self.model.forbidden_reason(self.state, action)
+        result = self.model.step(self.state, action, new_part)
+        self.state = result.state
+        self.cycles += 1
+        reward = forbidden_reward if result.forbidden else result.reward
+        truncated = not result.terminated and self.cycles >= max_cycles
+        if result.terminated or truncated:
+            self.over = True
+            if result.forbidden:
+                self.end = "forbidden"
+            else:
+                self.end = "complete" if result.terminated else "truncated"
+        self.last = (action, reward)
+        return Outcome(result, reward, truncated, reason, new_part)
+
+    def action_mask(self) -> np.ndarray:
+        """int8 mask over the ``c + 1`` environment actions (1 = permitted)."""
+        if self.state is None:
+            raise InputError("action_mask(): call reset() first")
+        return self.model.permitted_actions(self.state).astype(np.int8)
+
+
+# -- rendering -----------------------------------------------------------------------------
+def _require_state(state: tuple[int, ...] | None) -> tuple[int, ...]:
+    if state is None:
+        raise InputError("render(): call reset() first")
+    return state
+
+
+def render_ansi(episode: CellEpisode, max_cycles: int) -> str:
+    """A text picture of the assembly station and the belt.
+
+    Example (8 parts, 3 TLs)::
+
+        station  1 2 . . . 6 . .   (3/8 mounted)
+        belt  -> 5 . 7 ->          (tl_1 .. tl_3; parts leave after tl_3)
+        cycle 4/1000  last: pick_place:2, reward 0.0
+    """
+    model = episode.model
+    state = _require_state(episode.state)
+    n = model.n_parts
+    width = len(str(n))
+
+    def cell(p: int) -> str:
+        return (str(p) if p else ".").rjust(width)
+
+    mounted = sum(1 for p in state[:n] if p)
+    station = " ".join(cell(p) for p in state[:n])
+    belt = " ".join(cell(p) for p in state[n:])
+    if episode.last is None:
+        last = "last: -"
+    else:
+        a, r = episode.last
+        last = f"last: {'none' if a == 0 else f'pick_place:{a}'}, reward {r}"
+    end = f"  episode {episode.end}" if episode.end else ""
+    return (
+        f"station  {station}   ({mounted}/{n} mounted)\n"
+        f"belt  -> {belt} ->   (tl_1 .. tl_{model.tls}; parts leave after tl_{model.tls})\n"
+        f"cycle {episode.cycles}/{max_cycles}  {last}{end}\n"
+    )
+
+
+# 3x5 pixel digits, one string of 15 bits per digit (rows top to bottom)
+_FONT = {
+    "0": "111101101101111",
+    "1": "010110010010111",
+    "2": "111001111100111",
+    "3": "111001111001111",
+    "4": "101101111001001",
+    "5": "111100111001111",
+    "6": "111100111101111",
+    "7": "111001001001001",
+    "8": "111101111101111",
+    "9": "111101111001111",
+}
+_CELL = 26  # pixels per cell: room for two scaled digits (2 * 3 * 3 + 3 = 21) and a border
+_SCALE = 3
+_GAP = 6  # pixels between and around the rows
+_BG = np.array([255, 255, 255], dtype=np.uint8)
+_EMPTY = np.array([70, 70, 70], dtype=np.uint8)
+_SLOT = np.array([215, 215, 215], dtype=np.uint8)
+_STATUS = {
+    None: np.array([200, 200, 200], dtype=np.uint8),
+    "complete": np.array([40, 170, 60], dtype=np.uint8),
+    "forbidden": np.array([210, 40, 40], dtype=np.uint8),
+    "truncated": np.array([230, 160, 30], dtype=np.uint8),
+}
+
+
+def part_colour(part: int, n_parts: int) -> np.ndarray:
+    """A distinct RGB colour per part number (hues evenly spaced around the wheel)."""
+    h = (part - 1) / max(1, n_parts) * 6.0
+    s, v = 0.55, 0.95
+    i = int(h) % 6
+    f = h - int(h)
+    p, q, t = v * (1 - s), v * (1 - s * f), v * (1 - s * (1 - f))
+    rgb = [(v, t, p), (q, v, p), (p, v, t), (p, q, v), (t, p, v), (v, p, q)][i]
+    return (np.array(rgb) * 255).astype(np.uint8)
+
+
+def _draw_number(img: np.ndarray, y: int, x: int, number: int, colour: np.ndarray) -> None:
+    """Draw ``number`` centred in the cell whose top-left corner is (y, x)."""
+    text = str(number)
+    w = (4 * len(text) - 1) * _SCALE
+    h = 5 * _SCALE
+    y0 = y + (_CELL - h) // 2
+    x0 = x + (_CELL - w) // 2
+    for k, ch in enumerate(text):
+        bits = np.array([int(b) for b in _FONT[ch]], dtype=bool).reshape(5, 3)
+        glyph = np.kron(bits, np.ones((_SCALE, _SCALE), dtype=bool))
+        xs = x0 + k * 4 * _SCALE
+        img[y0 : y0 + h, xs : xs + 3 * _SCALE][glyph] = colour
+
+
+def _draw_cell(
+    img: np.ndarray, y: int, x: int, fill: np.ndarray, number: int, ink: np.ndarray | None
+) -> None:
+    img[y : y + _CELL, x : x + _CELL] = 0  # 2-pixel black border
+    img[y + 2 : y + _CELL - 2, x + 2 : x + _CELL - 2] = fill
+    if ink is not None:
+        _draw_number(img, y, x, number, ink)
+
+
+def render_rgb(episode: CellEpisode) -> np.ndarray:
+    """A small ``(H, W, 3)`` uint8 picture, drawn with numpy only (no display).
+
+    Top row: the assembly station, one slot per part 1..n — the part's colour and
+    number when mounted, light grey with a grey number when not. Bottom row: the belt,
+    ``tl_1`` on the left — the colour and number of the part on each TL, dark grey when
+    empty. A strip at the bottom shows how the episode ended: grey running, green
+    complete, red forbidden action, orange truncated.
+    """
+    model = episode.model
+    state = _require_state(episode.state)
+    n, c = model.n_parts, model.tls
+    cols = max(n, c)
+    height = _GAP + _CELL + _GAP + _CELL + _GAP + 4
+    width = _GAP + cols * (_CELL + 2) - 2 + _GAP
+    img = np.empty((height, width, 3), dtype=np.uint8)
+    img[:] = _BG
+    black = np.zeros(3, dtype=np.uint8)
+    grey = np.array([150, 150, 150], dtype=np.uint8)
+    y = _GAP
+    for p in range(1, n + 1):
+        x = _GAP + (p - 1) * (_CELL + 2)
+        if state[p - 1]:
+            _draw_cell(img, y, x, part_colour(p, n), p, black)
+        else:
+            _draw_cell(img, y, x, _SLOT, p, grey)
+    y = _GAP + _CELL + _GAP
+    for k in range(c):
+        x = _GAP + k * (_CELL + 2)
+        part = state[n + k]
+        if part:
+            _draw_cell(img, y, x, part_colour(part, n), part, black)
+        else:
+            _draw_cell(img, y, x, _EMPTY, 0, None)
+    img[height - 4 :, :] = _STATUS[episode.end]
+    return img
+
+
+def render(episode: CellEpisode, render_mode: str | None, max_cycles: int) -> Any:
+    """Render in ``render_mode``; None when no render mode was chosen."""
+    if render_mode == "ansi":
+        return render_ansi(episode, max_cycles)
+    if render_mode == "rgb_array":
+        return render_rgb(episode)
+    return None

@@ -1,0 +1,133 @@
+"""The single-agent view of the assembly cell as a ``gymnasium.Env``.
+
+``gymnasium.make("sbc/AssemblyCell-v0", tls=3)`` works after ``import learning``. The
+environment is a thin adapter over :class:`learning.model.CellModel` (the same T and R
+as the compiled kernel); see ``docs/gymnasium.md``.
+
+- Observation: the state vector ``[a_1 .. a_n, tl_1 .. tl_c]`` as an int64 array in
+  ``MultiDiscrete([n + 1] * (n + c))`` (``a_p`` is 0 or p, ``tl_k`` in 0..n).
+- Action: ``Discrete(c + 1)``; 0 = None (wait one cycle), k = Pick&Place from TL k.
+- Reward: 1.0 when the action completes the assembly (terminated), else 0.0. A
+  forbidden action (rules 1-6) terminates the episode with ``forbidden_reward``
+  (default -1.0): a finite stand-in for the paper's -inf; the state stays unchanged.
+- Truncation: after ``max_cycles`` steps without termination.
+- ``info``: ``action_mask`` (int8 over the c + 1 actions, 1 = permitted), ``cycles``
+  (steps so far); after a step also ``forbidden`` (bool), ``new_part`` (the part drawn
+  for TL 1) and, for a forbidden action, ``reason`` (which rule it broke).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from learning.envs import RENDER_MODES, CellEpisode, cell_settings, render
+from learning.model import DEFAULT_MAX_CYCLES, FORBIDDEN_REWARD, CellModel
+from sbc.errors import InputError
+from sbc.product import Product
+
+
+class AssemblyCellEnv(gym.Env[np.ndarray, np.int64]):
+    """One agent choosing None or a Pick&Place per belt cycle (Section 3 of the paper).
+
+    Args:
+        tls: Number of transfer locations c (1..8).
+        product: A :class:`~sbc.product.Product`, a product TOML path, or None for the
+            paper's 8-part module (:func:`sbc.product.default_product`).
+        max_cycles: Cycle cap after which a running episode is truncated.
+        forbidden_reward: Reward of a forbidden action; finite and negative.
+        render_mode: None, ``"ansi"`` (text) or ``"rgb_array"`` (uint8 image).
+
+    Raises:
+        CellError: for a bad ``tls``.
+        ProductError: for an unreadable or invalid product file.
+        ConfigError: for any other bad argument.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 4}
+
+    def __init__(
+        self,
+        tls: int = 1,
+        product: Product | str | Path | None = None,
+        max_cycles: int = DEFAULT_MAX_CYCLES,
+        forbidden_reward: float = FORBIDDEN_REWARD,
+        render_mode: str | None = None,
+    ) -> None:
+        settings = cell_settings(tls, product, max_cycles, forbidden_reward, render_mode)
+        self.model: CellModel = settings.model
+        self.max_cycles = settings.max_cycles
+        self.forbidden_reward = settings.forbidden_reward
+        self.render_mode = settings.render_mode
+        n, c = self.model.n_parts, self.model.tls
+        self.observation_space = spaces.MultiDiscrete([n + 1] * (n + c), dtype=np.int64)
+        self.action_space = spaces.Discrete(c + 1)
+        self._episode = CellEpisode(self.model)
+
+    # -- Gymnasium API -----------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode: empty assembly, every TL uniform in 0..n.
+
+        Args:
+            seed: Seeds ``self.np_random`` (start belt and every new part); None keeps
+                the current generator (a fresh random one on the first reset).
+            options: Accepted for API compatibility; unused.
+        """
+        super().reset(seed=seed)
+        state = self._episode.reset(self.np_random)
+        return self._obs(state), self._info()
+
+    def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Apply one action, then (if permitted) the belt shifts and a part arrives.
+
+        Raises:
+            InputError: for an action outside ``Discrete(c + 1)``, or when stepping
+                before :meth:`reset` or after the episode ended.
+        """
+        if not self.action_space.contains(action):
+            raise InputError(f"step(): expected an action in 0..{self.model.tls}, got {action!r}")
+        out = self._episode.step(
+            int(action), self.np_random, self.max_cycles, self.forbidden_reward
+        )
+        info = self._info()
+        info["forbidden"] = out.result.forbidden
+        info["new_part"] = out.new_part
+        if out.reason is not None:
+            info["reason"] = out.reason
+        obs = self._obs(out.result.state)
+        return obs, out.reward, out.result.terminated, out.truncated, info
+
+    def render(self) -> str | np.ndarray | None:
+        """The current state as text (``"ansi"``) or an RGB image (``"rgb_array"``).
+
+        Returns None (with a Gymnasium warning) when no render mode was chosen.
+        """
+        if self.render_mode is None:
+            gym.logger.warn(
+                "render() called without a render_mode; pass render_mode='ansi' or 'rgb_array'"
+            )
+            return None
+        return render(self._episode, self.render_mode, self.max_cycles)
+
+    # -- extras --------------------------------------------------------------------------
+    @property
+    def state(self) -> tuple[int, ...] | None:
+        """The current state vector (None before the first reset)."""
+        return self._episode.state
+
+    def action_masks(self) -> np.ndarray:
+        """The permitted actions of the current state (int8; the ``MaskablePPO`` hook)."""
+        return self._episode.action_mask()
+
+    def _obs(self, state: tuple[int, ...]) -> np.ndarray:
+        # a fresh array every call: callers keep observations (Gymnasium's checker tests it)
+        return np.array(state, dtype=np.int64)
+
+    def _info(self) -> dict[str, Any]:
+        return {"action_mask": self._episode.action_mask(), "cycles": self._episode.cycles}
