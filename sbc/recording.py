@@ -16,12 +16,12 @@ A backend can be recorded if it offers::
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from sbc.atomic import atomic_write_with
 from sbc.errors import ConfigError, InputError
 
 #: Playback speed of the GIF relative to simulated time (e.g. 4 = four times faster).
@@ -127,7 +127,7 @@ class Recorder:
         duration_ms = max(20, int(round(1000 * self.period_s / self.speedup)))
         durations = [duration_ms] * len(frames)
         durations[-1] = 2000  # hold the finished module on screen
-        _atomic_save(
+        atomic_write_with(
             self.path,
             lambda fh: frames[0].save(
                 fh,
@@ -142,22 +142,9 @@ class Recorder:
         wide = np.asarray(self._backend.render_rgb(480, 360, "cell"))[:, :, :3]
         close = np.asarray(self._backend.render_rgb(480, 360, "station"))[:, :, :3]
         summary = Image.fromarray(np.concatenate([wide, close], axis=1).astype(np.uint8))
-        _atomic_save(self.summary_path, lambda fh: summary.save(fh, format="PNG"))
+        atomic_write_with(self.summary_path, lambda fh: summary.save(fh, format="PNG"))
         return {
             "record": str(self.path),
             "record_final": str(self.summary_path),
             "frames": len(frames),
         }
-
-
-def _atomic_save(path: Path, write: Any) -> None:
-    """Write via a temporary file in the same directory, then rename over ``path``."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise

@@ -116,8 +116,8 @@ def _progress() -> Any:
 
 def _write_log(path: Path, records: list[Any]) -> None:
     import json
-    import os
-    import tempfile
+
+    from sbc.atomic import atomic_write_text
 
     lines = [
         json.dumps(
@@ -131,11 +131,5 @@ def _write_log(path: Path, records: list[Any]) -> None:
         )
         for r in records
     ]
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or Path("."))
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write("\n".join(lines) + "\n")
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise ConfigError(f"--log: cannot write {str(path)!r} ({exc.strerror})") from None
+    atomic_write_text(path, "\n".join(lines) + "\n")
     logging.getLogger("sbc.runtime").info("task log written to %s", path)
