@@ -1,0 +1,40 @@
+"""The PyBullet physics server lost mid-run: the runtime stops cleanly, naming the cycle."""
+
+from __future__ import annotations
+
+import pybullet as pb
+import pytest
+
+from interfaces import create_interface
+from process_models import ProcessModel
+from sbc.errors import ConnectionLostError
+from sbc.runtime import run
+
+
+class Greedy:
+    """Highest permitted TL first."""
+
+    def __init__(self, product, tls):
+        self.product, self.tls = product, tls
+
+    def action_for(self, state):
+        n = self.product.n_parts
+        mask = sum(1 << (p - 1) for p in state[:n] if p)
+        for k in range(self.tls, 0, -1):
+            if self.product.can_mount(state[n + k - 1], mask):
+                return k
+        return 0
+
+
+def test_server_lost_mid_run(product):
+    pm = ProcessModel.create(product, 3, robot="panda")
+    iface = create_interface(
+        "pybullet", product=pm.product, layout=pm.layout, robot=pm.robot, seed=2
+    )
+
+    def kill_at_cycle_4(cycle, state, action):
+        if cycle == 4:
+            pb.disconnect(physicsClientId=iface._cid)  # the server dies under the runtime
+
+    with iface, pytest.raises(ConnectionLostError, match=r"^cycle 4: .*physics server is gone"):
+        run(Greedy(product, 3), pm, iface, on_cycle=kill_at_cycle_4)
