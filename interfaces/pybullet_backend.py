@@ -34,9 +34,10 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-import pybullet as pb
 
 from interfaces._cell import CellGeometry
+from interfaces._quiet_pybullet import connect as quiet_connect
+from interfaces._quiet_pybullet import pb
 from sbc.contracts import CellObservation, Interface, JointState, TrajectorySegment
 from sbc.errors import ConfigError, ConnectionLostError, InterfaceError
 from sbc.feed import PartFeed
@@ -151,7 +152,7 @@ class PyBulletInterface(Interface):
             # PyBullet's GUI calls exit() without an X server; fail cleanly instead.
             raise ConnectionLostError("pybullet: the GUI needs a display (DISPLAY is not set)")
         try:
-            cid = pb.connect(pb.GUI if self.gui else pb.DIRECT)
+            cid = quiet_connect(pb.GUI if self.gui else pb.DIRECT)
         except pb.error as exc:
             raise ConnectionLostError(f"pybullet: cannot connect ({exc})") from None
         if cid < 0:
