@@ -281,3 +281,16 @@ def test_example_learns_a_valid_strategy():
     for state, action in result.strategy.items():
         assert env.model.forbidden_reason(state, action) is None
     assert result.gap < 0.05  # close to the exact optimum already
+
+
+def test_vector_env_autoresets():
+    envs = gym.make_vec(ENV_ID, num_envs=3, vectorization_mode="sync", tls=2)
+    obs, info = envs.reset(seed=0)
+    assert obs.shape == (3, 10) and info["action_mask"].shape == (3, 3)
+    ended = 0
+    for _ in range(300):  # the highest permitted action: episodes complete and restart
+        obs, reward, term, trunc, info = envs.step(info["action_mask"].cumsum(1).argmax(1))
+        ended += int(term.sum())
+        assert set(reward.tolist()) <= {0.0, 1.0}
+    envs.close()
+    assert ended > 0
