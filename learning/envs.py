@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from learning.model import DEFAULT_MAX_CYCLES, FORBIDDEN_REWARD, CellModel, StepResult
+from learning.model import CellModel, StepResult
 from sbc.errors import ConfigError, InputError
 from sbc.product import Product, load_product
 
@@ -155,15 +155,6 @@ def cell_settings(
         forbidden_reward=check_forbidden_reward(forbidden_reward),
         render_mode=check_render_mode(render_mode),
     )
-
-
-DEFAULTS: dict[str, Any] = {
-    "tls": 1,
-    "product": None,
-    "max_cycles": DEFAULT_MAX_CYCLES,
-    "forbidden_reward": FORBIDDEN_REWARD,
-    "render_mode": None,
-}
 
 
 # -- one episode ---------------------------------------------------------------------------
