@@ -52,7 +52,9 @@ def main() -> None:
     product = default_product()
     # warm-up: compile (or load the cache) outside the timings
     for agents in ("single", "multi"):
-        Learner.create(product, 2, LearnerConfig(agents=agents, episodes=100, curve_points=1)).train()
+        Learner.create(
+            product, 2, LearnerConfig(agents=agents, episodes=100, curve_points=1)
+        ).train()
     rows = []
     for name, tls, agents, shared, episodes in CASES:
         optimum = solve(product, tls).optimal_mean_cycles

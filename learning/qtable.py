@@ -67,7 +67,9 @@ class QTables:
         out = []
         for t in range(self.tables):
             used = self.keys[t] != -1
-            out.append(dict(zip(self.keys[t][used].tolist(), self.rows[t][used].tolist(), strict=True)))
+            out.append(
+                dict(zip(self.keys[t][used].tolist(), self.rows[t][used].tolist(), strict=True))
+            )
         return out
 
     @staticmethod

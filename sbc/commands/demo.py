@@ -21,9 +21,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="sbc-demo", help="output folder (default ./sbc-demo)")
     p.add_argument("--seed", type=int, default=1, help="seed of learning and of the run")
     p.add_argument("--tls", type=int, default=3, help="transfer locations (default 3)")
-    p.add_argument(
-        "--interface", default="pybullet", help="backend for the run (default pybullet)"
-    )
+    p.add_argument("--interface", default="pybullet", help="backend for the run (default pybullet)")
     p.add_argument("--no-record", action="store_true", help="skip the GIF")
 
 
@@ -38,17 +36,33 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     curve = out / "learning_curve.png"
     learned = learn.execute(
         argparse.Namespace(
-            product=None, tls=args.tls, agents="multi", shared_q=False, episodes=None,
-            seed=seed, out=str(cm_path), curve=str(curve), alpha=None, gamma=None,
-            epsilon_end=None, exploration_fraction=None, max_cycles=None,
+            product=None,
+            tls=args.tls,
+            agents="multi",
+            shared_q=False,
+            episodes=None,
+            seed=seed,
+            out=str(cm_path),
+            curve=str(curve),
+            alpha=None,
+            gamma=None,
+            epsilon_end=None,
+            exploration_fraction=None,
+            max_cycles=None,
         )  # fmt: skip
     )
     ev = evaluate.execute(argparse.Namespace(file=str(cm_path), episodes=10_000, seed=2024))
     gif = None if args.no_record else out / "assembly.gif"
     ran = run.execute(
         argparse.Namespace(
-            file=str(cm_path), interface=args.interface, seed=seed, gui=False,
-            record=str(gif) if gif else None, max_cycles=None, robot="panda", layout=None,
+            file=str(cm_path),
+            interface=args.interface,
+            seed=seed,
+            gui=False,
+            record=str(gif) if gif else None,
+            max_cycles=None,
+            robot="panda",
+            layout=None,
             log=str(out / "task_log.jsonl"),
         )  # fmt: skip
     )

@@ -98,7 +98,9 @@ def _optimal_cm(product: Product, tls: int, seed: int):
     )
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 @given(product=products(max_parts=4), tls=st.integers(1, 3), seed=st.integers(0, 2**31))
 def test_control_model_round_trips(tmp_path_factory, product, tls, seed):
     cm = _optimal_cm(product, tls, seed)
@@ -118,7 +120,9 @@ def cm_bytes(tmp_path_factory) -> bytes:
     return path.read_bytes()
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 @given(data=st.data())
 def test_byte_corruption_is_refused_clearly(tmp_path_factory, cm_bytes, data):
     raw = bytearray(cm_bytes)
