@@ -19,6 +19,8 @@ Built-in backends (imported lazily, so ``kinematic`` never pays for pybullet):
 - ``kinematic`` -- :class:`interfaces.kinematic.KinematicInterface`, no physics.
 - ``pybullet`` -- :class:`interfaces.pybullet_backend.PyBulletInterface`, the stand-in for
   the RCV middleware.
+- ``opcua`` -- :class:`interfaces.opcua.client.OpcUaInterface`, a controller over OPC UA
+  (``sbc serve`` is a virtual one; needs the extra ``sbc[opcua]``).
 
 :func:`check_interface` is the conformance test every backend must pass.
 """
@@ -52,6 +54,7 @@ ENTRY_POINT_GROUP = "sbc.interfaces"
 _REGISTRY: dict[str, InterfaceFactory | str] = {
     "kinematic": "interfaces.kinematic:KinematicInterface",
     "pybullet": "interfaces.pybullet_backend:PyBulletInterface",
+    "opcua": "interfaces.opcua.client:OpcUaInterface",
 }
 _entry_points_loaded = False
 
