@@ -148,6 +148,10 @@ class CellServer:
         self._server = server
         await self._build(server)
         await self._refresh()
+        # asyncua logs a traceback before it re-raises a bind failure; we report it once.
+        start_log = logging.getLogger("asyncua.server.server")
+        level = start_log.level
+        start_log.setLevel(logging.CRITICAL)
         try:
             await server.start()
         except OSError as exc:
@@ -155,6 +159,8 @@ class CellServer:
             raise ConfigError(
                 f"--endpoint: cannot listen on {self.endpoint}: {exc.strerror}"
             ) from None
+        finally:
+            start_log.setLevel(level)
         if self.port == 0 and server.bserver is not None:
             self.port = int(server.bserver.port)
         log.info("serving %s on %s (seed %d)", self.interface, self.endpoint, self.seed)

@@ -31,6 +31,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", default="panda", help="robot: panda, ur5 or a URDF path")
     parser.add_argument("--layout", default=None, help="cell layout TOML (default: built-in)")
     parser.add_argument("--log", metavar="FILE", help="also write the task log (JSON lines)")
+    # Backend options of --interface opcua (docs/opcua.md); the password is never a flag.
+    opcua = parser.add_argument_group("OPC UA controller (--interface opcua)")
+    opcua.add_argument("--endpoint", help="opc.tcp://HOST:PORT (default opc.tcp://127.0.0.1:4840)")
+    opcua.add_argument("--user", help="user name (default $SBC_OPCUA_USER, else sbc)")
+    opcua.add_argument(
+        "--password-file", metavar="FILE", help="first line: password (default $SBC_OPCUA_PASSWORD)"
+    )
+    opcua.add_argument(
+        "--call-timeout", type=float, metavar="S", help="seconds per call (default 5)"
+    )
+    opcua.add_argument(
+        "--security", choices=["none", "sign-encrypt"], help="channel security (default none)"
+    )
 
 
 def execute(args: argparse.Namespace) -> dict[str, Any]:
@@ -55,6 +68,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
 
     pm = ProcessModel.create(cm.product, cm.tls, robot=args.robot, layout_path=args.layout)
     options: dict[str, Any] = {"gui": True} if args.gui else {}
+    options.update(_opcua_options(args))
     recorder = None
     if args.record:
         from sbc.recording import Recorder
@@ -86,6 +100,22 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         _write_log(Path(args.log), result.log)
         extra["log"] = args.log
     return {**result.summary(), **extra}
+
+
+def _opcua_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The OPC UA flags that were given, as backend options (only for --interface opcua)."""
+    flags = {
+        "endpoint": ("--endpoint", getattr(args, "endpoint", None)),
+        "user": ("--user", getattr(args, "user", None)),
+        "password_file": ("--password-file", getattr(args, "password_file", None)),
+        "timeout_s": ("--call-timeout", getattr(args, "call_timeout", None)),
+        "security": ("--security", getattr(args, "security", None)),
+    }
+    given = {key: value for key, (_, value) in flags.items() if value is not None}
+    if given and args.interface != "opcua":
+        names = ", ".join(flags[key][0] for key in given)
+        raise ConfigError(f"{names}: only for --interface opcua")
+    return given
 
 
 def _accuracy(iface: Any) -> dict[str, Any]:
