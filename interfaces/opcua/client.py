@@ -44,6 +44,9 @@ log = logging.getLogger("sbc.interfaces.opcua.client")
 #: certificate).
 SECURITY_MODES = ("none", "sign-encrypt")
 
+#: Interval of asyncua's keep-alive probe [s] (see ``_aconnect``).
+WATCHDOG_S = 60.0
+
 # Status codes (by name, resolved lazily) that mean the link or the cell is gone ...
 _LOST = {
     "BadConnectionClosed",
@@ -363,10 +366,15 @@ class OpcUaInterface(Interface):
         quiet_asyncua()
         # A long inner request timeout: the outer wait_for of every call is what bounds it
         # (trajectories need longer than ordinary reads).
-        client = Client(f"{self.endpoint}/", timeout=3600.0, watchdog_intervall=self.timeout_s)
+        # asyncua's watchdog probes the server every interval and declares the link dead
+        # if the probe takes longer than the interval -- but the server answers nothing
+        # else on a connection while a method runs, so a long trajectory would look like
+        # a dead link. Our own per-call timeouts detect dead links; the probe only keeps
+        # the session alive when the client idles (session timeout 10 min).
+        client = Client(f"{self.endpoint}/", timeout=3600.0, watchdog_intervall=WATCHDOG_S)
         client.application_uri = CLIENT_APPLICATION_URI
         client.name = client.description = "SBC opcua interface"
-        client.session_timeout = 60_000  # ms; the watchdog keeps it alive while connected
+        client.session_timeout = 600_000  # ms
         if self._credentials is not None:
             client.set_user(self._credentials.user)
             client.set_password(self._credentials.password)

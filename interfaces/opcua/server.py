@@ -41,12 +41,12 @@ log = logging.getLogger("sbc.interfaces.opcua.server")
 
 
 def quiet_asyncua() -> None:
-    """Keep asyncua's own logging at WARNING: at DEBUG it dumps whole requests (user
-    tokens included), and at INFO it reports every node it creates."""
-    for name in ("asyncua", "asyncua.server", "asyncua.client"):
-        lg = logging.getLogger(name)
-        if lg.level == logging.NOTSET or lg.level < logging.WARNING:
-            lg.setLevel(logging.WARNING)
+    """Keep asyncua's own logging at ERROR: at DEBUG it dumps whole requests (user
+    tokens included), at INFO it reports every node it creates, and its warnings repeat
+    what our one-line errors say (a refused login, a closed connection)."""
+    lg = logging.getLogger("asyncua")
+    if lg.level == logging.NOTSET or lg.level < logging.ERROR:
+        lg.setLevel(logging.ERROR)
 
 
 class CellServer:
