@@ -473,11 +473,9 @@ class OpcUaInterface(Interface):
 
         found = await self._resolve(ns, {"devices": (m.MOTION_DEVICE_SYSTEM, m.MOTION_DEVICES)})
         devices = self._client.get_node(found["devices"])
-        self.round_trips += 2
-        names = [
-            (await child.read_browse_name()).Name
-            for child in await devices.get_children(refs=ua.ObjectIds.Organizes)
-        ]
+        self.round_trips += 1
+        descriptions = await devices.get_children_descriptions(nodeclassmask=ua.NodeClass.Object)
+        names = [d.BrowseName.Name for d in descriptions]
         if self._robot_name in names:
             return self._robot_name
         if len(names) == 1:

@@ -164,6 +164,32 @@ def format_endpoint(host: str, port: int) -> str:
     return f"opc.tcp://[{host}]:{port}" if ":" in host else f"opc.tcp://{host}:{port}"
 
 
+class WireSegment(SampledSegment):
+    """A :class:`SampledSegment` as the server rebuilds it from ``ExecuteTrajectory``.
+
+    Same samples, same values: :meth:`sample` interpolates all joints at once with
+    exactly ``numpy.interp``'s arithmetic, instead of one ``interp`` per joint -- a
+    backend samples at every simulation step (240 Hz in PyBullet), so this is the hot
+    loop of a served trajectory.
+    """
+
+    def sample(self, time_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        ts = self.times_s
+        t = min(max(float(time_s), float(ts[0])), float(ts[-1]))
+        i = int(np.searchsorted(ts, t, side="right")) - 1
+        if i >= len(ts) - 1:  # the end point, exactly
+            q, dq = self.positions_rad[-1].copy(), self.velocities_rad_s[-1].copy()
+        elif t == ts[i]:  # a sample point, exactly (as numpy.interp)
+            q, dq = self.positions_rad[i].copy(), self.velocities_rad_s[i].copy()
+        else:
+            h, dt = ts[i + 1] - ts[i], t - ts[i]
+            q0, q1 = self.positions_rad[i], self.positions_rad[i + 1]
+            v0, v1 = self.velocities_rad_s[i], self.velocities_rad_s[i + 1]
+            q = (q1 - q0) / h * dt + q0
+            dq = (v1 - v0) / h * dt + v0
+        return q, dq, np.zeros_like(q)
+
+
 def wire_segment(segment: TrajectorySegment, rate_hz: float) -> SampledSegment:
     """The samples that go on the wire for ``segment``.
 
@@ -190,8 +216,8 @@ def encode_segment(
     )
 
 
-def decode_segment(joint_names: Any, times: Any, positions: Any, velocities: Any) -> SampledSegment:
-    """Rebuild (and check) a :class:`SampledSegment` from ``ExecuteTrajectory`` arguments.
+def decode_segment(joint_names: Any, times: Any, positions: Any, velocities: Any) -> WireSegment:
+    """Rebuild (and check) a :class:`WireSegment` from ``ExecuteTrajectory`` arguments.
 
     Raises:
         ValueError: naming what is malformed (shapes, times, non-finite values).
@@ -217,7 +243,7 @@ def decode_segment(joint_names: Any, times: Any, positions: Any, velocities: Any
         raise ValueError("Times, Positions and Velocities must be finite")
     if abs(t[0]) > 1e-12 or not np.all(np.diff(t) > 0):
         raise ValueError("Times must start at 0 and increase strictly")
-    return SampledSegment(names, t, q.reshape(n, j), dq.reshape(n, j))
+    return WireSegment(names, t, q.reshape(n, j), dq.reshape(n, j))
 
 
 def trajectory_timeout_s(call_timeout_s: float, duration_s: float) -> float:

@@ -87,6 +87,17 @@ def test_dense_segments_are_resampled_keeping_the_end_points(panda):
     np.testing.assert_array_equal(wire.sample(0.73)[0], seg.sample(0.73)[0])
 
 
+def test_the_servers_segment_samples_exactly_like_sampled_segment():
+    rng = np.random.default_rng(3)
+    names = [f"j{i}" for i in range(7)]
+    seg = smooth_segment(names, rng.normal(size=7), rng.normal(size=7), 1.37, rate_hz=100.0)
+    wire = m.decode_segment(*m.encode_segment(seg))
+    assert isinstance(wire, SampledSegment)
+    for t in [*rng.uniform(-0.2, 1.6, 500), *seg.times_s, 1.37, 0.0]:
+        for a, b in zip(seg.sample(float(t)), wire.sample(float(t)), strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
