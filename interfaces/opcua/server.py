@@ -427,21 +427,14 @@ class CellServer:
     async def _m_execute_trajectory(
         self, parent: Any, names: Any, times: Any, positions: Any, velocities: Any
     ) -> Any:
-        from asyncua import ua
-
-        try:
+        def execute() -> None:
+            # Malformed arrays raise ValueError -> BadInvalidArgument.
             seg = m.decode_segment(
                 _value(names), _value(times), _value(positions), _value(velocities)
             )
-        except (ValueError, TypeError) as exc:
-            await self._write("error", f"{m.M_EXECUTE_TRAJECTORY}: {exc}")
-            await self._write("state", m.STATE_ERROR)
-            return ua.StatusCode(ua.StatusCodes.BadInvalidArgument)
-        return await self._command(
-            m.M_EXECUTE_TRAJECTORY,
-            lambda: self._require_backend().execute_segment(seg),
-            moving=True,
-        )
+            self._require_backend().execute_segment(seg)
+
+        return await self._command(m.M_EXECUTE_TRAJECTORY, execute, moving=True)
 
     async def _m_open(self, parent: Any) -> Any:
         return await self._command("Gripper.Open", lambda: self._require_backend().open_gripper())

@@ -156,6 +156,21 @@ def test_a_refused_command_reports_the_controllers_error(pm, kinematic_server):
         assert iface.controller_state() == "Idle"
 
 
+def test_malformed_trajectory_is_a_bad_argument(pm, kinematic_server):
+    from asyncua import ua
+
+    with _client(pm, kinematic_server, 0) as iface:
+        dbl = ua.VariantType.Double
+        args = [
+            ua.Variant(list(iface.joint_names), ua.VariantType.String),
+            ua.Variant([0.0, 1.0], dbl),
+            ua.Variant([0.0], dbl),  # 1 value for 2 samples x 7 joints
+            ua.Variant([0.0], dbl),
+        ]
+        with pytest.raises(InterfaceError, match=r"2 samples x 7 joints.*BadInvalidArgument"):
+            iface._call("robot", "trajectory", args, "ExecuteTrajectory", 5.0)
+
+
 def test_mismatched_cell_is_refused_at_connect(product, kinematic_server):
     pm1 = ProcessModel.create(product, 1, robot="panda")
     with pytest.raises(InterfaceError, match="3 TLs.*control model 8 and 1"):
