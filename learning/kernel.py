@@ -122,7 +122,7 @@ def shift_belt(tls: np.ndarray, new_part: int) -> None:
     tls[0] = new_part
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def env_step(mask: int, tls: np.ndarray, action: int, new_part: int, prereq: np.ndarray, full: int):
     """One transition of T and R (Listing 2). Mutates ``tls``.
 
@@ -142,13 +142,13 @@ def env_step(mask: int, tls: np.ndarray, action: int, new_part: int, prereq: np.
 
 
 @njit(cache=True, inline="always")
-def _greedy(q: np.ndarray, row: int, n_actions: int, rng: np.ndarray) -> int:
-    """Greedy action of a Q row with ties broken uniformly at random."""
-    best = q[row, 0]
+def _greedy(q: np.ndarray, t: int, row: int, n_actions: int, rng: np.ndarray) -> int:
+    """Greedy action of row ``row`` of Q-matrix ``t``, ties broken uniformly at random."""
+    best = q[t, row, 0]
     choice = 0
     ties = 1
     for a in range(1, n_actions):
-        v = q[row, a]
+        v = q[t, row, a]
         if v > best:
             best = v
             choice = a
@@ -161,11 +161,11 @@ def _greedy(q: np.ndarray, row: int, n_actions: int, rng: np.ndarray) -> int:
 
 
 @njit(cache=True, inline="always")
-def _max_q(q: np.ndarray, row: int, n_actions: int) -> float:
-    best = q[row, 0]
+def _max_q(q: np.ndarray, t: int, row: int, n_actions: int) -> float:
+    best = q[t, row, 0]
     for a in range(1, n_actions):
-        if q[row, a] > best:
-            best = q[row, a]
+        if q[t, row, a] > best:
+            best = q[t, row, a]
     return best
 
 
@@ -180,7 +180,7 @@ def _epsilon(ep: int, eps_start: float, eps_end: float, decay_episodes: float) -
 
 @njit(cache=True)
 def train_single(
-    rng, prereq, n, c, bits, shift, keys, rows, n_rows, qt,
+    rng, prereq, n, c, bits, shift, keys, rows, n_rows, q,
     ep_start, ep_end, alpha_start, alpha_end, gamma, eps_start, eps_end, decay_episodes,
     max_cycles, forbidden_reward, stats,
 ):  # fmt: skip
@@ -192,8 +192,7 @@ def train_single(
     full = (np.int64(1) << np.int64(n)) - 1
     n_actions = c + 1
     tls = np.zeros(c, dtype=np.int64)
-    q = qt[0]
-    cap = q.shape[0]
+    cap = q.shape[1]
     for ep in range(ep_start, ep_end):
         if n_rows[0] + max_cycles + 2 > cap:
             return ep
@@ -208,21 +207,21 @@ def train_single(
             if rand_float(rng) < eps:
                 a = rand_int(rng, n_actions)
             else:
-                a = _greedy(q, row, n_actions, rng)
+                a = _greedy(q, 0, row, n_actions, rng)
             mask, r, status = env_step(mask, tls, a, rand_int(rng, n + 1), prereq, full)
             cycles += 1
             stats[ST_STEPS] += 1
             if status == 2:
-                q[row, a] += alpha * (forbidden_reward - q[row, a])
+                q[0, row, a] += alpha * (forbidden_reward - q[0, row, a])
                 stats[ST_FORBIDDEN] += 1
                 break
             if status == 1:
-                q[row, a] += alpha * (r - q[row, a])
+                q[0, row, a] += alpha * (r - q[0, row, a])
                 stats[ST_SUCCESS] += 1
                 stats[ST_CYCLES] += cycles
                 break
             nrow = get_row(keys, rows, n_rows, 0, encode(mask, tls, n, bits), shift)
-            q[row, a] += alpha * (gamma * _max_q(q, nrow, n_actions) - q[row, a])
+            q[0, row, a] += alpha * (gamma * _max_q(q, 0, nrow, n_actions) - q[0, row, a])
             row = nrow
             if cycles >= max_cycles:
                 stats[ST_TRUNCATED] += 1
@@ -271,7 +270,7 @@ def train_multi(
                 if rand_float(rng) < eps:
                     act[i] = rand_int(rng, 2)
                 else:
-                    act[i] = _greedy(q[t], arow[i], 2, rng)
+                    act[i] = _greedy(q, t, arow[i], 2, rng)
                 if act[i] == 1:
                     sel = i  # highest index wins: TL c leaves the cell first
             a = sel + 1 if sel >= 0 else 0
@@ -294,7 +293,7 @@ def train_multi(
                 nrow = get_row(keys, rows, n_rows, t, encode_agent(mask, tls[i], n), shift)
                 if sel < 0 or i == sel:
                     ai = act[i]
-                    q[t, arow[i], ai] += alpha * (gamma * _max_q(q[t], nrow, 2) - q[t, arow[i], ai])
+                    q[t, arow[i], ai] += alpha * (gamma * _max_q(q, t, nrow, 2) - q[t, arow[i], ai])
                 arow[i] = nrow
             if cycles >= max_cycles:
                 stats[ST_TRUNCATED] += 1
@@ -304,21 +303,21 @@ def train_multi(
 
 
 @njit(cache=True, inline="always")
-def _det_greedy(q: np.ndarray, row: int, n_actions: int) -> int:
-    """Deterministic greedy action: ties go to the lowest action (None first: it is
-    always permitted); an unexplored state (row -1) gets None."""
+def det_greedy(q: np.ndarray, t: int, row: int, n_actions: int) -> int:
+    """Deterministic greedy action of row ``row`` of Q-matrix ``t``: ties go to the
+    lowest action (None first: it is always permitted); unexplored (row -1) gets None."""
     if row < 0:
         return 0
-    best = q[row, 0]
+    best = q[t, row, 0]
     choice = 0
     for a in range(1, n_actions):
-        if q[row, a] > best:
-            best = q[row, a]
+        if q[t, row, a] > best:
+            best = q[t, row, a]
             choice = a
     return choice
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def policy_action(mode, mask, tls, n, bits, shift, keys, rows, q, shared):
     """The action of a derived strategy in a full state; -1 if a table lacks the state.
 
@@ -328,12 +327,12 @@ def policy_action(mode, mask, tls, n, bits, shift, keys, rows, q, shared):
     """
     c = tls.shape[0]
     if mode == MODE_SINGLE:
-        return _det_greedy(q[0], find_row(keys, rows, 0, encode(mask, tls, n, bits), shift), c + 1)
+        return det_greedy(q, 0, find_row(keys, rows, 0, encode(mask, tls, n, bits), shift), c + 1)
     if mode == MODE_MULTI:
         for i in range(c - 1, -1, -1):
             t = 0 if shared else i
             row = find_row(keys, rows, t, encode_agent(mask, tls[i], n), shift)
-            if _det_greedy(q[t], row, 2) == 1:
+            if det_greedy(q, t, row, 2) == 1:
                 return i + 1
         return 0
     row = find_row(keys, rows, 0, encode(mask, tls, n, bits), shift)

@@ -223,4 +223,4 @@ class Learner:
         table = 0 if self.config.shared_q else agent - 1
         key = K.encode_agent(mask, part, self.n_parts)
         row = K.find_row(t.keys, t.rows, table, key, t.shift)
-        return int(K._det_greedy(t.q[table], row, 2))
+        return int(K.det_greedy(t.q, table, row, 2))
