@@ -112,6 +112,7 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
             raise CellError(f"{source}: field '{name}' is missing")
         return _Reader(data[name], f"{source}: field '{name}")
 
+    _check_product(data, source, product)
     robot, belt, motion = table("robot"), table("belt"), table("motion")
     tl1 = belt.vec("tl1_xyz_m", 3)
     direction = np.array(belt.vec("direction", 3))
@@ -164,6 +165,24 @@ def _count(reader: _Reader, key: str, default: int) -> int:
     if type(v) is not int or not 0 <= v <= 10:
         raise CellError(f"{reader.where}.{key}': expected an integer 0..10, got {v!r}")
     return v
+
+
+def _check_product(data: dict[str, Any], source: str, product: Product) -> None:
+    """A layout made for one product (optional ``[cell] product = "name"``) refuses
+    another: its part geometry and station stack would not fit."""
+    cell = data.get("cell", {})
+    if not isinstance(cell, dict):
+        raise CellError(f"{source}: field 'cell' must be a table")
+    name = cell.get("product")
+    if name is None:
+        return
+    if not isinstance(name, str):
+        raise CellError(f"{source}: field 'cell.product': expected a product name, got {name!r}")
+    if name != product.name:
+        raise CellError(
+            f"{source}: field 'cell.product': this layout is for product {name!r}, "
+            f"not {product.name!r}"
+        )
 
 
 def _parts(data: dict[str, Any], source: str, product: Product) -> tuple[PartGeometry, ...]:

@@ -93,11 +93,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write(f"sbc {args.command}: interrupted\n")
         return 130
-    if args.json:
-        print(json.dumps(result, allow_nan=False))
-    else:
-        for key, value in result.items():
-            print(f"{key}: {format_value(value)}")
+    try:
+        if args.json:
+            print(json.dumps(result, allow_nan=False))
+        else:
+            for key, value in result.items():
+                print(f"{key}: {format_value(value)}")
+        sys.stdout.flush()
+    except BrokenPipeError:
+        # The reader (e.g. `| head`) went away: not an error of ours.
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 0
 
 
