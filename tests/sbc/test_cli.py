@@ -92,3 +92,26 @@ def test_bad_argument_type_exit_2(capsys):
         main(["states", "--tls", "three"])
     assert e.value.code == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["learn", "--episodes", "-5"],
+        ["learn", "--seed", "-1"],
+        ["learn", "--tls", "0"],
+        ["learn", "--agents", "single", "--shared-q"],
+        ["learn", "--product", "/nonexistent.toml"],
+    ],
+)
+def test_refused_learn_leaves_no_output(capsys, tmp_path, argv):
+    code, _, _ = run(capsys, *argv, "--out", str(tmp_path / "cm.json"))
+    assert code == 2
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_debug_shows_the_traceback(capsys):
+    from sbc.errors import CellError
+
+    with pytest.raises(CellError):
+        main(["--debug", "states", "--tls", "0"])
