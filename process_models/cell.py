@@ -67,14 +67,15 @@ class CellLayout:
         belt: The belt box, long enough for every TL.
         belt_direction: Unit vector in which parts travel (TL1 -> TLc).
         tl_positions_m: Per TL, the point on the belt surface under a part's centre.
-        station: The assembly station box; parts are stacked on its top centre.
+        station: The assembly station box; the module is built on its top centre.
         approach_height_m: Height of the taught points above grasp poses.
         grasp_height_m: Height of the TCP above a part's bottom face when grasping.
         grasp_yaw_rad: Rotation of the grasp about world z (0: TCP x = world x).
         approach_waypoints: IK waypoints between a taught point and its grasp pose, so
             that the vertical approach and retreat stay close to a straight line.
         parts: Geometry of parts 1..n, index p - 1.
-        mount_order: Topological order of the product used to stack the parts.
+        mount_order: A topological order of the product (the order parts are laid out).
+        mount_centers_m: Per part, its centre when mounted (see :func:`mount_centers`).
         home_overrides: Optional per-robot home configuration ``(robot name, q)``.
     """
 
@@ -93,6 +94,7 @@ class CellLayout:
     approach_waypoints: int
     parts: tuple[PartGeometry, ...]
     mount_order: tuple[int, ...]
+    mount_centers_m: tuple[Vec3, ...] = ()
     home_overrides: tuple[tuple[str, tuple[float, ...]], ...] = ()
 
     @property
@@ -117,12 +119,9 @@ class CellLayout:
         return (x, y, z + self.part_geometry(part).height_m / 2)
 
     def mount_part_center_m(self, part: int) -> Vec3:
-        """Centre of ``part`` when mounted at the station (stacked in mount order)."""
+        """Centre of ``part`` when mounted at the station (see :func:`mount_centers`)."""
         self._check_part(part)
-        below = self.mount_order[: self.mount_order.index(part)]
-        z = self.station.top_z_m + sum(self.parts[p - 1].height_m for p in below)
-        x, y, _ = self.station.center_xyz_m
-        return (x, y, z + self.parts[part - 1].height_m / 2)
+        return self.mount_centers_m[part - 1]
 
     def tcp_to_part_center_m(self, part: int) -> float:
         """Part centre z minus grasping TCP z (the held part's offset along world z)."""
@@ -179,3 +178,67 @@ def mount_order(product: Product) -> tuple[int, ...]:
         order.append(ready[0])  # the product validated acyclic, so one is always ready
         done |= 1 << (ready[0] - 1)
     return tuple(order)
+
+
+def direct_predecessors(product: Product, part: int) -> tuple[int, ...]:
+    """Parts ``part`` directly depends on: its prerequisites not implied by another one
+    (the transitive reduction of the precedence relation)."""
+    pre = product.prerequisite_masks
+    need = pre[part - 1]
+    implied = 0
+    for q in range(1, product.n_parts + 1):
+        if need >> (q - 1) & 1:
+            implied |= pre[q - 1]
+    return tuple(q for q in range(1, product.n_parts + 1) if (need & ~implied) >> (q - 1) & 1)
+
+
+#: Gap between parts laid side by side on a common support.
+SIBLING_GAP_M = 0.003
+
+
+def mount_centers(
+    product: Product, parts: tuple[PartGeometry, ...], station: Box
+) -> tuple[Vec3, ...]:
+    """Where each part sits in the finished module, derived from the precedence rules.
+
+    A part without prerequisites stands on the station; a part with one direct
+    predecessor stands on it (siblings side by side along world x, across the
+    fingers' closing direction); a part with several covers them, resting on the highest
+    and centred over their footprints. So whatever valid order the parts come in, each
+    one rests on parts that are already mounted: nothing is ever placed above a gap.
+
+    Returns:
+        Centre of each part 1..n, index p - 1.
+    """
+    n = product.n_parts
+    order = mount_order(product)
+    direct = {p: direct_predecessors(product, p) for p in range(1, n + 1)}
+    centers: dict[int, Vec3] = {}
+
+    def top(q: int) -> float:
+        return centers[q][2] + parts[q - 1].height_m / 2
+
+    def place_row(row: list[int], cx: float, cy: float, z: float) -> None:
+        widths = [parts[p - 1].size_m[0] for p in row]
+        x = cx - (sum(widths) + SIBLING_GAP_M * (len(row) - 1)) / 2
+        for p, w in zip(row, widths, strict=True):
+            centers[p] = (x + w / 2, cy, z + parts[p - 1].height_m / 2)
+            x += w + SIBLING_GAP_M
+
+    sx, sy, _ = station.center_xyz_m
+    place_row([p for p in order if not direct[p]], sx, sy, station.top_z_m)
+    for q in order:  # children of q, once q itself is placed
+        kids = [p for p in order if direct[p] == (q,)]
+        if kids:
+            place_row(kids, centers[q][0], centers[q][1], top(q))
+        for p in order:
+            if len(direct[p]) > 1 and p not in centers and all(d in centers for d in direct[p]):
+                lo = min(centers[d][0] - parts[d - 1].size_m[0] / 2 for d in direct[p])
+                hi = max(centers[d][0] + parts[d - 1].size_m[0] / 2 for d in direct[p])
+                y = sum(centers[d][1] for d in direct[p]) / len(direct[p])
+                z = max(top(d) for d in direct[p])
+                centers[p] = ((lo + hi) / 2, y, z + parts[p - 1].height_m / 2)
+                kids = [k for k in order if direct[k] == (p,)]
+                if kids:
+                    place_row(kids, centers[p][0], centers[p][1], top(p))
+    return tuple(centers[p] for p in range(1, n + 1))

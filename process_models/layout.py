@@ -14,7 +14,15 @@ from typing import Any
 
 import numpy as np
 
-from process_models.cell import Box, CellLayout, PartGeometry, Rgba, mount_order
+from process_models.cell import (
+    Box,
+    CellLayout,
+    PartGeometry,
+    Rgba,
+    direct_predecessors,
+    mount_centers,
+    mount_order,
+)
 from sbc.errors import CellError
 from sbc.product import Product, validate_tls
 
@@ -23,7 +31,16 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["Box", "CellLayout", "PartGeometry", "load_layout", "mount_order", "parse_layout"]
+__all__ = [
+    "Box",
+    "CellLayout",
+    "PartGeometry",
+    "direct_predecessors",
+    "load_layout",
+    "mount_centers",
+    "mount_order",
+    "parse_layout",
+]
 
 #: Widest part the Panda hand can take (its opening is 0.08 m), with some clearance.
 MAX_GRASP_WIDTH_M = 0.075
@@ -135,6 +152,7 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
         belt.rgba("rgba", (0.15, 0.15, 0.15, 1.0)),
     )
     parts = _parts(data, source, product)
+    station = table("station").box()
     homes = data.get("home", {})
     if not isinstance(homes, dict) or not all(
         isinstance(v, list) and all(type(x) in (int, float) for x in v) for v in homes.values()
@@ -149,13 +167,14 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
         belt=belt_box,
         belt_direction=tuple(float(x) for x in direction),
         tl_positions_m=tl_pos,
-        station=table("station").box(),
+        station=station,
         approach_height_m=motion.num("approach_height_m", 0.10, lo=0.01),
         grasp_height_m=motion.num("grasp_height_m", 0.011, lo=0.0),
         grasp_yaw_rad=motion.num("grasp_yaw_rad", 0.0),
         approach_waypoints=_count(motion, "approach_waypoints", 1),
         parts=parts,
         mount_order=mount_order(product),
+        mount_centers_m=mount_centers(product, parts, station),
         home_overrides=tuple((k, tuple(float(x) for x in v)) for k, v in homes.items()),
     )
 

@@ -23,8 +23,8 @@ def test_create_by_name_returns_unconnected_backend(product, layout, panda):
 
 
 def test_unknown_name_lists_the_known_ones(product, layout, panda):
-    with pytest.raises(ConfigError, match="unknown interface 'opcua'.*kinematic.*pybullet"):
-        create_interface("opcua", product=product, layout=layout, robot=panda, seed=0)
+    with pytest.raises(ConfigError, match="unknown interface 'ros2'.*kinematic.*opcua.*pybullet"):
+        create_interface("ros2", product=product, layout=layout, robot=panda, seed=0)
 
 
 def test_bad_seed_and_bad_options_are_config_errors(product, layout, panda):

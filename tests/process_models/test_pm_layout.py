@@ -39,27 +39,72 @@ def test_tl_pitch_and_approach(product: Product):
     assert above[2, 3] - p1[2, 3] == pytest.approx(layout.approach_height_m)
 
 
-def test_mount_poses_stack_in_topological_order(product: Product):
+def _boxes_overlap(layout, p: int, q: int) -> bool:
+    cp, cq = np.array(layout.mount_part_center_m(p)), np.array(layout.mount_part_center_m(q))
+    half = (np.array(layout.part_geometry(p).size_m) + np.array(layout.part_geometry(q).size_m)) / 2
+    return bool(np.all(np.abs(cp - cq) < half - 1e-9))
+
+
+@pytest.mark.parametrize(
+    "rules",
+    [
+        None,  # the module
+        ["1 first", "3 after 2", "5 after all"],  # the gearbox example
+        ["2 after 1", "3 after 1", "4 after 2", "4 after 3"],
+        [],
+    ],
+)
+def test_every_part_rests_on_its_prerequisites(product: Product, rules):
+    """Whatever valid order the parts come in, a part never lands above a gap: it rests on
+    the station or on a direct predecessor (which is mounted before it), and no two parts
+    occupy the same space."""
+    from process_models.layout import direct_predecessors
+
+    if rules is not None:
+        from tests.conftest import make_product
+
+        product = make_product(5, rules)
     layout = load_layout(None, product, 3)
-    order = layout.mount_order
-    assert order == mount_order(product) == (1, 2, 3, 6, 7, 4, 5, 8)
-    done = 0
-    z = layout.station.top_z_m
-    for part in order:
-        assert product.can_mount(part, done)
-        done |= 1 << (part - 1)
-        h = layout.part_geometry(part).height_m
-        assert layout.mount_part_center_m(part)[2] == pytest.approx(z + h / 2)
-        tcp = layout.mount_pose(part)[2, 3]
-        assert tcp + layout.tcp_to_part_center_m(part) == pytest.approx(z + h / 2)
-        z += h
+    n = product.n_parts
+    assert layout.mount_order == mount_order(product)
+    for p in range(1, n + 1):
+        g = layout.part_geometry(p)
+        bottom = layout.mount_part_center_m(p)[2] - g.height_m / 2
+        preds = direct_predecessors(product, p)
+        if not preds:
+            assert bottom == pytest.approx(layout.station.top_z_m)
+        else:
+            tops = [
+                layout.mount_part_center_m(q)[2] + layout.part_geometry(q).height_m / 2
+                for q in preds
+            ]
+            assert bottom == pytest.approx(max(tops))
+        tcp = layout.mount_pose(p)[2, 3]
+        assert tcp + layout.tcp_to_part_center_m(p) == pytest.approx(
+            layout.mount_part_center_m(p)[2]
+        )
+        for q in range(p + 1, n + 1):
+            assert not _boxes_overlap(layout, p, q), (p, q)
+
+
+def test_module_arrangement(product: Product):
+    from process_models.layout import direct_predecessors
+
+    assert direct_predecessors(product, 8) == (4, 5, 6)
+    assert direct_predecessors(product, 4) == (7,)
+    assert direct_predecessors(product, 1) == ()
+    layout = load_layout(None, product, 3)
+    z = {p: layout.mount_part_center_m(p)[2] for p in range(1, 9)}
+    assert z[1] < z[2] < z[3] < z[7] < z[4] == z[5] < z[8]
+    assert z[6] < z[8]
 
 
 def test_parts_are_graspable(product: Product):
     layout = load_layout(None, product, 3)
     for p in range(1, product.n_parts + 1):
         g = layout.part_geometry(p)
-        assert 0.03 <= min(g.size_m[:2]) <= 0.05 and 0.01 <= g.height_m <= 0.02
+        assert 0.01 <= min(g.size_m[:2]) <= 0.075
+        assert layout.grasp_height_m < g.height_m <= 0.05
         assert len(g.rgba) == 4
 
 
@@ -87,8 +132,8 @@ def _bad(tmp_path: Path, old: str, new: str) -> Path:
         ("pitch_m = 0.10", 'pitch_m = "far"', "belt.pitch_m"),
         ("direction = [-1.0, 0.0, 0.0]", "direction = [0.0, 0.0, 1.0]", "belt.direction"),
         ("[station]", "[stationx]", "'station'"),
-        ("size_m = [0.05, 0.05, 0.015]", "size_m = [0.09, 0.09, 0.015]", "parts[0].size_m"),
-        ("size_m = [0.05, 0.05, 0.015]", "size_m = [0.05, 0.0, 0.015]", "parts[0].size_m"),
+        ("size_m = [0.07, 0.07, 0.015]", "size_m = [0.09, 0.09, 0.015]", "parts[0].size_m"),
+        ("size_m = [0.07, 0.07, 0.015]", "size_m = [0.05, 0.0, 0.015]", "parts[0].size_m"),
         ("rgba = [0.55, 0.55, 0.60, 1.0]", "rgba = [2.0, 0.5, 0.6, 1.0]", "parts[0].rgba"),
         ("approach_waypoints = 1", "approach_waypoints = -1", "motion.approach_waypoints"),
         ("[robot]", "[robot", "TOML syntax error"),
