@@ -25,6 +25,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-record", action="store_true", help="skip the GIF")
 
 
+def _args(command: Any, *argv: str) -> argparse.Namespace:
+    """Arguments for another subcommand, parsed by its own parser (so its defaults hold)."""
+    parser = argparse.ArgumentParser(prog=f"sbc {command.__name__.rsplit('.', 1)[-1]}")
+    command.add_arguments(parser)
+    return parser.parse_args(list(argv))
+
+
 def execute(args: argparse.Namespace) -> dict[str, Any]:
     from sbc.commands import evaluate, learn, run
 
@@ -35,35 +42,34 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     cm_path = out / "control_model.json"
     curve = out / "learning_curve.png"
     learned = learn.execute(
-        argparse.Namespace(
-            product=None,
-            tls=args.tls,
-            agents="multi",
-            shared_q=False,
-            episodes=None,
-            seed=seed,
-            out=str(cm_path),
-            curve=str(curve),
-            alpha=None,
-            gamma=None,
-            epsilon_end=None,
-            exploration_fraction=None,
-            max_cycles=None,
+        _args(
+            learn,
+            "--tls",
+            str(args.tls),
+            "--agents",
+            "multi",
+            "--seed",
+            str(seed),
+            "--out",
+            str(cm_path),
+            "--curve",
+            str(curve),
         )  # fmt: skip
     )
-    ev = evaluate.execute(argparse.Namespace(file=str(cm_path), episodes=10_000, seed=2024))
+    ev = evaluate.execute(_args(evaluate, str(cm_path), "--episodes", "10000", "--seed", "2024"))
     gif = None if args.no_record else out / "assembly.gif"
+    record = ["--record", str(gif)] if gif else []
     ran = run.execute(
-        argparse.Namespace(
-            file=str(cm_path),
-            interface=args.interface,
-            seed=seed,
-            gui=False,
-            record=str(gif) if gif else None,
-            max_cycles=None,
-            robot="panda",
-            layout=None,
-            log=str(out / "task_log.jsonl"),
+        _args(
+            run,
+            str(cm_path),
+            "--interface",
+            args.interface,
+            "--seed",
+            str(seed),
+            "--log",
+            str(out / "task_log.jsonl"),
+            *record,
         )  # fmt: skip
     )
     result: dict[str, Any] = {

@@ -113,3 +113,18 @@ def test_layout_of_another_product_is_refused(capsys, tmp_path):
         capsys, "run", str(cm), "--interface", "kinematic", "--layout", str(EXAMPLE / "layout.toml")
     )
     assert code == 2 and "is for product 'gearbox-5'" in err
+
+
+def test_demo_writes_everything(capsys, tmp_path):
+    """`sbc demo`: learn with three agents, evaluate, run in PyBullet, record."""
+    out = tmp_path / "demo"
+    code, res, err = cli(capsys, "demo", "--out", str(out))
+    assert code == 0, err
+    assert res["assembled"] == "true" and float(res["success"]) == 1.0
+    assert abs(float(res["gap"])) < 0.10
+    for name in ("control_model.json", "learning_curve.png", "assembly.gif", "task_log.jsonl"):
+        assert (out / name).stat().st_size > 0, name
+    from PIL import Image
+
+    with Image.open(out / "assembly.gif") as gif:
+        assert gif.n_frames > 20
