@@ -13,27 +13,11 @@ from __future__ import annotations
 import argparse
 import time
 
+from control_models.baseline import GreedyStrategy as Greedy
 from interfaces import create_interface
 from process_models import ProcessModel
 from sbc.product import default_product
 from sbc.runtime import run
-
-
-class Greedy:
-    """Pick&Place the highest-index TL whose part the rules permit, else wait."""
-
-    def __init__(self, product, tls: int) -> None:
-        self.product = product
-        self.tls = tls
-
-    def action_for(self, state: tuple[int, ...]) -> int:
-        n = self.product.n_parts
-        mask = sum(1 << (p - 1) for p in state[:n] if p)
-        for k in range(self.tls, 0, -1):
-            part = state[n + k - 1]
-            if part and self.product.can_mount(part, mask):
-                return k
-        return 0
 
 
 def main() -> None:

@@ -11,29 +11,13 @@ import math
 
 import pytest
 
+from control_models.baseline import GreedyStrategy as Greedy
 from interfaces import create_interface
 from interfaces._cell import MOUNT_TOL_M, MOUNT_TOL_RAD
 from process_models import ProcessModel
 from sbc.runtime import STOP_ACTION, run
 
 SEEDS = tuple(range(10))
-
-
-class Greedy:
-    """Pick the highest-index TL holding a part that may be mounted now."""
-
-    def __init__(self, product, tls):
-        self.product = product
-        self.tls = tls
-
-    def action_for(self, state):
-        n = self.product.n_parts
-        mask = sum(1 << (p - 1) for p in state[:n] if p)
-        for k in range(self.tls, 0, -1):
-            part = state[n + k - 1]
-            if part and self.product.can_mount(part, mask):
-                return k
-        return 0
 
 
 @pytest.fixture(scope="module")

@@ -21,6 +21,7 @@ import pytest
 
 pytest.importorskip("asyncua")
 
+from control_models.baseline import GreedyStrategy as Greedy
 from interfaces import check_interface, create_interface, register_interface  # noqa: E402
 from interfaces.conformance import smooth_segment  # noqa: E402
 from interfaces.kinematic import KinematicInterface  # noqa: E402
@@ -32,24 +33,6 @@ from sbc.runtime import run  # noqa: E402
 
 PASSWORD = secrets.token_urlsafe(12)
 LOOPBACK = "opc.tcp://127.0.0.1:0"
-
-
-class Greedy:
-    """Pick&Place from the highest-index TL whose part may be mounted now, else wait
-    (the strategy of test_e2e_backends, so this file needs no learner)."""
-
-    def __init__(self, product, tls):
-        self.product = product
-        self.tls = tls
-
-    def action_for(self, state):
-        n = self.product.n_parts
-        mask = sum(1 << (p - 1) for p in state[:n] if p)
-        for k in range(self.tls, 0, -1):
-            part = state[n + k - 1]
-            if part and self.product.can_mount(part, mask):
-                return k
-        return 0
 
 
 @pytest.fixture(autouse=True)

@@ -5,25 +5,11 @@ from __future__ import annotations
 import pybullet as pb
 import pytest
 
+from control_models.baseline import GreedyStrategy as Greedy
 from interfaces import create_interface
 from process_models import ProcessModel
 from sbc.errors import ConnectionLostError
 from sbc.runtime import run
-
-
-class Greedy:
-    """Highest permitted TL first."""
-
-    def __init__(self, product, tls):
-        self.product, self.tls = product, tls
-
-    def action_for(self, state):
-        n = self.product.n_parts
-        mask = sum(1 << (p - 1) for p in state[:n] if p)
-        for k in range(self.tls, 0, -1):
-            if self.product.can_mount(state[n + k - 1], mask):
-                return k
-        return 0
 
 
 def test_server_lost_mid_run(product):

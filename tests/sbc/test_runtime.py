@@ -9,6 +9,7 @@ import logging
 import pytest
 from PIL import Image
 
+from control_models.baseline import GreedyStrategy as Greedy
 from interfaces.kinematic import KinematicInterface
 from process_models import ProcessModel
 from sbc.cli import main
@@ -23,23 +24,6 @@ from sbc.errors import (
 from sbc.product import default_product
 from sbc.runtime import STOP_ACTION, ControlModelLike, ProcessModelLike, is_target, run
 from sbc.tasks import Move, Pick, Place, Stop, Wait
-
-
-class Greedy:
-    """Pick the highest-index TL holding a part that may be mounted now."""
-
-    def __init__(self, product, tls):
-        self.product = product
-        self.tls = tls
-
-    def action_for(self, state):
-        n = self.product.n_parts
-        mask = sum(1 << (p - 1) for p in state[:n] if p)
-        for k in range(self.tls, 0, -1):
-            part = state[n + k - 1]
-            if part and self.product.can_mount(part, mask):
-                return k
-        return 0
 
 
 class Spy(KinematicInterface):
