@@ -142,6 +142,25 @@ def env_step(mask: int, tls: np.ndarray, action: int, new_part: int, prereq: np.
 
 
 @njit(cache=True, inline="always")
+def packed_step(mask, belt, action, new_part, prereq, full, bits, belt_mask):  # noqa: ANN001
+    """:func:`env_step` on a packed belt (``tl_k`` in bits ``(k-1)*b .. k*b-1``).
+
+    Returns:
+        ``(mask', belt', status)`` with status 0 = running, 1 = complete, 2 = forbidden.
+    """
+    tl_mask = (np.int64(1) << bits) - 1
+    if action > 0:
+        sh = (action - 1) * bits
+        part = (belt >> sh) & tl_mask
+        if not permitted(part, mask, prereq):
+            return mask, belt, 2
+        mask |= np.int64(1) << (part - 1)
+        belt &= ~(tl_mask << sh)
+    belt = ((belt << bits) & belt_mask) | new_part
+    return mask, belt, 1 if mask == full else 0
+
+
+@njit(cache=True, inline="always")
 def _greedy(q: np.ndarray, t: int, row: int, n_actions: int, rng: np.ndarray) -> int:
     """Greedy action of row ``row`` of Q-matrix ``t``, ties broken uniformly at random."""
     best = q[t, row, 0]
@@ -187,46 +206,53 @@ def train_single(
     """Q-learning with one agent over the full state (formula (3)).
 
     Runs episodes ``ep_start .. ep_end - 1``; returns the next episode index, which is
-    smaller than ``ep_end`` when a table needs to grow first.
+    smaller than ``ep_end`` when a table needs to grow first. The belt is kept packed in
+    one integer, so a state's key is ``mask | belt << n`` with no per-step encoding.
     """
     full = (np.int64(1) << np.int64(n)) - 1
     n_actions = c + 1
-    tls = np.zeros(c, dtype=np.int64)
+    belt_mask = (np.int64(1) << np.int64(c * bits)) - 1
     cap = q.shape[1]
+    steps = 0
     for ep in range(ep_start, ep_end):
         if n_rows[0] + max_cycles + 2 > cap:
+            stats[ST_STEPS] += steps
             return ep
         eps = _epsilon(ep, eps_start, eps_end, decay_episodes)
         alpha = _epsilon(ep, alpha_start, alpha_end, decay_episodes)
         mask = np.int64(0)
+        belt = np.int64(0)
         for k in range(c):
-            tls[k] = rand_int(rng, n + 1)
-        row = get_row(keys, rows, n_rows, 0, encode(mask, tls, n, bits), shift)
+            belt |= np.int64(rand_int(rng, n + 1)) << np.int64(k * bits)
+        row = get_row(keys, rows, n_rows, 0, mask | (belt << n), shift)
         cycles = 0
         while True:
             if rand_float(rng) < eps:
                 a = rand_int(rng, n_actions)
             else:
                 a = _greedy(q, 0, row, n_actions, rng)
-            mask, r, status = env_step(mask, tls, a, rand_int(rng, n + 1), prereq, full)
+            mask, belt, status = packed_step(
+                mask, belt, a, rand_int(rng, n + 1), prereq, full, bits, belt_mask
+            )
             cycles += 1
-            stats[ST_STEPS] += 1
             if status == 2:
                 q[0, row, a] += alpha * (forbidden_reward - q[0, row, a])
                 stats[ST_FORBIDDEN] += 1
                 break
             if status == 1:
-                q[0, row, a] += alpha * (r - q[0, row, a])
+                q[0, row, a] += alpha * (1.0 - q[0, row, a])
                 stats[ST_SUCCESS] += 1
                 stats[ST_CYCLES] += cycles
                 break
-            nrow = get_row(keys, rows, n_rows, 0, encode(mask, tls, n, bits), shift)
+            nrow = get_row(keys, rows, n_rows, 0, mask | (belt << n), shift)
             q[0, row, a] += alpha * (gamma * _max_q(q, 0, nrow, n_actions) - q[0, row, a])
             row = nrow
             if cycles >= max_cycles:
                 stats[ST_TRUNCATED] += 1
                 break
+        steps += cycles
         stats[ST_EPISODES] += 1
+    stats[ST_STEPS] += steps
     return ep_end
 
 
