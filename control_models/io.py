@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from control_models.model import CANCEL, FORMAT, ControlModel, action_names
-from control_models.strategy import State, closure
+from control_models.strategy import State, fast_closure
 from learning.counting import feasible_masks
 from learning.model import CellModel
 from sbc.atomic import atomic_write_text
@@ -125,15 +125,15 @@ def from_json_dict(doc: Any, source: str = "<control model>") -> ControlModel:
         raise ControlModelError(f"{source}: field 'actions': expected {action_names(tls)}")
     model = CellModel(product, tls)
     table = _table(doc["strategy"], f"{source}: field 'strategy'", model)
+    from learning import kernel as K
+    from learning.evaluation import table_arrays
 
-    def missing(state: State) -> int:
-        if state not in table:
-            raise ControlModelError(
-                f"{source}: field 'strategy' misses state {list(state)}, which the strategy can reach"
-            )
-        return table[state]
-
-    closure(model, missing, lambda s, a: None)
+    fast_closure(
+        model,
+        K.MODE_TABLE,
+        table_arrays(table, product.n_parts),
+        where=f"{source}: field 'strategy'",
+    )
     seq_raw = doc["sequence"]
     if not isinstance(seq_raw, list) or not seq_raw:
         raise ControlModelError(f"{source}: field 'sequence': expected a non-empty list of tasks")

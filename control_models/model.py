@@ -125,6 +125,7 @@ def build_control_model(
     learner: dict[str, Any] | None = None,
     agent_policies: list[Callable[[State], int]] | None = None,
     metadata: dict[str, Any] | None = None,
+    table: dict[State, int] | None = None,
 ) -> ControlModel:
     """Write down a strategy as a control model.
 
@@ -137,6 +138,8 @@ def build_control_model(
         agent_policies: For c agents, each agent's strategy on ``[a_1..a_n, tl_i]``;
             tabulated over every feasible reduced state.
         metadata: Extra figures to record.
+        table: The strategy's table over every state it can meet, if already derived
+            (e.g. by :func:`control_models.strategy.fast_closure`); else derived here.
 
     Raises:
         ControlModelError: if the strategy picks a forbidden action somewhere it can reach.
@@ -149,7 +152,8 @@ def build_control_model(
             f"{model.forbidden_reason(state, action)}"
         )
 
-    table = closure(model, policy, forbidden)
+    if table is None:
+        table = closure(model, policy, forbidden)
     trace = rollout(model, lambda s: table[s], seed)
     agents = None
     if agent_policies is not None:

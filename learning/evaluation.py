@@ -26,6 +26,17 @@ def state_key(state: tuple[int, ...], n_parts: int) -> int:
     return key
 
 
+def decode_keys(keys: np.ndarray, n_parts: int, tls: int) -> list[tuple[int, ...]]:
+    """State vectors of an array of state keys (inverse of :func:`state_key`)."""
+    bits = int(n_parts).bit_length()
+    keys = np.asarray(keys, dtype=np.int64)
+    cols = [np.where((keys >> p) & 1, p + 1, 0) for p in range(n_parts)]
+    cols += [(keys >> (n_parts + k * bits)) & ((1 << bits) - 1) for k in range(tls)]
+    if not len(keys):
+        return []
+    return list(map(tuple, np.stack(cols, axis=1).tolist()))
+
+
 def table_arrays(strategy: dict[tuple[int, ...], int], n_parts: int) -> QTables:
     """A strategy table as kernel hash tables; the action sits in Q column 0."""
     cap = 1

@@ -403,3 +403,77 @@ def evaluate(mode, rng, prereq, n, c, bits, shift, keys, rows, q, shared, episod
                 break
         stats[ST_EPISODES] += 1
     return stats
+
+
+@njit(cache=True)
+def closure(mode, prereq, n, c, bits, shift, keys, rows, q, shared, capacity):  # noqa: ANN001
+    """Every non-target state reachable from any start state under a strategy (BFS).
+
+    Args:
+        mode: ``MODE_SINGLE``, ``MODE_MULTI`` or ``MODE_TABLE`` (see :func:`policy_action`).
+        capacity: Upper bound on the number of reachable states (sizes the arrays).
+
+    Returns:
+        ``(state_keys, actions, count, status, bad_key, bad_action)``: the first ``count``
+        entries are the table; status 0 = complete, 1 = the strategy picks a forbidden
+        action in ``bad_key``, 2 = a table misses ``bad_key``, 3 = more than ``capacity``.
+    """
+    full = (np.int64(1) << np.int64(n)) - 1
+    m = n + 1
+    slots = 1
+    while slots < 2 * capacity:
+        slots *= 2
+    sshift = 64 - int(np.log2(slots))
+    seen = np.full((1, slots), -1, dtype=np.int64)
+    seen_rows = np.zeros((1, slots), dtype=np.int64)
+    n_seen = np.zeros(1, dtype=np.int64)
+    queue = np.empty(capacity, dtype=np.int64)
+    out_keys = np.empty(capacity, dtype=np.int64)
+    out_actions = np.empty(capacity, dtype=np.int64)
+    tls = np.zeros(c, dtype=np.int64)
+    nxt = np.zeros(c, dtype=np.int64)
+    head = 0
+    tail = 0
+    count = 0
+    starts = m**c
+    for b in range(starts):
+        rem = b
+        for k in range(c):
+            tls[k] = rem % m
+            rem //= m
+        key = encode(0, tls, n, bits)
+        if find_row(seen, seen_rows, 0, key, sshift) < 0:
+            if tail >= capacity:
+                return out_keys, out_actions, count, 3, key, 0
+            get_row(seen, seen_rows, n_seen, 0, key, sshift)
+            queue[tail] = key
+            tail += 1
+    tl_mask = (np.int64(1) << bits) - 1
+    while head < tail:
+        key = queue[head]
+        head += 1
+        mask = key & full
+        for k in range(c):
+            tls[k] = (key >> (n + k * bits)) & tl_mask
+        if mask == full:
+            continue
+        a = policy_action(mode, mask, tls, n, bits, shift, keys, rows, q, shared)
+        if a < 0:
+            return out_keys, out_actions, count, 2, key, 0
+        if a > 0 and not permitted(tls[a - 1], mask, prereq):
+            return out_keys, out_actions, count, 1, key, a
+        out_keys[count] = key
+        out_actions[count] = a
+        count += 1
+        for new in range(m):
+            for k in range(c):
+                nxt[k] = tls[k]
+            mask2, _, _ = env_step(mask, nxt, a, new, prereq, full)
+            key2 = encode(mask2, nxt, n, bits)
+            if find_row(seen, seen_rows, 0, key2, sshift) < 0:
+                if tail >= capacity:
+                    return out_keys, out_actions, count, 3, key2, 0
+                get_row(seen, seen_rows, n_seen, 0, key2, sshift)
+                queue[tail] = key2
+                tail += 1
+    return out_keys, out_actions, count, 0, 0, 0

@@ -50,10 +50,20 @@ def control_model_from_learner(
     learner: Learner, metadata: dict[str, Any] | None = None, seed: int | None = None
 ) -> ControlModel:
     """Write down the learner's overall strategy (and, for c agents, each agent's)."""
+    from control_models.strategy import fast_closure
+    from learning import kernel as K
+    from learning.model import CellModel
+
+    mode = K.MODE_MULTI if learner.multi else K.MODE_SINGLE
+    model = CellModel(learner.product, learner.tls)
+    table = fast_closure(
+        model, mode, learner.tables, learner.config.shared_q, "the learned strategy"
+    )
     return build_control_model(
         learner.product,
         learner.tls,
         full_state_policy(learner),
+        table=table,
         seed=learner.config.seed if seed is None else seed,
         learner=learner_record(learner),
         agent_policies=agent_policies(learner) if learner.multi else None,

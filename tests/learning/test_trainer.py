@@ -99,3 +99,41 @@ def test_curve_is_recorded(chain3):
 def test_bad_config_is_refused(kw):
     with pytest.raises(ConfigError):
         LearnerConfig(**kw)
+
+
+@pytest.mark.parametrize("shared", [False, True])
+@pytest.mark.parametrize("tls", [1, 2, 3, 4, 5, 6])
+def test_multi_agent_works_for_c_up_to_6(tmp_path, tls, shared):
+    """Any c from 1 to 6: learn with c agents, write and reload the control model.
+
+    With separate Q-matrices the agents of the last TLs see few permitted parts (the
+    first agents mount them) and learn little, so the strategy drifts from the optimum
+    as c grows (see README); one shared Q-matrix stays at the optimum."""
+    from control_models import load_control_model, save_control_model
+    from learning.pipeline import control_model_from_learner
+
+    product = make_product(3, ["2 after 1", "3 after 1"])
+    learner = train(product, tls, agents="multi", shared_q=shared, episodes=4000)
+    cm = control_model_from_learner(learner)
+    path = tmp_path / "cm.json"
+    save_control_model(cm, path)
+    again = load_control_model(path)
+    assert again.tls == tls and len(again.agent_strategies) == tls
+    from learning.evaluation import evaluate_strategy
+
+    ev = evaluate_strategy(product, tls, again.strategy, episodes=2000, seed=1)
+    assert ev.success == 1.0
+    opt = solve(product, tls).optimal_mean_cycles
+    assert opt <= ev.mean_cycles * 1.01
+    assert ev.mean_cycles <= opt * (1.03 if shared else 1.35)
+
+
+def test_too_large_a_table_is_refused_clearly(monkeypatch, module):
+    import control_models.strategy as S
+    from learning.pipeline import control_model_from_learner
+    from sbc.errors import ControlModelError
+
+    monkeypatch.setattr(S, "MAX_STRATEGY_STATES", 1000)
+    learner = train(module, 2, agents="multi", episodes=3000)
+    with pytest.raises(ControlModelError, match="more than 1,000 states"):
+        control_model_from_learner(learner)
