@@ -1,0 +1,38 @@
+"""The complexity study: state counts and learning time against n, c and the learner.
+
+Reproduces and checks the paper's claims (Sections 3 and 4): with one agent and c TLs
+learning time grows like O(n^c), with c coordinated agents like O(n), independent of c.
+
+- :mod:`learning.study.grid`: what to run (products x c x learner x seeds), budgets,
+  caps and the skipped cells;
+- :mod:`learning.study.trial`: one task (exact solve or learning trial), a pure function
+  of a JSON-able dict;
+- :mod:`learning.study.backends`: where tasks run (this process, local processes, Ray);
+- :mod:`learning.study.runner`: run a grid, collect the results document;
+- :mod:`learning.study.report`: medians, growth exponents, Markdown table, PNG plots.
+
+Command line: ``sbc study complexity [--quick] [--out DIR] [--workers K]
+[--backend local|ray|serial] [--address ADDR] [--seeds S]``.
+"""
+
+from __future__ import annotations
+
+from learning.study.backends import BACKENDS, make_backend
+from learning.study.grid import GRIDS, LEARNERS, StudyGrid, full_grid, plan, quick_grid
+from learning.study.report import write_report
+from learning.study.runner import run_study
+from learning.study.trial import run_task
+
+__all__ = [
+    "BACKENDS",
+    "GRIDS",
+    "LEARNERS",
+    "StudyGrid",
+    "full_grid",
+    "make_backend",
+    "plan",
+    "quick_grid",
+    "run_study",
+    "run_task",
+    "write_report",
+]

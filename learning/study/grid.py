@@ -1,0 +1,286 @@
+"""The study grid: which products, belts, learners and seeds, with budgets and caps.
+
+A grid is plain data. :func:`plan` expands it into tasks — one exact solve per (family,
+n, c) cell and one trial per (cell, learner, seed) — and into *skipped* records for the
+cells that are not run, each with its reason, so that a report never silently drops a
+cell. Every task is a JSON-able dict; a task's outcome is a pure function of it (up to
+the measured seconds).
+
+Caps (why they exist):
+
+- The exact optimum (the convergence criterion needs it) is value iteration over all
+  ``F * (n+1)^c`` states; beyond ``max_solver_states`` memory and time explode
+  (module n = 16, c = 5: 45 M states), so the whole cell is skipped.
+- One agent over the full state learns a table of ``F * (n+1)^c`` rows; beyond
+  ``max_single_states`` or ``max_single_tls`` its episode budget would be hours.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from learning.counting import count_agent_states, count_states, feasible_masks
+from learning.families import FAMILIES, make_family
+from sbc.errors import ConfigError
+
+#: Learner names of the study: one agent; c agents with management; the same sharing Q.
+LEARNERS = ("single", "multi", "multi-shared")
+
+#: The paper's module size, where its figures apply.
+PAPER_N = 8
+
+
+@dataclass(frozen=True)
+class StudyGrid:
+    """A complexity-study grid.
+
+    Attributes:
+        name: ``"quick"`` or ``"full"`` (recorded in the results).
+        parts: Family name -> the part counts n to run.
+        tls: Belt sizes c.
+        learners: A subset of :data:`LEARNERS`.
+        seeds: Trial seeds; the training and evaluation draws of a trial derive from it.
+        epsilon: Constant exploration rate. Constant, not decaying, so that a trial's
+            training draws do not depend on its budget: a run stopped at episode e is
+            the prefix of every longer run, and episodes-to-criterion is a property of
+            the learner, not of the budget we chose.
+        alpha: Learning rate (constant).
+        gamma: Discount factor.
+        tolerance: Criterion: success 1.0 and mean cycles <= optimum * (1 + tolerance).
+        eval_episodes: Greedy evaluation episodes at each checkpoint.
+        first_checkpoint: Episodes at the first criterion check.
+        checkpoint_ratio: Checkpoints grow geometrically by this factor (relative
+            resolution of episodes-to-criterion; evaluation cost stays logarithmic).
+        episodes_per_state: Budget = this * states of the learner's (largest) table ...
+        min_episodes: ... but at least this ...
+        max_episodes: ... and at most this.
+        max_solver_states: Skip a cell whose exact optimum needs more states than this.
+        max_single_states: Skip the single agent when the environment has more states.
+        max_single_tls: Skip the single agent for c above this.
+        max_cycles: Cycle cap of an episode.
+    """
+
+    name: str
+    parts: dict[str, tuple[int, ...]]
+    tls: tuple[int, ...] = (1, 2, 3, 4, 5)
+    learners: tuple[str, ...] = LEARNERS
+    seeds: tuple[int, ...] = (1, 2, 3)
+    epsilon: float = 0.02
+    alpha: float = 0.5
+    gamma: float = 0.95
+    tolerance: float = 0.10
+    eval_episodes: int = 2000
+    first_checkpoint: int = 10
+    checkpoint_ratio: float = 2**0.25
+    episodes_per_state: int = 100
+    min_episodes: int = 20_000
+    max_episodes: int = 2_000_000
+    max_solver_states: int = 20_000_000
+    max_single_states: int = 300_000
+    max_single_tls: int = 3
+    max_cycles: int = 1000
+
+    def __post_init__(self) -> None:
+        for fam, ns in self.parts.items():
+            if fam not in FAMILIES:
+                raise ConfigError(f"study: unknown product family {fam!r}")
+            for n in ns:
+                make_family(fam, n)  # validates n
+        for c in self.tls:
+            if type(c) is not int or not 1 <= c <= 8:
+                raise ConfigError(f"study: tls must be integers in 1..8, got {c!r}")
+        for learner in self.learners:
+            if learner not in LEARNERS:
+                raise ConfigError(f"study: unknown learner {learner!r} (known: {LEARNERS})")
+        if not self.seeds or any(type(s) is not int or s < 0 for s in self.seeds):
+            raise ConfigError(f"study: seeds must be non-negative integers, got {self.seeds!r}")
+        if not 0 < self.epsilon <= 1:
+            raise ConfigError(f"study: epsilon must be in (0, 1], got {self.epsilon}")
+        if self.checkpoint_ratio <= 1:
+            raise ConfigError("study: checkpoint_ratio must be > 1")
+        if not 1 <= self.min_episodes <= self.max_episodes:
+            raise ConfigError("study: need 1 <= min_episodes <= max_episodes")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (recorded in the results)."""
+        d = asdict(self)
+        d["parts"] = {k: list(v) for k, v in self.parts.items()}
+        return d
+
+    def with_seeds(self, count: int) -> StudyGrid:
+        """The same grid with seeds 1..count."""
+        if count < 1:
+            raise ConfigError(f"--seeds: expected a positive integer, got {count}")
+        d = asdict(self)
+        d["seeds"] = tuple(range(1, count + 1))
+        return StudyGrid(**d)
+
+
+def quick_grid() -> StudyGrid:
+    """About two minutes on two cores: three families, n up to 12, c = 1..5, 5 seeds."""
+    return StudyGrid(
+        name="quick",
+        parts={
+            "module": (4, 6, 8, 10, 12),
+            "chain": (4, 6, 8, 10, 12),
+            "loose": (4, 5, 6, 7, 8),
+        },
+        tls=(1, 2, 3, 4, 5),
+        seeds=(1, 2, 3, 4, 5),
+        max_episodes=1_000_000,
+        # Solving c = 5 for n = 10 (2-3.5 M states) takes 10-16 s each; keep the quick
+        # sweep to the cells solved in a few seconds.
+        max_solver_states=1_500_000,
+    )
+
+
+def full_grid() -> StudyGrid:
+    """All three families over 3 <= n <= 16 (about an hour on two cores)."""
+    return StudyGrid(
+        name="full",
+        parts={
+            "module": (4, 6, 8, 10, 12, 14, 16),
+            "chain": (4, 6, 8, 10, 12, 14, 16),
+            "loose": (4, 5, 6, 7, 8, 9, 10),
+        },
+        tls=(1, 2, 3, 4, 5),
+        seeds=(1, 2, 3, 4, 5),
+    )
+
+
+GRIDS = {"quick": quick_grid, "full": full_grid}
+
+
+def checkpoints(first: int, ratio: float, budget: int) -> list[int]:
+    """Geometric episode checkpoints ``first, first*ratio, ...``, ending exactly at ``budget``."""
+    out: list[int] = []
+    e = float(first)
+    while int(e) < budget:
+        if not out or int(e) > out[-1]:
+            out.append(int(e))
+        e *= ratio
+    out.append(budget)
+    return out
+
+
+def learner_states(learner: str, feasible: int, n: int, c: int) -> int:
+    """Rows of the learner's largest Q-matrix if it explores everything."""
+    if learner == "single":
+        return feasible * (n + 1) ** c
+    return feasible * (n + 1)
+
+
+def budget(grid: StudyGrid, learner: str, feasible: int, n: int, c: int) -> int:
+    """Episode budget: grows with the learner's state space, within the grid's bounds."""
+    want = grid.episodes_per_state * learner_states(learner, feasible, n, c)
+    return int(min(grid.max_episodes, max(grid.min_episodes, want)))
+
+
+def learner_config(grid: StudyGrid, learner: str, seed: int, episodes: int) -> dict[str, Any]:
+    """Keyword arguments of :class:`learning.config.LearnerConfig` for one trial."""
+    return {
+        "agents": "single" if learner == "single" else "multi",
+        "shared_q": learner == "multi-shared",
+        "episodes": episodes,
+        "alpha": grid.alpha,
+        "alpha_end": grid.alpha,
+        "gamma": grid.gamma,
+        "epsilon_start": grid.epsilon,
+        "epsilon_end": grid.epsilon,
+        "exploration_fraction": 0.0,  # constant epsilon (see StudyGrid.epsilon)
+        "max_cycles": grid.max_cycles,
+        "seed": seed,
+        "eval_episodes": grid.eval_episodes,
+        # Evaluation draws derive from the trial seed too (a separate stream by purpose,
+        # see learning.seeding), so the spread over seeds includes evaluation noise.
+        "eval_seed": seed,
+        "curve_points": 1,  # the study checks the criterion at its own checkpoints
+    }
+
+
+@dataclass
+class Plan:
+    """The tasks of a grid.
+
+    Attributes:
+        solves: One solve task per cell that runs at least one learner.
+        trials: Cell key -> the trial tasks waiting for that cell's optimum.
+        skipped: Records of (cell, learner) pairs not run, with the reason.
+        cells: State counts of every (family, n, c) of the grid, run or not.
+    """
+
+    solves: list[dict[str, Any]]
+    trials: dict[tuple[str, int, int], list[dict[str, Any]]]
+    skipped: list[dict[str, Any]]
+    cells: list[dict[str, Any]]
+
+    @property
+    def n_tasks(self) -> int:
+        return len(self.solves) + sum(len(v) for v in self.trials.values())
+
+
+def cell_info(family: str, n: int, c: int) -> dict[str, Any]:
+    """State counts of one cell (cheap: no solving)."""
+    product = make_family(family, n)
+    feasible = len(feasible_masks(product))
+    return {
+        "family": family,
+        "n": n,
+        "tls": c,
+        "feasible": feasible,
+        "env_states": count_states(product, c),
+        "env_states_without_rules": count_states(product, c, rules=False),
+        "agent_states": count_agent_states(product),
+    }
+
+
+def plan(grid: StudyGrid) -> Plan:
+    """Expand a grid into solve tasks, trial tasks and skipped records (see module doc)."""
+    solves: list[dict[str, Any]] = []
+    trials: dict[tuple[str, int, int], list[dict[str, Any]]] = {}
+    skipped: list[dict[str, Any]] = []
+    cells: list[dict[str, Any]] = []
+    for family, ns in grid.parts.items():
+        for n in ns:
+            for c in grid.tls:
+                info = cell_info(family, n, c)
+                cells.append(info)
+                states = info["env_states"]
+                cell_trials: list[dict[str, Any]] = []
+                for learner in grid.learners:
+                    reason = None
+                    if states > grid.max_solver_states:
+                        reason = (
+                            f"exact optimum infeasible: F*(n+1)^c = {states:,} states "
+                            f"> cap {grid.max_solver_states:,}"
+                        )
+                    elif learner == "single" and c > grid.max_single_tls:
+                        reason = f"single agent: c = {c} > cap {grid.max_single_tls}"
+                    elif learner == "single" and states > grid.max_single_states:
+                        reason = f"single agent: {states:,} states > cap {grid.max_single_states:,}"
+                    if reason is not None:
+                        skipped.append({**info, "learner": learner, "reason": reason})
+                        continue
+                    eps = budget(grid, learner, info["feasible"], n, c)
+                    for seed in grid.seeds:
+                        cell_trials.append(
+                            {
+                                "kind": "trial",
+                                **info,
+                                "learner": learner,
+                                "seed": seed,
+                                "budget_episodes": eps,
+                                "checkpoints": checkpoints(
+                                    grid.first_checkpoint, grid.checkpoint_ratio, eps
+                                ),
+                                "tolerance": grid.tolerance,
+                                "config": learner_config(grid, learner, seed, eps),
+                            }
+                        )
+                if cell_trials:
+                    solves.append({"kind": "solve", **info})
+                    trials[(family, n, c)] = cell_trials
+    # Cheap solves first, so that trials can start while the big ones are solved.
+    solves.sort(key=lambda t: t["env_states"])
+    return Plan(solves, trials, skipped, cells)

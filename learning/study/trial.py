@@ -1,0 +1,160 @@
+"""One task of the study: an exact solve of a cell, or one learning trial.
+
+:func:`run_task` is the only function a backend runs. It takes a plain dict and returns
+a plain, strictly JSON-able dict; its outcome depends on nothing but the task (every
+random draw derives from the task's seed) — except the measured seconds. It must stay
+importable by worker processes (spawned processes, Ray workers), so it lives at module
+level and imports nothing heavy at call time that a worker would not already have.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+from learning import kernel as K
+from learning.config import LearnerConfig
+from learning.families import make_family
+from learning.solver import solve
+from learning.study.grid import LEARNERS, learner_config, quick_grid
+from learning.trainer import Evaluation, Learner
+
+_warm = False
+
+
+def warm_up() -> None:
+    """Load the compiled kernels once per process, outside every measurement.
+
+    The first call of a numba function in a process loads (or compiles) it; that would
+    otherwise land in the first trial's learning seconds and dwarf its few milliseconds.
+    """
+    global _warm
+    if _warm:
+        return
+    product = make_family("chain", 3)
+    grid = quick_grid()
+    for name in LEARNERS:
+        # The study's own config types, so that numba reuses this very specialisation.
+        cfg = LearnerConfig(**{**learner_config(grid, name, 0, 50), "eval_episodes": 5})
+        learner = Learner.create(product, 2, cfg)
+        learner.train()
+        learner.tables.grow()  # the first growth of a table runs a kernel of its own
+        learner.train(episodes=60)
+        learner.evaluate()
+    solve(product, 2)
+    _warm = True
+
+
+def run_task(task: dict[str, Any]) -> dict[str, Any]:
+    """Run a ``"solve"`` or ``"trial"`` task (see :mod:`learning.study.grid`).
+
+    Errors inside the task are returned as ``{"status": "error", ...}`` records rather
+    than raised, so that one failing cell does not lose the rest of a long study.
+    """
+    warm_up()
+    t0 = time.perf_counter()
+    try:
+        if task["kind"] == "solve":
+            out = _solve(task)
+        elif task["kind"] == "trial":
+            out = _trial(task)
+        else:
+            raise ValueError(f"unknown task kind {task['kind']!r}")
+    except Exception as exc:  # noqa: BLE001 - recorded, reported, never swallowed silently
+        out = {**_identity(task), "status": "error", "error": f"{type(exc).__name__}: {exc}"}
+    out["wall_seconds"] = time.perf_counter() - t0
+    return out
+
+
+def _identity(task: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in task.items() if k not in ("checkpoints", "config")}
+
+
+def _solve(task: dict[str, Any]) -> dict[str, Any]:
+    product = make_family(task["family"], task["n"])
+    t0 = time.perf_counter()
+    sol = solve(product, task["tls"])
+    seconds = time.perf_counter() - t0
+    return {
+        **_identity(task),
+        "status": "ok",
+        "optimum": sol.optimal_mean_cycles,
+        "solve_seconds": seconds,
+    }
+
+
+def _finite(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
+def meets(ev: Evaluation, optimum: float, tolerance: float) -> bool:
+    """The convergence criterion: every episode succeeds, mean cycles near the optimum."""
+    return ev.success == 1.0 and ev.mean_cycles <= optimum * (1.0 + tolerance)
+
+
+#: Episodes of the success pre-screens of an evaluation (see :func:`_evaluate`).
+SCREENS = (50, 400)
+
+
+def _evaluate(learner: Learner, episodes: int) -> Evaluation:
+    """Greedy evaluation with cheap exact pre-screens.
+
+    An evaluation's episodes are drawn from one fresh stream, so the first k episodes
+    of a long evaluation are exactly those of a short one. If one of them fails, the
+    long one cannot reach success 1.0 either and the criterion fails: skip it. Early,
+    bad strategies loop until the cycle cap, and this saves most of the evaluation time
+    of a trial without changing any criterion decision (the returned figures then
+    describe the screen only).
+    """
+    for k in SCREENS:
+        if episodes > k:
+            screen = learner.evaluate(episodes=k)
+            if screen.success < 1.0:
+                return screen
+    return learner.evaluate(episodes=episodes)
+
+
+def _trial(task: dict[str, Any]) -> dict[str, Any]:
+    product = make_family(task["family"], task["n"])
+    config = LearnerConfig(**task["config"])
+    optimum = float(task["optimum"])
+    tol = float(task["tolerance"])
+    learner = Learner.create(product, task["tls"], config)
+    curve: list[list[Any]] = []
+    hit: list[Any] | None = None
+    for target in task["checkpoints"]:
+        # The study's own geometric checkpoints rather than the trainer's evenly spaced
+        # curve: relative resolution stays constant from 100 to millions of episodes,
+        # and evaluations (not counted as learning time) stay few.
+        learner.train(episodes=target)
+        ev = _evaluate(learner, task["config"]["eval_episodes"])
+        point = [
+            learner.episode,
+            int(learner.stats[K.ST_STEPS]),
+            learner.train_seconds,
+            ev.success,
+            _finite(ev.mean_cycles),
+        ]
+        curve.append(point)
+        if meets(ev, optimum, tol):
+            hit = point
+            break
+    last = curve[-1]
+    return {
+        **_identity(task),
+        "status": "ok",
+        "reached": hit is not None,
+        # To criterion: None when the budget ran out first (never a made-up number).
+        "episodes": hit[0] if hit else None,
+        "steps": hit[1] if hit else None,
+        "seconds": hit[2] if hit else None,
+        "final_episodes": last[0],
+        "final_steps": last[1],
+        "final_seconds": last[2],
+        "final_success": last[3],
+        "final_mean_cycles": last[4],
+        "final_gap": (last[4] / optimum - 1.0) if last[4] is not None else None,
+        "explored_states": learner.explored_states,
+        "curve": curve,
+    }

@@ -1,0 +1,166 @@
+"""``sbc study complexity``: state counts and learning time against n, c and the learner."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+from sbc.errors import ConfigError
+
+HELP = "complexity study: states and time to learn against parts n and TLs c (tables, plots)"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("study", choices=["complexity"], help="the study to run")
+    p.add_argument("--quick", action="store_true", help="small grid: a few minutes on two cores")
+    p.add_argument(
+        "--out", default="complexity-study", metavar="DIR", help="output folder (created)"
+    )
+    p.add_argument("--workers", type=int, metavar="K", help="parallel workers (default: CPUs)")
+    p.add_argument(
+        "--backend",
+        choices=["local", "ray", "serial"],
+        default="local",
+        help="local processes (default), a Ray cluster, or this process",
+    )
+    p.add_argument(
+        "--address", metavar="ADDR", help="Ray cluster address (default: a private local Ray)"
+    )
+    p.add_argument("--seeds", type=int, metavar="S", help="seeds 1..S (default: 3 quick, 5 full)")
+    p.add_argument(
+        "--families",
+        metavar="A,B",
+        help="product families to run (default: the grid's; known: module, chain, loose)",
+    )
+    p.add_argument("--epsilon", type=float, help="constant exploration rate (default 0.02)")
+    p.add_argument(
+        "--replot",
+        metavar="RESULTS",
+        help="no new runs: rebuild table and plots in --out from a results.json",
+    )
+
+
+def _grid(args: argparse.Namespace):  # noqa: ANN202
+    from learning.study.grid import full_grid, quick_grid
+
+    grid = quick_grid() if args.quick else full_grid()
+    if args.seeds is not None:
+        grid = grid.with_seeds(args.seeds)
+    changes: dict[str, Any] = {}
+    if args.families:
+        from learning.families import FAMILIES
+
+        names = [x.strip() for x in args.families.split(",") if x.strip()]
+        for name in names:
+            if name not in FAMILIES:
+                raise ConfigError(
+                    f"--families: unknown family {name!r} (known: {', '.join(FAMILIES)})"
+                )
+        full = full_grid().parts
+        changes["parts"] = {name: grid.parts.get(name, full[name]) for name in names}
+    if args.epsilon is not None:
+        changes["epsilon"] = args.epsilon
+    return dataclasses.replace(grid, **changes) if changes else grid
+
+
+def _out_dir(path: str) -> Path:
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out: {out} is a file; expected a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--out: cannot create folder {out} ({exc.strerror})") from None
+    return out
+
+
+def _load_results(path: str) -> dict[str, Any]:
+    import json
+
+    from learning.study.runner import FORMAT
+
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"--replot: cannot read {path} ({exc.strerror})") from None
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"--replot: {path} is not JSON ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise ConfigError(f"--replot: {path} is not a study results file (format {FORMAT})")
+    return doc
+
+
+def execute(args: argparse.Namespace) -> dict[str, Any]:
+    from tqdm import tqdm
+
+    from learning.study import make_backend, run_study, write_report
+
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers: expected a positive integer, got {args.workers}")
+    if args.address is not None and args.backend != "ray":
+        raise ConfigError("--address: only valid with --backend ray")
+    if args.replot:
+        results = _load_results(args.replot)
+        return _summary(results, write_report(results, _out_dir(args.out)))
+    grid = _grid(args)
+    out = _out_dir(args.out)
+    bar = tqdm(desc=f"study {grid.name}", unit="task", disable=None, leave=False)
+
+    def progress(result: dict[str, Any]) -> None:
+        bar.update(1)
+        bar.set_postfix_str(
+            f"{result['kind']} {result['family']} n={result['n']} c={result['tls']}", refresh=False
+        )
+
+    def on_total(total: int) -> None:
+        bar.total = total
+        bar.refresh()
+
+    try:
+        with make_backend(args.backend, args.workers, args.address) as backend:
+            results = run_study(grid, backend, progress=progress, on_total=on_total)
+    finally:
+        bar.close()
+    return _summary(results, write_report(results, out))
+
+
+def _summary(results: dict[str, Any], files: dict[str, str]) -> dict[str, Any]:
+    """The command's printed results: counts, the paper's headline figures, files."""
+    from learning.study.report import aggregate, fits, paper_comparison
+
+    rows = aggregate(results)
+    ours = paper_comparison(rows, fits(rows))
+    trials = results["trials"]
+    reached = sum(1 for t in trials if t.get("reached"))
+    errors = sum(1 for t in trials + results["solves"] if t.get("status") != "ok")
+    summary: dict[str, Any] = {
+        "grid": results["grid"]["name"],
+        "backend": results["backend"],
+        "workers": results["workers"],
+        "trials": len(trials),
+        "reached": reached,
+        "not_reached": len(trials) - reached - errors,
+        "errors": errors,
+        "skipped": len(results["skipped"]),
+        "wall_seconds": results["wall_seconds"],
+    }
+    for key in (
+        "states_c1",
+        "states_c3",
+        "agent_states",
+        "ratio_single_c3_over_c1_seconds",
+        "ratio_single_c3_over_c1_steps",
+        "ratio_single_c3_over_multi_c3_seconds",
+        "ratio_single_c3_over_multi_c3_steps",
+        "ratio_multi_c3_over_single_c1_seconds",
+        "ratio_multi_c3_over_single_c1_steps",
+    ):
+        if ours.get(key) is not None:
+            summary[key] = ours[key]
+    for key, value in ours.items():
+        if key.startswith("exponent_") and value is not None:
+            summary[key] = value
+    summary.update(files)
+    return summary

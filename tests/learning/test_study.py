@@ -1,0 +1,265 @@
+"""The complexity study: grid planning, trials, backends, report and CLI on tiny grids."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from learning.study import grid as G
+from learning.study.backends import LocalBackend, SerialBackend, make_backend
+from learning.study.report import (
+    _censored_median,
+    aggregate,
+    c_dependence,
+    fits,
+    loglog_fit,
+    markdown,
+    write_report,
+)
+from learning.study.runner import FORMAT, run_study
+from learning.study.trial import run_task
+from sbc.cli import main
+from sbc.errors import ConfigError
+
+#: Measured seconds differ between runs; everything else must not.
+TIMING = {"seconds", "final_seconds", "wall_seconds", "solve_seconds"}
+
+
+def tiny(**kw) -> G.StudyGrid:
+    """A grid of a few seconds: chain n = 3, 4 and the module at n = 8."""
+    base = {
+        "name": "tiny",
+        "parts": {"chain": (3, 4), "module": (8,)},
+        "tls": (1, 3),
+        "seeds": (1, 2),
+        "eval_episodes": 500,
+        "max_episodes": 300_000,
+    }
+    return G.StudyGrid(**{**base, **kw})
+
+
+def strip(result: dict) -> dict:
+    out = {k: v for k, v in result.items() if k not in TIMING}
+    if "curve" in out:
+        out["curve"] = [[p[0], p[1], p[3], p[4]] for p in out["curve"]]
+    return out
+
+
+@pytest.fixture(scope="module")
+def serial_results() -> dict:
+    with SerialBackend() as backend:
+        return run_study(tiny(), backend)
+
+
+# -- grid and plan ------------------------------------------------------------------------
+def test_checkpoints_are_geometric_and_end_at_the_budget():
+    cps = G.checkpoints(10, 2**0.25, 1000)
+    assert cps[0] == 10 and cps[-1] == 1000
+    assert all(b > a for a, b in zip(cps, cps[1:], strict=False))
+    assert all(b / a < 1.3 for a, b in zip(cps[2:], cps[3:], strict=False))
+    assert G.checkpoints(10, 2.0, 10) == [10]
+
+
+def test_budget_grows_with_the_state_space_within_bounds():
+    grid = tiny(episodes_per_state=100, min_episodes=1000, max_episodes=50_000)
+    assert G.budget(grid, "single", 4, 3, 1) == 1600  # 100 * 4 * 4 states
+    assert G.budget(grid, "single", 2, 1, 1) == 1000  # floor
+    assert G.budget(grid, "single", 16, 8, 3) == 50_000  # cap (11664 states)
+    # one of c agents learns F (n+1) states whatever c is
+    assert G.budget(grid, "multi", 16, 8, 3) == G.budget(grid, "multi", 16, 8, 1) == 14_400
+
+
+def test_plan_skips_cells_with_reasons():
+    grid = tiny(parts={"module": (8,)}, tls=(1, 4, 5), max_solver_states=200_000)
+    p = G.plan(grid)
+    reasons = {(s["tls"], s["learner"]): s["reason"] for s in p.skipped}
+    # c = 4 (104,976 states) is solved, but one agent is capped at c = 3
+    assert "c = 4 > cap 3" in reasons[(4, "single")]
+    assert (4, "multi") not in reasons
+    # c = 5 (944,784 states): no exact optimum, so no learner runs in the cell
+    for learner in G.LEARNERS:
+        assert "exact optimum infeasible" in reasons[(5, learner)]
+        assert "944,784 states > cap 200,000" in reasons[(5, learner)]
+    assert {s["kind"] for s in p.solves} == {"solve"}
+    assert [s["tls"] for s in p.solves] == [1, 4]  # cheapest first
+    assert len(p.cells) == 3  # state counts of every cell, run or not
+    assert p.n_tasks == 2 + (3 + 2) * len(grid.seeds)
+
+
+def test_single_agent_state_cap():
+    p = G.plan(tiny(parts={"module": (8,)}, tls=(3,), max_single_states=10_000))
+    assert [s["learner"] for s in p.skipped] == ["single"]
+    assert "11,664 states > cap 10,000" in p.skipped[0]["reason"]
+
+
+def test_bad_grid_values_are_config_errors():
+    with pytest.raises(ConfigError):
+        tiny(learners=("double",))
+    with pytest.raises(ConfigError):
+        tiny(parts={"gearbox": (4,)})
+    with pytest.raises(ConfigError):
+        tiny(seeds=())
+    with pytest.raises(ConfigError):
+        tiny().with_seeds(0)
+
+
+def test_quick_grid_keeps_single_agents_within_the_caps():
+    p = G.plan(G.quick_grid())
+    for trials in p.trials.values():
+        for t in trials:
+            assert t["learner"] != "single" or (t["tls"] <= 3 and t["env_states"] <= 300_000)
+            assert t["env_states"] <= G.quick_grid().max_solver_states
+
+
+# -- trials -------------------------------------------------------------------------------
+def _trial_task(**kw) -> dict:
+    p = G.plan(tiny(**kw))
+    solve = run_task(p.solves[0])
+    assert solve["status"] == "ok"
+    return {**p.trials[(solve["family"], solve["n"], solve["tls"])][0], "optimum": solve["optimum"]}
+
+
+def test_a_trial_is_a_pure_function_of_its_task():
+    task = _trial_task(parts={"chain": (4,)}, tls=(2,), learners=("single",))
+    a, b = run_task(task), run_task(task)
+    assert a["status"] == "ok" and a["reached"]
+    assert strip(a) == strip(b)
+    json.dumps(a, allow_nan=False)
+    other = run_task({**task, "seed": 9, "config": {**task["config"], "seed": 9, "eval_seed": 9}})
+    assert strip(other)["curve"] != strip(a)["curve"]
+
+
+def test_a_trial_that_runs_out_of_budget_reports_no_number():
+    task = _trial_task(
+        parts={"module": (8,)}, tls=(3,), learners=("single",), min_episodes=20, max_episodes=20
+    )
+    r = run_task(task)
+    assert r["status"] == "ok" and r["reached"] is False
+    assert r["episodes"] is None and r["steps"] is None and r["seconds"] is None
+    assert r["final_episodes"] == 20
+
+
+def test_errors_inside_a_task_are_recorded_not_raised():
+    r = run_task({"kind": "solve", "family": "gearbox", "n": 4, "tls": 1})
+    assert r["status"] == "error" and "gearbox" in r["error"]
+
+
+# -- runner and report --------------------------------------------------------------------
+def test_serial_study_runs_every_task(serial_results):
+    r = serial_results
+    assert r["format"] == FORMAT
+    assert len(r["solves"]) == 6 and all(s["status"] == "ok" for s in r["solves"])
+    assert len(r["trials"]) == 6 * 3 * 2
+    assert all(t["status"] == "ok" and t["reached"] for t in r["trials"])
+    json.dumps(r, allow_nan=False)
+    # c = 1: the c-agent learner is one agent; same seed, same draws, same figures
+    by = {(t["family"], t["n"], t["tls"], t["learner"], t["seed"]): t for t in r["trials"]}
+    for (fam, n, c, learner, seed), t in by.items():
+        if c == 1 and learner != "single":
+            assert t["steps"] == by[(fam, n, c, "single", seed)]["steps"]
+
+
+def test_local_backend_gives_the_serial_results(serial_results):
+    grid = tiny(parts={"chain": (3, 4)})
+    with LocalBackend(workers=2) as backend:
+        local = run_study(grid, backend)
+    assert local["workers"] == 2
+    serial = [t for t in serial_results["trials"] if t["family"] == "chain"]
+    assert [strip(t) for t in local["trials"]] == [strip(t) for t in serial]
+
+
+def test_aggregate_fits_and_markdown(serial_results):
+    rows = aggregate(serial_results)
+    assert len(rows) == 6 * 3
+    row = next(r for r in rows if (r["family"], r["n"], r["tls"]) == ("module", 8, 3))
+    assert row["env_states"] == 11664 and row["agent_states"] == 144
+    assert row["reached"] == row["seeds"] == 2
+    assert row["steps_min"] <= row["steps_median"] <= row["steps_max"]
+    text = markdown(serial_results)
+    assert "| states, c = 1 | 144 | 144 |" in text
+    assert "| states, c = 3 | 11644 (144 · 81 = 11664) | 11,664 |" in text
+    assert "| states without rules, c = 1 | 2^n (n+1) − n = 2296 | 2,296 |" in text
+    assert "not run" not in text.split("## Growth")[0]
+    assert "c = 4 > cap" not in text  # nothing was skipped in this grid
+    deps = c_dependence(rows)
+    assert any(d["steps_ratio"].get("3") for d in deps if d["learner"] == "multi")
+    assert {f["tls"] for f in fits(rows, min_points=2)} == {1, 3}
+
+
+def test_write_report_writes_table_plots_and_json(serial_results, tmp_path):
+    files = write_report(serial_results, tmp_path)
+    for key in ("results", "table", "states_plot", "time_plot_module", "c_plot_chain"):
+        assert (tmp_path / files[key].split("/")[-1]).stat().st_size > 0
+    doc = json.loads((tmp_path / "results.json").read_text())
+    assert doc["summary"]["ours"]["states_c3"] == 11664
+    assert (tmp_path / "time_vs_n_chain.png").read_bytes()[:4] == b"\x89PNG"
+    assert not list(tmp_path.glob(".*tmp"))  # atomic writes leave no temporaries
+
+
+def test_loglog_fit_and_censored_median():
+    slope, intercept, r2 = loglog_fit([2, 4, 8, 16], [3 * n**2 for n in (2, 4, 8, 16)])
+    assert slope == pytest.approx(2) and math.exp(intercept) == pytest.approx(3)
+    assert r2 == pytest.approx(1)
+    assert _censored_median([1, None, 3]) == 3
+    assert _censored_median([1, None, None]) is None
+    assert _censored_median([1, 2, None, None]) is None
+
+
+# -- CLI ----------------------------------------------------------------------------------
+def test_cli_quick_on_a_tiny_grid(monkeypatch, tmp_path, capsys):
+    monkeypatch.setattr(G, "quick_grid", lambda: tiny(parts={"chain": (3, 4, 5)}, tls=(1, 2)))
+    out = tmp_path / "study"
+    code = main(["study", "complexity", "--quick", "--backend", "serial", "--out", str(out)])
+    lines = dict(x.split(": ", 1) for x in capsys.readouterr().out.splitlines())
+    assert code == 0
+    assert lines["grid"] == "tiny" and lines["errors"] == "0"
+    assert int(lines["trials"]) == 3 * 2 * 3 * 2
+    assert (out / "table.md").exists() and (out / "time_vs_n_chain.png").exists()
+    # rebuild the report from the JSON alone
+    code = main(["study", "complexity", "--replot", str(out / "results.json"), "--out", str(out)])
+    assert code == 0 and "trials: 36" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--address", "auto"], "--address: only valid with --backend ray"),
+        (["--workers", "0"], "--workers"),
+        (["--seeds", "0"], "--seeds"),
+        (["--families", "gearbox"], "unknown family"),
+        (["--replot", "missing.json"], "cannot read"),
+    ],
+)
+def test_cli_errors_are_one_line(tmp_path, capsys, argv, message):
+    code = main(["study", "complexity", "--quick", "--out", str(tmp_path), *argv])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+
+
+def test_cli_out_must_be_a_folder(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("x")
+    assert main(["study", "complexity", "--quick", "--out", str(f)]) == 2
+    assert "is a file" in capsys.readouterr().err
+
+
+def test_unknown_backend():
+    with pytest.raises(ConfigError):
+        make_backend("slurm")
+
+
+# -- Ray ----------------------------------------------------------------------------------
+def test_ray_backend_on_a_local_instance(serial_results):
+    pytest.importorskip("ray")
+    grid = tiny(parts={"chain": (3, 4)})
+    with make_backend("ray", workers=1) as backend:
+        assert backend.name == "ray" and backend.workers == 1
+        results = run_study(grid, backend)
+    import ray
+
+    assert not ray.is_initialized()  # the backend shut down the instance it started
+    serial = [t for t in serial_results["trials"] if t["family"] == "chain"]
+    assert [strip(t) for t in results["trials"]] == [strip(t) for t in serial]
+    assert results["backend"] == "ray"
