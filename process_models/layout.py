@@ -7,7 +7,6 @@ poses with the tool pointing down (TCP z axis = -world z). See ``data/README.md`
 
 from __future__ import annotations
 
-import sys
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -25,11 +24,7 @@ from process_models.cell import (
 )
 from sbc.errors import CellError
 from sbc.product import Product, validate_tls
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from sbc.textfile import parse_toml, read_text
 
 __all__ = [
     "Box",
@@ -68,14 +63,8 @@ def load_layout(path: str | Path | None, product: Product, tls: int) -> CellLayo
         text, source = res.read_text(encoding="utf-8"), "layout_default.toml (default layout)"
     else:
         source = str(path)
-        try:
-            text = Path(path).read_text(encoding="utf-8")
-        except OSError as exc:
-            raise CellError(f"{source}: cannot read layout file ({exc.strerror})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise CellError(f"{source}: TOML syntax error: {exc}") from None
+        text = read_text(path, CellError, "layout file")
+    data = parse_toml(text, source, CellError)
     return parse_layout(data, source, product, validate_tls(tls, f"{source}: tls"))
 
 

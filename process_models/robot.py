@@ -9,7 +9,6 @@ from the URDF unless the configuration overrides them. See ``data/robots/README.
 from __future__ import annotations
 
 import dataclasses
-import sys
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -21,11 +20,7 @@ import yourdfpy
 from process_models import urdf as urdf_files
 from process_models.kinematics import JointChain, extract_chain, pose_from_xyz_rpy
 from sbc.errors import CellError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from sbc.textfile import load_toml
 
 #: Robots shipped in ``process_models/data/robots``.
 BUILTIN_ROBOTS = ("panda", "ur5")
@@ -127,12 +122,7 @@ def load_robot(name_or_path: str | Path) -> RobotModel:
             raise CellError(
                 f"robot {text_name!r}: unknown; expected one of {list(BUILTIN_ROBOTS)} or a TOML path"
             )
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise CellError(f"{path}: cannot read robot file ({exc.strerror})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise CellError(f"{path}: TOML syntax error: {exc}") from None
+    data = load_toml(path, CellError, "robot file")
     return _parse_robot(data, path)
 
 

@@ -21,18 +21,13 @@ numbered 1..n without gaps, because the state vector stores part p at position p
 from __future__ import annotations
 
 import re
-import sys
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from sbc.errors import CellError, ProductError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from sbc.textfile import parse_toml, read_text
 
 #: Upper bounds that keep state keys inside one 64-bit integer (n bits + c * 5 bits).
 MAX_PARTS = 24
@@ -324,16 +319,9 @@ def load_product(path: str | Path | None = None) -> tuple[Product, Cell | None]:
         text = resources.files("sbc.data").joinpath("module8.toml").read_text(encoding="utf-8")
         source = "module8.toml (default product)"
     else:
-        p = Path(path)
-        source = str(p)
-        try:
-            text = p.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ProductError(f"{source}: cannot read product file ({exc.strerror})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ProductError(f"{source}: TOML syntax error: {exc}") from None
+        source = str(path)
+        text = read_text(path, ProductError, "product file")
+    data = parse_toml(text, source, ProductError)
     return parse_product(data, source)
 
 
