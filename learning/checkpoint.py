@@ -13,11 +13,12 @@ from typing import Any
 import numpy as np
 
 from learning.config import LearnerConfig
+from learning.kernel import N_STATS
 from learning.qtable import QTables
 from learning.trainer import CurvePoint, Evaluation, Learner
 from sbc.atomic import atomic_write_with
 from sbc.errors import CheckpointError, InputError
-from sbc.product import Product
+from sbc.product import Product, validate_tls
 
 FORMAT = "sbc.checkpoint/1"
 _EVAL_FIELDS = ("episodes", "success", "mean_cycles", "forbidden", "truncated", "missing")
@@ -52,49 +53,59 @@ def save_checkpoint(learner: Learner, path: str | Path) -> None:
     atomic_write_with(path, lambda fh: np.savez(fh, **arrays))
 
 
+def _bad(p: Path, what: str) -> CheckpointError:
+    return CheckpointError(f"{p}: {what}")
+
+
 def load_checkpoint(path: str | Path) -> Learner:
-    """Rebuild a learner from a checkpoint.
+    """Rebuild a learner from a checkpoint, checking every array before any kernel sees it.
 
     Raises:
-        CheckpointError: for a missing, corrupt or foreign file.
+        CheckpointError: for a missing, corrupt, foreign or inconsistent file.
     """
     p = Path(path)
+    if not p.is_file():
+        raise _bad(p, "checkpoint not found")
     try:
         with np.load(p, allow_pickle=False) as data:
+            if not isinstance(data, np.lib.npyio.NpzFile):
+                raise _bad(p, "not a .npz checkpoint")
             arrays = {k: data[k] for k in data.files}
-    except FileNotFoundError:
-        raise CheckpointError(f"{p}: checkpoint not found") from None
-    except (OSError, ValueError, EOFError) as exc:
-        raise CheckpointError(f"{p}: not a readable .npz checkpoint ({exc})") from None
+    except CheckpointError:
+        raise
+    except Exception as exc:  # noqa: BLE001  (zip, npy and OS errors alike: a bad file)
+        raise _bad(p, f"not a readable .npz checkpoint ({type(exc).__name__}: {exc})") from None
     need = {"meta", "keys", "rows", "n_rows", "q", "rng", "stats", "curve"}
     if not need <= set(arrays):
-        raise CheckpointError(f"{p}: missing arrays {sorted(need - set(arrays))}")
+        raise _bad(p, f"missing arrays {sorted(need - set(arrays))}")
     try:
         meta: dict[str, Any] = json.loads(str(arrays["meta"]))
     except ValueError:
-        raise CheckpointError(f"{p}: field 'meta' is not JSON") from None
+        raise _bad(p, "field 'meta' is not JSON") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise CheckpointError(f"{p}: field 'format': expected {FORMAT!r}")
+        raise _bad(p, f"field 'format': expected {FORMAT!r}")
     try:
         product = Product.from_dict(meta["product"], f"{p}: product")
+        tls = validate_tls(meta["tls"], f"{p}: field 'tls'")
         config = LearnerConfig(**meta["config"])
-        tls = int(meta["tls"])
-        episode = int(meta["episode"])
-    except (KeyError, TypeError) as exc:
-        raise CheckpointError(f"{p}: bad metadata ({exc})") from None
+        episode = meta["episode"]
+        train_seconds = float(meta.get("train_seconds", 0.0))
+    except KeyError as exc:
+        raise _bad(p, f"field {exc} is missing") from None
+    except (TypeError, ValueError) as exc:
+        raise _bad(p, f"bad metadata ({exc})") from None
     except InputError as exc:
         raise CheckpointError(str(exc)) from None
-    q = arrays["q"]
-    tables_expected = 1 if config.agents == "single" or config.shared_q else tls
-    actions_expected = tls + 1 if config.agents == "single" else 2
-    if q.ndim != 3 or q.shape[0] != tables_expected or q.shape[2] != actions_expected:
-        raise CheckpointError(f"{p}: Q-matrices of shape {q.shape} do not fit the recorded learner")
-    if arrays["keys"].shape != (q.shape[0], 2 * q.shape[1]) or arrays["rng"].dtype != np.uint64:
-        raise CheckpointError(f"{p}: DS arrays do not fit the Q-matrices")
-    tables = QTables.from_arrays(
-        arrays["keys"].astype(np.int64), arrays["rows"].astype(np.int64),
-        arrays["n_rows"].astype(np.int64), q.astype(np.float64),
-    )  # fmt: skip
+    if type(episode) is not int or not 0 <= episode <= config.resolved_episodes(tls):
+        raise _bad(p, f"field 'episode': {episode!r} is not an episode of this run")
+    tables = _check_tables(p, arrays, config, tls)
+    rng, stats, curve_raw = arrays["rng"], arrays["stats"], arrays["curve"]
+    if rng.shape != (1,) or rng.dtype != np.uint64:
+        raise _bad(p, "array 'rng' must hold one uint64")
+    if stats.shape != (N_STATS,) or stats.dtype != np.int64 or (stats < 0).any():
+        raise _bad(p, f"array 'stats' must hold {N_STATS} non-negative int64 counters")
+    if curve_raw.ndim != 2 or curve_raw.shape[1] != 3 + len(_EVAL_FIELDS):
+        raise _bad(p, "array 'curve' has the wrong shape")
     curve = [
         CurvePoint(
             int(r[0]),
@@ -102,10 +113,34 @@ def load_checkpoint(path: str | Path) -> Learner:
             float(r[2]),
             Evaluation(int(r[3]), float(r[4]), float(r[5]), int(r[6]), int(r[7]), int(r[8])),
         )  # fmt: skip
-        for r in arrays["curve"]
+        for r in curve_raw
     ]
-    learner = Learner(
-        product, tls, config, tables, arrays["rng"].copy(), episode,
-        arrays["stats"].astype(np.int64), float(meta.get("train_seconds", 0.0)), curve,
-    )  # fmt: skip
-    return learner
+    return Learner(
+        product, tls, config, tables, rng.copy(), episode, stats.copy(), train_seconds, curve
+    )
+
+
+def _check_tables(
+    p: Path, arrays: dict[str, np.ndarray], config: LearnerConfig, tls: int
+) -> QTables:
+    """The Q-matrices and DS, checked so that the kernels can trust them."""
+    q, keys, rows, n_rows = arrays["q"], arrays["keys"], arrays["rows"], arrays["n_rows"]
+    tables = 1 if config.agents == "single" or config.shared_q else tls
+    actions = tls + 1 if config.agents == "single" else 2
+    if q.ndim != 3 or q.shape[0] != tables or q.shape[2] != actions or q.dtype != np.float64:
+        raise _bad(p, f"Q-matrices of shape {q.shape} do not fit the recorded learner")
+    cap = q.shape[1]
+    if cap < 1 or cap & (cap - 1) or not np.isfinite(q).all():
+        raise _bad(p, "Q-matrices must have a power-of-two row count and finite values")
+    for name, arr in (("keys", keys), ("rows", rows)):
+        if arr.shape != (tables, 2 * cap) or arr.dtype != np.int64:
+            raise _bad(p, f"array {name!r} does not fit the Q-matrices")
+    if n_rows.shape != (tables,) or n_rows.dtype != np.int64:
+        raise _bad(p, "array 'n_rows' does not fit the Q-matrices")
+    used = keys != -1
+    if (used.sum(axis=1) != n_rows).any() or (n_rows > cap).any() or (keys < -1).any():
+        raise _bad(p, "the DS (keys) and the explored-state counts disagree")
+    rows_used = np.where(used, rows, 0)
+    if (rows_used < 0).any() or (np.where(used, rows, -1) >= n_rows[:, None]).any():
+        raise _bad(p, "the DS points at Q rows that do not exist")
+    return QTables.from_arrays(keys.copy(), rows.copy(), n_rows.copy(), q.copy())

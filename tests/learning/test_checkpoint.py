@@ -85,3 +85,55 @@ def test_sigint_then_resume_gives_the_same_file(tmp_path):
     )
     assert done.returncode == 0, done.stderr
     assert out.read_bytes() == ref.read_bytes()
+
+
+@pytest.fixture(scope="module")
+def good_checkpoint(tmp_path_factory, module):
+    learner = Learner.create(module, 2, LearnerConfig(episodes=2000, curve_points=2))
+    learner.train(episodes=1000)
+    path = tmp_path_factory.mktemp("ck") / "good.npz"
+    save_checkpoint(learner, path)
+    with np.load(path) as data:
+        return path, {k: data[k] for k in data.files}
+
+
+def _rewrite(tmp_path, arrays, **changes):
+    out = tmp_path / "changed.npz"
+    np.savez(out, **{**arrays, **changes})
+    return out
+
+
+@pytest.mark.parametrize(
+    ("change", "needle"),
+    [
+        (lambda a: {"rng": np.zeros(3, dtype=np.uint64)}, "rng"),
+        (lambda a: {"stats": a["stats"][:3]}, "stats"),
+        (lambda a: {"keys": np.zeros_like(a["keys"])}, "DS"),  # no free slot: would hang
+        (lambda a: {"rows": a["rows"] + 10**6}, "Q rows that do not exist"),
+        (lambda a: {"q": a["q"][:, :, :2]}, "Q-matrices"),
+        (lambda a: {"q": np.full_like(a["q"], np.nan)}, "finite"),
+        (lambda a: {"n_rows": a["n_rows"] + 1}, "DS"),
+        (lambda a: {"meta": np.array(str(a["meta"]).replace('"tls": 2', '"tls": 0'))}, "tls"),
+        (lambda a: {"meta": np.array("{not json")}, "not JSON"),
+        (lambda a: {"curve": np.zeros((2, 3))}, "curve"),
+    ],
+)
+def test_inconsistent_checkpoints_are_refused(tmp_path, good_checkpoint, change, needle):
+    _, arrays = good_checkpoint
+    path = _rewrite(tmp_path, arrays, **change(arrays))
+    with pytest.raises(CheckpointError, match=needle):
+        load_checkpoint(path)
+
+
+def test_truncated_and_foreign_files_are_refused(tmp_path, good_checkpoint):
+    path, _ = good_checkpoint
+    cut = tmp_path / "cut.npz"
+    cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    with pytest.raises(CheckpointError, match="not a readable"):
+        load_checkpoint(cut)
+    npy = tmp_path / "plain.npz"
+    with open(npy, "wb") as fh:
+        np.save(fh, np.zeros(3))
+    with pytest.raises(CheckpointError):
+        load_checkpoint(npy)
+    assert load_checkpoint(path).episode == 1000
