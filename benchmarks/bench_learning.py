@@ -61,7 +61,12 @@ def main() -> None:
         r10, r1, sps = [], [], []
         for seed in range(1, args.seeds + 1):
             cfg = LearnerConfig(
-                agents=agents, shared_q=shared, episodes=episodes, seed=seed, curve_points=100
+                agents=agents,
+                shared_q=shared,
+                episodes=episodes,
+                seed=seed,
+                curve_points=100,
+                curve_eval_episodes=5000,
             )
             learner = Learner.create(product, tls, cfg)
             learner.train()

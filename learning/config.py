@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
@@ -24,8 +25,8 @@ class LearnerConfig:
         shared_q: Multi-agent only: the identical agents share one Q-matrix.
         episodes: Training episodes; None picks ``DEFAULT_EPISODES[agents]`` scaled by c.
         alpha: Learning rate at episode 0.
-        alpha_end: Learning rate after the decay (same linear schedule as epsilon); a
-            decaying rate lets the Q-values settle despite the random part feed.
+        alpha_end: Learning rate after the decay (same linear schedule as epsilon); None
+            keeps ``alpha`` constant (the default: it learned fastest in our runs).
         gamma: Discount factor.
         epsilon_start: Exploration rate at episode 0 (epsilon-greedy).
         epsilon_end: Exploration rate after the decay.
@@ -33,7 +34,9 @@ class LearnerConfig:
         max_cycles: Cycle cap that truncates an episode.
         forbidden_reward: Finite stand-in for the paper's -inf (explicit terminal update).
         seed: The one seed every random draw of training derives from.
-        eval_episodes: Episodes per greedy evaluation (learning curve, final figures).
+        eval_episodes: Episodes of the final greedy evaluation.
+        curve_eval_episodes: Episodes per learning-curve evaluation (cheaper, so that the
+            curve never costs more than the training it watches).
         eval_seed: Seed of the evaluation episodes (common to all points of a curve).
         curve_points: Number of learning-curve evaluations during training.
     """
@@ -42,7 +45,7 @@ class LearnerConfig:
     shared_q: bool = False
     episodes: int | None = None
     alpha: float = 0.5
-    alpha_end: float = 0.5
+    alpha_end: float | None = None
     gamma: float = 0.95
     epsilon_start: float = 1.0
     epsilon_end: float = 0.02
@@ -51,6 +54,7 @@ class LearnerConfig:
     forbidden_reward: float = FORBIDDEN_REWARD
     seed: int = 1
     eval_episodes: int = 5000
+    curve_eval_episodes: int = 1000
     eval_seed: int = 12345
     curve_points: int = 40
 
@@ -65,9 +69,17 @@ class LearnerConfig:
             v = getattr(self, name)
             if type(v) is not int or v < 0:
                 raise ConfigError(f"{name}: expected a non-negative integer, got {v!r}")
+        for name in ("alpha", "gamma", "epsilon_start", "epsilon_end", "exploration_fraction",
+                     "forbidden_reward"):  # fmt: skip
+            v = getattr(self, name)
+            if type(v) not in (int, float) or not math.isfinite(v):
+                raise ConfigError(f"{name}: expected a finite number, got {v!r}")
+        if self.alpha_end is not None and (
+            type(self.alpha_end) not in (int, float) or not 0 < self.alpha_end <= self.alpha
+        ):
+            raise ConfigError(f"alpha_end: expected 0 < alpha_end <= alpha, got {self.alpha_end!r}")
         checks = {
             "alpha": 0 < self.alpha <= 1,
-            "alpha_end": 0 < self.alpha_end <= self.alpha,
             "gamma": 0 < self.gamma <= 1,
             "epsilon_start": 0 <= self.epsilon_start <= 1,
             "epsilon_end": 0 <= self.epsilon_end <= self.epsilon_start,
@@ -77,7 +89,7 @@ class LearnerConfig:
         for name, ok in checks.items():
             if not ok:
                 raise ConfigError(f"{name}: value {getattr(self, name)!r} is out of range")
-        for name in ("max_cycles", "eval_episodes", "curve_points"):
+        for name in ("max_cycles", "eval_episodes", "curve_eval_episodes", "curve_points"):
             v = getattr(self, name)
             if type(v) is not int or v < 1:
                 raise ConfigError(f"{name}: expected a positive integer, got {v!r}")
@@ -89,6 +101,11 @@ class LearnerConfig:
         if self.agents == "multi":
             return int(DEFAULT_EPISODES["multi"])
         return int(DEFAULT_EPISODES["single"].get(tls, _SINGLE_BEYOND))
+
+    @property
+    def final_alpha(self) -> float:
+        """The learning rate at the end of the decay."""
+        return self.alpha if self.alpha_end is None else self.alpha_end
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form (recorded in control-model files)."""

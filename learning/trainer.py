@@ -124,7 +124,7 @@ class Learner:
                 self.rng, self.prereq, self.n_parts, self.tls,
             )  # fmt: skip
             common = (
-                t.keys, t.rows, t.n_rows, t.q, self.episode, ep_end, cfg.alpha, cfg.alpha_end, cfg.gamma,
+                t.keys, t.rows, t.n_rows, t.q, self.episode, ep_end, cfg.alpha, cfg.final_alpha, cfg.gamma,
                 cfg.epsilon_start, cfg.epsilon_end, decay, cfg.max_cycles,
                 cfg.forbidden_reward, self.stats,
             )  # fmt: skip

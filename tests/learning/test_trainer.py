@@ -12,7 +12,15 @@ from tests.conftest import make_product
 
 
 def train(product, tls, **kw) -> Learner:
-    cfg = LearnerConfig(**{"episodes": 20_000, "eval_episodes": 2000, "curve_points": 5, **kw})
+    cfg = LearnerConfig(
+        **{
+            "episodes": 20_000,
+            "eval_episodes": 2000,
+            "curve_eval_episodes": 2000,
+            "curve_points": 5,
+            **kw,
+        }
+    )
     learner = Learner.create(product, tls, cfg)
     learner.train()
     return learner
@@ -137,3 +145,17 @@ def test_too_large_a_table_is_refused_clearly(monkeypatch, module):
     learner = train(module, 2, agents="multi", episodes=3000)
     with pytest.raises(ControlModelError, match="more than 1,000 states"):
         control_model_from_learner(learner)
+
+
+def test_alpha_alone_keeps_a_constant_rate():
+    cfg = LearnerConfig(alpha=0.3)
+    assert cfg.final_alpha == 0.3
+    assert LearnerConfig(alpha=0.3, alpha_end=0.1).final_alpha == 0.1
+    with pytest.raises(ConfigError, match="alpha_end"):
+        LearnerConfig(alpha=0.3, alpha_end=0.4)
+
+
+@pytest.mark.parametrize("value", [float("-inf"), float("nan")])
+def test_non_finite_forbidden_reward_is_refused(value):
+    with pytest.raises(ConfigError, match="finite"):
+        LearnerConfig(forbidden_reward=value)
