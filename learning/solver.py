@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 
 from learning.counting import feasible_masks
+from sbc.errors import ConfigError
 from sbc.product import Product, validate_tls
 
 
@@ -124,11 +125,33 @@ class Solution:
         return float(self.values[i, self.belt_index(tl_parts)])
 
 
+#: Largest state space the solver takes on (about 10 bytes of memory a state).
+MAX_SOLVER_STATES = 50_000_000
+
+
 def solve(product: Product, tls: int, tol: float = 1e-10, max_iter: int = 100_000) -> Solution:
-    """Value iteration for the minimal expected number of cycles (see module doc)."""
+    """Value iteration for the minimal expected number of cycles (see module doc).
+
+    Raises:
+        ConfigError: if the state space exceeds ``MAX_SOLVER_STATES``.
+    """
     validate_tls(tls)
     masks = np.array(feasible_masks(product), dtype=np.int64)
+    states = len(masks) * (product.n_parts + 1) ** tls
+    if states > MAX_SOLVER_STATES:
+        raise ConfigError(
+            f"the exact solver would need {states:,} states for c = {tls} "
+            f"(limit {MAX_SOLVER_STATES:,}); use fewer TLs or parts"
+        )
     prereq = np.array(product.prerequisite_masks, dtype=np.int64)
     v, pol = _solve(masks, masks, prereq, product.n_parts, tls, tol, max_iter)
     start = float(v[0].mean())
     return Solution(product, tls, masks, v, pol, start)
+
+
+def optimum_if_feasible(product: Product, tls: int) -> float | None:
+    """The optimal expected cycles, or None when the state space is too large to solve."""
+    try:
+        return solve(product, tls).optimal_mean_cycles
+    except ConfigError:
+        return None

@@ -75,8 +75,8 @@ def aggregate(results: dict[str, Any]) -> list[dict[str, Any]]:
             "budget_episodes": ts[0]["budget_episodes"],
             "optimum": optimum.get(key[:3]),
         }
-        for m in METRICS:
-            vals = [t[m] if t.get("status") == "ok" else None for t in ts]
+        for m in (*METRICS, "cpu_seconds"):
+            vals = [t.get(m) if t.get("status") == "ok" else None for t in ts]
             hits = [v for v in vals if v is not None]
             row[f"{m}_median"] = _censored_median(vals)
             row[f"{m}_min"] = min(hits) if hits else None
@@ -329,7 +329,7 @@ def markdown(results: dict[str, Any]) -> str:
     for c in range(1, 6):
         if f"exponent_multi_c{c}" in cmp_:
             lines.append(
-                f"| growth of time in n, {c} agents | O(n): exponent 1 for every c | "
+                f"| growth of time in n, c = {c} agents | O(n): exponent 1 for every c | "
                 f"{_fit_str(cmp_.get(f'exponent_multi_c{c}'), cmp_.get(f'r2_multi_c{c}'))} |"
             )
     lines += [

@@ -11,6 +11,7 @@ from typing import Any
 
 from learning.study.backends import Backend
 from learning.study.grid import StudyGrid, plan
+from learning.study.trial import CURVE_COLUMNS
 
 #: Version tag of the results document (``results.json``).
 FORMAT = "sbc.complexity-study/1"
@@ -105,6 +106,7 @@ def run_study(
         "workers": backend.workers,
         "started": started,
         "wall_seconds": time.perf_counter() - t0,
+        "curve_columns": list(CURVE_COLUMNS),
         "cells": p.cells,
         "solves": solves,
         "trials": trials,

@@ -93,6 +93,9 @@ def meets(ev: Evaluation, optimum: float, tolerance: float) -> bool:
     return ev.success == 1.0 and ev.mean_cycles <= optimum * (1.0 + tolerance)
 
 
+#: Columns of a trial's ``curve`` (one row per checkpoint evaluated).
+CURVE_COLUMNS = ("episodes", "steps", "seconds", "success", "mean_cycles", "cpu_seconds")
+
 #: Episodes of the success pre-screens of an evaluation (see :func:`_evaluate`).
 SCREENS = (50, 400)
 
@@ -123,11 +126,16 @@ def _trial(task: dict[str, Any]) -> dict[str, Any]:
     learner = Learner.create(product, task["tls"], config)
     curve: list[list[Any]] = []
     hit: list[Any] | None = None
+    cpu = 0.0
     for target in task["checkpoints"]:
         # The study's own geometric checkpoints rather than the trainer's evenly spaced
         # curve: relative resolution stays constant from 100 to millions of episodes,
         # and evaluations (not counted as learning time) stay few.
+        c0 = time.process_time()
         learner.train(episodes=target)
+        # CPU seconds beside the learner's wall seconds: insensitive to other processes
+        # sharing the cores, which the wall clock is not.
+        cpu += time.process_time() - c0
         ev = _evaluate(learner, task["config"]["eval_episodes"])
         point = [
             learner.episode,
@@ -135,6 +143,7 @@ def _trial(task: dict[str, Any]) -> dict[str, Any]:
             learner.train_seconds,
             ev.success,
             _finite(ev.mean_cycles),
+            cpu,
         ]
         curve.append(point)
         if meets(ev, optimum, tol):
@@ -149,9 +158,11 @@ def _trial(task: dict[str, Any]) -> dict[str, Any]:
         "episodes": hit[0] if hit else None,
         "steps": hit[1] if hit else None,
         "seconds": hit[2] if hit else None,
+        "cpu_seconds": hit[5] if hit else None,
         "final_episodes": last[0],
         "final_steps": last[1],
         "final_seconds": last[2],
+        "final_cpu_seconds": last[5],
         "final_success": last[3],
         "final_mean_cycles": last[4],
         "final_gap": (last[4] / optimum - 1.0) if last[4] is not None else None,

@@ -46,10 +46,10 @@ def non_negative(name: str, value: Any) -> int:
     return int(value)
 
 
-def gap(mean_cycles: float, optimum: float) -> float:
-    """Relative gap of a mean to the optimum (nan when undefined)."""
-    if math.isnan(mean_cycles) or optimum <= 0:
-        return float("nan")
+def gap(mean_cycles: float, optimum: float | None) -> float | str:
+    """Relative gap of a mean to the optimum; "n/a" when there is no optimum or no mean."""
+    if optimum is None or math.isnan(mean_cycles) or optimum <= 0:
+        return "n/a"
     return mean_cycles / optimum - 1.0
 
 

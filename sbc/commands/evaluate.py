@@ -7,7 +7,7 @@ from typing import Any
 
 from control_models import load_control_model
 from learning.evaluation import evaluate_strategy
-from learning.solver import solve
+from learning.solver import optimum_if_feasible
 from sbc.commands._common import gap, non_negative, positive
 
 HELP = "evaluate a control model: success rate and mean cycles over seeded episodes"
@@ -24,14 +24,14 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     seed = non_negative("--seed", args.seed)
     cm = load_control_model(args.file)
     ev = evaluate_strategy(cm.product, cm.tls, cm.strategy, episodes, seed)
-    optimum = solve(cm.product, cm.tls).optimal_mean_cycles
+    optimum = optimum_if_feasible(cm.product, cm.tls)
     return {
         "tls": cm.tls,
         "episodes": ev.episodes,
         "forbidden": ev.forbidden,
         "truncated": ev.truncated,
         "missing_states": ev.missing,
-        "optimal_mean_cycles": optimum,
+        "optimal_mean_cycles": "n/a" if optimum is None else optimum,
         "gap": gap(ev.mean_cycles, optimum),
         "success": ev.success,
         "mean_cycles": ev.mean_cycles,

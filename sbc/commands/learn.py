@@ -17,7 +17,7 @@ from learning.config import LearnerConfig
 from learning.counting import count_agent_states, count_states
 from learning.pipeline import control_model_from_learner
 from learning.plots import plot_learning_curve
-from learning.solver import solve
+from learning.solver import optimum_if_feasible
 from learning.trainer import Learner
 from sbc.atomic import check_writable
 from sbc.commands._common import (
@@ -105,7 +105,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         positive("--checkpoint-every", every)
     else:
         every = max(1, learner.total_episodes // 10)
-    optimum = solve(product, tls).optimal_mean_cycles
+    optimum = optimum_if_feasible(product, tls)
     t0 = time.perf_counter()
     with (
         _sigint_flag() as interrupted,
@@ -157,7 +157,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         "steps_per_second": steps / learner.train_seconds if learner.train_seconds else 0.0,
         "success": final.success,
         "mean_cycles": final.mean_cycles,
-        "optimal_mean_cycles": optimum,
+        "optimal_mean_cycles": "n/a" if optimum is None else optimum,
         "gap": gap(final.mean_cycles, optimum),
         "strategy_states": len(cm.strategy),
     }

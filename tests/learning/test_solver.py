@@ -56,3 +56,14 @@ def test_policy_is_permitted_everywhere(module):
             belt = (int(b) % 9, int(b) // 9)
             s = m.make_state(int(mask), belt)
             assert m.forbidden_reason(s, sol.action(int(mask), belt)) is None, (mi, belt)
+
+
+def test_too_large_a_state_space_is_refused(module, monkeypatch):
+    import learning.solver as S
+    from sbc.errors import ConfigError
+
+    monkeypatch.setattr(S, "MAX_SOLVER_STATES", 1000)
+    with pytest.raises(ConfigError, match="1,296 states"):
+        solve(module, 2)
+    assert S.optimum_if_feasible(module, 2) is None
+    assert S.optimum_if_feasible(module, 1) == pytest.approx(58.875)

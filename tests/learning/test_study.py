@@ -24,7 +24,14 @@ from sbc.cli import main
 from sbc.errors import ConfigError
 
 #: Measured seconds differ between runs; everything else must not.
-TIMING = {"seconds", "final_seconds", "wall_seconds", "solve_seconds"}
+TIMING = {
+    "seconds",
+    "cpu_seconds",
+    "final_seconds",
+    "final_cpu_seconds",
+    "wall_seconds",
+    "solve_seconds",
+}
 
 
 def tiny(**kw) -> G.StudyGrid:
@@ -43,7 +50,7 @@ def tiny(**kw) -> G.StudyGrid:
 def strip(result: dict) -> dict:
     out = {k: v for k, v in result.items() if k not in TIMING}
     if "curve" in out:
-        out["curve"] = [[p[0], p[1], p[3], p[4]] for p in out["curve"]]
+        out["curve"] = [[p[0], p[1], p[3], p[4]] for p in out["curve"]]  # no seconds
     return out
 
 
