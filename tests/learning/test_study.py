@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 
 import pytest
 
@@ -255,6 +256,12 @@ def test_cli_out_must_be_a_folder(tmp_path, capsys):
 def test_unknown_backend():
     with pytest.raises(ConfigError):
         make_backend("slurm")
+
+
+def test_ray_missing_is_a_clear_config_error(monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # makes `import ray` fail
+    with pytest.raises(ConfigError, match=r"Ray is not installed \(pip install 'sbc\[ray\]'\)"):
+        make_backend("ray")
 
 
 # -- Ray ----------------------------------------------------------------------------------
