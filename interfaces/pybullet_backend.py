@@ -164,6 +164,9 @@ class PyBulletInterface(Interface):
         except pb.error as exc:
             self.close()
             raise InterfaceError(f"pybullet: cannot build the cell: {exc}") from None
+        except BaseException:
+            self.close()  # no half-built cell keeps its physics client
+            raise
 
     def close(self) -> None:
         """Disconnect PyBullet (idempotent)."""

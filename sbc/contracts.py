@@ -204,7 +204,11 @@ class Interface(abc.ABC):
                 self.execute_segment(step)
 
     def __enter__(self) -> Interface:
-        self.connect()
+        try:
+            self.connect()
+        except BaseException:
+            self.close()  # __exit__ will not run: release what connect() got
+            raise
         return self
 
     def __exit__(self, *exc: object) -> None:

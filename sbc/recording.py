@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from sbc.atomic import atomic_write_with
+from sbc.atomic import atomic_write_with, check_writable
 from sbc.errors import ConfigError, InputError
 
 #: Playback speed of the GIF relative to simulated time (e.g. 4 = four times faster).
@@ -58,6 +58,7 @@ class Recorder:
             raise ConfigError(f"--record: expected a .gif path, got {str(path)!r}")
         if not self.path.parent.is_dir():
             raise InputError(f"--record: directory {str(self.path.parent)!r} does not exist")
+        check_writable(self.path)
         for name, value in (("width", width), ("height", height), ("max_frames", max_frames)):
             if type(value) is not int or value < 2:
                 raise ConfigError(f"recorder {name}: expected an integer >= 2, got {value!r}")

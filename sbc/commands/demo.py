@@ -89,7 +89,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         "learning_curve": str(curve),
         "task_log": str(out / "task_log.jsonl"),
     }
-    for key in ("gif", "summary_png", "record", "summary"):
+    for key in ("record", "record_final"):
         if key in ran:
             result[key] = ran[key]
     result["wall_seconds"] = time.perf_counter() - t0

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from sbc.atomic import check_writable
 from sbc.errors import ConfigError
 
 HELP = "run a control model on an interface (pybullet simulation, kinematic dry run, ...)"
@@ -22,13 +23,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="pybullet",
         help="backend by registered name: pybullet (default), kinematic, or a plugin",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the belt's part feed")
+    parser.add_argument(
+        "--seed", type=int, default=1, help="seed of the belt's part feed (default 1)"
+    )
     parser.add_argument(
         "--gui", action="store_true", help="open the PyBullet GUI (needs a display)"
     )
     parser.add_argument("--record", metavar="OUT.gif", help="write a GIF of the run and a PNG")
     parser.add_argument("--max-cycles", type=int, default=None, help="cap on belt cycles")
-    parser.add_argument("--robot", default="panda", help="robot: panda, ur5 or a URDF path")
+    parser.add_argument("--robot", default="panda", help="robot: panda, ur5 or a robot TOML file")
     parser.add_argument("--layout", default=None, help="cell layout TOML (default: built-in)")
     parser.add_argument("--log", metavar="FILE", help="also write the task log (JSON lines)")
     # Backend options of --interface opcua (docs/opcua.md); the password is never a flag.
@@ -57,6 +60,8 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
 
     if args.seed < 0:
         raise ConfigError(f"--seed: expected a non-negative integer, got {args.seed}")
+    if args.log:
+        check_writable(args.log)  # before the run, not after it
     max_cycles = DEFAULT_MAX_CYCLES if args.max_cycles is None else args.max_cycles
     if max_cycles < 1:
         raise ConfigError(f"--max-cycles: expected a positive integer, got {max_cycles}")

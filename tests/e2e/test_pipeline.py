@@ -128,3 +128,17 @@ def test_demo_writes_everything(capsys, tmp_path):
 
     with Image.open(out / "assembly.gif") as gif:
         assert gif.n_frames > 20
+
+
+def test_unwritable_log_is_refused_before_the_run(capsys, learned, monkeypatch):
+    import sbc.runtime
+
+    def no_run(*a, **k):
+        raise AssertionError("the run started before the output path was checked")
+
+    monkeypatch.setattr(sbc.runtime, "run", no_run)
+    code, _, err = cli(
+        capsys, "run", str(learned), "--interface", "kinematic", "--log", "/nonexistent/l.jsonl",
+        "--layout", str(EXAMPLE / "layout.toml"),
+    )  # fmt: skip
+    assert code == 2 and "cannot write" in err

@@ -24,3 +24,26 @@ def test_server_lost_mid_run(product):
 
     with iface, pytest.raises(ConnectionLostError, match=r"^cycle 4: .*physics server is gone"):
         run(Greedy(product, 3), pm, iface, on_cycle=kill_at_cycle_4)
+
+
+def test_failed_connect_releases_the_client(product, monkeypatch):
+    """A cell that cannot be built leaves no physics client behind."""
+    from interfaces._quiet_pybullet import pb as bullet
+    from interfaces.pybullet_backend import PyBulletInterface
+
+    pm = ProcessModel.create(product, 3, robot="panda")
+    iface = create_interface(
+        "pybullet", product=pm.product, layout=pm.layout, robot=pm.robot, seed=2
+    )
+
+    seen = []
+
+    def broken_build(self):
+        seen.append(self._cid)
+        raise RuntimeError("station missing")
+
+    monkeypatch.setattr(PyBulletInterface, "_build", broken_build)
+    with pytest.raises(RuntimeError, match="station missing"), iface:
+        pass
+    assert iface._cid is None
+    assert seen and not bullet.isConnected(physicsClientId=seen[0])
