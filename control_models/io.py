@@ -8,7 +8,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from control_models.model import CANCEL, FORMAT, ControlModel, action_names
+from control_models.model import CANCEL, FORMAT, ControlModel, action_names, sequence_from_trace
 from control_models.strategy import State, fast_closure
 from learning.counting import feasible_masks
 from learning.model import CellModel
@@ -105,6 +105,45 @@ def _table(raw: Any, where: str, model: CellModel, agent: bool = False) -> dict[
     return table
 
 
+def _trace(
+    raw: Any, where: str, model: CellModel, table: dict[State, int]
+) -> list[tuple[State, int | str]]:
+    """The rollout of formula (1): consistent states, the strategy's own actions, each
+    state following from the previous one, ending with ``cancel`` on the target."""
+    if raw is None:
+        return []
+    if not isinstance(raw, list) or not raw:
+        raise ControlModelError(f"{where}: expected a non-empty list of {{state, action}}")
+    n, c = model.n_parts, model.tls
+    trace: list[tuple[State, int | str]] = []
+    for i, e in enumerate(raw):
+        w = f"{where}[{i}]"
+        if not isinstance(e, dict) or set(e) != {"state", "action"}:
+            raise ControlModelError(f"{w}: expected an object with exactly 'state' and 'action'")
+        s, a = e["state"], e["action"]
+        if (
+            not isinstance(s, list)
+            or len(s) != n + c
+            or not all(type(x) is int and 0 <= x <= n for x in s)
+        ):
+            raise ControlModelError(f"{w}.state: expected {n + c} part numbers 0..{n}")
+        state = tuple(s)
+        if i == 0 and model.mask_of(state) != 0:
+            raise ControlModelError(f"{w}.state: a rollout starts with an empty assembly")
+        last = i == len(raw) - 1
+        if last:
+            if a != CANCEL or not model.is_target(state):
+                raise ControlModelError(f"{w}: the trace must end with 'cancel' on the target")
+        elif table.get(state) != a:
+            raise ControlModelError(f"{w}.action: {a!r} is not the strategy's action here")
+        if trace:
+            prev, act = trace[-1]
+            if model.step(prev, int(act), state[n]).state != state:
+                raise ControlModelError(f"{w}.state: does not follow from the previous entry")
+        trace.append((state, a))
+    return trace
+
+
 def from_json_dict(doc: Any, source: str = "<control model>") -> ControlModel:
     """Validate a parsed document and build the control model."""
     if not isinstance(doc, dict):
@@ -124,7 +163,7 @@ def from_json_dict(doc: Any, source: str = "<control model>") -> ControlModel:
     if doc["actions"] != action_names(tls):
         raise ControlModelError(f"{source}: field 'actions': expected {action_names(tls)}")
     model = CellModel(product, tls)
-    table = _table(doc["strategy"], f"{source}: field 'strategy'", model)
+    table = _table(doc["strategy"], f"{source}: field strategy", model)
     from learning import kernel as K
     from learning.evaluation import table_arrays
 
@@ -132,7 +171,7 @@ def from_json_dict(doc: Any, source: str = "<control model>") -> ControlModel:
         model,
         K.MODE_TABLE,
         table_arrays(table, product.n_parts),
-        where=f"{source}: field 'strategy'",
+        where=f"{source}: field strategy",
     )
     seq_raw = doc["sequence"]
     if not isinstance(seq_raw, list) or not seq_raw:
@@ -142,14 +181,11 @@ def from_json_dict(doc: Any, source: str = "<control model>") -> ControlModel:
     )
     if sequence[-1].kind != "stop":
         raise ControlModelError(f"{source}: field 'sequence': must end with a 'stop' task")
-    trace: list[tuple[State, int | str]] = []
-    for i, e in enumerate(doc.get("trace", [])):
-        if not isinstance(e, dict) or not isinstance(e.get("state"), list):
-            raise ControlModelError(f"{source}: field 'trace[{i}]': expected {{state, action}}")
-        a = e.get("action")
-        if not (a == CANCEL or (type(a) is int and 0 <= a <= tls)):
-            raise ControlModelError(f"{source}: field 'trace[{i}].action': bad action {a!r}")
-        trace.append((tuple(e["state"]), a))
+    trace = _trace(doc.get("trace"), f"{source}: field trace", model, table)
+    if trace and sequence != sequence_from_trace(model, trace):
+        raise ControlModelError(
+            f"{source}: field 'sequence' is not the task sequence of field 'trace' (formula (2))"
+        )
     agents = None
     if "agents" in doc:
         raw = doc["agents"]
@@ -161,7 +197,7 @@ def from_json_dict(doc: Any, source: str = "<control model>") -> ControlModel:
             if not isinstance(ag, dict):
                 raise ControlModelError(f"{source}: field 'agents[{i}]': expected an object")
             agents.append(
-                _table(ag.get("strategy"), f"{source}: field 'agents[{i}].strategy'", one, True)
+                _table(ag.get("strategy"), f"{source}: field agents[{i}].strategy", one, True)
             )
     learner = doc.get("learner", {})
     meta = doc.get("metadata", {})

@@ -98,6 +98,14 @@ def _drop_reachable(doc):
         (_drop_reachable, "misses state"),
         (lambda d: d["strategy"].append(d["strategy"][0]), "duplicate"),
         (lambda d: d["product"]["precedence"].append([1, 1]), "product"),
+        (lambda d: d["trace"][0].update(state=["x", None]), "trace[0].state"),
+        (lambda d: d["trace"][-1].update(action=0), "must end with 'cancel'"),
+        (
+            lambda d: d["trace"][1]["state"].__setitem__(8, 0 if d["trace"][1]["state"][8] else 1),
+            "trace",
+        ),
+        (lambda d: d.update(sequence=[{"task": "stop"}]), "not the task sequence"),
+        (lambda d: d["sequence"].insert(0, {"task": "wait", "cycles": 1}), "not the task sequence"),
     ],
 )
 def test_bad_files_are_refused(cm, tmp_path, mutate, needle):

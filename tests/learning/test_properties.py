@@ -137,11 +137,13 @@ def test_byte_corruption_is_refused_clearly(tmp_path_factory, cm_bytes, data):
         msg = str(exc)
         assert str(path) in msg and "\n" not in msg
         return
-    # A corruption that still yields a valid file (e.g. a changed name) must load fully
-    # consistent: every reachable state covered, every action permitted.
+    # A corruption that still yields a valid file (e.g. a changed part name) passed every
+    # check of the loader (coverage, permitted actions, trace, sequence): what it loaded
+    # is a usable control model.
     model = cm.model
     for s, a in cm.strategy.items():
         assert model.forbidden_reason(s, a) is None
+    assert cm.sequence[-1].kind == "stop"
     json.loads(bytes(raw))
 
 
