@@ -40,7 +40,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--episodes", type=int, help="training episodes (default depends on learner and c)"
     )
-    p.add_argument("--seed", type=int, default=1, help="the one seed of the run (default 1)")
+    p.add_argument("--seed", type=int, help="the one seed of the run (default 1)")
     p.add_argument("--out", default="cm.json", help="control-model file to write (default cm.json)")
     p.add_argument("--curve", help="learning-curve PNG (default: next to --out, .png)")
     p.add_argument("--alpha", type=float, help="learning rate")
@@ -66,7 +66,7 @@ def config_from_args(args: argparse.Namespace) -> LearnerConfig:
     """The learner config the arguments describe."""
     if args.episodes is not None:
         positive("--episodes", args.episodes)
-    non_negative("--seed", args.seed)
+    seed = 1 if args.seed is None else non_negative("--seed", args.seed)
     kw: dict[str, Any] = {"agents": args.agents or "single", "shared_q": args.shared_q}
     if args.shared_q and args.agents != "multi":
         raise ConfigError("--shared-q: only valid with --agents multi")
@@ -74,11 +74,22 @@ def config_from_args(args: argparse.Namespace) -> LearnerConfig:
         value = getattr(args, name)
         if value is not None:
             kw[name] = value
-    kw["seed"] = args.seed
+    kw["seed"] = seed
     return LearnerConfig(**kw)
 
 
+#: Flags that define a run; a resumed run takes them from its checkpoint.
+_RUN_FLAGS = ("product", "episodes", "seed", "alpha", "gamma", "epsilon_end",
+              "exploration_fraction", "max_cycles")  # fmt: skip
+
+
 def _resume(args: argparse.Namespace) -> Learner:
+    given = [f for f in _RUN_FLAGS if getattr(args, f) is not None] + (
+        ["shared_q"] if args.shared_q else []
+    )
+    if given:
+        flags = ", ".join("--" + f.replace("_", "-") for f in given)
+        raise CheckpointError(f"{flags}: a resumed run takes its settings from the checkpoint")
     learner = load_checkpoint(args.resume)
     if args.tls is not None and args.tls != learner.tls:
         raise CheckpointError(f"--tls {args.tls}: the checkpoint was made with --tls {learner.tls}")
@@ -99,7 +110,8 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         product, tls = product_and_tls(args)
         config = config_from_args(args)
         learner = Learner.create(product, tls, config)
-    ckpt = check_writable(args.checkpoint or args.resume or out.with_suffix(".ckpt.npz"))
+    default_ckpt = out.with_suffix(".ckpt.npz")
+    ckpt = check_writable(args.checkpoint or args.resume or default_ckpt)
     every = args.checkpoint_every
     if every is not None:
         positive("--checkpoint-every", every)
@@ -138,7 +150,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         },
     )
     save_control_model(cm, out)
-    if not args.checkpoint and ckpt.exists():
+    if ckpt == default_ckpt and not args.checkpoint and ckpt.exists():
         ckpt.unlink()  # the run finished: its default checkpoint has served its purpose
     wall = time.perf_counter() - t0
     plot_learning_curve(

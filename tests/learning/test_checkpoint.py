@@ -137,3 +137,17 @@ def test_truncated_and_foreign_files_are_refused(tmp_path, good_checkpoint):
     with pytest.raises(CheckpointError):
         load_checkpoint(npy)
     assert load_checkpoint(path).episode == 1000
+
+
+def test_resume_refuses_run_flags_and_keeps_a_named_checkpoint(tmp_path):
+    from sbc.cli import main
+
+    ckpt = tmp_path / "mine.npz"
+    out = tmp_path / "cm.json"
+    args = ["learn", "--tls", "1", "--episodes", "30000", "--checkpoint", str(ckpt)]
+    assert main([*args, "--checkpoint-every", "10000", "--out", str(out)]) == 0
+    assert ckpt.exists()  # the user named it: it stays
+    assert main(["learn", "--resume", str(ckpt), "--seed", "5", "--out", str(out)]) == 2
+    assert main(["learn", "--resume", str(ckpt), "--out", str(tmp_path / "again.json")]) == 0
+    assert ckpt.exists()
+    assert (tmp_path / "again.json").read_bytes() == out.read_bytes()
