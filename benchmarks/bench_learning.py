@@ -16,6 +16,7 @@ import statistics
 import time
 
 from learning.config import LearnerConfig
+from learning.kernel import ST_STEPS
 from learning.solver import solve
 from learning.trainer import Learner
 from sbc.product import default_product
@@ -72,7 +73,7 @@ def main() -> None:
             learner.train()
             r10.append(first_reaching(learner, optimum, 0.10))
             r1.append(first_reaching(learner, optimum, 0.01))
-            sps.append(learner.stats[1] / learner.train_seconds)
+            sps.append(learner.stats[ST_STEPS] / learner.train_seconds)
         rows.append((name, statistics.median(sps), fmt(r10), fmt(r1), r10))
     print(f"{'case':<24}{'steps/s':>12}   {'to within 10 %':<28}{'to within 1 %':<28}")
     for name, sps, t10, t1, _ in rows:
@@ -85,7 +86,7 @@ def main() -> None:
     t0 = time.perf_counter()
     long = Learner.create(product, 3, LearnerConfig(episodes=1_000_000, curve_points=1))
     long.train()
-    print(f"steps_per_second_3tl_single: {long.stats[1] / long.train_seconds:.3g}")
+    print(f"steps_per_second_3tl_single: {long.stats[ST_STEPS] / long.train_seconds:.3g}")
     print(f"wall_seconds: {time.perf_counter() - t0:.2f}")
 
 

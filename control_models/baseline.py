@@ -26,7 +26,7 @@ class GreedyStrategy:
     def action_for(self, state: Sequence[int]) -> int:
         """Action 1..c (Pick&Place on that TL) or 0 (None) for a state vector."""
         n = self.product.n_parts
-        mask = sum(1 << (p - 1) for p in state[:n] if p)
+        mask = self.product.mask_of(state)
         for k in range(self.tls, 0, -1):
             if self.product.can_mount(int(state[n + k - 1]), mask):
                 return k

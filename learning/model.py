@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sbc.feed import shift_belt
 from sbc.product import Product, validate_tls
 
 #: Reward of a forbidden Pick&Place in the paper is -inf; the learners use this finite
@@ -60,11 +61,7 @@ class CellModel:
     # -- encoding ------------------------------------------------------------------
     def mask_of(self, state: Sequence[int]) -> int:
         """Bit mask of the mounted parts of a state vector."""
-        mask = 0
-        for p in range(self.n_parts):
-            if state[p]:
-                mask |= 1 << p
-        return mask
+        return self.product.mask_of(state)
 
     def make_state(self, mask: int, tl_parts: Sequence[int]) -> tuple[int, ...]:
         """The state vector of an assembly mask and a belt allocation."""
@@ -118,9 +115,7 @@ class CellModel:
             part = sv[idx]
             sv[part - 1] = part
             sv[idx] = 0
-        for k in range(self.tls - 1, 0, -1):
-            sv[n + k] = sv[n + k - 1]
-        sv[n] = int(new_part)
+        sv[n:] = shift_belt(tuple(sv[n:]), int(new_part))
         done = self.is_target(sv)
         return StepResult(tuple(sv), 1.0 if done else 0.0, done, False)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from control_models.model import ControlModel, build_control_model
+from learning.kernel import ST_STEPS
 from learning.trainer import Learner
 
 
@@ -13,8 +14,7 @@ def full_state_policy(learner: Learner):  # noqa: ANN201
     n = learner.n_parts
 
     def policy(state: tuple[int, ...]) -> int:
-        mask = sum(1 << p for p in range(n) if state[p])
-        return learner.action(mask, state[n:])
+        return learner.action(learner.product.mask_of(state), state[n:])
 
     return policy
 
@@ -25,8 +25,7 @@ def agent_policies(learner: Learner):  # noqa: ANN201
 
     def make(agent: int):  # noqa: ANN202
         def policy(state: tuple[int, ...]) -> int:
-            mask = sum(1 << p for p in range(n) if state[p])
-            return learner.agent_action(agent, mask, state[n])
+            return learner.agent_action(agent, learner.product.mask_of(state), state[n])
 
         return policy
 
@@ -40,7 +39,7 @@ def learner_record(learner: Learner) -> dict[str, Any]:
     rec: dict[str, Any] = {
         **cfg,
         "agents_count": learner.tls if learner.multi else 1,
-        "steps": int(learner.stats[1]),
+        "steps": int(learner.stats[ST_STEPS]),
         "explored_states": learner.explored_states,
     }  # no wall-clock figures: the same seed must give the same file
     return rec

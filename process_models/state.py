@@ -8,6 +8,7 @@ that vectors stay integer tuples, and :func:`matches` treats it as a wildcard.
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Sequence
 
 from process_models.guard import check_action, split_state
@@ -27,18 +28,32 @@ def state_vector(product: Product, tls: int, obs: CellObservation) -> tuple[int,
         CellError: for a belt of the wrong length or part numbers out of range.
     """
     n = product.n_parts
-    belt = tuple(obs.tl_parts)
+    belt = tuple(_part_number(p) for p in obs.tl_parts)
     if len(belt) != tls:
         raise CellError(f"observation: expected {tls} transfer locations, got {len(belt)}")
     for k, part in enumerate(belt, start=1):
-        if type(part) is not int or not 0 <= part <= n:
-            raise CellError(f"observation: TL {k} holds {part!r}; expected a part 0..{n}")
+        if part is None or not 0 <= part <= n:
+            raise CellError(
+                f"observation: TL {k} holds {obs.tl_parts[k - 1]!r}; expected a part 0..{n}"
+            )
     assembly = [0] * n
-    for part in obs.mounted_parts:
-        if type(part) is not int or not 1 <= part <= n:
-            raise CellError(f"observation: mounted part {part!r} not in 1..{n}")
+    for raw in obs.mounted_parts:
+        part = _part_number(raw)
+        if part is None or not 1 <= part <= n:
+            raise CellError(f"observation: mounted part {raw!r} not in 1..{n}")
         assembly[part - 1] = part
     return (*assembly, *belt)
+
+
+def _part_number(value: object) -> int | None:
+    """An integer part number, accepting any integer type a backend reports (numpy's
+    too, via ``__index__``); None for anything else (floats, strings, bools)."""
+    if isinstance(value, bool):
+        return None
+    try:
+        return operator.index(value)  # type: ignore[arg-type]
+    except TypeError:
+        return None
 
 
 def observation_from_state(product: Product, tls: int, state: Sequence[int]) -> CellObservation:

@@ -21,6 +21,7 @@ numbered 1..n without gaps, because the state vector stores part p at position p
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -66,8 +67,10 @@ class Product:
     name: str
     parts: tuple[Part, ...]
     precedence: tuple[tuple[int, int], ...]
-    rules: tuple[str, ...] = ()
-    description: str = ""
+    # Presentation only: two products with the same parts and precedence are equal,
+    # however their rules were written.
+    rules: tuple[str, ...] = field(default=(), compare=False)
+    description: str = field(default="", compare=False)
     _prereq: tuple[int, ...] = field(default=(), repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -95,6 +98,14 @@ class Product:
     def part_name(self, number: int) -> str:
         """Name of part ``number``."""
         return self.parts[number - 1].name
+
+    def mask_of(self, state: Sequence[int]) -> int:
+        """Bit mask (bit p - 1 for part p) of the parts a state vector shows mounted."""
+        mask = 0
+        for p in range(self.n_parts):
+            if state[p]:
+                mask |= 1 << p
+        return mask
 
     def can_mount(self, part: int, mounted_mask: int) -> bool:
         """Whether ``part`` may be mounted on an assembly holding ``mounted_mask`` (rules 1-5)."""

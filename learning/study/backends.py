@@ -91,10 +91,33 @@ class LocalBackend(Backend):
             initializer=warm_up,
         )
 
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        if exc_type is not None:
+            self.terminate()
+        self.close()
+
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+
+    def terminate(self) -> None:
+        """Stop at once (Ctrl-C, errors): drop queued tasks, end the running ones.
+
+        ``shutdown`` alone would wait for the running trials, which can take minutes.
+        """
+        if self._pool is None:
+            return
+        # Our own worker processes only; the executor has no public handle on them
+        # before Python 3.14 (terminate_workers).
+        procs = list(getattr(self._pool, "_processes", {}).values())
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            if proc.is_alive():
+                proc.terminate()
+        for proc in procs:
+            proc.join(timeout=5)
+        self._pool = None
 
     def submit(self, task: dict[str, Any]) -> cf.Future:
         assert self._pool is not None, "backend is closed"

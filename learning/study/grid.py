@@ -52,7 +52,7 @@ class StudyGrid:
         first_checkpoint: Episodes at the first criterion check.
         checkpoint_ratio: Checkpoints grow geometrically by this factor (relative
             resolution of episodes-to-criterion; evaluation cost stays logarithmic).
-        episodes_per_state: Budget = this * states of the learner's (largest) table ...
+        episodes_per_state: Budget = this * rows of all the learner's tables ...
         min_episodes: ... but at least this ...
         max_episodes: ... and at most this.
         max_solver_states: Skip a cell whose exact optimum needs more states than this.
@@ -74,7 +74,7 @@ class StudyGrid:
     first_checkpoint: int = 10
     checkpoint_ratio: float = 2**0.25
     episodes_per_state: int = 100
-    min_episodes: int = 20_000
+    min_episodes: int = 50_000
     max_episodes: int = 2_000_000
     max_solver_states: int = 20_000_000
     max_single_states: int = 300_000
@@ -165,9 +165,14 @@ def checkpoints(first: int, ratio: float, budget: int) -> list[int]:
 
 
 def learner_states(learner: str, feasible: int, n: int, c: int) -> int:
-    """Rows of the learner's largest Q-matrix if it explores everything."""
+    """Rows of all the learner's Q-matrices together if it explores everything.
+
+    One agent: ``F (n+1)^c``; c agents: c tables of ``F (n+1)``; shared Q: one table.
+    """
     if learner == "single":
         return feasible * (n + 1) ** c
+    if learner == "multi":
+        return c * feasible * (n + 1)
     return feasible * (n + 1)
 
 

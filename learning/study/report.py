@@ -624,6 +624,23 @@ def plot_time_vs_c(rows: list[dict[str, Any]], family: str, path: Path) -> None:
     _save(fig, path)
 
 
+def dump_results(doc: dict[str, Any]) -> str:
+    """Strict JSON, one record per line: small, yet readable and diff-friendly."""
+
+    def block(value: Any, indent: str) -> str:
+        if isinstance(value, list) and value and isinstance(value[0], dict):
+            inner = f",\n{indent} ".join(json.dumps(v, allow_nan=False) for v in value)
+            return f"[\n{indent} {inner}\n{indent}]"
+        if isinstance(value, dict) and any(isinstance(v, list | dict) for v in value.values()):
+            items = (
+                f"{indent} {json.dumps(k)}: {block(v, indent + ' ')}" for k, v in value.items()
+            )
+            return "{\n" + ",\n".join(items) + f"\n{indent}}}"
+        return json.dumps(value, allow_nan=False)
+
+    return block(doc, "") + "\n"
+
+
 def write_report(results: dict[str, Any], out: str | Path) -> dict[str, str]:
     """Write ``results.json``, ``table.md`` and the plots into folder ``out``.
 
@@ -644,7 +661,7 @@ def write_report(results: dict[str, Any], out: str | Path) -> dict[str, str]:
         },
     }
     files = {"results": folder / "results.json", "table": folder / "table.md"}
-    atomic_write_text(files["results"], json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    atomic_write_text(files["results"], dump_results(doc))
     atomic_write_text(files["table"], markdown(results))
     if rows:
         files["states_plot"] = folder / "states_vs_n.png"

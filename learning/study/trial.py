@@ -137,13 +137,15 @@ def _trial(task: dict[str, Any]) -> dict[str, Any]:
         # sharing the cores, which the wall clock is not.
         cpu += time.process_time() - c0
         ev = _evaluate(learner, task["config"]["eval_episodes"])
+        mean = _finite(ev.mean_cycles)
+        # Rounded to what is meaningful (µs, 1e-4 cycles): keeps results.json small.
         point = [
             learner.episode,
             int(learner.stats[K.ST_STEPS]),
-            learner.train_seconds,
-            ev.success,
-            _finite(ev.mean_cycles),
-            cpu,
+            round(learner.train_seconds, 6),
+            round(ev.success, 6),
+            None if mean is None else round(mean, 4),
+            round(cpu, 6),
         ]
         curve.append(point)
         if meets(ev, optimum, tol):

@@ -15,6 +15,7 @@ from control_models import save_control_model
 from learning.checkpoint import load_checkpoint, save_checkpoint
 from learning.config import LearnerConfig
 from learning.counting import count_agent_states, count_states
+from learning.kernel import ST_STEPS
 from learning.pipeline import control_model_from_learner
 from learning.plots import plot_learning_curve
 from learning.solver import optimum_if_feasible
@@ -156,7 +157,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     plot_learning_curve(
         learner.curve, optimum, curve_path, f"{product.name}, c = {tls}, {config.agents} agent(s)"
     )
-    steps = int(learner.stats[1])
+    steps = int(learner.stats[ST_STEPS])
     result: dict[str, Any] = {
         "agents": config.agents,
         "tls": tls,

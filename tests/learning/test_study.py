@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+import time
 
 import pytest
 
@@ -75,8 +76,9 @@ def test_budget_grows_with_the_state_space_within_bounds():
     assert G.budget(grid, "single", 4, 3, 1) == 1600  # 100 * 4 * 4 states
     assert G.budget(grid, "single", 2, 1, 1) == 1000  # floor
     assert G.budget(grid, "single", 16, 8, 3) == 50_000  # cap (11664 states)
-    # one of c agents learns F (n+1) states whatever c is
-    assert G.budget(grid, "multi", 16, 8, 3) == G.budget(grid, "multi", 16, 8, 1) == 14_400
+    # c agents learn c tables of F (n+1) rows; shared, one table whatever c is
+    assert G.budget(grid, "multi", 16, 8, 3) == 3 * 14_400
+    assert G.budget(grid, "multi-shared", 16, 8, 3) == G.budget(grid, "multi", 16, 8, 1)
 
 
 def test_plan_skips_cells_with_reasons():
@@ -176,6 +178,18 @@ def test_local_backend_gives_the_serial_results(serial_results):
     assert local["workers"] == 2
     serial = [t for t in serial_results["trials"] if t["family"] == "chain"]
     assert [strip(t) for t in local["trials"]] == [strip(t) for t in serial]
+
+
+def test_local_backend_stops_running_tasks_on_an_error():
+    task = _trial_task(parts={"module": (8,)}, tls=(1,), learners=("single",))
+    # an optimum no strategy reaches and a budget of hours: only terminate() ends it
+    endless = {**task, "optimum": 1.0, "checkpoints": [10**9]}
+    t0 = time.perf_counter()
+    with pytest.raises(RuntimeError), LocalBackend(workers=1) as backend:
+        backend.submit(endless)
+        time.sleep(1.0)
+        raise RuntimeError("stop")
+    assert time.perf_counter() - t0 < 20
 
 
 def test_aggregate_fits_and_markdown(serial_results):

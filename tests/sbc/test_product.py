@@ -122,3 +122,9 @@ def test_self_dependency_refused():
 
 def test_default_product_is_cached_data():
     assert default_product().name == "module-8"
+
+
+def test_product_equality_ignores_how_rules_were_written(module):
+    from sbc.product import Product
+
+    assert Product.from_dict(module.to_dict()) == module
