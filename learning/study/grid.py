@@ -73,7 +73,7 @@ class StudyGrid:
     eval_episodes: int = 2000
     first_checkpoint: int = 10
     checkpoint_ratio: float = 2**0.25
-    episodes_per_state: int = 100
+    episodes_per_state: int = 1000
     min_episodes: int = 50_000
     max_episodes: int = 2_000_000
     max_solver_states: int = 20_000_000
@@ -136,7 +136,7 @@ def quick_grid() -> StudyGrid:
 
 
 def full_grid() -> StudyGrid:
-    """All three families over 3 <= n <= 16 (about an hour on two cores)."""
+    """All three families over 4 <= n <= 16, c = 1..5, 10 seeds (~20 min on two cores)."""
     return StudyGrid(
         name="full",
         parts={
@@ -145,7 +145,8 @@ def full_grid() -> StudyGrid:
             "loose": (4, 5, 6, 7, 8, 9, 10),
         },
         tls=(1, 2, 3, 4, 5),
-        seeds=(1, 2, 3, 4, 5),
+        seeds=tuple(range(1, 11)),
+        max_episodes=3_000_000,
     )
 
 

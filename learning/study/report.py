@@ -159,6 +159,35 @@ def state_fits(cells: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
+def optimum_fits(solves: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Exponent in n of the exact optimum (expected cycles of one optimal episode).
+
+    A learner needs at least this many steps per successful episode, so it bounds how
+    slowly the learning cost can grow with n.
+    """
+    series: dict[tuple, dict[int, float]] = defaultdict(dict)
+    for sol in solves:
+        if sol.get("status") == "ok":
+            series[(sol["family"], sol["tls"])][sol["n"]] = sol["optimum"]
+    out = []
+    for (family, c), pts in sorted(series.items()):
+        if len(pts) >= 3:
+            b, _, r2 = loglog_fit(list(pts), list(pts.values()))
+            lo, hi = min(pts), max(pts)
+            out.append(
+                {
+                    "family": family,
+                    "tls": c,
+                    "exponent": b,
+                    "r2": r2,
+                    "n": sorted(pts),
+                    "cycles_min_n": pts[lo],
+                    "cycles_max_n": pts[hi],
+                }
+            )
+    return out
+
+
 def c_dependence(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per family, n and learner: cost at each c relative to c = 1, and a log-log slope."""
     series: dict[tuple, dict[int, dict[str, Any]]] = defaultdict(dict)
@@ -362,6 +391,21 @@ def markdown(results: dict[str, Any]) -> str:
     ]
     for s in state_fits(results.get("cells") or rows):
         lines.append(f"| {s['family']} | {s['what']} | {_fit_str(s['exponent'], s['r2'])} |")
+    lines += [
+        "",
+        "## Length of an optimal episode against n",
+        "",
+        "The exact optimum (expected cycles from the start) is a lower bound on the steps "
+        "of every successful episode, so learning steps cannot grow more slowly than it.",
+        "",
+        "| family | c | optimal cycles at smallest / largest n | exponent in n (R²) |",
+        "|---|---|---|---|",
+    ]
+    for o in optimum_fits(results["solves"]):
+        lines.append(
+            f"| {o['family']} | {o['tls']} | {o['cycles_min_n']:.1f} (n = {o['n'][0]}) / "
+            f"{o['cycles_max_n']:.1f} (n = {o['n'][-1]}) | {_fit_str(o['exponent'], o['r2'])} |"
+        )
     lines += [
         "",
         "## Dependence on c at fixed n",
@@ -656,6 +700,7 @@ def write_report(results: dict[str, Any], out: str | Path) -> dict[str, str]:
             "fits": fits(rows),
             "state_fits": state_fits(results.get("cells") or rows),
             "c_dependence": c_dependence(rows),
+            "optimum_fits": optimum_fits(results["solves"]),
             "paper": PAPER,
             "ours": paper_comparison(rows, fits(rows)),
         },

@@ -28,7 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--address", metavar="ADDR", help="Ray cluster address (default: a private local Ray)"
     )
-    p.add_argument("--seeds", type=int, metavar="S", help="seeds 1..S (default 5)")
+    p.add_argument("--seeds", type=int, metavar="S", help="seeds 1..S (default: 5 quick, 10 full)")
     p.add_argument(
         "--families",
         metavar="A,B",
