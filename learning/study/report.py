@@ -307,7 +307,7 @@ def markdown(results: dict[str, Any]) -> str:
         f"Constant ε = {grid['epsilon']}, α = {grid['alpha']}, γ = {grid['gamma']}; "
         f"checkpoints every ×{grid['checkpoint_ratio']:.3g} episodes from "
         f"{grid['first_checkpoint']}; budget {grid['episodes_per_state']} episodes per "
-        f"state of the learner's table, within {grid['min_episodes']:,}.."
+        f"row of all the learner's Q-tables, within {grid['min_episodes']:,}.."
         f"{grid['max_episodes']:,}. Seeds {', '.join(map(str, grid['seeds']))}. "
         "Times are learning seconds (evaluation excluded) to the first checkpoint that "
         "meets the criterion; medians over seeds (a seed that never got there counts as "
@@ -685,6 +685,77 @@ def dump_results(doc: dict[str, Any]) -> str:
     return block(doc, "") + "\n"
 
 
+def plot_summary(rows: list[dict[str, Any]], path: Path, family: str = "module") -> None:
+    """The paper's claims at a glance, for one family.
+
+    Left: learning seconds to criterion against n (log-log) for one agent with c = 1
+    and c = 3 and for three agents (separate and shared Q), with the paper's O(n) as a
+    guide. Right: environment steps to criterion against c at the paper's n = 8 and at
+    the largest n run, per learner (the paper: independent of c for c agents).
+    """
+    plt = _plt()
+    fr = [r for r in rows if r["family"] == family]
+    look = {(r["n"], r["tls"], r["learner"]): r for r in fr}
+    ns = sorted({r["n"] for r in fr})
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.8), dpi=100)
+    styles = {
+        ("single", 1): ("one agent, c = 1", "tab:blue", "-"),
+        ("single", 3): ("one agent, c = 3", "tab:red", "-"),
+        ("multi", 3): ("3 agents", "tab:green", "-"),
+        ("multi-shared", 3): ("3 agents, shared Q", "tab:green", "--"),
+    }
+    fit_rows = {(f["learner"], f["tls"]): f for f in fits(rows) if f["family"] == family}
+    for (learner, c), (label, color, ls) in styles.items():
+        pts = [(n, look[(n, c, learner)]) for n in ns if (n, c, learner) in look]
+        pts = [(n, r["seconds_median"]) for n, r in pts if r["seconds_median"]]
+        if not pts:
+            continue
+        f = fit_rows.get((learner, c), {})
+        if f.get("seconds_exponent") is not None:
+            label += f" (slope {f['seconds_exponent']:.1f})"
+        ax1.plot(*zip(*pts, strict=True), color=color, ls=ls, marker="o", ms=4, label=label)
+    base = [look[(n, 1, "single")]["seconds_median"] for n in ns if (n, 1, "single") in look]
+    if base and base[0] and len(ns) > 1:
+        ax1.plot(
+            [ns[0], ns[-1]],
+            [base[0], base[0] * ns[-1] / ns[0]],
+            color="gray",
+            ls=":",
+            label="∝ n (paper's O(n))",
+        )
+    _log_axes(ax1, ns)
+    ax1.set_ylabel("learning seconds to criterion (median)")
+    ax1.set_title(f"{family} family: time to criterion against n")
+    ax1.legend(fontsize=8, loc="upper left")
+    picks = sorted({n for n in (8, ns[-1]) if n in ns})
+    colors = {"single": "tab:red", "multi": "tab:green", "multi-shared": "tab:green"}
+    for n in picks:
+        for learner in LEARNER_LABEL:
+            pts = sorted(
+                (c, r["steps_median"])
+                for (nn, c, lr), r in look.items()
+                if nn == n and lr == learner and r["steps_median"]
+            )
+            if pts:
+                ax2.plot(
+                    *zip(*pts, strict=True),
+                    color=colors[learner],
+                    ls="--" if learner == "multi-shared" else "-",
+                    marker="o" if n == picks[0] else "s",
+                    alpha=1.0 if n == picks[0] else 0.55,
+                    label=f"{LEARNER_LABEL[learner]}, n = {n}",
+                )
+    ax2.set_yscale("log")
+    ax2.set_xticks(sorted({r["tls"] for r in fr}))
+    ax2.set_xlabel("transfer locations c")
+    ax2.set_ylabel("environment steps to criterion (median)")
+    ax2.set_title("steps to criterion against c (paper: independent of c for c agents)")
+    ax2.grid(alpha=0.3, which="both")
+    ax2.legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, path)
+
+
 def write_report(results: dict[str, Any], out: str | Path) -> dict[str, str]:
     """Write ``results.json``, ``table.md`` and the plots into folder ``out``.
 
@@ -709,6 +780,9 @@ def write_report(results: dict[str, Any], out: str | Path) -> dict[str, str]:
     atomic_write_text(files["results"], dump_results(doc))
     atomic_write_text(files["table"], markdown(results))
     if rows:
+        if any(r["family"] == "module" for r in rows):
+            files["summary_plot"] = folder / "summary.png"
+            plot_summary(rows, files["summary_plot"])
         files["states_plot"] = folder / "states_vs_n.png"
         plot_states_vs_n(results, rows, files["states_plot"])
         for family in sorted({r["family"] for r in rows}):

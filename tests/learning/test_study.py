@@ -212,7 +212,14 @@ def test_aggregate_fits_and_markdown(serial_results):
 
 def test_write_report_writes_table_plots_and_json(serial_results, tmp_path):
     files = write_report(serial_results, tmp_path)
-    for key in ("results", "table", "states_plot", "time_plot_module", "c_plot_chain"):
+    for key in (
+        "results",
+        "table",
+        "summary_plot",
+        "states_plot",
+        "time_plot_module",
+        "c_plot_chain",
+    ):
         assert (tmp_path / files[key].split("/")[-1]).stat().st_size > 0
     doc = json.loads((tmp_path / "results.json").read_text())
     assert doc["summary"]["ours"]["states_c3"] == 11664
