@@ -136,7 +136,7 @@ def quick_grid() -> StudyGrid:
 
 
 def full_grid() -> StudyGrid:
-    """All three families over 4 <= n <= 16, c = 1..5, 10 seeds (~20 min on two cores)."""
+    """All three families over 4 <= n <= 16, c = 1..5, 10 seeds (~10 min on two cores)."""
     return StudyGrid(
         name="full",
         parts={

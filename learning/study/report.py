@@ -257,8 +257,8 @@ def paper_comparison(rows: list[dict[str, Any]], fit_rows: list[dict[str, Any]])
 def _num(x: float | None, digits: int = 3) -> str:
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return "–"
-    if isinstance(x, int) or (float(x).is_integer() and abs(x) >= 100):
-        return f"{int(x):,}"
+    if isinstance(x, int) or abs(x) >= 100:
+        return f"{round(x):,}"
     return f"{x:.{digits}g}"
 
 
