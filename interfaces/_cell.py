@@ -116,3 +116,13 @@ class CellGeometry:
         """Whether the TCP position lies inside the part's box grown by the grasp margin."""
         local = part_pose[:3, :3].T @ (np.asarray(tcp[:3, 3]) - part_pose[:3, 3])
         return bool(np.all(np.abs(local) <= self.sizes[part] / 2 + GRASP_MARGIN_M))
+
+
+def placed_robot(layout: Any, robot: Any) -> tuple[Any, np.ndarray]:
+    """The robot at the layout's base pose, and its home configuration (the layout may
+    override the robot file's), as every backend needs them."""
+    base = np.asarray(layout.robot_base_pose)
+    placed = robot if np.allclose(robot.base_pose, base) else robot.with_base_pose(base)
+    override = layout.home_rad(robot.name) if hasattr(layout, "home_rad") else None
+    home = np.asarray(override if override is not None else robot.home_rad, float)
+    return placed, home

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from interfaces._cell import CellGeometry
+from interfaces._cell import CellGeometry, placed_robot
 from sbc.contracts import CellObservation, Interface, JointState, TrajectorySegment
 from sbc.errors import ConfigError, InterfaceError
 from sbc.feed import PartFeed, shift_belt
@@ -54,11 +54,7 @@ class KinematicInterface(Interface):
             raise ConfigError("kinematic interface: belt_cycle_s must be > 0 and gripper_s >= 0")
         self.product = product
         self.geometry = CellGeometry(layout, product.n_parts)
-        base = np.asarray(layout.robot_base_pose)
-        self.robot = robot if np.allclose(robot.base_pose, base) else robot.with_base_pose(base)
-        # The layout may override the robot file's home configuration.
-        override = layout.home_rad(robot.name) if hasattr(layout, "home_rad") else None
-        self.home_rad = np.asarray(override if override is not None else robot.home_rad, float)
+        self.robot, self.home_rad = placed_robot(layout, robot)
         self.seed = seed
         self.belt_cycle_s = float(belt_cycle_s)
         self.gripper_s = float(gripper_s)

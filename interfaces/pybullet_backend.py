@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from interfaces._cell import CellGeometry
+from interfaces._cell import CellGeometry, placed_robot
 from interfaces._quiet_pybullet import connect as quiet_connect
 from interfaces._quiet_pybullet import pb
 from sbc.contracts import CellObservation, Interface, JointState, TrajectorySegment
@@ -126,11 +126,7 @@ class PyBulletInterface(Interface):
         self.product = product
         self.layout = layout
         self.geometry = CellGeometry(layout, product.n_parts)
-        base = np.asarray(layout.robot_base_pose)
-        self.robot = robot if np.allclose(robot.base_pose, base) else robot.with_base_pose(base)
-        # The layout may override the robot file's home configuration.
-        override = layout.home_rad(robot.name) if hasattr(layout, "home_rad") else None
-        self.home_rad = np.asarray(override if override is not None else robot.home_rad, float)
+        self.robot, self.home_rad = placed_robot(layout, robot)
         self.seed = seed
         self.gui = bool(gui)
         self.dt = 1.0 / float(rate_hz)

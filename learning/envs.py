@@ -68,6 +68,14 @@ class CellSettings:
     forbidden_reward: float
     render_mode: str | None
 
+    def apply(self, env: Any) -> None:
+        """Set ``model``, ``max_cycles``, ``forbidden_reward`` and ``render_mode`` on an
+        adapter (the attributes both the Gymnasium and the PettingZoo view expose)."""
+        env.model = self.model
+        env.max_cycles = self.max_cycles
+        env.forbidden_reward = self.forbidden_reward
+        env.render_mode = self.render_mode
+
 
 def resolve_product(product: Product | str | Path | None) -> Product:
     """The product an adapter was given: a Product, a TOML path, or None (the default).

@@ -26,7 +26,7 @@ import numpy as np
 from gymnasium import spaces
 
 from learning.envs import RENDER_MODES, CellEpisode, cell_settings, render
-from learning.model import DEFAULT_MAX_CYCLES, FORBIDDEN_REWARD, CellModel
+from learning.model import DEFAULT_MAX_CYCLES, FORBIDDEN_REWARD
 from sbc.errors import InputError
 from sbc.product import Product
 
@@ -58,11 +58,7 @@ class AssemblyCellEnv(gym.Env[np.ndarray, np.int64]):
         forbidden_reward: float = FORBIDDEN_REWARD,
         render_mode: str | None = None,
     ) -> None:
-        settings = cell_settings(tls, product, max_cycles, forbidden_reward, render_mode)
-        self.model: CellModel = settings.model
-        self.max_cycles = settings.max_cycles
-        self.forbidden_reward = settings.forbidden_reward
-        self.render_mode = settings.render_mode
+        cell_settings(tls, product, max_cycles, forbidden_reward, render_mode).apply(self)
         n, c = self.model.n_parts, self.model.tls
         self.observation_space = spaces.MultiDiscrete([n + 1] * (n + c), dtype=np.int64)
         self.action_space = spaces.Discrete(c + 1)

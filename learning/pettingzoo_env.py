@@ -34,7 +34,7 @@ from pettingzoo.utils import parallel_to_aec
 
 from learning.envs import RENDER_MODES, CellEpisode, cell_settings, render
 from learning.management import Management
-from learning.model import DEFAULT_MAX_CYCLES, FORBIDDEN_REWARD, CellModel
+from learning.model import DEFAULT_MAX_CYCLES, FORBIDDEN_REWARD
 from sbc.errors import InputError
 from sbc.product import Product
 
@@ -73,11 +73,7 @@ class AssemblyCellParallelEnv(ParallelEnv[str, np.ndarray, int]):
         forbidden_reward: float = FORBIDDEN_REWARD,
         render_mode: str | None = None,
     ) -> None:
-        settings = cell_settings(tls, product, max_cycles, forbidden_reward, render_mode)
-        self.model: CellModel = settings.model
-        self.max_cycles = settings.max_cycles
-        self.forbidden_reward = settings.forbidden_reward
-        self.render_mode = settings.render_mode
+        cell_settings(tls, product, max_cycles, forbidden_reward, render_mode).apply(self)
         n, c = self.model.n_parts, self.model.tls
         self.management = Management(n, c)
         self.possible_agents = [f"tl_{i}" for i in range(1, c + 1)]
