@@ -184,3 +184,12 @@ class PlanningContext:
                 steps.append(self.generator.segment(q, wp))
             q = wp
         return steps, q
+
+    def dip(
+        self, start: np.ndarray, above: np.ndarray, via: tuple[np.ndarray, ...], grip: Step
+    ) -> tuple[Step, ...]:
+        """Go to ``above``, descend through ``via``, act with ``grip``, ascend the same
+        straight line back to ``above`` (the shape of both pick and place)."""
+        down, q = self.path(start, above, *via)
+        up, _ = self.path(q, *via[-2::-1], above)
+        return (*down, grip, *up)

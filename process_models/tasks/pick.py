@@ -26,6 +26,5 @@ class PickTransformer(TaskTransformer):
         taught = self.context.taught
         above = taught.tl_above(task.tl)
         via = taught.tl_descent(task.tl, task.part)
-        down, q = self.context.path(start_rad, above, *via)
-        up, _ = self.context.path(q, *via[-2::-1], above)
-        return MotionPlan((task,), (*down, GripperCommand(True, task.part), *up))
+        grip = GripperCommand(True, task.part)
+        return MotionPlan((task,), self.context.dip(start_rad, above, via, grip))

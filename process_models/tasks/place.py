@@ -25,6 +25,5 @@ class PlaceTransformer(TaskTransformer):
         taught = self.context.taught
         above = taught.station_above(task.part)
         via = taught.station_descent(task.part)
-        down, q = self.context.path(start_rad, above, *via)
-        up, _ = self.context.path(q, *via[-2::-1], above)
-        return MotionPlan((task,), (*down, GripperCommand(False, task.part), *up))
+        grip = GripperCommand(False, task.part)
+        return MotionPlan((task,), self.context.dip(start_rad, above, via, grip))
