@@ -2,9 +2,9 @@
 
 Prints, side by side, for 1 TL single agent, 3 TLs single agent and 3 TLs with three
 agents (separate and shared Q-matrices): steps per second, and the training episodes and
-seconds until the greedy strategy first has success 1.0 and mean cycles within 10 % and
-within 1 % of the exact optimum (evaluated on 5000 seeded episodes at 100 points of the
-run; evaluation time is not counted as learning time). Medians over seeds.
+seconds until the greedy strategy first always succeeds with mean cycles within 10 % and
+within 1 % of the exact optimum (exact evaluation at 100 points of the run; evaluation
+time is not counted as learning time). Medians over seeds.
 
     python benchmarks/bench_learning.py [--seeds 3]
 """
@@ -31,8 +31,8 @@ CASES = [
 
 def first_reaching(learner: Learner, optimum: float, tol: float) -> tuple[int, float] | None:
     for p in learner.curve:
-        e = p.evaluation
-        if e.success == 1.0 and e.mean_cycles <= optimum * (1 + tol):
+        gap = p.evaluation.gap(optimum)
+        if gap is not None and gap <= tol:
             return p.episodes, p.train_seconds
     return None
 
@@ -67,7 +67,6 @@ def main() -> None:
                 episodes=episodes,
                 seed=seed,
                 curve_points=100,
-                curve_eval_episodes=5000,
             )
             learner = Learner.create(product, tls, cfg)
             learner.train()

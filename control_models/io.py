@@ -9,11 +9,10 @@ from pathlib import Path
 from typing import Any
 
 from control_models.model import CANCEL, FORMAT, ControlModel, action_names, sequence_from_trace
-from control_models.strategy import State, fast_closure
-from learning.counting import feasible_masks
-from learning.model import CellModel
+from control_models.strategy import table_from_actions
 from sbc.atomic import atomic_write_text
 from sbc.errors import ControlModelError, InputError
+from sbc.mdp import CellModel, State, dense_actions, feasible_masks, state_space
 from sbc.product import Product, validate_tls
 from sbc.tasks import task_from_dict
 
@@ -164,15 +163,8 @@ def from_json_dict(doc: Any, source: str = "<control model>") -> ControlModel:
         raise ControlModelError(f"{source}: field 'actions': expected {action_names(tls)}")
     model = CellModel(product, tls)
     table = _table(doc["strategy"], f"{source}: field strategy", model)
-    from learning import kernel as K
-    from learning.evaluation import table_arrays
-
-    fast_closure(
-        model,
-        K.MODE_TABLE,
-        table_arrays(table, product.n_parts),
-        where=f"{source}: field strategy",
-    )
+    space = state_space(product, tls)
+    table_from_actions(space, dense_actions(space, table), where=f"{source}: field strategy")
     seq_raw = doc["sequence"]
     if not isinstance(seq_raw, list) or not seq_raw:
         raise ControlModelError(f"{source}: field 'sequence': expected a non-empty list of tasks")

@@ -11,10 +11,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from control_models.strategy import State, closure
-from learning.model import DEFAULT_MAX_CYCLES, CellModel
+from control_models.strategy import table_from_policy
 from sbc.errors import ControlModelError
 from sbc.feed import PartFeed
+from sbc.mdp import DEFAULT_MAX_CYCLES, CellModel, State, feasible_masks
 from sbc.product import Product
 from sbc.tasks import Stop, Task, action_tasks
 
@@ -139,26 +139,18 @@ def build_control_model(
             tabulated over every feasible reduced state.
         metadata: Extra figures to record.
         table: The strategy's table over every state it can meet, if already derived
-            (e.g. by :func:`control_models.strategy.fast_closure`); else derived here.
+            (e.g. by :func:`control_models.strategy.table_from_actions`); else derived
+            here from ``policy``.
 
     Raises:
         ControlModelError: if the strategy picks a forbidden action somewhere it can reach.
     """
     model = CellModel(product, tls)
-
-    def forbidden(state: State, action: int) -> None:
-        raise ControlModelError(
-            f"strategy picks forbidden action {action} in reachable state {list(state)}: "
-            f"{model.forbidden_reason(state, action)}"
-        )
-
     if table is None:
-        table = closure(model, policy, forbidden)
+        table = table_from_policy(product, tls, policy)
     trace = rollout(model, lambda s: table[s], seed)
     agents = None
     if agent_policies is not None:
-        from learning.counting import feasible_masks
-
         one = CellModel(product, 1)
         agents = [
             {

@@ -1,4 +1,4 @@
-"""Tabular Q-learning through the Gymnasium API, evaluated by the fast kernel.
+"""Tabular Q-learning through the Gymnasium API, evaluated exactly.
 
 A slow but standard loop: ``gymnasium.make("sbc/AssemblyCell-v0", ...)``, a dict
 Q-table, epsilon-greedy exploration and the update of formula (3) of the paper,
@@ -6,10 +6,9 @@ Q-table, epsilon-greedy exploration and the update of formula (3) of the paper,
     Q(s, a) <- Q(s, a) + alpha * (r + gamma * max_a' Q(s', a') - Q(s, a)),
 
 with no bootstrap after a terminal step. The learned greedy strategy is then written
-as an ordinary full-state strategy table (:func:`control_models.strategy.closure`),
-run for many seeded episodes by the compiled kernel
-(:func:`learning.evaluation.evaluate_strategy`) and compared with the exact optimum
-(:func:`learning.solver.solve`).
+as an ordinary full-state strategy table (:func:`control_models.strategy.table_from_policy`),
+evaluated exactly on the known MDP (:func:`learning.evaluation.evaluate_strategy_exact`)
+and compared with the exact optimum (:func:`learning.solver.solve`).
 
 Action masks: exploration and the greedy choice use ``info["action_mask"]``, so the
 learner never tries a forbidden action. That is formula (3) with the paper's -inf
@@ -34,11 +33,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import learning  # noqa: E402,F401  (registers sbc/AssemblyCell-v0)
-from control_models.strategy import closure  # noqa: E402
-from learning.evaluation import evaluate_strategy  # noqa: E402
+from control_models.strategy import table_from_policy  # noqa: E402
+from learning.evaluation import evaluate_strategy_exact  # noqa: E402
 from learning.model import CellModel  # noqa: E402
 from learning.solver import solve  # noqa: E402
-from sbc.errors import ForbiddenTaskError  # noqa: E402
 from sbc.product import Product, parse_product  # noqa: E402
 
 State = tuple[int, ...]
@@ -151,14 +149,13 @@ def main(
     episodes: int = 10_000,
     seed: int = 0,
     tls: int = 2,
-    eval_episodes: int = 20_000,
     product: Product | None = None,
     verbose: bool = True,
 ) -> Result:
-    """Train through Gymnasium, convert, evaluate in the kernel, compare to the optimum.
+    """Train through Gymnasium, convert, evaluate exactly, compare to the optimum.
 
     Raises:
-        ForbiddenTaskError: if the greedy strategy picked a forbidden action (it cannot
+        ControlModelError: if the greedy strategy picked a forbidden action (it cannot
             with masked greedy choice; the check keeps the strategy table honest).
     """
     product = product or small_product()
@@ -171,11 +168,8 @@ def main(
     def policy(s: State) -> int:
         return greedy(q, s, model.permitted_actions(s).astype(np.int8))
 
-    def on_forbidden(s: State, a: int) -> None:
-        raise ForbiddenTaskError(f"strategy picks forbidden action {a} in state {list(s)}")
-
-    strategy = closure(model, policy, on_forbidden)
-    ev = evaluate_strategy(product, tls, strategy, episodes=eval_episodes, seed=seed + 1)
+    strategy = table_from_policy(product, tls, policy, "the Gymnasium-learned strategy")
+    ev = evaluate_strategy_exact(product, tls, strategy)
     optimum = solve(product, tls).optimal_mean_cycles
     result = Result(
         episodes=episodes,
@@ -183,7 +177,7 @@ def main(
         train_seconds=seconds,
         states=len(strategy),
         strategy=strategy,
-        success=ev.success,
+        success=ev.success_probability,
         mean_cycles=ev.mean_cycles,
         optimal_mean_cycles=optimum,
         gap=ev.mean_cycles / optimum - 1.0,

@@ -7,21 +7,24 @@ have made, so both end with the same Q-matrices and the same control model.
 from __future__ import annotations
 
 import json
+from math import nan
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from learning.config import LearnerConfig
+from learning.exact import ExactEvaluation
 from learning.kernel import N_STATS
 from learning.qtable import QTables
-from learning.trainer import CurvePoint, Evaluation, Learner
+from learning.trainer import CurvePoint, Learner
 from sbc.atomic import atomic_write_with
 from sbc.errors import CheckpointError, InputError
 from sbc.product import Product, validate_tls
 
-FORMAT = "sbc.checkpoint/1"
-_EVAL_FIELDS = ("episodes", "success", "mean_cycles", "forbidden", "truncated", "missing")
+FORMAT = "sbc.checkpoint/2"
+#: Columns of the saved learning curve.
+_CURVE_COLUMNS = ("episodes", "steps", "train_seconds", "success_probability", "mean_cycles")
 
 
 def save_checkpoint(learner: Learner, path: str | Path) -> None:
@@ -35,10 +38,10 @@ def save_checkpoint(learner: Learner, path: str | Path) -> None:
         "train_seconds": learner.train_seconds,
     }
     curve = np.array(
-        [[p.episodes, p.steps, p.train_seconds] + [getattr(p.evaluation, f) for f in _EVAL_FIELDS]
-         for p in learner.curve],
+        [[p.episodes, p.steps, p.train_seconds, p.evaluation.success_probability,
+          p.evaluation.mean_cycles] for p in learner.curve],
         dtype=np.float64,
-    ).reshape(-1, 3 + len(_EVAL_FIELDS))  # fmt: skip
+    ).reshape(-1, len(_CURVE_COLUMNS))  # fmt: skip
     t = learner.tables
     arrays = {
         "meta": np.array(json.dumps(meta, allow_nan=False)),
@@ -46,6 +49,7 @@ def save_checkpoint(learner: Learner, path: str | Path) -> None:
         "rows": t.rows,
         "n_rows": t.n_rows,
         "q": t.q,
+        "visits": t.visits,
         "rng": learner.rng,
         "stats": learner.stats,
         "curve": curve,
@@ -75,7 +79,7 @@ def load_checkpoint(path: str | Path) -> Learner:
         raise
     except Exception as exc:  # noqa: BLE001  (zip, npy and OS errors alike: a bad file)
         raise _bad(p, f"not a readable .npz checkpoint ({type(exc).__name__}: {exc})") from None
-    need = {"meta", "keys", "rows", "n_rows", "q", "rng", "stats", "curve"}
+    need = {"meta", "keys", "rows", "n_rows", "q", "visits", "rng", "stats", "curve"}
     if not need <= set(arrays):
         raise _bad(p, f"missing arrays {sorted(need - set(arrays))}")
     try:
@@ -104,14 +108,14 @@ def load_checkpoint(path: str | Path) -> Learner:
         raise _bad(p, "array 'rng' must hold one uint64")
     if stats.shape != (N_STATS,) or stats.dtype != np.int64 or (stats < 0).any():
         raise _bad(p, f"array 'stats' must hold {N_STATS} non-negative int64 counters")
-    if curve_raw.ndim != 2 or curve_raw.shape[1] != 3 + len(_EVAL_FIELDS):
+    if curve_raw.ndim != 2 or curve_raw.shape[1] != len(_CURVE_COLUMNS):
         raise _bad(p, "array 'curve' has the wrong shape")
     curve = [
         CurvePoint(
             int(r[0]),
             int(r[1]),
             float(r[2]),
-            Evaluation(int(r[3]), float(r[4]), float(r[5]), int(r[6]), int(r[7]), int(r[8])),
+            ExactEvaluation(float(r[3]), float(r[4]), nan, nan, nan, config.max_cycles, -1),
         )  # fmt: skip
         for r in curve_raw
     ]
@@ -125,6 +129,7 @@ def _check_tables(
 ) -> QTables:
     """The Q-matrices and DS, checked so that the kernels can trust them."""
     q, keys, rows, n_rows = arrays["q"], arrays["keys"], arrays["rows"], arrays["n_rows"]
+    visits = arrays["visits"]
     tables = 1 if config.agents == "single" or config.shared_q else tls
     actions = tls + 1 if config.agents == "single" else 2
     if q.ndim != 3 or q.shape[0] != tables or q.shape[2] != actions or q.dtype != np.float64:
@@ -137,10 +142,12 @@ def _check_tables(
             raise _bad(p, f"array {name!r} does not fit the Q-matrices")
     if n_rows.shape != (tables,) or n_rows.dtype != np.int64:
         raise _bad(p, "array 'n_rows' does not fit the Q-matrices")
+    if visits.shape != q.shape or visits.dtype != np.int64 or (visits < 0).any():
+        raise _bad(p, "array 'visits' does not fit the Q-matrices")
     used = keys != -1
     if (used.sum(axis=1) != n_rows).any() or (n_rows > cap).any() or (keys < -1).any():
         raise _bad(p, "the DS (keys) and the explored-state counts disagree")
     rows_used = np.where(used, rows, 0)
     if (rows_used < 0).any() or (np.where(used, rows, -1) >= n_rows[:, None]).any():
         raise _bad(p, "the DS points at Q rows that do not exist")
-    return QTables.from_arrays(keys.copy(), rows.copy(), n_rows.copy(), q.copy())
+    return QTables.from_arrays(keys.copy(), rows.copy(), n_rows.copy(), q.copy(), visits.copy())

@@ -12,6 +12,11 @@ from sbc.errors import ConfigError
 #: Default episodes per learner, chosen so that the defaults meet the acceptance bars
 #: (measured by benchmarks/bench_learning.py; see README).
 DEFAULT_EPISODES = {"single": {1: 100_000, 2: 300_000, 3: 1_000_000}, "multi": 60_000}
+#: Who learns from a step where no agent proposed Pick&Place (the kernel's codes).
+NONE_STEP_CODES = {"all": 0, "nobody": 1, "last": 2, "random": 3}
+NoneStep = Literal["nobody", "all", "last", "random"]
+TieBreak = Literal["pick", "none"]
+
 #: Single agent beyond the table above: a state space (n + 1) times larger per TL.
 _SINGLE_BEYOND = 3_000_000
 
@@ -24,9 +29,13 @@ class LearnerConfig:
         agents: ``"single"`` (one agent, full state) or ``"multi"`` (c agents + management).
         shared_q: Multi-agent only: the identical agents share one Q-matrix.
         episodes: Training episodes; None picks ``DEFAULT_EPISODES[agents]`` scaled by c.
-        alpha: Learning rate at episode 0.
-        alpha_end: Learning rate after the decay (same linear schedule as epsilon); None
-            keeps ``alpha`` constant (the default: it learned fastest in our runs).
+        alpha: Learning rate of formula (3), constant until ``alpha_decay_start``.
+        alpha_end: Learning rate at the last episode, reached by a linear decay from
+            ``alpha_decay_start`` on; None means ``alpha / 10``. Averaging the noisy
+            targets at the end stops a constant rate from leaving the greedy strategy on a
+            coin toss between near-equal actions (README, "Learning rate").
+        alpha_decay_start: Fraction of the episodes after which the learning rate decays
+            (1 keeps ``alpha`` constant).
         gamma: Discount factor.
         epsilon_start: Exploration rate at episode 0 (epsilon-greedy).
         epsilon_end: Exploration rate after the decay.
@@ -34,11 +43,17 @@ class LearnerConfig:
         max_cycles: Cycle cap that truncates an episode.
         forbidden_reward: Finite stand-in for the paper's -inf (explicit terminal update).
         seed: The one seed every random draw of training derives from.
-        eval_episodes: Episodes of the final greedy evaluation.
-        curve_eval_episodes: Episodes per learning-curve evaluation (cheaper, so that the
-            curve never costs more than the training it watches).
-        eval_seed: Seed of the evaluation episodes (common to all points of a curve).
-        curve_points: Number of learning-curve evaluations during training.
+        none_step: Multi-agent: who learns from a step in which no agent proposed
+            Pick&Place and None was forwarded. ``"nobody"`` (default): every agent gets
+            the empty reward, as the paper's "only one agent is active in each iteration
+            step" says; ``"all"``: every agent, each from its own reduced next state;
+            ``"last"``: agent c; ``"random"``: one agent drawn at random.
+        tie_break: Multi-agent: what an agent proposes when its two Q-values are equal.
+            ``"pick"`` (default): Pick&Place, the management's preference (criterion 1),
+            provided it has ever tried Pick&Place in that state; ``"none"``: None.
+        eval_episodes: Episodes of a sampled evaluation (exact evaluation needs none).
+        eval_seed: Seed of the sampled evaluation episodes.
+        curve_points: Number of learning-curve points (each an exact evaluation).
     """
 
     agents: Literal["single", "multi"] = "single"
@@ -46,6 +61,7 @@ class LearnerConfig:
     episodes: int | None = None
     alpha: float = 0.5
     alpha_end: float | None = None
+    alpha_decay_start: float = 0.5
     gamma: float = 0.95
     epsilon_start: float = 1.0
     epsilon_end: float = 0.02
@@ -53,10 +69,11 @@ class LearnerConfig:
     max_cycles: int = DEFAULT_MAX_CYCLES
     forbidden_reward: float = FORBIDDEN_REWARD
     seed: int = 1
+    none_step: NoneStep = "nobody"
+    tie_break: TieBreak = "pick"
     eval_episodes: int = 5000
-    curve_eval_episodes: int = 1000
     eval_seed: int = 12345
-    curve_points: int = 40
+    curve_points: int = 20
 
     def __post_init__(self) -> None:
         if self.agents not in ("single", "multi"):
@@ -70,7 +87,7 @@ class LearnerConfig:
             if type(v) is not int or v < 0:
                 raise ConfigError(f"{name}: expected a non-negative integer, got {v!r}")
         for name in ("alpha", "gamma", "epsilon_start", "epsilon_end", "exploration_fraction",
-                     "forbidden_reward"):  # fmt: skip
+                     "forbidden_reward", "alpha_decay_start"):  # fmt: skip
             v = getattr(self, name)
             if type(v) not in (int, float) or not math.isfinite(v):
                 raise ConfigError(f"{name}: expected a finite number, got {v!r}")
@@ -84,12 +101,19 @@ class LearnerConfig:
             "epsilon_start": 0 <= self.epsilon_start <= 1,
             "epsilon_end": 0 <= self.epsilon_end <= self.epsilon_start,
             "exploration_fraction": 0 <= self.exploration_fraction <= 1,
+            "alpha_decay_start": 0 <= self.alpha_decay_start <= 1,
             "forbidden_reward": self.forbidden_reward < 0,
         }
         for name, ok in checks.items():
             if not ok:
                 raise ConfigError(f"{name}: value {getattr(self, name)!r} is out of range")
-        for name in ("max_cycles", "eval_episodes", "curve_eval_episodes", "curve_points"):
+        for name, allowed in (("none_step", NONE_STEP_CODES), ("tie_break", ("pick", "none"))):
+            if getattr(self, name) not in allowed:
+                raise ConfigError(
+                    f"{name}: expected one of {', '.join(map(repr, allowed))}, "
+                    f"got {getattr(self, name)!r}"
+                )
+        for name in ("max_cycles", "eval_episodes", "curve_points"):
             v = getattr(self, name)
             if type(v) is not int or v < 1:
                 raise ConfigError(f"{name}: expected a positive integer, got {v!r}")
@@ -104,8 +128,8 @@ class LearnerConfig:
 
     @property
     def final_alpha(self) -> float:
-        """The learning rate at the end of the decay."""
-        return self.alpha if self.alpha_end is None else self.alpha_end
+        """The learning rate at the last episode."""
+        return self.alpha / 10 if self.alpha_end is None else self.alpha_end
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form (recorded in control-model files)."""

@@ -19,27 +19,10 @@ One agent of the multi-agent learner sees ``[a_1 .. a_n, tl_i]``: F * (n + 1) st
 
 from __future__ import annotations
 
+from sbc.mdp import feasible_masks
 from sbc.product import Product
 
-
-def feasible_masks(product: Product) -> list[int]:
-    """Every assembly state reachable under the rules, as sorted bit masks."""
-    pre = product.prerequisite_masks
-    n = product.n_parts
-    seen = {0}
-    frontier = [0]
-    while frontier:
-        nxt = []
-        for mask in frontier:
-            for p in range(n):
-                bit = 1 << p
-                if not mask & bit and (mask & pre[p]) == pre[p]:
-                    m2 = mask | bit
-                    if m2 not in seen:
-                        seen.add(m2)
-                        nxt.append(m2)
-        frontier = nxt
-    return sorted(seen)
+__all__ = ["count_agent_states", "count_states", "feasible_masks"]
 
 
 def count_states(product: Product, tls: int, rules: bool = True) -> int:

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from learning.model import CellModel, StepResult
+from learning.model import CellModel, StepResult, reward
 from sbc.errors import ConfigError, InputError
 from sbc.product import Product, load_product
 
@@ -172,8 +172,8 @@ class Outcome:
 
     Attributes:
         result: The model's step result (next state, model reward, termination).
-        reward: The reward to report: ``result.reward``, or the configured
-            ``forbidden_reward`` when the action was forbidden.
+        reward: R of the step (:func:`learning.model.reward`), with the configured
+            ``forbidden_reward`` for a forbidden action.
         truncated: True when the episode hit the cycle cap without terminating.
         reason: Why the action was forbidden, else None.
         new_part: The part drawn for TL 1 (unused when the action was forbidden).
@@ -229,7 +229,7 @@ class CellEpisode:
         result = self.model.step(self.state, action, new_part)
         self.state = result.state
         self.cycles += 1
-        reward = forbidden_reward if result.forbidden else result.reward
+        r = reward(result, forbidden_reward)
         truncated = not result.terminated and self.cycles >= max_cycles
         if result.terminated or truncated:
             self.over = True
@@ -237,8 +237,8 @@ class CellEpisode:
                 self.end = "forbidden"
             else:
                 self.end = "complete" if result.terminated else "truncated"
-        self.last = (action, reward)
-        return Outcome(result, reward, truncated, reason, new_part)
+        self.last = (action, r)
+        return Outcome(result, r, truncated, reason, new_part)
 
     def action_mask(self) -> np.ndarray:
         """int8 mask over the ``c + 1`` environment actions (1 = permitted)."""

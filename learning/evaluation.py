@@ -1,18 +1,20 @@
-"""Evaluate strategy tables (control models) with the compiled kernel."""
+"""Evaluate strategy tables (control models): exactly, or on sampled episodes."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from learning import kernel as K
+from learning.exact import ExactEvaluation, evaluate_actions
 from learning.model import DEFAULT_MAX_CYCLES
 from learning.qtable import QTables
 from learning.seeding import EVAL, kernel_rng
 from learning.trainer import Evaluation
+from sbc.mdp import State, dense_actions, state_space
 from sbc.product import Product
 
 
-def state_key(state: tuple[int, ...], n_parts: int) -> int:
+def state_key(state: State, n_parts: int) -> int:
     """Integer key of a full state vector (the kernel's encoding)."""
     bits = int(n_parts).bit_length()
     key = 0
@@ -26,18 +28,7 @@ def state_key(state: tuple[int, ...], n_parts: int) -> int:
     return key
 
 
-def decode_keys(keys: np.ndarray, n_parts: int, tls: int) -> list[tuple[int, ...]]:
-    """State vectors of an array of state keys (inverse of :func:`state_key`)."""
-    bits = int(n_parts).bit_length()
-    keys = np.asarray(keys, dtype=np.int64)
-    cols = [np.where((keys >> p) & 1, p + 1, 0) for p in range(n_parts)]
-    cols += [(keys >> (n_parts + k * bits)) & ((1 << bits) - 1) for k in range(tls)]
-    if not len(keys):
-        return []
-    return list(map(tuple, np.stack(cols, axis=1).tolist()))
-
-
-def table_arrays(strategy: dict[tuple[int, ...], int], n_parts: int) -> QTables:
+def table_arrays(strategy: dict[State, int], n_parts: int) -> QTables:
     """A strategy table as kernel hash tables; the action sits in Q column 0."""
     cap = 1
     while cap < max(1, len(strategy)):
@@ -53,16 +44,27 @@ def table_arrays(strategy: dict[tuple[int, ...], int], n_parts: int) -> QTables:
 def evaluate_strategy(
     product: Product,
     tls: int,
-    strategy: dict[tuple[int, ...], int],
+    strategy: dict[State, int],
     episodes: int,
     seed: int,
     max_cycles: int = DEFAULT_MAX_CYCLES,
 ) -> Evaluation:
-    """Run a strategy table for ``episodes`` episodes seeded from ``seed``."""
+    """Run a strategy table for ``episodes`` episodes seeded from ``seed`` (sampled)."""
     n = product.n_parts
-    t = table_arrays(strategy, n)
+    pol = table_arrays(strategy, n).policy(K.MODE_TABLE)
+    prereq = np.array(product.prerequisite_masks, dtype=np.int64)
     stats = K.evaluate(
-        K.MODE_TABLE, kernel_rng(seed, EVAL), np.array(product.prerequisite_masks, dtype=np.int64),
-        n, tls, int(n).bit_length(), t.shift, t.keys, t.rows, t.q, False, episodes, max_cycles,
-    )  # fmt: skip
+        pol, kernel_rng(seed, EVAL), prereq, n, tls, int(n).bit_length(), episodes, max_cycles
+    )
     return Evaluation.from_stats(stats)
+
+
+def evaluate_strategy_exact(
+    product: Product,
+    tls: int,
+    strategy: dict[State, int],
+    max_cycles: int = DEFAULT_MAX_CYCLES,
+) -> ExactEvaluation:
+    """Exact figures of a strategy table (a control model's): no sampling."""
+    space = state_space(product, tls)
+    return evaluate_actions(space, dense_actions(space, strategy), max_cycles)

@@ -14,6 +14,8 @@ an array, so a run is reproducible from its seed and can be checkpointed exactly
 
 from __future__ import annotations
 
+from typing import Any, NamedTuple, get_type_hints
+
 import numpy as np
 from numba import njit
 
@@ -24,7 +26,11 @@ _INV53 = 1.0 / 9007199254740992.0
 
 # indices into the stats array
 ST_EPISODES, ST_STEPS, ST_SUCCESS, ST_FORBIDDEN, ST_TRUNCATED, ST_CYCLES, ST_MISSING = range(7)
-N_STATS = 7
+ST_CYCLES_SQ = 7
+N_STATS = 8
+
+# who learns from a step where no agent proposed Pick&Place (train_multi)
+NONE_ALL, NONE_NOBODY, NONE_LAST, NONE_RANDOM = 0, 1, 2, 3
 
 # policy modes of evaluate()
 MODE_SINGLE, MODE_MULTI, MODE_TABLE = 0, 1, 2
@@ -193,33 +199,85 @@ def _epsilon(ep: int, eps_start: float, eps_end: float, decay_episodes: float) -
     """Linear schedule from ``eps_start`` to ``eps_end`` over ``decay_episodes`` episodes."""
     if decay_episodes <= 0.0:
         return eps_end
+    if ep <= 0:
+        return eps_start
     e = eps_start - (eps_start - eps_end) * ep / decay_episodes
     return e if e > eps_end else eps_end
 
 
+class Run(NamedTuple):
+    """The constants of one training batch, bundled so that call sites cannot disagree.
+
+    Build it with :func:`make_run` (which fixes every field's type, so numba compiles
+    one specialisation). Fields: the problem (``prereq``, ``n``, ``c``, ``bits``), the
+    episode range, the schedules of formula (3)'s learning rate and of epsilon-greedy
+    exploration, and (multi-agent) the management's None-step reading and whether the
+    agents share one Q-matrix.
+    """
+
+    prereq: np.ndarray
+    n: int
+    c: int
+    bits: int
+    ep_start: int
+    ep_end: int
+    alpha_start: float
+    alpha_end: float
+    gamma: float
+    eps_start: float
+    eps_end: float
+    decay_episodes: float
+    alpha_decay_start: float
+    alpha_decay_episodes: float
+    max_cycles: int
+    forbidden_reward: float
+    none_learns: int
+    shared: bool
+
+
+def make_run(**fields: Any) -> Run:
+    """A :class:`Run` with every field cast to its declared type (one numba signature)."""
+    out = {}
+    for name, kind in get_type_hints(Run).items():
+        v = fields[name]
+        if kind is np.ndarray:
+            out[name] = np.ascontiguousarray(v, dtype=np.int64)
+        else:
+            out[name] = kind(v)
+    return Run(**out)
+
+
+@njit(cache=True, inline="always")
+def _learn(q, visits, t, row, a, target, alpha):  # noqa: ANN001
+    """Formula (3) for one (state, action): ``Q += alpha (target - Q)``; counts it."""
+    visits[t, row, a] += 1
+    q[t, row, a] += alpha * (target - q[t, row, a])
+
+
 @njit(cache=True)
-def train_single(
-    rng, prereq, n, c, bits, shift, keys, rows, n_rows, q,
-    ep_start, ep_end, alpha_start, alpha_end, gamma, eps_start, eps_end, decay_episodes,
-    max_cycles, forbidden_reward, stats,
-):  # fmt: skip
+def train_single(run, rng, keys, rows, n_rows, q, visits, shift, stats):  # noqa: ANN001
     """Q-learning with one agent over the full state (formula (3)).
 
-    Runs episodes ``ep_start .. ep_end - 1``; returns the next episode index, which is
-    smaller than ``ep_end`` when a table needs to grow first. The belt is kept packed in
-    one integer, so a state's key is ``mask | belt << n`` with no per-step encoding.
+    Runs episodes ``run.ep_start .. run.ep_end - 1``; returns the next episode index,
+    which is smaller than ``ep_end`` when a table needs to grow first. The belt is kept
+    packed in one integer, so a state's key is ``mask | belt << n`` with no per-step
+    encoding.
     """
+    n, c, bits, prereq = run.n, run.c, run.bits, run.prereq
+    gamma, max_cycles = run.gamma, run.max_cycles
     full = (np.int64(1) << np.int64(n)) - 1
     n_actions = c + 1
     belt_mask = (np.int64(1) << np.int64(c * bits)) - 1
     cap = q.shape[1]
     steps = 0
-    for ep in range(ep_start, ep_end):
+    for ep in range(run.ep_start, run.ep_end):
         if n_rows[0] + max_cycles + 2 > cap:
             stats[ST_STEPS] += steps
             return ep
-        eps = _epsilon(ep, eps_start, eps_end, decay_episodes)
-        alpha = _epsilon(ep, alpha_start, alpha_end, decay_episodes)
+        eps = _epsilon(ep, run.eps_start, run.eps_end, run.decay_episodes)
+        alpha = _epsilon(
+            ep - run.alpha_decay_start, run.alpha_start, run.alpha_end, run.alpha_decay_episodes
+        )
         mask = np.int64(0)
         belt = np.int64(0)
         for k in range(c):
@@ -236,16 +294,16 @@ def train_single(
             )
             cycles += 1
             if status == 2:
-                q[0, row, a] += alpha * (forbidden_reward - q[0, row, a])
+                _learn(q, visits, 0, row, a, run.forbidden_reward, alpha)
                 stats[ST_FORBIDDEN] += 1
                 break
             if status == 1:
-                q[0, row, a] += alpha * (1.0 - q[0, row, a])
+                _learn(q, visits, 0, row, a, 1.0, alpha)
                 stats[ST_SUCCESS] += 1
                 stats[ST_CYCLES] += cycles
                 break
             nrow = get_row(keys, rows, n_rows, 0, mask | (belt << n), shift)
-            q[0, row, a] += alpha * (gamma * _max_q(q, 0, nrow, n_actions) - q[0, row, a])
+            _learn(q, visits, 0, row, a, gamma * _max_q(q, 0, nrow, n_actions), alpha)
             row = nrow
             if cycles >= max_cycles:
                 stats[ST_TRUNCATED] += 1
@@ -253,35 +311,37 @@ def train_single(
         steps += cycles
         stats[ST_EPISODES] += 1
     stats[ST_STEPS] += steps
-    return ep_end
+    return run.ep_end
 
 
 @njit(cache=True)
-def train_multi(
-    rng, prereq, n, c, shift, shared, keys, rows, n_rows, q,
-    ep_start, ep_end, alpha_start, alpha_end, gamma, eps_start, eps_end, decay_episodes,
-    max_cycles, forbidden_reward, stats,
-):  # fmt: skip
+def train_multi(run, rng, keys, rows, n_rows, q, visits, shift, stats):  # noqa: ANN001
     """Q-learning with c agents coordinated by the management component (Section 4).
 
     Agent i sees ``[a_1 .. a_n, tl_i]`` and acts in {0, 1}. Management: Pick&Place wins
     over None, the highest proposing agent wins, its Pick&Place becomes environment
-    action i, and only that agent receives the reward and learns. When no agent proposes
-    Pick&Place, None is forwarded and *every* agent learns from the step (each proposed
-    None and receives r = 0 with its own reduced next state): their None was carried out.
-    With ``shared`` all agents read and update table 0.
+    action i, and only that agent receives the reward and learns. When no agent
+    proposes Pick&Place, None is forwarded and ``run.none_learns`` says who learns
+    from the step (:data:`NONE_NOBODY`: nobody, the paper's "only one agent is active
+    in each iteration step"; :data:`NONE_ALL`: every agent, each from its own reduced
+    next state; :data:`NONE_LAST`: agent c; :data:`NONE_RANDOM`: one agent drawn at
+    random). With ``run.shared`` all agents read and update table 0.
     """
+    n, c, prereq, shared = run.n, run.c, run.prereq, run.shared
+    gamma, max_cycles = run.gamma, run.max_cycles
     full = (np.int64(1) << np.int64(n)) - 1
     tls = np.zeros(c, dtype=np.int64)
     arow = np.zeros(c, dtype=np.int64)
     act = np.zeros(c, dtype=np.int64)
     cap = q.shape[1]
-    for ep in range(ep_start, ep_end):
+    for ep in range(run.ep_start, run.ep_end):
         for t in range(n_rows.shape[0]):
             if n_rows[t] + c * (max_cycles + 2) > cap:
                 return ep
-        eps = _epsilon(ep, eps_start, eps_end, decay_episodes)
-        alpha = _epsilon(ep, alpha_start, alpha_end, decay_episodes)
+        eps = _epsilon(ep, run.eps_start, run.eps_end, run.decay_episodes)
+        alpha = _epsilon(
+            ep - run.alpha_decay_start, run.alpha_start, run.alpha_end, run.alpha_decay_episodes
+        )
         mask = np.int64(0)
         for k in range(c):
             tls[k] = rand_int(rng, n + 1)
@@ -305,27 +365,35 @@ def train_multi(
             stats[ST_STEPS] += 1
             if status == 2:
                 t = 0 if shared else sel
-                q[t, arow[sel], 1] += alpha * (forbidden_reward - q[t, arow[sel], 1])
+                _learn(q, visits, t, arow[sel], 1, run.forbidden_reward, alpha)
                 stats[ST_FORBIDDEN] += 1
                 break
             if status == 1:
                 t = 0 if shared else sel
-                q[t, arow[sel], 1] += alpha * (r - q[t, arow[sel], 1])
+                _learn(q, visits, t, arow[sel], 1, r, alpha)
                 stats[ST_SUCCESS] += 1
                 stats[ST_CYCLES] += cycles
                 break
+            who = sel
+            if sel < 0:
+                if run.none_learns == NONE_ALL:
+                    who = -2
+                elif run.none_learns == NONE_LAST:
+                    who = c - 1
+                elif run.none_learns == NONE_RANDOM:
+                    who = rand_int(rng, c)
             for i in range(c):
                 t = 0 if shared else i
                 nrow = get_row(keys, rows, n_rows, t, encode_agent(mask, tls[i], n), shift)
-                if sel < 0 or i == sel:
-                    ai = act[i]
-                    q[t, arow[i], ai] += alpha * (gamma * _max_q(q, t, nrow, 2) - q[t, arow[i], ai])
+                if who == -2 or i == who:
+                    target = gamma * _max_q(q, t, nrow, 2)
+                    _learn(q, visits, t, arow[i], act[i], target, alpha)
                 arow[i] = nrow
             if cycles >= max_cycles:
                 stats[ST_TRUNCATED] += 1
                 break
         stats[ST_EPISODES] += 1
-    return ep_end
+    return run.ep_end
 
 
 @njit(cache=True, inline="always")
@@ -343,37 +411,73 @@ def det_greedy(q: np.ndarray, t: int, row: int, n_actions: int) -> int:
     return choice
 
 
+class Policy(NamedTuple):
+    """Where a derived strategy's action comes from (see :func:`policy_action`).
+
+    Fields: ``mode`` (``MODE_SINGLE``, ``MODE_MULTI`` or ``MODE_TABLE``), the tables
+    (``keys``, ``rows``, ``q``, ``visits``, ``shift``), ``shared`` (c agents share table
+    0) and ``tie_pick`` (multi: an agent whose Q-values tie proposes Pick&Place, the
+    management's preference, if it has ever tried Pick&Place there).
+    """
+
+    mode: int
+    keys: np.ndarray
+    rows: np.ndarray
+    q: np.ndarray
+    visits: np.ndarray
+    shift: int
+    shared: bool
+    tie_pick: bool
+
+
 @njit(cache=True, inline="always")
-def policy_action(mode, mask, tls, n, bits, shift, keys, rows, q, shared):
+def agent_proposal(pol, t, mask, part, n):  # noqa: ANN001
+    """Agent action (0 None, 1 Pick&Place) of Q-matrix ``t`` on ``[a_1..a_n, part]``:
+    greedy, an unexplored state gets None; on a tie, Pick&Place if ``pol.tie_pick`` and
+    it was ever tried there (the management prefers Pick&Place), else None."""
+    row = find_row(pol.keys, pol.rows, t, encode_agent(mask, part, n), pol.shift)
+    if row < 0:
+        return 0
+    q0 = pol.q[t, row, 0]
+    q1 = pol.q[t, row, 1]
+    if q1 > q0 or (pol.tie_pick and q1 == q0 and pol.visits[t, row, 1] > 0):
+        return 1
+    return 0
+
+
+@njit(cache=True, inline="always")
+def policy_action(pol, mask, tls, n, bits):  # noqa: ANN001
     """The action of a derived strategy in a full state; -1 if a table lacks the state.
 
-    Modes: ``MODE_SINGLE`` greedy on one full-state Q-matrix; ``MODE_MULTI`` each agent
-    greedy on its reduced state, then the management rule; ``MODE_TABLE`` lookup in a
-    strategy table whose "Q" array holds the action in column 0.
+    Modes: ``MODE_SINGLE`` greedy on one full-state Q-matrix (ties to the lowest action,
+    None first; an unexplored state gets None); ``MODE_MULTI`` each agent greedy on its
+    reduced state, then the management rule (highest proposing agent wins);
+    ``MODE_TABLE`` lookup in a strategy table whose "Q" array holds the action in
+    column 0.
     """
     c = tls.shape[0]
-    if mode == MODE_SINGLE:
-        return det_greedy(q, 0, find_row(keys, rows, 0, encode(mask, tls, n, bits), shift), c + 1)
-    if mode == MODE_MULTI:
+    if pol.mode == MODE_SINGLE:
+        row = find_row(pol.keys, pol.rows, 0, encode(mask, tls, n, bits), pol.shift)
+        return det_greedy(pol.q, 0, row, c + 1)
+    if pol.mode == MODE_MULTI:
         for i in range(c - 1, -1, -1):
-            t = 0 if shared else i
-            row = find_row(keys, rows, t, encode_agent(mask, tls[i], n), shift)
-            if det_greedy(q, t, row, 2) == 1:
+            if agent_proposal(pol, 0 if pol.shared else i, mask, tls[i], n) == 1:
                 return i + 1
         return 0
-    row = find_row(keys, rows, 0, encode(mask, tls, n, bits), shift)
+    row = find_row(pol.keys, pol.rows, 0, encode(mask, tls, n, bits), pol.shift)
     if row < 0:
         return -1
-    return np.int64(q[0, row, 0])
+    return np.int64(pol.q[0, row, 0])
 
 
 @njit(cache=True)
-def evaluate(mode, rng, prereq, n, c, bits, shift, keys, rows, q, shared, episodes, max_cycles):
+def evaluate(pol, rng, prereq, n, c, bits, episodes, max_cycles):  # noqa: ANN001
     """Run a deterministic strategy for ``episodes`` seeded episodes.
 
     Returns:
-        The stats array (episodes, steps, successes, forbidden, truncated, cycles summed
-        over successful episodes, episodes stopped at a state missing from a table).
+        The stats array (episodes, steps, successes, forbidden, truncated, cycles and
+        squared cycles summed over successful episodes, episodes stopped at a state
+        missing from a table).
     """
     stats = np.zeros(N_STATS, dtype=np.int64)
     full = (np.int64(1) << np.int64(n)) - 1
@@ -384,7 +488,7 @@ def evaluate(mode, rng, prereq, n, c, bits, shift, keys, rows, q, shared, episod
             tls[k] = rand_int(rng, n + 1)
         cycles = 0
         while True:
-            a = policy_action(mode, mask, tls, n, bits, shift, keys, rows, q, shared)
+            a = policy_action(pol, mask, tls, n, bits)
             if a < 0:
                 stats[ST_MISSING] += 1
                 break
@@ -397,83 +501,10 @@ def evaluate(mode, rng, prereq, n, c, bits, shift, keys, rows, q, shared, episod
             if status == 1:
                 stats[ST_SUCCESS] += 1
                 stats[ST_CYCLES] += cycles
+                stats[ST_CYCLES_SQ] += cycles * cycles
                 break
             if cycles >= max_cycles:
                 stats[ST_TRUNCATED] += 1
                 break
         stats[ST_EPISODES] += 1
     return stats
-
-
-@njit(cache=True)
-def closure(mode, prereq, n, c, bits, shift, keys, rows, q, shared, capacity):  # noqa: ANN001
-    """Every non-target state reachable from any start state under a strategy (BFS).
-
-    Args:
-        mode: ``MODE_SINGLE``, ``MODE_MULTI`` or ``MODE_TABLE`` (see :func:`policy_action`).
-        capacity: Upper bound on the number of reachable states (sizes the arrays).
-
-    Returns:
-        ``(state_keys, actions, count, status, bad_key, bad_action)``: the first ``count``
-        entries are the table; status 0 = complete, 1 = the strategy picks a forbidden
-        action in ``bad_key``, 2 = a table misses ``bad_key``, 3 = more than ``capacity``.
-    """
-    full = (np.int64(1) << np.int64(n)) - 1
-    m = n + 1
-    slots = 1
-    while slots < 2 * capacity:
-        slots *= 2
-    sshift = 64 - int(np.log2(slots))
-    seen = np.full((1, slots), -1, dtype=np.int64)
-    seen_rows = np.zeros((1, slots), dtype=np.int64)
-    n_seen = np.zeros(1, dtype=np.int64)
-    queue = np.empty(capacity, dtype=np.int64)
-    out_keys = np.empty(capacity, dtype=np.int64)
-    out_actions = np.empty(capacity, dtype=np.int64)
-    tls = np.zeros(c, dtype=np.int64)
-    nxt = np.zeros(c, dtype=np.int64)
-    head = 0
-    tail = 0
-    count = 0
-    starts = m**c
-    for b in range(starts):
-        rem = b
-        for k in range(c):
-            tls[k] = rem % m
-            rem //= m
-        key = encode(0, tls, n, bits)
-        if find_row(seen, seen_rows, 0, key, sshift) < 0:
-            if tail >= capacity:
-                return out_keys, out_actions, count, 3, key, 0
-            get_row(seen, seen_rows, n_seen, 0, key, sshift)
-            queue[tail] = key
-            tail += 1
-    tl_mask = (np.int64(1) << bits) - 1
-    while head < tail:
-        key = queue[head]
-        head += 1
-        mask = key & full
-        for k in range(c):
-            tls[k] = (key >> (n + k * bits)) & tl_mask
-        if mask == full:
-            continue
-        a = policy_action(mode, mask, tls, n, bits, shift, keys, rows, q, shared)
-        if a < 0:
-            return out_keys, out_actions, count, 2, key, 0
-        if a > 0 and not permitted(tls[a - 1], mask, prereq):
-            return out_keys, out_actions, count, 1, key, a
-        out_keys[count] = key
-        out_actions[count] = a
-        count += 1
-        for new in range(m):
-            for k in range(c):
-                nxt[k] = tls[k]
-            mask2, _, _ = env_step(mask, nxt, a, new, prereq, full)
-            key2 = encode(mask2, nxt, n, bits)
-            if find_row(seen, seen_rows, 0, key2, sshift) < 0:
-                if tail >= capacity:
-                    return out_keys, out_actions, count, 3, key2, 0
-                get_row(seen, seen_rows, n_seen, 0, key2, sshift)
-                queue[tail] = key2
-                tail += 1
-    return out_keys, out_actions, count, 0, 0, 0

@@ -5,8 +5,10 @@ from __future__ import annotations
 from typing import Any
 
 from control_models.model import ControlModel, build_control_model
+from control_models.strategy import table_from_actions
 from learning.kernel import ST_STEPS
 from learning.trainer import Learner
+from sbc.mdp import state_space
 
 
 def full_state_policy(learner: Learner):  # noqa: ANN201
@@ -49,15 +51,8 @@ def control_model_from_learner(
     learner: Learner, metadata: dict[str, Any] | None = None, seed: int | None = None
 ) -> ControlModel:
     """Write down the learner's overall strategy (and, for c agents, each agent's)."""
-    from control_models.strategy import fast_closure
-    from learning import kernel as K
-    from learning.model import CellModel
-
-    mode = K.MODE_MULTI if learner.multi else K.MODE_SINGLE
-    model = CellModel(learner.product, learner.tls)
-    table = fast_closure(
-        model, mode, learner.tables, learner.config.shared_q, "the learned strategy"
-    )
+    space = state_space(learner.product, learner.tls)
+    table = table_from_actions(space, learner.dense_actions(), "the learned strategy")
     return build_control_model(
         learner.product,
         learner.tls,

@@ -11,7 +11,8 @@ from sbc.atomic import atomic_write_with
 def plot_learning_curve(
     curve: list[CurvePoint], optimum: float | None, path: str | Path, title: str = ""
 ) -> None:
-    """Mean cycles (and success rate) of the greedy strategy against training episodes."""
+    """Exact mean cycles (and success probability) of the greedy strategy against
+    training episodes."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -19,17 +20,17 @@ def plot_learning_curve(
 
     eps = [p.episodes for p in curve]
     cyc = [p.evaluation.mean_cycles for p in curve]
-    succ = [p.evaluation.success for p in curve]
+    succ = [p.evaluation.success_probability for p in curve]
     fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
-    ax.plot(eps, cyc, marker="o", ms=3, label="greedy strategy: mean cycles")
+    ax.plot(eps, cyc, marker="o", ms=3, label="greedy strategy: mean cycles (exact)")
     if optimum is not None:
         ax.axhline(optimum, color="k", ls="--", lw=1, label=f"exact optimum {optimum:.2f}")
     ax.set_xlabel("training episodes")
     ax.set_ylabel("mean cycles to completion")
     ax2 = ax.twinx()
-    ax2.plot(eps, succ, color="tab:green", alpha=0.5, label="success rate")
+    ax2.plot(eps, succ, color="tab:green", alpha=0.5, label="success probability (exact)")
     ax2.set_ylim(-0.02, 1.05)
-    ax2.set_ylabel("success rate")
+    ax2.set_ylabel("success probability")
     lines = ax.get_legend_handles_labels()
     lines2 = ax2.get_legend_handles_labels()
     ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], loc="upper right", fontsize=8)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from learning.kernel import get_row
+from learning.kernel import Policy, get_row
 
 #: Initial rows per table; tables double when a batch of episodes might overflow them.
 INITIAL_ROWS = 2048
@@ -29,11 +29,14 @@ class QTables:
         rows: ``(tables, capacity)`` row of the key in each slot.
         n_rows: ``(tables,)`` explored states per table (= rows in use).
         q: ``(tables, row_capacity, n_actions)`` Q-values; rows beyond ``n_rows`` are 0.
+        visits: ``(tables, row_capacity, n_actions)`` updates of each Q-value (an
+            action never tried in a state has no estimate).
     """
 
     def __init__(self, tables: int, n_actions: int, row_capacity: int = INITIAL_ROWS) -> None:
         self.n_actions = n_actions
         self.q = np.zeros((tables, row_capacity, n_actions))
+        self.visits = np.zeros((tables, row_capacity, n_actions), dtype=np.int64)
         self.n_rows = np.zeros(tables, dtype=np.int64)
         self._alloc_hash(row_capacity)
 
@@ -58,7 +61,9 @@ class QTables:
         cap = self.q.shape[1] * 2
         q = np.zeros((self.tables, cap, self.n_actions))
         q[:, : self.q.shape[1]] = self.q
-        self.q = q
+        visits = np.zeros(q.shape, dtype=np.int64)
+        visits[:, : self.q.shape[1]] = self.visits
+        self.q, self.visits = q, visits
         self._alloc_hash(cap)
         _rehash(old_keys, old_rows, self.keys, self.rows, self.n_rows, self.shift)
 
@@ -72,12 +77,20 @@ class QTables:
             )
         return out
 
+    def policy(self, mode: int, shared: bool = False, tie_pick: bool = False) -> Policy:
+        """The kernel's view of a strategy derived from these tables."""
+        return Policy(
+            int(mode), self.keys, self.rows, self.q, self.visits, self.shift, bool(shared),
+            bool(tie_pick),
+        )  # fmt: skip
+
     @staticmethod
     def from_arrays(
-        keys: np.ndarray, rows: np.ndarray, n_rows: np.ndarray, q: np.ndarray
-    ) -> QTables:
+        keys: np.ndarray, rows: np.ndarray, n_rows: np.ndarray, q: np.ndarray,
+        visits: np.ndarray,
+    ) -> QTables:  # fmt: skip
         """Rebuild from saved arrays (checkpoints)."""
         obj = QTables.__new__(QTables)
         obj.n_actions = int(q.shape[2])
-        obj.keys, obj.rows, obj.n_rows, obj.q = keys, rows, n_rows, q
+        obj.keys, obj.rows, obj.n_rows, obj.q, obj.visits = keys, rows, n_rows, q, visits
         return obj

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -9,15 +10,21 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from learning import kernel as K
-from learning.config import LearnerConfig
+from learning.config import NONE_STEP_CODES, LearnerConfig
+from learning.exact import ExactEvaluation, evaluate_actions, policy_actions
 from learning.qtable import QTables
 from learning.seeding import EVAL, TRAIN, kernel_rng
+from sbc.mdp import MAX_DENSE_STATES, state_space
 from sbc.product import Product, validate_tls
+
+#: Dense states the learning curve may evaluate in all (about a microsecond each).
+CURVE_WORK = 1_250_000
 
 
 @dataclass(frozen=True)
 class Evaluation:
-    """Greedy evaluation over seeded episodes.
+    """Greedy evaluation over seeded episodes (a sampled estimate; see
+    :mod:`learning.exact` for the exact figures).
 
     Attributes:
         episodes: Episodes run.
@@ -26,6 +33,7 @@ class Evaluation:
         forbidden: Episodes aborted by a forbidden action.
         truncated: Episodes cut at the cycle cap.
         missing: Episodes that met a state missing from a strategy table.
+        cycles_std: Sample standard deviation of the cycles of successful episodes.
     """
 
     episodes: int
@@ -34,19 +42,42 @@ class Evaluation:
     forbidden: int
     truncated: int
     missing: int
+    cycles_std: float = math.nan
 
     @staticmethod
     def from_stats(stats: np.ndarray) -> Evaluation:
         eps = int(stats[K.ST_EPISODES])
         succ = int(stats[K.ST_SUCCESS])
+        mean = float(stats[K.ST_CYCLES]) / succ if succ else math.nan
+        std = math.nan
+        if succ > 1:
+            var = (float(stats[K.ST_CYCLES_SQ]) - succ * mean * mean) / (succ - 1)
+            std = math.sqrt(max(var, 0.0))
         return Evaluation(
             episodes=eps,
             success=succ / eps if eps else 0.0,
-            mean_cycles=float(stats[K.ST_CYCLES]) / succ if succ else float("nan"),
+            mean_cycles=mean,
             forbidden=int(stats[K.ST_FORBIDDEN]),
             truncated=int(stats[K.ST_TRUNCATED]),
             missing=int(stats[K.ST_MISSING]),
+            cycles_std=std,
         )
+
+    @property
+    def mean_cycles_ci95(self) -> float:
+        """Half-width of the 95 % confidence interval of ``mean_cycles`` (normal approx.)."""
+        succ = round(self.success * self.episodes)
+        return 1.96 * self.cycles_std / math.sqrt(succ) if succ > 1 else math.nan
+
+    @property
+    def success_ci95(self) -> tuple[float, float]:
+        """Wilson 95 % confidence interval of ``success``."""
+        n, p, z = self.episodes, self.success, 1.96
+        if n == 0:
+            return (0.0, 1.0)
+        centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+        half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+        return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 @dataclass
@@ -56,7 +87,7 @@ class CurvePoint:
     episodes: int
     steps: int
     train_seconds: float
-    evaluation: Evaluation
+    evaluation: ExactEvaluation
 
 
 @dataclass
@@ -110,6 +141,16 @@ class Learner:
         return self.config.resolved_episodes(self.tls)
 
     @property
+    def curve_points(self) -> int:
+        """Learning-curve points: ``config.curve_points``, fewer where one exact
+        evaluation is costly (the curve stays within about a second), none beyond the
+        exact evaluator's reach."""
+        size = state_space(self.product, self.tls).size
+        if size > MAX_DENSE_STATES:
+            return 0
+        return min(self.config.curve_points, max(2, CURVE_WORK // size))
+
+    @property
     def explored_states(self) -> list[int]:
         """Explored states per Q-matrix (one entry for a single agent or a shared Q)."""
         return [int(x) for x in self.tables.n_rows]
@@ -117,21 +158,23 @@ class Learner:
     # -- training -----------------------------------------------------------------------
     def _run_batch(self, ep_end: int) -> None:
         cfg = self.config
-        decay = cfg.exploration_fraction * self.total_episodes
+        run = K.make_run(
+            prereq=self.prereq, n=self.n_parts, c=self.tls, bits=self.bits,
+            ep_start=self.episode, ep_end=ep_end, alpha_start=cfg.alpha,
+            alpha_end=cfg.final_alpha, gamma=cfg.gamma, eps_start=cfg.epsilon_start,
+            eps_end=cfg.epsilon_end, decay_episodes=cfg.exploration_fraction * self.total_episodes,
+            alpha_decay_start=cfg.alpha_decay_start * self.total_episodes,
+            alpha_decay_episodes=(1.0 - cfg.alpha_decay_start) * self.total_episodes,
+            max_cycles=cfg.max_cycles, forbidden_reward=cfg.forbidden_reward,
+            none_learns=NONE_STEP_CODES[cfg.none_step], shared=cfg.shared_q,
+        )  # fmt: skip
+        train = K.train_multi if self.multi else K.train_single
         while self.episode < ep_end:
             t = self.tables
-            args = (
-                self.rng, self.prereq, self.n_parts, self.tls,
+            done = train(
+                run._replace(ep_start=self.episode), self.rng, t.keys, t.rows, t.n_rows, t.q,
+                t.visits, t.shift, self.stats,
             )  # fmt: skip
-            common = (
-                t.keys, t.rows, t.n_rows, t.q, self.episode, ep_end, cfg.alpha, cfg.final_alpha, cfg.gamma,
-                cfg.epsilon_start, cfg.epsilon_end, decay, cfg.max_cycles,
-                cfg.forbidden_reward, self.stats,
-            )  # fmt: skip
-            if self.multi:
-                done = K.train_multi(*args, t.shift, cfg.shared_q, *common)
-            else:
-                done = K.train_single(*args, self.bits, t.shift, *common)
             self.episode = int(done)
             if self.episode < ep_end:
                 self.tables.grow()
@@ -158,7 +201,8 @@ class Learner:
             on_checkpoint: Receives the learner at each checkpoint boundary.
         """
         target = self.total_episodes if episodes is None else episodes
-        step = max(1, self.total_episodes // self.config.curve_points)
+        points = self.curve_points
+        step = max(1, self.total_episodes // points) if points else self.total_episodes
         every = checkpoint_every or 0
         while self.episode < target:
             nxt = min(target, (self.episode // step + 1) * step)
@@ -170,13 +214,13 @@ class Learner:
             self.train_seconds += time.perf_counter() - t0
             if progress is not None:
                 progress(self.episode - before)
-            if self.episode % step == 0 or self.episode == self.total_episodes:
+            if points and (self.episode % step == 0 or self.episode == self.total_episodes):
                 self.curve.append(
                     CurvePoint(
                         self.episode,
                         int(self.stats[K.ST_STEPS]),
                         self.train_seconds,
-                        self.evaluate(),
+                        self.evaluate_exact(detail=False),
                     )  # fmt: skip
                 )
             if on_checkpoint is not None and every and self.episode % every == 0:
@@ -185,42 +229,37 @@ class Learner:
                 break
 
     # -- the derived strategy -----------------------------------------------------------
+    def policy(self) -> K.Policy:
+        """The kernel's view of the derived overall strategy."""
+        mode = K.MODE_MULTI if self.multi else K.MODE_SINGLE
+        tie_pick = self.multi and self.config.tie_break == "pick"
+        return self.tables.policy(mode, self.config.shared_q, tie_pick)
+
+    def dense_actions(self) -> np.ndarray:
+        """The derived strategy's action in every state of :func:`sbc.mdp.state_space`."""
+        return policy_actions(state_space(self.product, self.tls), self.policy())
+
+    def evaluate_exact(self, detail: bool = True) -> ExactEvaluation:
+        """Exact figures of the derived strategy (policy evaluation, no sampling)."""
+        space = state_space(self.product, self.tls)
+        return evaluate_actions(space, self.dense_actions(), self.config.max_cycles, detail)
+
     def evaluate(self, episodes: int | None = None, seed: int | None = None) -> Evaluation:
-        """Evaluate the greedy overall strategy on seeded episodes (exploration off)."""
+        """Sampled evaluation of the derived strategy on seeded episodes."""
         cfg = self.config
         rng = kernel_rng(cfg.eval_seed if seed is None else seed, EVAL)
-        t = self.tables
-        mode = K.MODE_MULTI if self.multi else K.MODE_SINGLE
         stats = K.evaluate(
-            mode, rng, self.prereq, self.n_parts, self.tls, self.bits, t.shift, t.keys, t.rows,
-            t.q, cfg.shared_q, cfg.eval_episodes if episodes is None else episodes, cfg.max_cycles,
+            self.policy(), rng, self.prereq, self.n_parts, self.tls, self.bits,
+            cfg.eval_episodes if episodes is None else episodes, cfg.max_cycles,
         )  # fmt: skip
         return Evaluation.from_stats(stats)
 
     def action(self, mask: int, tl_parts: tuple[int, ...] | list[int]) -> int:
         """The derived overall strategy's action (the management rule for c agents)."""
-        t = self.tables
-        mode = K.MODE_MULTI if self.multi else K.MODE_SINGLE
         tls = np.asarray(tl_parts, dtype=np.int64)
-        return int(
-            K.policy_action(
-                mode,
-                mask,
-                tls,
-                self.n_parts,
-                self.bits,
-                t.shift,
-                t.keys,
-                t.rows,
-                t.q,
-                self.config.shared_q,
-            )  # fmt: skip
-        )
+        return int(K.policy_action(self.policy(), mask, tls, self.n_parts, self.bits))
 
     def agent_action(self, agent: int, mask: int, part: int) -> int:
         """Agent ``agent``'s (1-based) greedy action on its reduced state (multi only)."""
-        t = self.tables
         table = 0 if self.config.shared_q else agent - 1
-        key = K.encode_agent(mask, part, self.n_parts)
-        row = K.find_row(t.keys, t.rows, table, key, t.shift)
-        return int(K.det_greedy(t.q, table, row, 2))
+        return int(K.agent_proposal(self.policy(), table, mask, part, self.n_parts))

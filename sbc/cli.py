@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import math
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -75,8 +76,19 @@ def format_value(value: Any) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, float):
-        return f"{value:.6g}"
+        return f"{value:.6g}" if math.isfinite(value) else "n/a"
     return str(value)
+
+
+def _strict(value: Any) -> Any:
+    """JSON-ready: a non-finite float (no such number in JSON) becomes null."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_strict(v) for v in value]
+    return value
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -95,7 +107,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     try:
         if args.json:
-            print(json.dumps(result, allow_nan=False))
+            print(json.dumps(_strict(result), allow_nan=False))
         else:
             for key, value in result.items():
                 print(f"{key}: {format_value(value)}")

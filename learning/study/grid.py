@@ -45,10 +45,10 @@ class StudyGrid:
             training draws do not depend on its budget: a run stopped at episode e is
             the prefix of every longer run, and episodes-to-criterion is a property of
             the learner, not of the budget we chose.
-        alpha: Learning rate (constant).
+        alpha: Learning rate (constant, like epsilon).
         gamma: Discount factor.
-        tolerance: Criterion: success 1.0 and mean cycles <= optimum * (1 + tolerance).
-        eval_episodes: Greedy evaluation episodes at each checkpoint.
+        tolerance: Criterion: exact success probability 1 and exact mean cycles <=
+            optimum * (1 + tolerance).
         first_checkpoint: Episodes at the first criterion check.
         checkpoint_ratio: Checkpoints grow geometrically by this factor (relative
             resolution of episodes-to-criterion; evaluation cost stays logarithmic).
@@ -70,7 +70,6 @@ class StudyGrid:
     alpha: float = 0.5
     gamma: float = 0.95
     tolerance: float = 0.10
-    eval_episodes: int = 2000
     first_checkpoint: int = 10
     checkpoint_ratio: float = 2**0.25
     episodes_per_state: int = 1000
@@ -191,15 +190,15 @@ def learner_config(grid: StudyGrid, learner: str, seed: int, episodes: int) -> d
         "episodes": episodes,
         "alpha": grid.alpha,
         "alpha_end": grid.alpha,
+        "alpha_decay_start": 1.0,  # constant rate, like epsilon
         "gamma": grid.gamma,
         "epsilon_start": grid.epsilon,
         "epsilon_end": grid.epsilon,
         "exploration_fraction": 0.0,  # constant epsilon (see StudyGrid.epsilon)
         "max_cycles": grid.max_cycles,
         "seed": seed,
-        "eval_episodes": grid.eval_episodes,
-        # Evaluation draws derive from the trial seed too (a separate stream by purpose,
-        # see learning.seeding), so the spread over seeds includes evaluation noise.
+        # The sampled pre-screens draw from the trial seed too (a separate stream by
+        # purpose, see learning.seeding); the criterion itself is exact.
         "eval_seed": seed,
         "curve_points": 1,  # the study checks the criterion at its own checkpoints
     }

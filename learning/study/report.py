@@ -302,8 +302,10 @@ def markdown(results: dict[str, Any]) -> str:
         f"{results['workers']} workers, {results['started']}, "
         f"{results['wall_seconds']:.0f} s wall.",
         "",
-        f"Criterion: greedy strategy with success 1.0 on {grid['eval_episodes']} evaluation "
-        f"episodes and mean cycles within {grid['tolerance']:.0%} of the exact optimum. "
+        "Criterion: the greedy strategy always succeeds and its mean cycles are within "
+        f"{grid['tolerance']:.0%} of the exact optimum, both computed exactly (policy "
+        "evaluation; sampled pre-screens of 50 and 400 episodes skip strategies that "
+        "visibly fail). "
         f"Constant ε = {grid['epsilon']}, α = {grid['alpha']}, γ = {grid['gamma']}; "
         f"checkpoints every ×{grid['checkpoint_ratio']:.3g} episodes from "
         f"{grid['first_checkpoint']}; budget {grid['episodes_per_state']} episodes per "

@@ -15,10 +15,11 @@ from typing import Any
 
 from learning import kernel as K
 from learning.config import LearnerConfig
+from learning.exact import ExactEvaluation
 from learning.families import make_family
 from learning.solver import solve
 from learning.study.grid import LEARNERS, learner_config, quick_grid
-from learning.trainer import Evaluation, Learner
+from learning.trainer import Learner
 
 _warm = False
 
@@ -36,12 +37,13 @@ def warm_up() -> None:
     grid = quick_grid()
     for name in LEARNERS:
         # The study's own config types, so that numba reuses this very specialisation.
-        cfg = LearnerConfig(**{**learner_config(grid, name, 0, 50), "eval_episodes": 5})
+        cfg = LearnerConfig(**learner_config(grid, name, 0, 50))
         learner = Learner.create(product, 2, cfg)
         learner.train()
         learner.tables.grow()  # the first growth of a table runs a kernel of its own
         learner.train(episodes=60)
         learner.evaluate()
+        learner.evaluate_exact(detail=False)
     solve(product, 2)
     _warm = True
 
@@ -88,34 +90,35 @@ def _finite(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def meets(ev: Evaluation, optimum: float, tolerance: float) -> bool:
-    """The convergence criterion: every episode succeeds, mean cycles near the optimum."""
-    return ev.success == 1.0 and ev.mean_cycles <= optimum * (1.0 + tolerance)
+def meets(ev: ExactEvaluation, optimum: float, tolerance: float) -> bool:
+    """The convergence criterion: the strategy always succeeds (exactly) and its exact
+    mean cycles are within ``tolerance`` of the optimum."""
+    gap = ev.gap(optimum)
+    return gap is not None and gap <= tolerance
 
 
 #: Columns of a trial's ``curve`` (one row per checkpoint evaluated).
 CURVE_COLUMNS = ("episodes", "steps", "seconds", "success", "mean_cycles", "cpu_seconds")
 
-#: Episodes of the success pre-screens of an evaluation (see :func:`_evaluate`).
+#: Episodes of the sampled pre-screens of an evaluation (see :func:`_evaluate`).
 SCREENS = (50, 400)
 
 
-def _evaluate(learner: Learner, episodes: int) -> Evaluation:
-    """Greedy evaluation with cheap exact pre-screens.
+def _evaluate(learner: Learner) -> tuple[float, float, ExactEvaluation | None]:
+    """``(success, mean cycles, exact evaluation or None)`` of the learner's strategy.
 
-    An evaluation's episodes are drawn from one fresh stream, so the first k episodes
-    of a long evaluation are exactly those of a short one. If one of them fails, the
-    long one cannot reach success 1.0 either and the criterion fails: skip it. Early,
-    bad strategies loop until the cycle cap, and this saves most of the evaluation time
-    of a trial without changing any criterion decision (the returned figures then
-    describe the screen only).
+    The criterion is judged exactly. Sampled pre-screens come first: one failing sampled
+    episode proves that the strategy can fail, so the criterion cannot hold and the
+    (costlier) exact evaluation is skipped; the figures then describe the screen.
+    Early, bad strategies loop until the cycle cap, and this saves most of a trial's
+    evaluation time without changing any criterion decision.
     """
     for k in SCREENS:
-        if episodes > k:
-            screen = learner.evaluate(episodes=k)
-            if screen.success < 1.0:
-                return screen
-    return learner.evaluate(episodes=episodes)
+        screen = learner.evaluate(episodes=k)
+        if screen.success < 1.0:
+            return screen.success, screen.mean_cycles, None
+    ev = learner.evaluate_exact(detail=False)
+    return ev.success_probability, ev.mean_cycles, ev
 
 
 def _trial(task: dict[str, Any]) -> dict[str, Any]:
@@ -126,6 +129,7 @@ def _trial(task: dict[str, Any]) -> dict[str, Any]:
     learner = Learner.create(product, task["tls"], config)
     curve: list[list[Any]] = []
     hit: list[Any] | None = None
+    hit_rows: list[int] = []
     cpu = 0.0
     for target in task["checkpoints"]:
         # The study's own geometric checkpoints rather than the trainer's evenly spaced
@@ -136,20 +140,21 @@ def _trial(task: dict[str, Any]) -> dict[str, Any]:
         # CPU seconds beside the learner's wall seconds: insensitive to other processes
         # sharing the cores, which the wall clock is not.
         cpu += time.process_time() - c0
-        ev = _evaluate(learner, task["config"]["eval_episodes"])
-        mean = _finite(ev.mean_cycles)
+        success, mean_cycles, ev = _evaluate(learner)
+        mean = _finite(mean_cycles)
         # Rounded to what is meaningful (µs, 1e-4 cycles): keeps results.json small.
         point = [
             learner.episode,
             int(learner.stats[K.ST_STEPS]),
             round(learner.train_seconds, 6),
-            round(ev.success, 6),
+            round(success, 6),
             None if mean is None else round(mean, 4),
             round(cpu, 6),
         ]
         curve.append(point)
-        if meets(ev, optimum, tol):
+        if ev is not None and meets(ev, optimum, tol):
             hit = point
+            hit_rows = learner.explored_states
             break
     last = curve[-1]
     return {
@@ -168,6 +173,8 @@ def _trial(task: dict[str, Any]) -> dict[str, Any]:
         "final_success": last[3],
         "final_mean_cycles": last[4],
         "final_gap": (last[4] / optimum - 1.0) if last[4] is not None else None,
-        "explored_states": learner.explored_states,
+        # Q-table rows explored when the criterion was met (or at the end): the paper's
+        # measure of the state space a learner has to analyse.
+        "explored_states": hit_rows if hit is not None else learner.explored_states,
         "curve": curve,
     }

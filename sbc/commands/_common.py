@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import argparse
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sbc.errors import ConfigError
+
+if TYPE_CHECKING:
+    from learning.exact import ExactEvaluation
 from sbc.product import Product, load_product, validate_tls
 
 
@@ -46,11 +49,31 @@ def non_negative(name: str, value: Any) -> int:
     return int(value)
 
 
-def gap(mean_cycles: float, optimum: float | None) -> float | str:
-    """Relative gap of a mean to the optimum; "n/a" when there is no optimum or no mean."""
-    if optimum is None or math.isnan(mean_cycles) or optimum <= 0:
-        return "n/a"
-    return mean_cycles / optimum - 1.0
+def exact_figures(ev: ExactEvaluation, optimum: float | None) -> dict[str, Any]:
+    """The figures of merit every command prints for a strategy, from one exact
+    evaluation, so that the same strategy shows the same numbers everywhere."""
+    g = ev.gap(optimum)
+    return {
+        "success_probability": ev.success_probability,
+        "mean_cycles": ev.mean_cycles if math.isfinite(ev.mean_cycles) else "n/a",
+        "optimal_mean_cycles": "n/a" if optimum is None else optimum,
+        # No gap for a strategy that can fail: its conditional mean says nothing.
+        "gap": "n/a" if g is None else g,
+    }
+
+
+def exact_record(ev: ExactEvaluation) -> dict[str, Any]:
+    """An exact evaluation as a control model's metadata records it."""
+    return {
+        "method": "exact",
+        "max_cycles": ev.max_cycles,
+        "success_probability": ev.success_probability,
+        "mean_cycles": ev.mean_cycles,
+        "forbidden_probability": ev.forbidden_probability,
+        "missing_probability": ev.missing_probability,
+        "truncated_probability": ev.truncated_probability,
+        "reachable_states": ev.reachable_states,
+    }
 
 
 def progress_bar(total: int, desc: str):  # noqa: ANN201

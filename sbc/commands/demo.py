@@ -56,7 +56,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
             str(curve),
         )  # fmt: skip
     )
-    ev = evaluate.execute(_args(evaluate, str(cm_path), "--episodes", "10000", "--seed", "2024"))
+    ev = evaluate.execute(_args(evaluate, str(cm_path)))
     gif = None if args.no_record else out / "assembly.gif"
     record = ["--record", str(gif)] if gif else []
     ran = run.execute(
@@ -77,7 +77,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         "agents": "multi",
         "episodes": learned["episodes"],
         "learn_seconds": learned["wall_seconds"],
-        "success": ev["success"],
+        "success_probability": ev["success_probability"],
         "mean_cycles": ev["mean_cycles"],
         "optimal_mean_cycles": ev["optimal_mean_cycles"],
         "gap": ev["gap"],

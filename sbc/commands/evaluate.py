@@ -1,4 +1,4 @@
-"""``sbc evaluate``: run a control model's strategy on seeded episodes."""
+"""``sbc evaluate``: a control model's figures of merit, exactly or on sampled episodes."""
 
 from __future__ import annotations
 
@@ -6,33 +6,60 @@ import argparse
 from typing import Any
 
 from control_models import load_control_model
-from learning.evaluation import evaluate_strategy
+from learning.evaluation import evaluate_strategy, evaluate_strategy_exact
 from learning.solver import optimum_if_feasible
-from sbc.commands._common import gap, non_negative, positive
+from sbc.commands._common import exact_figures, non_negative, positive
 
-HELP = "evaluate a control model: success rate and mean cycles over seeded episodes"
+HELP = "evaluate a control model: success probability, mean cycles and gap (exact)"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("file", help="control-model JSON file")
-    p.add_argument("--episodes", type=int, default=10_000, help="episodes (default 10000)")
-    p.add_argument("--seed", type=int, default=2024, help="seed of the episodes (default 2024)")
+    p.add_argument(
+        "--sampled",
+        action="store_true",
+        help="estimate from seeded episodes (with 95 %% confidence intervals) instead",
+    )
+    p.add_argument("--episodes", type=int, help="--sampled: episodes (default 10000)")
+    p.add_argument("--seed", type=int, help="--sampled: seed of the episodes (default 2024)")
+    p.add_argument("--max-cycles", type=int, help="cycle cap of an episode (default 1000)")
 
 
 def execute(args: argparse.Namespace) -> dict[str, Any]:
-    episodes = positive("--episodes", args.episodes)
-    seed = non_negative("--seed", args.seed)
+    if not args.sampled and (args.episodes is not None or args.seed is not None):
+        from sbc.errors import ConfigError
+
+        raise ConfigError("--episodes, --seed: only with --sampled (exact evaluation needs none)")
+    max_cycles = positive("--max-cycles", 1000 if args.max_cycles is None else args.max_cycles)
     cm = load_control_model(args.file)
-    ev = evaluate_strategy(cm.product, cm.tls, cm.strategy, episodes, seed)
     optimum = optimum_if_feasible(cm.product, cm.tls)
+    if args.sampled:
+        episodes = positive("--episodes", 10_000 if args.episodes is None else args.episodes)
+        seed = non_negative("--seed", 2024 if args.seed is None else args.seed)
+        ev = evaluate_strategy(cm.product, cm.tls, cm.strategy, episodes, seed, max_cycles)
+        low, high = ev.success_ci95
+        return {
+            "method": "sampled",
+            "tls": cm.tls,
+            "episodes": ev.episodes,
+            "seed": seed,
+            "forbidden": ev.forbidden,
+            "truncated": ev.truncated,
+            "missing_states": ev.missing,
+            "success": ev.success,
+            "success_ci95": f"{low:.6g}..{high:.6g}",
+            "mean_cycles": ev.mean_cycles,
+            "mean_cycles_ci95": ev.mean_cycles_ci95,
+            "optimal_mean_cycles": "n/a" if optimum is None else optimum,
+        }
+    exact = evaluate_strategy_exact(cm.product, cm.tls, cm.strategy, max_cycles)
     return {
+        "method": "exact",
         "tls": cm.tls,
-        "episodes": ev.episodes,
-        "forbidden": ev.forbidden,
-        "truncated": ev.truncated,
-        "missing_states": ev.missing,
-        "optimal_mean_cycles": "n/a" if optimum is None else optimum,
-        "gap": gap(ev.mean_cycles, optimum),
-        "success": ev.success,
-        "mean_cycles": ev.mean_cycles,
+        "max_cycles": max_cycles,
+        "reachable_states": exact.reachable_states,
+        "forbidden_probability": exact.forbidden_probability,
+        "missing_probability": exact.missing_probability,
+        "truncated_probability": exact.truncated_probability,
+        **exact_figures(exact, optimum),
     }

@@ -23,7 +23,8 @@ from learning.trainer import Learner
 from sbc.atomic import check_writable
 from sbc.commands._common import (
     add_product_args,
-    gap,
+    exact_figures,
+    exact_record,
     non_negative,
     positive,
     product_and_tls,
@@ -52,6 +53,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--max-cycles", type=int, help="cycle cap per episode")
     p.add_argument(
+        "--none-step",
+        choices=["nobody", "all", "last", "random"],
+        help="multi: who learns when no agent proposed Pick&Place (default nobody, the paper's)",
+    )
+    p.add_argument(
+        "--tie-break",
+        choices=["pick", "none"],
+        help="multi: an agent's proposal when its Q-values tie (default pick)",
+    )
+    p.add_argument(
         "--checkpoint",
         help="checkpoint file (.npz; default: next to --out, removed after a finished run)",
     )
@@ -71,7 +82,11 @@ def config_from_args(args: argparse.Namespace) -> LearnerConfig:
     kw: dict[str, Any] = {"agents": args.agents or "single", "shared_q": args.shared_q}
     if args.shared_q and args.agents != "multi":
         raise ConfigError("--shared-q: only valid with --agents multi")
-    for name in ("episodes", "alpha", "gamma", "epsilon_end", "exploration_fraction", "max_cycles"):
+    for opt in ("none_step", "tie_break"):
+        if getattr(args, opt) is not None and args.agents != "multi":
+            raise ConfigError(f"--{opt.replace('_', '-')}: only valid with --agents multi")
+    for name in ("episodes", "alpha", "gamma", "epsilon_end", "exploration_fraction", "max_cycles",
+                 "none_step", "tie_break"):  # fmt: skip
         value = getattr(args, name)
         if value is not None:
             kw[name] = value
@@ -81,7 +96,7 @@ def config_from_args(args: argparse.Namespace) -> LearnerConfig:
 
 #: Flags that define a run; a resumed run takes them from its checkpoint.
 _RUN_FLAGS = ("product", "episodes", "seed", "alpha", "gamma", "epsilon_end",
-              "exploration_fraction", "max_cycles")  # fmt: skip
+              "exploration_fraction", "max_cycles", "none_step", "tie_break")  # fmt: skip
 
 
 def _resume(args: argparse.Namespace) -> Learner:
@@ -138,17 +153,9 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
             f"continue with: sbc learn --resume {ckpt} --out {out}\n"
         )
         raise KeyboardInterrupt
-    final = learner.evaluate()
+    final = learner.evaluate_exact()
     cm = control_model_from_learner(
-        learner,
-        metadata={
-            "evaluation": {
-                "episodes": final.episodes,
-                "success": final.success,
-                "mean_cycles": final.mean_cycles,
-            },
-            "optimal_mean_cycles": optimum,
-        },
+        learner, metadata={"evaluation": exact_record(final), "optimal_mean_cycles": optimum}
     )
     save_control_model(cm, out)
     if ckpt == default_ckpt and not args.checkpoint and ckpt.exists():
@@ -168,10 +175,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         "wall_seconds": wall,
         "train_seconds": learner.train_seconds,
         "steps_per_second": steps / learner.train_seconds if learner.train_seconds else 0.0,
-        "success": final.success,
-        "mean_cycles": final.mean_cycles,
-        "optimal_mean_cycles": "n/a" if optimum is None else optimum,
-        "gap": gap(final.mean_cycles, optimum),
+        **exact_figures(final, optimum),
         "strategy_states": len(cm.strategy),
     }
     if config.agents == "multi":

@@ -5,13 +5,14 @@ import json
 import pytest
 
 from control_models import build_control_model, load_control_model, save_control_model
-from control_models.strategy import closure
+from control_models.strategy import table_from_policy
 from learning.config import LearnerConfig
 from learning.model import CellModel
 from learning.pipeline import control_model_from_learner
 from learning.solver import solve
 from learning.trainer import Learner
 from sbc.errors import ControlModelError
+from tests.oracle import bfs_closure
 
 
 @pytest.fixture(scope="module")
@@ -30,8 +31,23 @@ def test_strategy_covers_every_state_it_can_meet(cm):
         assert s in cm.strategy, f"reachable state {s} missing"
         return cm.strategy[s]
 
-    reached = closure(model, policy, lambda s, a: pytest.fail("forbidden"))
+    reached = bfs_closure(model, policy)
     assert set(reached) == set(cm.strategy)
+
+
+def test_table_from_policy_equals_the_reference_closure(module):
+    sol = solve(module, 2)
+    m = CellModel(module, 2)
+
+    def policy(s):
+        return sol.action(m.mask_of(s), s[8:])
+
+    assert table_from_policy(module, 2, policy) == bfs_closure(m, policy)
+
+
+def test_a_forbidden_reachable_state_is_named(module):
+    with pytest.raises(ControlModelError, match=r"forbidden action 1 in reachable state .*rule 6"):
+        table_from_policy(module, 1, lambda s: 1)  # Pick&Place even from an empty TL
 
 
 def test_sequence_renders_the_trace(cm):

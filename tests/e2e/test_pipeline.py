@@ -46,10 +46,10 @@ def learned(tmp_path_factory) -> Path:
 
 def test_learned_strategy_is_near_optimal(capsys, learned):
     capsys.readouterr()
-    code, ev, _ = cli(capsys, "evaluate", str(learned), "--episodes", "5000")
+    code, ev, _ = cli(capsys, "evaluate", str(learned))
     assert code == 0
-    assert float(ev["success"]) == 1.0
-    assert abs(float(ev["gap"])) < 0.10
+    assert float(ev["success_probability"]) == 1.0
+    assert 0 <= float(ev["gap"]) <= 0.01
 
 
 def _log(path: Path) -> list[tuple]:
@@ -120,7 +120,8 @@ def test_demo_writes_everything(capsys, tmp_path):
     out = tmp_path / "demo"
     code, res, err = cli(capsys, "demo", "--out", str(out))
     assert code == 0, err
-    assert res["assembled"] == "true" and float(res["success"]) == 1.0
+    assert res["assembled"] == "true" and float(res["success_probability"]) == 1.0
+    assert 0 <= float(res["gap"]) <= 0.01
     assert abs(float(res["gap"])) < 0.10
     for name in ("control_model.json", "learning_curve.png", "assembly.gif", "task_log.jsonl"):
         assert (out / name).stat().st_size > 0, name

@@ -274,8 +274,8 @@ def load_example():
 def test_example_learns_a_valid_strategy():
     example = load_example()
     product = example.small_product()
-    result = example.main(episodes=1500, eval_episodes=4000, verbose=False)
-    assert result.success == 1.0
+    result = example.main(episodes=1500, verbose=False)
+    assert result.success == pytest.approx(1.0, abs=1e-9)  # exact success probability
     assert result.states == len(result.strategy) > 0
     env = AssemblyCellEnv(tls=2, product=product)
     for state, action in result.strategy.items():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from learning import kernel as K
-from learning.model import FORBIDDEN_REWARD, CellModel
+from learning.model import FORBIDDEN_REWARD, CellModel, reward
 
 
 def sv(mounted: list[int], tls: list[int], n: int = 8) -> tuple[int, ...]:
@@ -17,7 +17,7 @@ def test_listing1_one_tl(module):
     m = CellModel(module, 1)
     s = sv([], [1])
     r = m.step(s, 1, new_part=2)  # mount part 1 (lines 4-7), new part 2 (line 8)
-    assert r.state == sv([1], [2]) and r.reward == 0 and not r.terminated
+    assert r.state == sv([1], [2]) and reward(r) == 0 and not r.terminated
     r = m.step(r.state, 0, new_part=0)  # None: only the new part changes
     assert r.state == sv([1], [0])
 
@@ -36,7 +36,7 @@ def test_listing2_three_tls_shift_register(module):
 def test_completion_reward_and_termination(module):
     m = CellModel(module, 1)
     r = m.step(sv([1, 2, 3, 4, 5, 6, 7], [8]), 1, new_part=3)
-    assert r.reward == 1.0 and r.terminated and not r.forbidden
+    assert reward(r) == 1.0 and r.terminated and r.completed and not r.forbidden
     assert m.is_target(r.state)
 
 
@@ -61,7 +61,7 @@ def test_forbidden_actions(module, mounted, tls, action, rule):
         assert reason is None and not r.forbidden
         return
     assert rule in reason
-    assert r.forbidden and r.terminated and r.reward == FORBIDDEN_REWARD and r.state == s
+    assert r.forbidden and r.terminated and reward(r) == FORBIDDEN_REWARD and r.state == s
 
 
 def test_none_is_always_permitted(module):
@@ -72,30 +72,39 @@ def test_none_is_always_permitted(module):
         assert m.permitted_actions(s)[0]
 
 
-def test_kernel_step_matches_reference(module):
-    """The compiled env_step agrees with the Python model on random states and actions."""
-    c = 3
-    m = CellModel(module, c)
-    rng = np.random.default_rng(7)
-    prereq = np.array(module.prerequisite_masks, dtype=np.int64)
-    from learning.counting import feasible_masks
+@pytest.mark.parametrize(("product_name", "c"), [("module", 1), ("module", 2), ("chain3", 3)])
+def test_kernel_step_matches_the_mdp_exhaustively(request, product_name, c):
+    """The compiled env_step and packed_step agree with sbc.mdp on every state, action
+    and new part of small cells."""
+    from itertools import product as cartesian
 
-    masks = feasible_masks(module)
-    for _ in range(2000):
-        mask = int(rng.choice(masks[:-1]))
-        belt = rng.integers(0, 9, size=c)
-        s = m.make_state(mask, belt)
-        a = int(rng.integers(0, c + 1))
-        new = int(rng.integers(0, 9))
-        ref = m.step(s, a, new)
-        tls = belt.astype(np.int64).copy()
-        mask2, reward, status = K.env_step(mask, tls, a, new, prereq, module.full_mask)
-        if ref.forbidden:
-            assert status == 2
-            continue
-        assert (status == 1) == ref.terminated
-        assert reward == ref.reward
-        assert m.make_state(int(mask2), tls) == ref.state
+    from sbc.mdp import feasible_masks
+
+    prod = request.getfixturevalue(product_name)
+    n = prod.n_parts
+    m = CellModel(prod, c)
+    prereq = np.array(prod.prerequisite_masks, dtype=np.int64)
+    bits = int(n).bit_length()
+    belt_mask = (1 << (c * bits)) - 1
+    for mask in feasible_masks(prod)[:-1]:
+        for belt in cartesian(range(n + 1), repeat=c):
+            s = m.make_state(mask, belt)
+            packed = sum(p << (k * bits) for k, p in enumerate(belt))
+            for a in range(c + 1):
+                for new in range(n + 1):
+                    ref = m.step(s, a, new)
+                    tls = np.array(belt, dtype=np.int64)
+                    mask2, r, status = K.env_step(mask, tls, a, new, prereq, prod.full_mask)
+                    pmask, pbelt, pstatus = K.packed_step(
+                        mask, packed, a, new, prereq, prod.full_mask, bits, belt_mask
+                    )
+                    assert status == pstatus == (2 if ref.forbidden else int(ref.completed))
+                    if ref.forbidden:
+                        continue
+                    assert r == reward(ref)
+                    assert m.make_state(int(mask2), tls) == ref.state
+                    unpacked = [(int(pbelt) >> (k * bits)) & ((1 << bits) - 1) for k in range(c)]
+                    assert m.make_state(int(pmask), unpacked) == ref.state
 
 
 def test_kernel_rng_is_uniform_and_reproducible():

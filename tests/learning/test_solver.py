@@ -7,6 +7,7 @@ from learning.evaluation import evaluate_strategy
 from learning.model import CellModel
 from learning.solver import solve
 from tests.conftest import make_product
+from tests.oracle import bfs_closure
 
 
 def test_one_part_by_hand():
@@ -39,12 +40,10 @@ def test_more_tls_never_hurt(module):
 def test_optimal_policy_attains_its_value_by_simulation(module):
     sol = solve(module, 3)
     m = CellModel(module, 3)
-    from control_models.strategy import closure
-
-    table = closure(m, lambda s: sol.action(m.mask_of(s), s[8:]), lambda s, a: None)
+    table = bfs_closure(m, lambda s: sol.action(m.mask_of(s), s[8:]))
     ev = evaluate_strategy(module, 3, table, episodes=20_000, seed=3)
     assert ev.success == 1.0
-    assert ev.mean_cycles == pytest.approx(sol.optimal_mean_cycles, rel=0.01)
+    assert abs(ev.mean_cycles - sol.optimal_mean_cycles) <= ev.mean_cycles_ci95
 
 
 def test_policy_is_permitted_everywhere(module):

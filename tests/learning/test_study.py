@@ -43,7 +43,6 @@ def tiny(**kw) -> G.StudyGrid:
         "parts": {"chain": (3, 4), "module": (8,)},
         "tls": (1, 3),
         "seeds": (1, 2),
-        "eval_episodes": 500,
         "max_episodes": 300_000,
     }
     return G.StudyGrid(**{**base, **kw})
@@ -164,11 +163,11 @@ def test_serial_study_runs_every_task(serial_results):
     assert len(r["trials"]) == 6 * 3 * 2
     assert all(t["status"] == "ok" and t["reached"] for t in r["trials"])
     json.dumps(r, allow_nan=False)
-    # c = 1: the c-agent learner is one agent; same seed, same draws, same figures
+    # c = 1: one agent with its own Q-matrix is one agent sharing it; same draws
     by = {(t["family"], t["n"], t["tls"], t["learner"], t["seed"]): t for t in r["trials"]}
     for (fam, n, c, learner, seed), t in by.items():
-        if c == 1 and learner != "single":
-            assert t["steps"] == by[(fam, n, c, "single", seed)]["steps"]
+        if c == 1 and learner == "multi-shared":
+            assert t["steps"] == by[(fam, n, c, "multi", seed)]["steps"]
 
 
 def test_local_backend_gives_the_serial_results(serial_results):

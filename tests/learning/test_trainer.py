@@ -16,7 +16,6 @@ def train(product, tls, **kw) -> Learner:
         **{
             "episodes": 20_000,
             "eval_episodes": 2000,
-            "curve_eval_episodes": 2000,
             "curve_points": 5,
             **kw,
         }
@@ -42,11 +41,10 @@ def test_same_seed_same_run(chain3, agents):
 )
 def test_learns_the_optimum_of_a_small_product(agents, shared):
     product = make_product(4, ["2 after 1", "3 after 1", "4 after all"])
-    learner = train(product, 2, agents=agents, shared_q=shared, episodes=30_000)
-    ev = learner.evaluate(episodes=20_000)
-    opt = solve(product, 2).optimal_mean_cycles
-    assert ev.success == 1.0
-    assert ev.mean_cycles == pytest.approx(opt, rel=0.03)
+    episodes = 100_000 if agents == "single" else 30_000  # one agent sees 25x the states
+    learner = train(product, 2, agents=agents, shared_q=shared, episodes=episodes)
+    gap = learner.evaluate_exact().gap(solve(product, 2).optimal_mean_cycles)
+    assert gap is not None and 0 <= gap <= 0.01
 
 
 def test_rows_grow_with_explored_states_only(module):
@@ -77,6 +75,25 @@ def _create_small(product, tls, config):
     return Learner(product, tls, config, tables, kernel_rng(config.seed, TRAIN))
 
 
+def test_one_agent_that_learns_from_every_step_is_the_single_agent(chain3):
+    """At c = 1, the management with the "all" None-step reading and None on ties is
+    exactly the single-agent learner (same draws, same Q-matrix)."""
+    single = train(chain3, 1, seed=3)
+    multi = train(chain3, 1, agents="multi", seed=3, none_step="all", tie_break="none")
+    assert np.array_equal(single.tables.q, multi.tables.q)
+    assert single.evaluate_exact() == multi.evaluate_exact()
+
+
+def test_the_default_reading_never_learns_from_none_steps(module):
+    """None forwarded: every agent gets the empty reward, so Q(None) stays 0 and is never
+    counted; Pick&Place values are negative (forbidden) or not (permitted)."""
+    learner = train(module, 3, agents="multi", episodes=3000)
+    t = learner.tables
+    used = t.visits[:, :, 1] > 0
+    assert not t.q[:, :, 0].any() and not t.visits[:, :, 0].any()
+    assert (t.q[:, :, 1][used] != 0).any()
+
+
 def test_multi_agent_states_are_per_agent(module):
     learner = train(module, 3, agents="multi", episodes=3000)
     assert len(learner.explored_states) == 3
@@ -85,10 +102,22 @@ def test_multi_agent_states_are_per_agent(module):
     assert len(shared.explored_states) == 1 and shared.explored_states[0] <= 144
 
 
-def test_curve_is_recorded(chain3):
+def test_curve_is_recorded_by_exact_evaluation(chain3):
     learner = train(chain3, 1)
     assert [p.episodes for p in learner.curve] == [4000, 8000, 12000, 16000, 20000]
-    assert all(p.evaluation.episodes == 2000 for p in learner.curve)
+    last = learner.curve[-1].evaluation
+    exact = learner.evaluate_exact()
+    assert (last.success_probability, last.mean_cycles) == (
+        exact.success_probability,
+        exact.mean_cycles,
+    )
+
+
+def test_curve_points_shrink_where_exact_evaluation_is_costly(module):
+    small = Learner.create(module, 1, LearnerConfig(episodes=100, curve_points=20))
+    big = Learner.create(module, 4, LearnerConfig(episodes=100, curve_points=20))
+    assert small.curve_points == 20
+    assert 2 <= big.curve_points < 20
 
 
 @pytest.mark.parametrize(
@@ -112,12 +141,10 @@ def test_bad_config_is_refused(kw):
 @pytest.mark.parametrize("shared", [False, True])
 @pytest.mark.parametrize("tls", [1, 2, 3, 4, 5, 6])
 def test_multi_agent_works_for_c_up_to_6(tmp_path, tls, shared):
-    """Any c from 1 to 6: learn with c agents, write and reload the control model.
-
-    With separate Q-matrices the agents of the last TLs see few permitted parts (the
-    first agents mount them) and learn little, so the strategy drifts from the optimum
-    as c grows (see README); one shared Q-matrix stays at the optimum."""
+    """Any c from 1 to 6: learn with c agents, write and reload the control model, and
+    the file's strategy is within 1 % of the optimum, exactly."""
     from control_models import load_control_model, save_control_model
+    from learning.evaluation import evaluate_strategy_exact
     from learning.pipeline import control_model_from_learner
 
     product = make_product(3, ["2 after 1", "3 after 1"])
@@ -127,13 +154,9 @@ def test_multi_agent_works_for_c_up_to_6(tmp_path, tls, shared):
     save_control_model(cm, path)
     again = load_control_model(path)
     assert again.tls == tls and len(again.agent_strategies) == tls
-    from learning.evaluation import evaluate_strategy
-
-    ev = evaluate_strategy(product, tls, again.strategy, episodes=2000, seed=1)
-    assert ev.success == 1.0
-    opt = solve(product, tls).optimal_mean_cycles
-    assert opt <= ev.mean_cycles * 1.01
-    assert ev.mean_cycles <= opt * (1.03 if shared else 1.35)
+    ev = evaluate_strategy_exact(product, tls, again.strategy)
+    gap = ev.gap(solve(product, tls).optimal_mean_cycles)
+    assert gap is not None and -1e-9 <= gap <= 0.01
 
 
 def test_too_large_a_table_is_refused_clearly(monkeypatch, module):
@@ -143,16 +166,23 @@ def test_too_large_a_table_is_refused_clearly(monkeypatch, module):
 
     monkeypatch.setattr(S, "MAX_STRATEGY_STATES", 1000)
     learner = train(module, 2, agents="multi", episodes=3000)
-    with pytest.raises(ControlModelError, match="more than 1,000 states"):
+    with pytest.raises(ControlModelError, match=r"1,215 states .* holds \(1,000\)"):
         control_model_from_learner(learner)
 
 
-def test_alpha_alone_keeps_a_constant_rate():
-    cfg = LearnerConfig(alpha=0.3)
-    assert cfg.final_alpha == 0.3
+def test_alpha_end_defaults_to_a_tenth_of_alpha():
+    assert LearnerConfig(alpha=0.3).final_alpha == pytest.approx(0.03)
     assert LearnerConfig(alpha=0.3, alpha_end=0.1).final_alpha == 0.1
     with pytest.raises(ConfigError, match="alpha_end"):
         LearnerConfig(alpha=0.3, alpha_end=0.4)
+    with pytest.raises(ConfigError, match="alpha_decay_start"):
+        LearnerConfig(alpha_decay_start=1.5)
+
+
+@pytest.mark.parametrize("kw", [{"none_step": "everyone"}, {"tie_break": "coin"}])
+def test_unknown_readings_are_refused(kw):
+    with pytest.raises(ConfigError, match="expected one of"):
+        LearnerConfig(agents="multi", **kw)
 
 
 @pytest.mark.parametrize("value", [float("-inf"), float("nan")])

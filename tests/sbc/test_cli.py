@@ -49,12 +49,22 @@ def test_learn_then_evaluate(capsys, tmp_path):
     )  # fmt: skip
     assert code == 0
     for key in ("episodes", "steps", "explored_states", "wall_seconds", "steps_per_second",
-                "success", "mean_cycles", "optimal_mean_cycles", "gap"):  # fmt: skip
+                "success_probability", "mean_cycles", "optimal_mean_cycles", "gap"):  # fmt: skip
         assert key in lines
     assert (tmp_path / "cm.png").stat().st_size > 1000
-    code, ev, _ = run(capsys, "evaluate", str(out), "--episodes", "5000", "--seed", "3")
-    assert code == 0 and float(ev["success"]) == 1.0
-    assert float(ev["mean_cycles"]) == pytest.approx(58.875, rel=0.05)
+    # the same file shows the same figures, whichever command prints them
+    code, ev, _ = run(capsys, "evaluate", str(out))
+    assert code == 0 and ev["method"] == "exact"
+    for key in ("success_probability", "mean_cycles", "optimal_mean_cycles", "gap"):
+        assert ev[key] == lines[key]
+    assert float(ev["success_probability"]) == 1.0
+    assert 0 <= float(ev["gap"]) <= 0.01
+    code, sampled, _ = run(capsys, "evaluate", str(out), "--sampled", "--episodes", "5000")
+    assert code == 0 and sampled["method"] == "sampled"
+    half = float(sampled["mean_cycles_ci95"])
+    assert abs(float(sampled["mean_cycles"]) - float(ev["mean_cycles"])) <= half
+    code, _, err = run(capsys, "evaluate", str(out), "--episodes", "5000")
+    assert code == 2 and "--sampled" in err
 
 
 def test_learn_multi_prints_agent_figures(capsys, tmp_path):

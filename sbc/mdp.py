@@ -1,0 +1,343 @@
+"""The one cell MDP: assembly states, permitted actions, the transition, the target.
+
+State vector ``SV = [a_1 .. a_n, tl_1 .. tl_c]``: ``a_p = p`` when part p is mounted,
+else 0; ``tl_k`` is the part on transfer location k (0 = empty). Actions: 0 = None
+(wait one cycle), k in 1..c = Pick&Place of the part on TL k.
+
+Transition: a permitted Pick&Place mounts the part and empties its TL; then, after every
+permitted action, the belt shifts (``tl_c`` leaves the cell, ``tl_k <- tl_{k-1}``) and a
+new part, uniform in 0..n, arrives on TL 1. A Pick&Place is forbidden when its TL is
+empty (rule 6), the part is already mounted (rule 5) or a precedence rule is violated
+(rules 1-4); the episode then aborts. The target is every part mounted (the TLs may
+hold anything). Episodes start with an empty assembly and every TL uniform in 0..n.
+
+Two views of the same MDP live here:
+
+- :class:`CellModel`, one state vector at a time (the readable reference; the guard,
+  the state mapping and the RL adapters use it);
+- :class:`StateSpace`, every state at once as a dense array indexed by
+  ``mask index * (n+1)^c + belt index`` (belt index ``tl_1 + (n+1) tl_2 + ...``), for
+  whole-strategy questions: which states a strategy meets, and exact evaluation.
+
+The compiled learning kernel (``learning.kernel``) is a third, integer-coded copy for
+speed; tests check it against this module state by state.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from sbc.errors import ConfigError, ControlModelError
+from sbc.feed import shift_belt
+from sbc.product import Product, validate_tls
+
+State = tuple[int, ...]
+
+#: Default cap on cycles per episode (an episode that never finishes is truncated).
+DEFAULT_MAX_CYCLES = 1000
+
+
+def feasible_masks(product: Product) -> list[int]:
+    """Every assembly state reachable under the rules, as sorted bit masks."""
+    pre = product.prerequisite_masks
+    n = product.n_parts
+    seen = {0}
+    frontier = [0]
+    while frontier:
+        nxt = []
+        for mask in frontier:
+            for p in range(n):
+                bit = 1 << p
+                if not mask & bit and (mask & pre[p]) == pre[p]:
+                    m2 = mask | bit
+                    if m2 not in seen:
+                        seen.add(m2)
+                        nxt.append(m2)
+        frontier = nxt
+    return sorted(seen)
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """Outcome of one action.
+
+    Attributes:
+        state: The next state vector (the unchanged state after a forbidden action).
+        completed: True when the action completed the assembly (the target).
+        forbidden: True when the action broke a rule (the episode aborts).
+    """
+
+    state: State
+    completed: bool
+    forbidden: bool
+
+    @property
+    def terminated(self) -> bool:
+        """The episode ends: the assembly is complete or the action was forbidden."""
+        return self.completed or self.forbidden
+
+
+class CellModel:
+    """The MDP for one product on a belt with ``tls`` transfer locations, one state at
+    a time.
+
+    Args:
+        product: The product and its precedence rules.
+        tls: Number of transfer locations c >= 1.
+    """
+
+    def __init__(self, product: Product, tls: int) -> None:
+        self.product = product
+        self.tls = validate_tls(tls)
+        self.n_parts = product.n_parts
+        self.n_actions = tls + 1
+
+    def mask_of(self, state: Sequence[int]) -> int:
+        """Bit mask of the mounted parts of a state vector."""
+        return self.product.mask_of(state)
+
+    def make_state(self, mask: int, tl_parts: Sequence[int]) -> State:
+        """The state vector of an assembly mask and a belt allocation."""
+        a = tuple((p + 1) if mask >> p & 1 else 0 for p in range(self.n_parts))
+        return a + tuple(int(x) for x in tl_parts)
+
+    def is_target(self, state: Sequence[int]) -> bool:
+        """Whether every part is mounted (the TLs may hold anything)."""
+        return all(state[p] for p in range(self.n_parts))
+
+    def forbidden_reason(self, state: Sequence[int], action: int) -> str | None:
+        """Why ``action`` is forbidden in ``state`` (rules 1-6), or None if permitted."""
+        if not 0 <= action <= self.tls:
+            return f"action {action} is outside 0..{self.tls}"
+        if action == 0:
+            return None
+        part = state[self.n_parts + action - 1]
+        if part == 0:
+            return f"TL {action} is empty (rule 6)"
+        if state[part - 1]:
+            return f"part {part} is already mounted (rule 5)"
+        if not self.product.can_mount(part, self.mask_of(state)):
+            return f"part {part} violates the precedence rules (rules 1-4)"
+        return None
+
+    def permitted_actions(self, state: Sequence[int]) -> np.ndarray:
+        """Boolean mask over the ``tls + 1`` actions."""
+        return np.array(
+            [self.forbidden_reason(state, a) is None for a in range(self.n_actions)], dtype=bool
+        )
+
+    def start_state(self, rng: np.random.Generator) -> State:
+        """Episode start: empty assembly, every TL independently uniform in 0..n."""
+        return self.make_state(0, rng.integers(0, self.n_parts + 1, size=self.tls))
+
+    def step(self, state: Sequence[int], action: int, new_part: int) -> StepResult:
+        """Apply ``action``, with ``new_part`` arriving on TL 1 afterwards.
+
+        A forbidden action aborts the episode and leaves the state unchanged; a
+        permitted one mounts the part, then the belt shifts (``tl_c`` leaves) and
+        ``new_part`` arrives on TL 1, as after None.
+        """
+        sv = list(state)
+        if self.forbidden_reason(state, action) is not None:
+            return StepResult(tuple(sv), False, True)
+        n = self.n_parts
+        if action > 0:
+            idx = n + action - 1
+            part = sv[idx]
+            sv[part - 1] = part
+            sv[idx] = 0
+        sv[n:] = shift_belt(tuple(sv[n:]), int(new_part))
+        return StepResult(tuple(sv), self.is_target(sv), False)
+
+    def successors(self, state: Sequence[int], action: int) -> list[State]:
+        """Every next state of a permitted ``action``, one per possible new part."""
+        return [self.step(state, action, new).state for new in range(self.n_parts + 1)]
+
+
+#: Kinds of a dense state under a strategy (see :func:`transitions`).
+NORMAL, COMPLETES, FORBIDDEN, MISSING, TARGET = 0, 1, 2, 3, 4
+
+
+@dataclass(frozen=True, eq=False)
+class StateSpace:
+    """Every state of one product and belt, as a dense array.
+
+    Attributes:
+        product: The product.
+        tls: Transfer locations c.
+        masks: Feasible assembly masks, sorted (index 0 is the empty assembly, the last
+            the complete one).
+        up: ``up[i, p]``: index of ``masks[i] | bit(p)``, or -1 where part p+1 cannot be
+            mounted on ``masks[i]`` (already mounted or a prerequisite missing).
+    """
+
+    product: Product
+    tls: int
+    masks: np.ndarray
+    up: np.ndarray
+
+    @property
+    def n_parts(self) -> int:
+        return self.product.n_parts
+
+    @property
+    def belts(self) -> int:
+        """Belt allocations: ``(n + 1)^c``."""
+        return (self.n_parts + 1) ** self.tls
+
+    @property
+    def size(self) -> int:
+        """Dense states: feasible masks times belt allocations."""
+        return int(self.masks.shape[0]) * self.belts
+
+    def digits(self, index: np.ndarray) -> np.ndarray:
+        """``(len(index), c)`` belt allocations ``tl_1 .. tl_c`` of dense indices."""
+        m = self.n_parts + 1
+        b = np.asarray(index, dtype=np.int64) % self.belts
+        return (b[:, None] // m ** np.arange(self.tls, dtype=np.int64)) % m
+
+    def states(self, index: np.ndarray) -> list[State]:
+        """State vectors of dense indices."""
+        index = np.asarray(index, dtype=np.int64)
+        masks = self.masks[index // self.belts]
+        n = self.n_parts
+        heads = np.where((masks[:, None] >> np.arange(n)) & 1, np.arange(1, n + 1), 0)
+        return list(map(tuple, np.concatenate([heads, self.digits(index)], axis=1).tolist()))
+
+    def index(self, states: Sequence[Sequence[int]]) -> np.ndarray:
+        """Dense indices of state vectors (-1 for an assembly that is not feasible)."""
+        arr = np.asarray(states, dtype=np.int64).reshape(len(states), self.n_parts + self.tls)
+        n, m = self.n_parts, self.n_parts + 1
+        masks = ((arr[:, :n] > 0).astype(np.int64) << np.arange(n)).sum(axis=1)
+        i = np.searchsorted(self.masks, masks)
+        i_ok = np.minimum(i, len(self.masks) - 1)
+        ok = self.masks[i_ok] == masks
+        belt = (arr[:, n:] * m ** np.arange(self.tls, dtype=np.int64)).sum(axis=1)
+        return np.where(ok, i_ok * self.belts + belt, -1)
+
+
+@lru_cache(maxsize=16)
+def state_space(product: Product, tls: int) -> StateSpace:
+    """The (cached) dense state space of a product on ``tls`` TLs."""
+    validate_tls(tls)
+    masks = np.array(feasible_masks(product), dtype=np.int64)
+    index = {int(m): i for i, m in enumerate(masks)}
+    n = product.n_parts
+    up = np.full((len(masks), n), -1, dtype=np.int64)
+    for i, m in enumerate(masks.tolist()):
+        for p in range(n):
+            if not m >> p & 1:
+                up[i, p] = index.get(m | (1 << p), -1)
+    return StateSpace(product, tls, masks, up)
+
+
+#: Largest dense state space the whole-strategy functions take on (about 60 bytes a state).
+MAX_DENSE_STATES = 20_000_000
+
+
+def transitions(space: StateSpace, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where a strategy leads from every dense state.
+
+    Args:
+        space: The state space.
+        actions: The strategy's action in every dense state; -1 where it has none.
+
+    Returns:
+        ``(kind, block)``. ``kind``: :data:`TARGET` (complete assembly, no action),
+        :data:`COMPLETES` (the action completes the assembly), :data:`FORBIDDEN`,
+        :data:`MISSING` (no action), or :data:`NORMAL`, whose ``n + 1`` equally likely
+        successors are the dense states ``block * (n+1) .. block * (n+1) + n`` (they
+        differ only in the new part on TL 1).
+    """
+    c, m, belts = space.tls, space.n_parts + 1, space.belts
+    if space.size > MAX_DENSE_STATES:
+        raise ConfigError(
+            f"{space.size:,} states for c = {c} and {space.n_parts} parts are more than a "
+            f"whole-strategy computation takes on ({MAX_DENSE_STATES:,}); use fewer TLs or parts"
+        )
+    act = np.asarray(actions, dtype=np.int64).ravel()
+    if act.shape != (space.size,):
+        raise ValueError(f"expected {space.size} actions, got {act.shape}")
+    idx = np.arange(space.size, dtype=np.int64)
+    i = idx // belts
+    tl = space.digits(idx)
+    kind = np.full(space.size, NORMAL, dtype=np.int8)
+    pick = act > 0
+    a0 = np.clip(act - 1, 0, c - 1)
+    part = np.where(pick, tl[idx, a0], 0)
+    j = np.where(pick & (part > 0), space.up[i, np.maximum(part - 1, 0)], i)
+    j = np.where(pick & (part == 0), -1, j)
+    full = len(space.masks) - 1
+    kind[pick & (j < 0)] = FORBIDDEN
+    kind[pick & (j == full)] = COMPLETES
+    kind[act < 0] = MISSING
+    kind[i == full] = TARGET
+    tl[idx[pick], a0[pick]] = 0  # the picked TL is empty before the belt shifts
+    weights = m ** np.arange(c - 1, dtype=np.int64)
+    blk = (tl[:, : c - 1] * weights).sum(axis=1) if c > 1 else np.zeros(space.size, np.int64)
+    block = np.where(kind == NORMAL, np.maximum(j, 0) * (belts // m) + blk, -1)
+    return kind, block
+
+
+def reachable(space: StateSpace, kind: np.ndarray, block: np.ndarray) -> np.ndarray:
+    """Which dense states the strategy can meet from any start state (boolean array)."""
+    m = space.n_parts + 1
+    seen = np.zeros(space.size, dtype=bool)
+    frontier = np.arange(space.belts, dtype=np.int64)  # empty assembly, any belt
+    seen[frontier] = True
+    while frontier.size:
+        blocks = np.unique(block[frontier[kind[frontier] == NORMAL]])
+        nxt = (blocks[:, None] * m + np.arange(m)).ravel()
+        nxt = nxt[~seen[nxt]]
+        seen[nxt] = True
+        frontier = nxt
+    return seen
+
+
+def strategy_table(space: StateSpace, actions: np.ndarray, where: str = "strategy") -> dict:
+    """``{state: action}`` for every non-target state the strategy can meet.
+
+    Raises:
+        ControlModelError: if the strategy picks a forbidden action in, or lacks, a
+            state it can reach (the error names ``where`` and the state).
+    """
+    act = np.asarray(actions, dtype=np.int64).ravel()
+    kind, block = transitions(space, act)
+    seen = reachable(space, kind, block)
+    model = CellModel(space.product, space.tls)
+    for bad, what in ((FORBIDDEN, "forbidden"), (MISSING, "missing")):
+        hit = np.flatnonzero(seen & (kind == bad))
+        if hit.size:
+            state = space.states(hit[:1])[0]
+            if bad == MISSING:
+                raise ControlModelError(
+                    f"{where} misses state {list(state)}, which the strategy can reach"
+                )
+            a = int(act[hit[0]])
+            raise ControlModelError(
+                f"{where} picks {what} action {a} in reachable state {list(state)}: "
+                f"{model.forbidden_reason(state, a)}"
+            )
+    keep = np.flatnonzero(seen & (kind != TARGET))
+    return dict(zip(space.states(keep), act[keep].tolist(), strict=True))
+
+
+def dense_actions(space: StateSpace, table: dict[State, int]) -> np.ndarray:
+    """A strategy table as an action per dense state (-1 where the table has none).
+
+    Raises:
+        ControlModelError: for a state whose assembly is not feasible under the rules.
+    """
+    act = np.full(space.size, -1, dtype=np.int64)
+    if table:
+        states = list(table)
+        idx = space.index(states)
+        if (idx < 0).any():
+            bad = states[int(np.flatnonzero(idx < 0)[0])]
+            raise ControlModelError(f"state {list(bad)}: its assembly breaks the rules")
+        act[idx] = np.fromiter(table.values(), dtype=np.int64, count=len(states))
+    return act
