@@ -62,16 +62,15 @@ def main() -> None:
         cycles = requests = 0
         for seed in range(args.seeds):
             direct = create_interface(
-                args.backend, product=product, layout=pm.layout, robot=pm.robot, seed=seed
+                args.backend, product=product, cell=pm.cell_spec(), robot=pm.robot_spec()
             )
             with direct:
-                res_d = run(cm, pm, direct)
+                res_d = run(cm, pm, direct, seed=seed)
             remote = create_interface(
                 "opcua",
                 product=product,
-                layout=pm.layout,
-                robot=pm.robot,
-                seed=seed,
+                cell=pm.cell_spec(),
+                robot=pm.robot_spec(),
                 endpoint=endpoint,
                 password=password,
                 security=args.security,
@@ -82,7 +81,7 @@ def main() -> None:
             connect_wall += time.perf_counter() - t0
             try:
                 before = remote.round_trips
-                res_r = run(cm, pm, remote)
+                res_r = run(cm, pm, remote, seed=seed)
                 requests += remote.round_trips - before
             finally:
                 remote.close()

@@ -33,10 +33,10 @@ def main() -> None:
     for seed in range(args.seeds):
         t0 = time.perf_counter()
         iface = create_interface(
-            args.interface, product=product, layout=pm.layout, robot=pm.robot, seed=seed
+            args.interface, product=product, cell=pm.cell_spec(), robot=pm.robot_spec()
         )
         with iface:
-            res = run(cm, pm, iface)
+            res = run(cm, pm, iface, seed=seed)
         total = time.perf_counter() - t0
         sim += res.sim_seconds
         wall += res.wall_seconds

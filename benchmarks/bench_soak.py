@@ -17,7 +17,7 @@ from learning.config import LearnerConfig
 from learning.pipeline import control_model_from_learner
 from learning.trainer import Learner
 from process_models import ProcessModel
-from sbc.commands.run import _accuracy as mount_accuracy
+from sbc.cli.run import _accuracy as mount_accuracy
 from sbc.product import default_product
 from sbc.runtime import run
 
@@ -47,11 +47,11 @@ def main() -> None:
     rss_start = None
     for seed in range(args.episodes):
         iface = create_interface(
-            "pybullet", product=product, layout=pm.layout, robot=pm.robot, seed=seed
+            "pybullet", product=product, cell=pm.cell_spec(), robot=pm.robot_spec()
         )
         with iface:
-            result = run(cm, pm, iface)
-            accuracy = mount_accuracy(iface)
+            result = run(cm, pm, iface, seed=seed)
+            accuracy = mount_accuracy(iface, pm.cell_spec(), product.n_parts)
         successes += result.assembled
         cycles += result.cycles
         sim += result.sim_seconds

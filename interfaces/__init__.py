@@ -7,10 +7,12 @@ model, the process model or the runtime::
     from interfaces import create_interface, register_interface
 
     register_interface("myrobot", MyRobotInterface)          # any callable factory
-    iface = create_interface("myrobot", product=p, layout=l, robot=r, seed=1, host="10.0.0.2")
+    iface = create_interface("myrobot", product=p, cell=cell, robot=robot, host="10.0.0.2")
 
-A factory is called as ``factory(product=..., layout=..., robot=..., seed=..., **options)``
-and must return an :class:`~sbc.contracts.Interface`. Third-party packages can also
+A factory is called as ``factory(product=..., cell=..., robot=..., **options)`` with the
+plain-data :class:`~sbc.contracts.CellSpec` and :class:`~sbc.contracts.RobotSpec` (from
+``ProcessModel.cell_spec()`` / ``robot_spec()``) and must return an
+:class:`~sbc.contracts.Interface`; the run's seed reaches it through ``reset(seed)``. Third-party packages can also
 register a backend without any import here, through the entry-point group
 ``sbc.interfaces`` (``name = "package.module:Factory"``).
 
@@ -32,8 +34,9 @@ from collections.abc import Callable
 from typing import Any
 
 from interfaces.conformance import ConformanceError, check_interface
-from sbc.contracts import Interface
+from sbc.contracts import CellSpec, Interface, RobotSpec
 from sbc.errors import ConfigError, InterfaceError
+from sbc.product import Product
 
 __all__ = [
     "ConformanceError",
@@ -44,7 +47,7 @@ __all__ = [
     "register_interface",
 ]
 
-#: ``factory(product=, layout=, robot=, seed=, **options) -> Interface``.
+#: ``factory(product=, cell=, robot=, **options) -> Interface``.
 InterfaceFactory = Callable[..., Interface]
 
 #: Entry-point group through which installed packages contribute backends.
@@ -92,27 +95,24 @@ def available_interfaces() -> tuple[str, ...]:
 
 
 def create_interface(
-    name: str, *, product: Any, layout: Any, robot: Any, seed: int, **options: Any
+    name: str, *, product: Product, cell: CellSpec, robot: RobotSpec, **options: Any
 ) -> Interface:
     """Construct the backend registered as ``name`` (not yet connected).
 
     Args:
         name: A name from :func:`available_interfaces`.
-        product: The :class:`sbc.product.Product`.
-        layout: The process model's cell layout.
-        robot: The process model's robot model.
-        seed: Seed of the belt's :class:`sbc.feed.PartFeed`.
+        product: The product.
+        cell: The cell the backend builds (``ProcessModel.cell_spec()``).
+        robot: The robot it drives (``ProcessModel.robot_spec()``).
         **options: Backend-specific options (e.g. ``gui=True`` for pybullet).
 
     Raises:
-        ConfigError: for an unknown name, a bad seed or options the backend rejects.
+        ConfigError: for an unknown name or options the backend rejects.
         InterfaceError: if the backend cannot be imported.
     """
-    if type(seed) is not int or seed < 0:
-        raise ConfigError(f"seed: expected a non-negative integer, got {seed!r}")
     factory = _resolve(name)
     try:
-        iface = factory(product=product, layout=layout, robot=robot, seed=seed, **options)
+        iface = factory(product=product, cell=cell, robot=robot, **options)
     except TypeError as exc:
         # Unknown keyword options surface as TypeError from the constructor.
         raise ConfigError(f"interface {name!r}: bad options {sorted(options)}: {exc}") from None

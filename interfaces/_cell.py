@@ -1,9 +1,9 @@
 """Cell geometry shared by the built-in backends: where parts lie, when they count as
 grasped or mounted.
 
-The process model's :class:`~process_models.layout.CellLayout` gives the positions; this
-module fixes the *measurement* rules, so the kinematic and the PyBullet backends report
-the same observation for the same physical situation.
+The :class:`~sbc.contracts.CellSpec` gives the positions; this module fixes the
+*measurement* rules, so the kinematic and the PyBullet backends report the same
+observation for the same physical situation.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from sbc.contracts import CellSpec
 from sbc.errors import CellError
 
 #: A mounted part must lie within this distance of its mount position (acceptance).
@@ -44,35 +45,30 @@ def pose(position: Any, rotation: Any | None = None) -> np.ndarray:
 
 
 class CellGeometry:
-    """Positions and measurement rules of one cell layout.
+    """Positions and measurement rules of one cell.
 
     Part poses are the poses of a part's box centre, axis-aligned with the world when it
     lies on the belt or sits at the station (identity orientation).
 
     Args:
-        layout: The process model's cell layout (``process_models.layout.CellLayout``).
+        cell: The cell description.
         n_parts: Number of parts n of the product.
 
     Raises:
-        CellError: if the layout does not describe every part.
+        CellError: if the cell does not describe every part.
     """
 
-    def __init__(self, layout: Any, n_parts: int) -> None:
-        self.layout = layout
-        self.tls = int(layout.tls)
+    def __init__(self, cell: CellSpec, n_parts: int) -> None:
+        self.cell = cell
+        self.tls = int(cell.tls)
         self.n_parts = n_parts
-        if len(layout.parts) < n_parts:
-            raise CellError(
-                f"layout {layout.source}: describes {len(layout.parts)} parts, need {n_parts}"
-            )
-        self.sizes = {
-            p: np.asarray(layout.part_geometry(p).size_m, dtype=float)
-            for p in range(1, n_parts + 1)
-        }
-        self.colours = {p: tuple(layout.part_geometry(p).rgba) for p in range(1, n_parts + 1)}
-        self.tl_surface = [np.asarray(x, dtype=float) for x in layout.tl_positions_m]
+        if cell.n_parts < n_parts or len(cell.mount_centers_m) < n_parts:
+            raise CellError(f"layout {cell.source}: describes {cell.n_parts} parts, need {n_parts}")
+        self.sizes = {p: np.asarray(cell.part_sizes_m[p - 1], float) for p in range(1, n_parts + 1)}
+        self.colours = {p: tuple(cell.part_rgba[p - 1]) for p in range(1, n_parts + 1)}
+        self.tl_surface = [np.asarray(x, dtype=float) for x in cell.tl_positions_m]
         self.mount_centres = {
-            p: np.asarray(layout.mount_part_center_m(p), dtype=float) for p in range(1, n_parts + 1)
+            p: np.asarray(cell.mount_centers_m[p - 1], float) for p in range(1, n_parts + 1)
         }
         pitch = (
             float(np.linalg.norm(self.tl_surface[1] - self.tl_surface[0])) if self.tls > 1 else 0.1
@@ -82,11 +78,7 @@ class CellGeometry:
 
     def tl_part_pose(self, tl: int, part: int) -> np.ndarray:
         """Pose of ``part`` lying on transfer location ``tl`` (1-based)."""
-        return pose(self.layout.tl_part_center_m(tl, part))
-
-    def mount_part_pose(self, part: int) -> np.ndarray:
-        """Pose of ``part`` mounted at the station."""
-        return pose(self.mount_centres[part])
+        return pose(self.cell.tl_part_center_m(tl, part))
 
     def tl_of(self, part: int, part_pose: np.ndarray) -> int:
         """The TL (1-based) a free part at ``part_pose`` lies on, or 0 if none."""
@@ -116,13 +108,3 @@ class CellGeometry:
         """Whether the TCP position lies inside the part's box grown by the grasp margin."""
         local = part_pose[:3, :3].T @ (np.asarray(tcp[:3, 3]) - part_pose[:3, 3])
         return bool(np.all(np.abs(local) <= self.sizes[part] / 2 + GRASP_MARGIN_M))
-
-
-def placed_robot(layout: Any, robot: Any) -> tuple[Any, np.ndarray]:
-    """The robot at the layout's base pose, and its home configuration (the layout may
-    override the robot file's), as every backend needs them."""
-    base = np.asarray(layout.robot_base_pose)
-    placed = robot if np.allclose(robot.base_pose, base) else robot.with_base_pose(base)
-    override = layout.home_rad(robot.name) if hasattr(layout, "home_rad") else None
-    home = np.asarray(override if override is not None else robot.home_rad, float)
-    return placed, home

@@ -58,22 +58,24 @@ def check_interface(
 ) -> None:
     """Drive ``iface`` through its contract; raise on the first violation.
 
-    The backend must be freshly constructed for ``seed`` (not yet connected). Checks, in
-    order: ``close`` before ``connect`` is harmless; ``connect`` twice is harmless; the
-    joint state has one entry per joint name (and starts at ``home_rad`` if given); the
-    initial observation is the seeded belt with an empty station and an empty gripper;
-    a small segment lands at its end state and advances the clock by at least its
-    duration; the gripper opens and closes (on nothing) without inventing a part;
-    ``advance_belt`` shifts TL k <- TL k-1 and takes TL 1 from the seeded
-    :class:`~sbc.feed.PartFeed`; the clock never decreases; ``close`` twice is harmless;
-    a reconnect restarts the cell from the same seeded state at clock zero.
+    The backend must be freshly constructed (not yet connected). Checks, in order:
+    ``close`` before ``connect`` is harmless; ``connect`` twice is harmless; a cell
+    method before ``reset`` raises ``InterfaceError``; after ``reset(seed)`` the joint
+    state has one entry per joint name (and is ``home_rad`` if given), the observation is
+    the seeded belt with an empty station and an empty gripper; a small segment lands at
+    its end state and advances the clock by at least its duration; a segment that does
+    not start at the joint state is refused; the gripper opens and closes (on nothing)
+    without inventing a part; ``advance_belt`` shifts TL k <- TL k-1 and takes TL 1 from
+    the seeded :class:`~sbc.feed.PartFeed`; the clock never decreases; a second
+    ``reset`` (another seed, without reconnecting) starts the cell afresh at clock zero;
+    ``close`` twice is harmless; a reconnect and ``reset(seed)`` restart the same cell.
 
     Args:
         iface: The backend under test (constructed, not connected).
         product: The product the backend was built for.
         tls: Number of transfer locations of the cell.
-        seed: The seed the backend was constructed with.
-        home_rad: Expected joint positions after ``connect`` (skipped if None).
+        seed: The seed of the checked run.
+        home_rad: Expected joint positions after ``reset`` (skipped if None).
         position_tol_rad: Allowed joint error at the end of a segment.
         delta_rad: Joint displacement of the test segment.
         belt_cycles: How many belt advances to check.
@@ -94,17 +96,25 @@ def check_interface(
     except Exception as exc:
         raise ConformanceError(f"a second connect() must be harmless, raised {exc!r}") from exc
     try:
+        try:
+            iface.observe()
+        except InterfaceError:
+            pass
+        else:
+            raise ConformanceError("observe() before reset(seed) must raise InterfaceError")
+        # Another run first: the checked run must not depend on what came before.
+        iface.reset(seed + 1)
+        iface.advance_belt()
+        iface.reset(seed)
         feed = PartFeed(n, tls, seed)
         names = tuple(iface.joint_names)
         _require(len(names) > 0, "joint_names must not be empty")
         _require(len(set(names)) == len(names), f"joint_names must be unique, got {names}")
         js = _check_joint_state(iface, names)
         if home_rad is not None:
-            _require_close(
-                js.positions_rad, home_rad, position_tol_rad, "joint state after connect"
-            )
-        t0 = _check_clock(iface, None, "after connect")
-        _require(abs(t0) < 1e-9, f"sim_time_s after connect must be 0, got {t0}")
+            _require_close(js.positions_rad, home_rad, position_tol_rad, "joint state after reset")
+        t0 = _check_clock(iface, None, "after reset")
+        _require(abs(t0) < 1e-9, f"sim_time_s after reset must be 0, got {t0}")
 
         initial = feed.initial()
         obs = _check_observation(iface, product, tls)
@@ -130,6 +140,13 @@ def check_interface(
             t1 - t0 >= seg.duration_s - 1e-6,
             f"execute_segment must advance the clock by >= {seg.duration_s} s, advanced {t1 - t0}",
         )
+        far = smooth_segment(names, start, end, duration_s=0.5)  # starts away from the robot
+        try:
+            iface.execute_segment(far)
+        except InterfaceError:
+            pass
+        else:
+            raise ConformanceError("a segment that does not start at the joint state was accepted")
         back = smooth_segment(names, js.positions_rad, start, duration_s=0.5)
         iface.execute_segment(back)
         t1 = _check_clock(iface, t1, "after the return segment")
@@ -163,9 +180,10 @@ def check_interface(
     except Exception as exc:
         raise ConformanceError(f"a second close() must be harmless, raised {exc!r}") from exc
 
-    # A reconnect builds the cell afresh from the same seed.
+    # A reconnect and the same seed give the same cell.
     iface.connect()
     try:
+        iface.reset(seed)
         t = _check_clock(iface, None, "after reconnect")
         _require(abs(t) < 1e-9, f"sim_time_s after reconnect must be 0, got {t}")
         obs = _check_observation(iface, product, tls)

@@ -10,30 +10,34 @@ its mount pose. It is therefore a fast but honest dry run of a process model's p
 from __future__ import annotations
 
 import logging
-from typing import Any
 
 import numpy as np
 
-from interfaces._cell import CellGeometry, placed_robot
-from sbc.contracts import CellObservation, Interface, JointState, TrajectorySegment
+from interfaces._cell import CellGeometry
+from sbc.contracts import (
+    CellObservation,
+    CellSpec,
+    Interface,
+    JointState,
+    ReportsPartPoses,
+    RobotSpec,
+    TrajectorySegment,
+    check_segment_start,
+)
 from sbc.errors import ConfigError, InterfaceError
 from sbc.feed import PartFeed, shift_belt
 from sbc.product import Product
 
 log = logging.getLogger("sbc.interfaces.kinematic")
 
-#: A segment must start within this distance [rad] of the current joint state.
-START_TOL_RAD = 0.05
 
-
-class KinematicInterface(Interface):
+class KinematicInterface(Interface, ReportsPartPoses):
     """Kinematic cell: exact joint tracking, bookkeeping of parts.
 
     Args:
         product: The product.
-        layout: The cell layout (``process_models.layout.CellLayout``).
-        robot: The robot model (``process_models.robot.RobotModel``).
-        seed: Seed of the belt's part feed.
+        cell: The cell description.
+        robot: The robot, mounted in the cell (its ``tcp_pose`` locates the gripper).
         belt_cycle_s: Simulated duration of one belt advance.
         gripper_s: Simulated duration of one gripper command.
     """
@@ -44,48 +48,51 @@ class KinematicInterface(Interface):
         self,
         *,
         product: Product,
-        layout: Any,
-        robot: Any,
-        seed: int,
+        cell: CellSpec,
+        robot: RobotSpec,
         belt_cycle_s: float = 0.5,
         gripper_s: float = 0.2,
     ) -> None:
         if not belt_cycle_s > 0 or not gripper_s >= 0:
             raise ConfigError("kinematic interface: belt_cycle_s must be > 0 and gripper_s >= 0")
         self.product = product
-        self.geometry = CellGeometry(layout, product.n_parts)
-        self.robot, self.home_rad = placed_robot(layout, robot)
-        self.seed = seed
+        self.geometry = CellGeometry(cell, product.n_parts)
+        self.robot = robot
+        self.home_rad = np.array(robot.home_rad, dtype=float)
         self.belt_cycle_s = float(belt_cycle_s)
         self.gripper_s = float(gripper_s)
         self._names = tuple(robot.joint_names)
         self._connected = False
-        self._reset()
+        self._seeded = False
 
-    def _reset(self) -> None:
+    # -- lifecycle -----------------------------------------------------------------------
+    def connect(self) -> None:
+        """Nothing to open: a kinematic cell lives in this process."""
+        self._connected = True
+
+    def reset(self, seed: int) -> None:
+        """Build the cell afresh for a run fed by ``PartFeed(n, c, seed)``."""
+        self._check(seeded=False)
         self._q = self.home_rad.copy()
         self._t = 0.0
-        self._feed = PartFeed(self.product.n_parts, self.geometry.tls, self.seed)
+        self._feed = PartFeed(self.product.n_parts, self.geometry.tls, seed)
         self._belt: tuple[int, ...] = self._feed.initial()
         self._held = 0
         self._held_offset = np.eye(4)  # part pose in the TCP frame while held
         self._placed: dict[int, np.ndarray] = {}  # part -> pose where released and fixed
         self.dropped: list[tuple[int, np.ndarray]] = []  # parts released outside a fixture
-
-    # -- lifecycle -----------------------------------------------------------------------
-    def connect(self) -> None:
-        """Build the cell afresh (idempotent while connected)."""
-        if not self._connected:
-            self._reset()
-            self._connected = True
+        self._seeded = True
 
     def close(self) -> None:
         """Disconnect (idempotent)."""
         self._connected = False
+        self._seeded = False
 
-    def _check(self) -> None:
+    def _check(self, seeded: bool = True) -> None:
         if not self._connected:
             raise InterfaceError(f"{self.name} interface: not connected (call connect() first)")
+        if seeded and not self._seeded:
+            raise InterfaceError(f"{self.name} interface: no run started (call reset(seed) first)")
 
     # -- robot ----------------------------------------------------------------------------
     @property
@@ -98,24 +105,14 @@ class KinematicInterface(Interface):
 
     def execute_segment(self, segment: TrajectorySegment) -> None:
         self._check()
-        if tuple(segment.joint_names) != self._names:
-            raise InterfaceError(
-                f"segment joints {tuple(segment.joint_names)} do not match the robot's {self._names}"
-            )
-        q0, _, _ = segment.sample(0.0)
-        err = float(np.max(np.abs(np.asarray(q0) - self._q)))
-        if err > START_TOL_RAD:
-            raise InterfaceError(
-                f"segment starts {err:.3f} rad away from the current joint state "
-                f"(limit {START_TOL_RAD} rad)"
-            )
+        check_segment_start(segment, self._names, self._q)
         q1, _, _ = segment.sample(segment.duration_s)
         self._q = np.asarray(q1, dtype=float).copy()
         self._t += float(segment.duration_s)
 
     def tcp_pose(self) -> np.ndarray:
         """World pose of the TCP at the current joint state."""
-        return np.asarray(self.robot.fk(self._q))
+        return np.asarray(self.robot.tcp_pose(self._q))
 
     def close_gripper(self, part: int) -> None:
         self._check()
@@ -157,10 +154,12 @@ class KinematicInterface(Interface):
 
     def part_poses(self) -> dict[int, np.ndarray]:
         """Pose of every part placed at the station (for accuracy checks)."""
+        self._check()
         return {p: t.copy() for p, t in self._placed.items()}
 
     def loose_parts(self) -> list[tuple[int, np.ndarray]]:
         """Parts released away from a fixture (dropped), with the pose they were let go at."""
+        self._check()
         return [(p, t.copy()) for p, t in self.dropped]
 
     def advance_belt(self) -> None:
@@ -170,4 +169,5 @@ class KinematicInterface(Interface):
 
     @property
     def sim_time_s(self) -> float:
+        self._check()
         return float(self._t)

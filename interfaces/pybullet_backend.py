@@ -1,7 +1,7 @@
 """The PyBullet backend: the stand-in for the RCV middleware.
 
-The cell is built from the layout (table, belt, TL markers, assembly station) and the
-robot from its URDF (mesh paths resolved by the process model). Parts are box bodies
+The cell is built from its :class:`~sbc.contracts.CellSpec` (table, belt, TL markers,
+assembly station) and the robot from the URDF of its :class:`~sbc.contracts.RobotSpec`. Parts are box bodies
 with their layout geometry; the seeded :class:`~sbc.feed.PartFeed` puts a new random
 part on TL 1 every belt cycle, parts move TL 1 -> ... -> TL c and are removed when they
 leave. The robot follows each trajectory under ``POSITION_CONTROL``, sampled at every
@@ -34,19 +34,29 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from trimesh import transformations
 
-from interfaces._cell import CellGeometry, placed_robot
+from interfaces._cell import CellGeometry
 from interfaces._quiet_pybullet import connect as quiet_connect
 from interfaces._quiet_pybullet import pb
-from sbc.contracts import CellObservation, Interface, JointState, TrajectorySegment
+from sbc.contracts import (
+    BoxSpec,
+    CellObservation,
+    CellSpec,
+    Interface,
+    JointState,
+    Renders,
+    ReportsPartPoses,
+    RobotSpec,
+    TrajectorySegment,
+    check_segment_start,
+)
 from sbc.errors import ConfigError, ConnectionLostError, InterfaceError
 from sbc.feed import PartFeed
 from sbc.product import Product
 
 log = logging.getLogger("sbc.interfaces.pybullet")
 
-#: A segment must start within this distance [rad] of the measured joint state.
-START_TOL_RAD = 0.05
 #: After a segment, hold its end point until every joint is this close [rad] ...
 SETTLE_TOL_RAD = 1e-4
 #: ... or at most this long [s].
@@ -62,22 +72,11 @@ def _mat_from_quat(q: Any) -> np.ndarray:
 
 
 def _quat_from_mat(r: np.ndarray) -> tuple[float, float, float, float]:
-    """Quaternion (x, y, z, w) of a rotation matrix (Shepperd's method)."""
-    m = r
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    if tr > 0:
-        s = math.sqrt(tr + 1.0) * 2
-        q = ((m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s)
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
-        q = (0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s)
-    elif m[1, 1] > m[2, 2]:
-        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
-        q = ((m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s)
-    else:
-        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
-        q = ((m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s)
-    return tuple(float(x) for x in q)  # type: ignore[return-value]
+    """PyBullet's quaternion (x, y, z, w) of a 3x3 rotation matrix."""
+    m = np.eye(4)
+    m[:3, :3] = r
+    w, x, y, z = transformations.quaternion_from_matrix(m)
+    return (float(x), float(y), float(z), float(w))
 
 
 def _pose(pos: Any, quat: Any) -> np.ndarray:
@@ -87,14 +86,13 @@ def _pose(pos: Any, quat: Any) -> np.ndarray:
     return t
 
 
-class PyBulletInterface(Interface):
+class PyBulletInterface(Interface, Renders, ReportsPartPoses):
     """The cell simulated in PyBullet.
 
     Args:
         product: The product.
-        layout: The cell layout (``process_models.layout.CellLayout``).
-        robot: The robot model (``process_models.robot.RobotModel``).
-        seed: Seed of the belt's part feed.
+        cell: The cell description.
+        robot: The robot, mounted in the cell.
         gui: Open the PyBullet GUI instead of DIRECT mode (needs a display).
         rate_hz: Simulation rate; trajectories are sampled at every step.
         belt_cycle_s: Simulated duration of one belt advance (parts settle meanwhile).
@@ -109,9 +107,8 @@ class PyBulletInterface(Interface):
         self,
         *,
         product: Product,
-        layout: Any,
-        robot: Any,
-        seed: int,
+        cell: CellSpec,
+        robot: RobotSpec,
         gui: bool = False,
         rate_hz: float = 240.0,
         belt_cycle_s: float = 0.5,
@@ -124,10 +121,10 @@ class PyBulletInterface(Interface):
         if not belt_cycle_s > 0 or not gripper_s >= 0:
             raise ConfigError("pybullet interface: belt_cycle_s must be > 0 and gripper_s >= 0")
         self.product = product
-        self.layout = layout
-        self.geometry = CellGeometry(layout, product.n_parts)
-        self.robot, self.home_rad = placed_robot(layout, robot)
-        self.seed = seed
+        self.cell = cell
+        self.geometry = CellGeometry(cell, product.n_parts)
+        self.robot = robot
+        self.home_rad = np.array(robot.home_rad, dtype=float)
         self.gui = bool(gui)
         self.dt = 1.0 / float(rate_hz)
         self.belt_cycle_s = float(belt_cycle_s)
@@ -137,11 +134,12 @@ class PyBulletInterface(Interface):
         self._names = tuple(robot.joint_names)
         self._cid: int | None = None
         self._listeners: list[Callable[[float], None]] = []
-        self._urdf = str(self.robot.resolved_urdf_path())
+        self._urdf = str(robot.urdf_path)
+        self._seeded = False
 
     # -- lifecycle -----------------------------------------------------------------------
     def connect(self) -> None:
-        """Start PyBullet and build the cell (idempotent while connected)."""
+        """Start PyBullet (idempotent while connected)."""
         if self._cid is not None:
             return
         if self.gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
@@ -155,31 +153,41 @@ class PyBulletInterface(Interface):
             mode = "GUI (is there a display?)" if self.gui else "DIRECT"
             raise ConnectionLostError(f"pybullet: cannot connect in {mode} mode")
         self._cid = cid
+
+    def reset(self, seed: int) -> None:
+        """Build the cell afresh (a new simulation: runs never share physics state) for a
+        run fed by ``PartFeed(n, c, seed)``."""
+        self._c(seeded=False)
+        self._seeded = False
         try:
-            self._build()
+            self._build(seed)
         except pb.error as exc:
             self.close()
             raise InterfaceError(f"pybullet: cannot build the cell: {exc}") from None
         except BaseException:
             self.close()  # no half-built cell keeps its physics client
             raise
+        self._seeded = True
 
     def close(self) -> None:
         """Disconnect PyBullet (idempotent)."""
+        self._seeded = False
         if self._cid is None:
             return
         cid, self._cid = self._cid, None
         with contextlib.suppress(pb.error):  # already gone (e.g. the GUI window was closed)
             pb.disconnect(physicsClientId=cid)
 
-    def _c(self) -> int:
+    def _c(self, seeded: bool = True) -> int:
         if self._cid is None:
             raise InterfaceError("pybullet interface: not connected (call connect() first)")
         if not pb.isConnected(physicsClientId=self._cid):
             raise ConnectionLostError("pybullet: the physics server is gone")
+        if seeded and not self._seeded:
+            raise InterfaceError("pybullet interface: no run started (call reset(seed) first)")
         return self._cid
 
-    def _build(self) -> None:
+    def _build(self, seed: int) -> None:
         c = self._cid
         pb.resetSimulation(physicsClientId=c)
         pb.setGravity(0, 0, -9.81, physicsClientId=c)
@@ -193,10 +201,10 @@ class PyBulletInterface(Interface):
         )
         if self.gui:
             pb.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0, physicsClientId=c)
-        lay = self.layout
-        self._table = self._static_box(lay.table, collide=True)
-        self._belt_body = self._static_box(lay.belt, collide=True)
-        self._station = self._static_box(lay.station, collide=False)
+        cell = self.cell
+        self._table = self._static_box(cell.table, collide=True)
+        self._belt_body = self._static_box(cell.belt, collide=True)
+        self._station = self._static_box(cell.station, collide=False)
         for k in range(1, self.geometry.tls + 1):
             # Thin visual markers on the belt surface (no collision).
             x, y, z = self.geometry.tl_surface[k - 1]
@@ -265,13 +273,13 @@ class PyBulletInterface(Interface):
         self._grasp: tuple[int, int] | None = None  # (body, constraint) while holding
         self._fixed: dict[int, int] = {}  # body -> fixture constraint at the station
         self._steps = 0
-        self._feed = PartFeed(self.product.n_parts, self.geometry.tls, self.seed)
+        self._feed = PartFeed(self.product.n_parts, self.geometry.tls, seed)
         for k, p in enumerate(self._feed.initial(), start=1):
             if p:
                 self._spawn(p, k)
         self._wall0 = time.perf_counter()
 
-    def _static_box(self, box: Any, *, collide: bool) -> int:
+    def _static_box(self, box: BoxSpec, *, collide: bool) -> int:
         c = self._cid
         half = [s / 2 for s in box.size_m]
         col = (
@@ -360,7 +368,7 @@ class PyBulletInterface(Interface):
             self._step()
 
     def add_step_listener(self, fn: Callable[[float], None]) -> None:
-        """Call ``fn(sim_time_s)`` after every simulation step (recording)."""
+        """Call ``fn(sim_time_s)`` after every simulation step (recordings)."""
         self._listeners.append(fn)
 
     def remove_step_listener(self, fn: Callable[[float], None]) -> None:
@@ -387,18 +395,8 @@ class PyBulletInterface(Interface):
 
     def execute_segment(self, segment: TrajectorySegment) -> None:
         self._c()
-        if tuple(segment.joint_names) != self._names:
-            raise InterfaceError(
-                f"segment joints {tuple(segment.joint_names)} do not match the robot's {self._names}"
-            )
         try:
-            q0, _, _ = segment.sample(0.0)
-            err = float(np.max(np.abs(np.asarray(q0) - self._q())))
-            if err > START_TOL_RAD:
-                raise InterfaceError(
-                    f"segment starts {err:.3f} rad away from the measured joint state "
-                    f"(limit {START_TOL_RAD} rad)"
-                )
+            check_segment_start(segment, self._names, self._q())
             duration = float(segment.duration_s)
             n = int(math.ceil(duration / self.dt - 1e-9))
             for i in range(1, n + 1):
@@ -608,7 +606,7 @@ class PyBulletInterface(Interface):
     def camera(self, view: str = "cell") -> tuple[list[float], list[float]]:
         """Eye and target of the fixed cameras: ``cell`` (belt, robot, station) or
         ``station`` (close-up of the assembly)."""
-        st = np.asarray(self.layout.station.center_xyz_m, dtype=float)
+        st = np.asarray(self.cell.station.center_xyz_m, dtype=float)
         if view == "station":
             target = st + np.array([0.0, 0.0, 0.05])
             return (target + np.array([0.25, -0.25, 0.2])).tolist(), target.tolist()

@@ -8,18 +8,20 @@ from pathlib import Path
 import numpy as np
 
 from process_models import guard, state
+from process_models.cell import Box
 from process_models.contract import TaskTransformer, final_configuration
 from process_models.layout import CellLayout, load_layout
 from process_models.planning import PlanningContext
 from process_models.robot import RobotModel, load_robot
 from process_models.tasks import build_transformers
-from sbc.contracts import CellObservation, JointState, MotionPlan
+from sbc import contracts
+from sbc.contracts import BoxSpec, CellObservation, CellSpec, JointState, MotionPlan, RobotSpec
 from sbc.errors import CellError, PlanningError
 from sbc.product import Product
 from sbc.tasks import Stop, Task, action_tasks
 
 
-class ProcessModel:
+class ProcessModel(contracts.ProcessModel):
     """Turns learned actions and basic tasks into motion plans for one robot cell.
 
     Every taught point (home, above and at each TL, above and at each mount pose) is
@@ -91,6 +93,45 @@ class ProcessModel:
         """Number of transfer locations c."""
         return self.layout.tls
 
+    # --- what a backend builds -------------------------------------------------------
+
+    def cell_spec(self) -> CellSpec:
+        """The cell as plain data for a backend (see :class:`sbc.contracts.CellSpec`)."""
+        lay = self.layout
+        n = self.product.n_parts
+        return CellSpec(
+            source=str(lay.source),
+            tls=lay.tls,
+            table=_box(lay.table),
+            belt=_box(lay.belt),
+            station=_box(lay.station),
+            tl_positions_m=tuple(tuple(map(float, p)) for p in lay.tl_positions_m),
+            part_sizes_m=tuple(tuple(lay.part_geometry(p).size_m) for p in range(1, n + 1)),
+            part_rgba=tuple(tuple(lay.part_geometry(p).rgba) for p in range(1, n + 1)),
+            mount_centers_m=tuple(tuple(lay.mount_part_center_m(p)) for p in range(1, n + 1)),
+        )
+
+    def robot_spec(self) -> RobotSpec:
+        """The robot, mounted in the cell, as plain data for a backend (its URDF with
+        absolute mesh paths, written once to the cache)."""
+        r = self.robot
+        return RobotSpec(
+            name=r.name,
+            urdf_path=str(r.resolved_urdf_path()),
+            joint_names=tuple(r.joint_names),
+            lower_rad=tuple(map(float, r.lower_rad)),
+            upper_rad=tuple(map(float, r.upper_rad)),
+            max_velocity_rad_s=tuple(map(float, r.max_velocity_rad_s)),
+            tcp_link=r.tcp_link,
+            tcp_offset=np.asarray(r.tcp_offset, dtype=float),
+            gripper_joint_names=tuple(r.gripper_joint_names),
+            gripper_open_positions=tuple(r.gripper_open_positions),
+            gripper_closed_positions=tuple(r.gripper_closed_positions),
+            base_pose=np.asarray(r.base_pose, dtype=float),
+            home_rad=tuple(map(float, self.home_configuration_rad)),
+            tcp_pose=r.fk,
+        )
+
     # --- state mapping -------------------------------------------------------------
 
     def state_vector(self, obs: CellObservation) -> tuple[int, ...]:
@@ -98,12 +139,8 @@ class ProcessModel:
         return state.state_vector(self.product, self.tls, obs)
 
     def expected_state(self, sv: Sequence[int], action: int) -> tuple[int, ...]:
-        """State after ``action``; TL 1 holds ``state.UNKNOWN_PART`` (-1)."""
+        """State after ``action``; TL 1 holds ``sbc.mdp.UNKNOWN_PART`` (-1)."""
         return state.expected_state(self.product, self.tls, sv, action)
-
-    def expected_observation(self, obs: CellObservation, action: int) -> CellObservation:
-        """Observation expected after ``action``; TL 1 holds ``state.UNKNOWN_PART`` (-1)."""
-        return state.expected_observation(self.product, self.tls, obs, action)
 
     # --- rule guard ----------------------------------------------------------------
 
@@ -189,3 +226,7 @@ class ProcessModel:
         if isinstance(joint_state, JointState):
             joint_state = joint_state.positions_rad
         return self.context.start_configuration(joint_state)
+
+
+def _box(box: Box) -> BoxSpec:
+    return BoxSpec(tuple(box.center_xyz_m), tuple(box.size_m), float(box.yaw_rad), tuple(box.rgba))

@@ -1,9 +1,8 @@
 """Mapping between cell observations and the state vector ``SV = [a_1..a_n, tl_1..tl_c]``.
 
 ``a_p`` is ``p`` when part p is mounted, else 0; ``tl_k`` is the part on TL k, 0 when
-empty (DESIGN.md). After an action the part arriving on TL 1 is not known in advance;
-expected states and observations mark it with :data:`UNKNOWN_PART` (-1), an ``int`` so
-that vectors stay integer tuples, and :func:`matches` treats it as a wildcard.
+empty (see :mod:`sbc.mdp`). After an action the part arriving on TL 1 is not known in
+advance; expected states and observations mark it with :data:`sbc.mdp.UNKNOWN_PART`.
 """
 
 from __future__ import annotations
@@ -11,14 +10,11 @@ from __future__ import annotations
 import operator
 from collections.abc import Sequence
 
-from process_models.guard import check_action, split_state
+from process_models.guard import check_action
 from sbc.contracts import CellObservation
 from sbc.errors import CellError
-from sbc.feed import shift_belt
+from sbc.mdp import UNKNOWN_PART, next_state, split_state
 from sbc.product import Product
-
-#: Marks the part that will arrive on TL 1 after a belt shift (not known beforehand).
-UNKNOWN_PART = -1
 
 
 def state_vector(product: Product, tls: int, obs: CellObservation) -> tuple[int, ...]:
@@ -77,40 +73,12 @@ def expected_state(
         ForbiddenTaskError: if the rules forbid ``action`` in ``state``.
     """
     check_action(product, tls, action, state)
-    n = product.n_parts
-    assembly = [int(v) for v in tuple(state)[:n]]
-    belt = [int(v) for v in tuple(state)[n:]]
-    if action:
-        part = belt[action - 1]
-        assembly[part - 1] = part
-        belt[action - 1] = 0
-    return (*assembly, *shift_belt(tuple(belt), UNKNOWN_PART))
-
-
-def expected_observation(
-    product: Product, tls: int, obs: CellObservation, action: int
-) -> CellObservation:
-    """The observation expected after ``action`` in ``obs`` (TL 1 = ``UNKNOWN_PART``)."""
-    nxt = expected_state(product, tls, state_vector(product, tls, obs), action)
-    return observation_from_state(product, tls, nxt)
-
-
-def matches(expected: CellObservation, observed: CellObservation) -> bool:
-    """Whether ``observed`` agrees with ``expected`` (``UNKNOWN_PART`` matches anything)."""
-    if tuple(expected.mounted_parts) != tuple(observed.mounted_parts):
-        return False
-    if len(expected.tl_parts) != len(observed.tl_parts):
-        return False
-    return all(
-        e in (UNKNOWN_PART, o) for e, o in zip(expected.tl_parts, observed.tl_parts, strict=True)
-    )
+    return next_state(product, tls, state, action, UNKNOWN_PART)
 
 
 __all__ = [
     "UNKNOWN_PART",
-    "expected_observation",
     "expected_state",
-    "matches",
     "observation_from_state",
     "state_vector",
 ]

@@ -1,20 +1,45 @@
-"""Data that crosses layer boundaries, and the interface-model contract.
+"""Every contract between the SBC layers, and the data that crosses them.
 
-The process model produces :class:`MotionPlan` objects (timed joint trajectory segments
-and gripper commands); an :class:`Interface` executes them and reports the cell as a
-:class:`CellObservation`. Neither side knows the other's implementation: a PyBullet
-simulation, a kinematic dry run and a real controller all sit behind :class:`Interface`.
+One control cycle of :func:`sbc.runtime.run` reads, in terms of this module only::
+
+    Interface.observe() -> CellObservation
+      -> ProcessModel.state_vector() -> state [a_1..a_n, tl_1..tl_c]
+      -> ControlModel.action_for(state) -> action (0 None, k Pick&Place TL k)
+      -> ProcessModel.check_action() (the rule guard) -> ProcessModel.plan_action()
+      -> MotionPlan (TrajectorySegment + GripperCommand steps)
+      -> Interface.execute(plan) -> Interface.advance_belt()
+      -> ProcessModel.expected_state() (compared with the next observation)
+
+- :class:`ControlModel` (CM layer): a strategy on state vectors.
+- :class:`ProcessModel` (PM layer): state mapping, rule guard, task transformation; it
+  also describes the cell and the robot to backends as plain data
+  (:class:`CellSpec`, :class:`RobotSpec`), so a backend never calls into the PM.
+- :class:`Interface` (IM layer): a backend that executes plans and measures the cell.
+  Optional capabilities are declared by inheriting :class:`Renders` (frames for
+  recordings) or :class:`ReportsPartPoses` (measured part poses, for accuracy), and
+  tested with ``isinstance``.
+
+Each abstract class's docstring is the contract; ``interfaces.check_interface`` and
+``process_models.contract.check_transformer`` are the conformance checks.
 """
 
 from __future__ import annotations
 
 import abc
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from sbc.errors import InterfaceError
+from sbc.product import Product
 from sbc.tasks import Task
+
+State = tuple[int, ...]
+
+#: A segment must start within this distance [rad] of the measured joint state.
+SEGMENT_START_TOL_RAD = 0.05
 
 
 @dataclass(frozen=True)
@@ -113,6 +138,29 @@ class MotionPlan:
         return float(sum(s.duration_s for s in self.steps if not isinstance(s, GripperCommand)))
 
 
+def check_segment_start(
+    segment: TrajectorySegment, joint_names: Sequence[str], q_now: Sequence[float]
+) -> None:
+    """The check every backend makes before following a segment: same joints, and a
+    start within :data:`SEGMENT_START_TOL_RAD` of the joint state ``q_now``.
+
+    Raises:
+        InterfaceError: naming what does not fit.
+    """
+    if tuple(segment.joint_names) != tuple(joint_names):
+        raise InterfaceError(
+            f"segment joints {tuple(segment.joint_names)} do not match the robot's "
+            f"{tuple(joint_names)}"
+        )
+    q0, _, _ = segment.sample(0.0)
+    err = float(np.max(np.abs(np.asarray(q0, dtype=float) - np.asarray(q_now, dtype=float))))
+    if not err <= SEGMENT_START_TOL_RAD:
+        raise InterfaceError(
+            f"segment starts {err:.3f} rad away from the measured joint state "
+            f"(limit {SEGMENT_START_TOL_RAD} rad)"
+        )
+
+
 @dataclass(frozen=True)
 class CellObservation:
     """What an interface reports about the cell.
@@ -128,17 +176,106 @@ class CellObservation:
     held_part: int = 0
 
 
+# -- what a backend is told about the cell and the robot (plain data) -------------------
+@dataclass(frozen=True)
+class BoxSpec:
+    """A box of the scene: centre [m], full size [m], rotation about world z, colour."""
+
+    center_xyz_m: tuple[float, float, float]
+    size_m: tuple[float, float, float]
+    yaw_rad: float = 0.0
+    rgba: tuple[float, float, float, float] = (0.7, 0.7, 0.7, 1.0)
+
+
+@dataclass(frozen=True)
+class CellSpec:
+    """The cell a backend builds: static boxes, the belt's TLs, the parts.
+
+    Attributes:
+        source: Where the description came from (for messages).
+        tls: Transfer locations c.
+        table: The table (robot, belt and station stand on it).
+        belt: The belt.
+        station: The assembly station (parts are not simulated against it).
+        tl_positions_m: Per TL, the point on the belt surface under a part's centre.
+        part_sizes_m: Per part 1..n (index p - 1), the full box size.
+        part_rgba: Per part, its colour.
+        mount_centers_m: Per part, its box centre when mounted at the station.
+        obstacles: Further static boxes of the cell.
+    """
+
+    source: str
+    tls: int
+    table: BoxSpec
+    belt: BoxSpec
+    station: BoxSpec
+    tl_positions_m: tuple[tuple[float, float, float], ...]
+    part_sizes_m: tuple[tuple[float, float, float], ...]
+    part_rgba: tuple[tuple[float, float, float, float], ...]
+    mount_centers_m: tuple[tuple[float, float, float], ...]
+    obstacles: tuple[BoxSpec, ...] = ()
+
+    @property
+    def n_parts(self) -> int:
+        return len(self.part_sizes_m)
+
+    def tl_part_center_m(self, tl: int, part: int) -> tuple[float, float, float]:
+        """Centre of ``part`` (1..n) lying on TL ``tl`` (1..c)."""
+        x, y, z = self.tl_positions_m[tl - 1]
+        return (x, y, z + self.part_sizes_m[part - 1][2] / 2)
+
+
+@dataclass(frozen=True, eq=False)
+class RobotSpec:
+    """The robot a backend drives, mounted in the cell.
+
+    Attributes:
+        name: Robot name (``panda``, ``ur5``, ...).
+        urdf_path: A URDF with absolute mesh paths (what a simulator loads).
+        joint_names: Actuated arm joints, in the order of every joint vector.
+        lower_rad: Lower position limits.
+        upper_rad: Upper position limits.
+        max_velocity_rad_s: Velocity limits.
+        tcp_link: URDF link of the tool centre point.
+        tcp_offset: 4x4 transform from ``tcp_link`` to the TCP.
+        gripper_joint_names: Finger joints (empty for a rigid gripper).
+        gripper_open_positions: Finger positions when open.
+        gripper_closed_positions: Finger positions when fully closed.
+        base_pose: 4x4 world pose of the URDF root link.
+        home_rad: Where the robot starts and ends.
+        tcp_pose: Forward kinematics: arm joint positions [rad] -> 4x4 world TCP pose
+            (a backend without its own physics uses it to know where the gripper is).
+    """
+
+    name: str
+    urdf_path: str
+    joint_names: tuple[str, ...]
+    lower_rad: tuple[float, ...]
+    upper_rad: tuple[float, ...]
+    max_velocity_rad_s: tuple[float, ...]
+    tcp_link: str
+    tcp_offset: np.ndarray
+    gripper_joint_names: tuple[str, ...]
+    gripper_open_positions: tuple[float, ...]
+    gripper_closed_positions: tuple[float, ...]
+    base_pose: np.ndarray
+    home_rad: tuple[float, ...]
+    tcp_pose: Callable[[np.ndarray], np.ndarray] = field(repr=False)
+
+
+# -- the interface model ----------------------------------------------------------------
 class Interface(abc.ABC):
     """The contract of a robot-cell backend (the IM layer).
 
-    A backend is constructed with the product, the cell layout, the robot model and a
-    seed, and owns the cell's physical (or simulated) state: robot, gripper, belt with
-    its seeded :class:`sbc.feed.PartFeed`, assembly station, clock. Every method may raise
-    :class:`sbc.errors.InterfaceError` (or its subclass ``ConnectionLostError``); none
-    returns a partial result.
+    A backend is constructed with the product, a :class:`CellSpec`, a :class:`RobotSpec`
+    and its own options, and owns the cell's physical (or simulated) state: robot,
+    gripper, belt with its seeded :class:`sbc.feed.PartFeed`, assembly station, clock.
+    Every method may raise :class:`sbc.errors.InterfaceError` (or its subclass
+    ``ConnectionLostError``); none returns a partial result.
 
-    Lifecycle: ``connect()`` -> any number of calls -> ``close()``. ``close()`` is
-    idempotent. Instances are context managers.
+    Lifecycle: ``connect()`` -> ``reset(seed)`` -> any number of calls (and further
+    resets) -> ``close()``. The cell methods before the first ``reset`` raise
+    ``InterfaceError``. ``close()`` is idempotent. Instances are context managers.
     """
 
     #: Name under which the backend is registered (``--interface NAME``).
@@ -146,8 +283,13 @@ class Interface(abc.ABC):
 
     @abc.abstractmethod
     def connect(self) -> None:
-        """Open the backend and build the cell: robot at home, gripper open, belt at its
-        initial seeded state, empty assembly station, clock at zero."""
+        """Open the backend (a simulator, a connection to a controller)."""
+
+    @abc.abstractmethod
+    def reset(self, seed: int) -> None:
+        """Start a run: robot at home, gripper open, empty assembly station, clock at
+        zero, and the belt fed by ``sbc.feed.PartFeed(n, c, seed)`` (its initial
+        allocation on the TLs). The only place a backend is seeded."""
 
     @abc.abstractmethod
     def close(self) -> None:
@@ -213,3 +355,112 @@ class Interface(abc.ABC):
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class Renders(abc.ABC):
+    """Capability of an :class:`Interface`: images of the cell (for recordings)."""
+
+    @abc.abstractmethod
+    def render_rgb(self, width: int, height: int, view: str = "cell") -> np.ndarray:
+        """An RGB image ``(height, width, 3)`` uint8 from the camera ``view``
+        (``"cell"``: belt, robot and station; ``"station"``: the assembly)."""
+
+    @abc.abstractmethod
+    def add_step_listener(self, fn: Callable[[float], None]) -> None:
+        """Call ``fn(sim_time_s)`` after every simulation step."""
+
+    @abc.abstractmethod
+    def remove_step_listener(self, fn: Callable[[float], None]) -> None:
+        """Undo :meth:`add_step_listener` (no error if ``fn`` is not registered)."""
+
+
+class ReportsPartPoses(abc.ABC):
+    """Capability of an :class:`Interface`: measured part poses (for accuracy reports)."""
+
+    @abc.abstractmethod
+    def part_poses(self) -> dict[int, np.ndarray]:
+        """Part number -> measured 4x4 world pose of every part placed at the station."""
+
+    @abc.abstractmethod
+    def loose_parts(self) -> list[tuple[int, np.ndarray]]:
+        """Parts neither on a TL, nor held, nor at the station (dropped), with poses."""
+
+
+# -- the control model and the process model --------------------------------------------
+@runtime_checkable
+class ControlModel(Protocol):
+    """The contract of a control model (CM layer): a strategy over state vectors.
+
+    ``control_models.ControlModel`` (a learned strategy read from a file) and
+    ``control_models.baseline.GreedyStrategy`` implement it.
+    """
+
+    product: Product
+    tls: int
+
+    def action_for(self, state: State) -> int:
+        """The action (0 = None, k = Pick&Place of TL k) for a non-target state.
+
+        Raises:
+            sbc.errors.ControlModelError: if the strategy has no action for ``state``.
+        """
+        ...
+
+
+class ProcessModel(abc.ABC):
+    """The contract of a process model (PM layer) as the runtime uses it.
+
+    It maps observations to state vectors and back, guards actions with the product's
+    rules, and turns actions into :class:`MotionPlan` objects for its robot; every plan
+    starts at the joint state it is given and ends at rest. It also tells backends what
+    to build: :meth:`cell_spec` and :meth:`robot_spec`.
+    """
+
+    product: Product
+
+    @property
+    @abc.abstractmethod
+    def tls(self) -> int:
+        """Transfer locations c."""
+
+    @abc.abstractmethod
+    def state_vector(self, obs: CellObservation) -> State:
+        """Map an observation to ``[a_1..a_n, tl_1..tl_c]``.
+
+        Raises:
+            sbc.errors.CellError: for an observation that does not fit the cell.
+        """
+
+    @abc.abstractmethod
+    def check_action(self, action: int, state: State) -> None:
+        """The rule guard: return if ``action`` is permitted in ``state``.
+
+        Raises:
+            sbc.errors.ForbiddenTaskError: naming the violated rule.
+        """
+
+    @abc.abstractmethod
+    def expected_state(self, state: State, action: int) -> State:
+        """The state after a permitted ``action`` and the belt advance; the unknown new
+        part on TL 1 is ``sbc.mdp.UNKNOWN_PART`` (negative: matches any part)."""
+
+    @abc.abstractmethod
+    def plan_action(self, action: int, state: State, joint_state: JointState) -> MotionPlan:
+        """The motion of ``action`` from ``joint_state`` (guarded first).
+
+        Raises:
+            sbc.errors.ForbiddenTaskError: if the rules forbid ``action``.
+            sbc.errors.PlanningError: if no motion can be planned.
+        """
+
+    @abc.abstractmethod
+    def plan_stop(self, joint_state: JointState) -> MotionPlan:
+        """The task ``stop``: back to home."""
+
+    @abc.abstractmethod
+    def cell_spec(self) -> CellSpec:
+        """The cell, as a backend builds it."""
+
+    @abc.abstractmethod
+    def robot_spec(self) -> RobotSpec:
+        """The robot, mounted in the cell, as a backend drives it."""

@@ -9,6 +9,27 @@ from __future__ import annotations
 
 import numpy as np
 
+from sbc.errors import ConfigError
+
+#: Seeds are non-negative 64-bit signed integers (what every layer, OPC UA included,
+#: can carry).
+MAX_SEED = 2**63 - 1
+
+
+def check_seed(seed: object, where: str = "seed") -> int:
+    """The seed as an int.
+
+    Raises:
+        ConfigError: naming ``where`` unless ``seed`` is an integer in 0..2^63-1.
+    """
+    if (
+        isinstance(seed, bool)
+        or not isinstance(seed, int | np.integer)
+        or not 0 <= seed <= MAX_SEED
+    ):
+        raise ConfigError(f"{where}: expected an integer 0..{MAX_SEED}, got {seed!r}")
+    return int(seed)
+
 
 class PartFeed:
     """Draws parts for the belt from ``numpy.random.default_rng(seed)``.
@@ -22,7 +43,7 @@ class PartFeed:
     def __init__(self, n_parts: int, tls: int, seed: int) -> None:
         self.n_parts = n_parts
         self.tls = tls
-        self._rng = np.random.default_rng(seed)
+        self._rng = np.random.default_rng(check_seed(seed))
 
     def initial(self) -> tuple[int, ...]:
         """The belt at the episode start: every TL independently uniform in 0..n."""

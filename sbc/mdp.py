@@ -31,7 +31,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from sbc.errors import ConfigError, ControlModelError
+from sbc.errors import CellError, ConfigError, ControlModelError
 from sbc.feed import shift_belt
 from sbc.product import Product, validate_tls
 
@@ -59,6 +59,105 @@ def feasible_masks(product: Product) -> list[int]:
                         nxt.append(m2)
         frontier = nxt
     return sorted(seen)
+
+
+#: The part that arrives on TL 1 after a belt shift is not known in advance: an expected
+#: state holds this (negative) value there, and :func:`matches` treats it as a wildcard.
+UNKNOWN_PART = -1
+
+
+# -- the rules and the transition, one state vector at a time --------------------------
+def split_state(product: Product, tls: int, state: Sequence[int]) -> tuple[int, State]:
+    """Validate a state vector ``[a_1..a_n, tl_1..tl_c]``; return (mounted mask, belt).
+
+    Raises:
+        CellError: for a wrong length or values outside their ranges.
+    """
+    n = product.n_parts
+    values = tuple(state)
+    if len(values) != n + tls or not all(
+        isinstance(v, int | np.integer) and not isinstance(v, bool) for v in values
+    ):
+        raise CellError(f"state vector: expected {n + tls} integers (n={n}, c={tls}), got {values}")
+    mask = 0
+    for p, a in enumerate(values[:n], start=1):
+        if int(a) not in (0, p):
+            raise CellError(f"state vector: a_{p} must be 0 or {p}, got {a}")
+        if a:
+            mask |= 1 << (p - 1)
+    belt = tuple(int(v) for v in values[n:])
+    for k, part in enumerate(belt, start=1):
+        if not 0 <= part <= n:
+            raise CellError(f"state vector: tl_{k} must be a part number 0..{n}, got {part}")
+    return mask, belt
+
+
+def mount_violation(product: Product, part: int, mask: int) -> str | None:
+    """Why ``part`` may not be mounted on an assembly holding ``mask`` (None if it may)."""
+    if product.can_mount(part, mask):
+        return None
+    if not 1 <= part <= product.n_parts:
+        return f"part {part} is not a part of {product.name!r} (1..{product.n_parts})"
+    if mask & (1 << (part - 1)):
+        return f"part {part} is already mounted (rule 5)"
+    need = product.prerequisite_masks[part - 1] & ~mask
+    missing = [p for p in range(1, product.n_parts + 1) if need & (1 << (p - 1))]
+    return f"part {part} needs parts {missing} mounted first (precedence, rules 1-4)"
+
+
+def is_action(tls: int, action: object) -> bool:
+    """Whether ``action`` is one of the actions 0..c (an integer, not a bool)."""
+    return (
+        isinstance(action, int | np.integer)
+        and not isinstance(action, bool)
+        and 0 <= int(action) <= tls
+    )
+
+
+def forbidden_reason(product: Product, tls: int, state: Sequence[int], action: int) -> str | None:
+    """Why ``action`` is forbidden in ``state`` (rules 1-6), or None if it is permitted.
+
+    Raises:
+        CellError: for a malformed state vector.
+    """
+    mask, belt = split_state(product, tls, state)
+    if not is_action(tls, action):
+        return f"action {action!r}: no such action; expected 0..{tls}"
+    if action == 0:
+        return None
+    part = belt[action - 1]
+    if part == 0:
+        return f"TL {action} is empty (rule 6)"
+    return mount_violation(product, part, mask)
+
+
+def next_state(
+    product: Product, tls: int, state: Sequence[int], action: int, new_part: int
+) -> State:
+    """The state after a permitted ``action``: the part is mounted and its TL emptied,
+    then the belt shifts and ``new_part`` (``UNKNOWN_PART`` if not known) arrives on TL 1.
+    The caller checks the action first (:func:`forbidden_reason`)."""
+    n = product.n_parts
+    sv = [int(v) for v in state]
+    if action > 0:
+        idx = n + action - 1
+        part = sv[idx]
+        sv[part - 1] = part
+        sv[idx] = 0
+    sv[n:] = shift_belt(tuple(sv[n:]), int(new_part))
+    return tuple(sv)
+
+
+def is_target(product: Product, state: Sequence[int]) -> bool:
+    """Whether every part is mounted (the TLs may hold anything)."""
+    return all(int(state[p - 1]) == p for p in range(1, product.n_parts + 1))
+
+
+def matches(state: Sequence[int], expected: Sequence[int]) -> bool:
+    """Whether an observed state is the expected one (:data:`UNKNOWN_PART` matches any)."""
+    return len(state) == len(expected) and all(
+        e == UNKNOWN_PART or s == e for s, e in zip(state, expected, strict=True)
+    )
 
 
 @dataclass(frozen=True)
@@ -107,22 +206,11 @@ class CellModel:
 
     def is_target(self, state: Sequence[int]) -> bool:
         """Whether every part is mounted (the TLs may hold anything)."""
-        return all(state[p] for p in range(self.n_parts))
+        return is_target(self.product, state)
 
     def forbidden_reason(self, state: Sequence[int], action: int) -> str | None:
         """Why ``action`` is forbidden in ``state`` (rules 1-6), or None if permitted."""
-        if not 0 <= action <= self.tls:
-            return f"action {action} is outside 0..{self.tls}"
-        if action == 0:
-            return None
-        part = state[self.n_parts + action - 1]
-        if part == 0:
-            return f"TL {action} is empty (rule 6)"
-        if state[part - 1]:
-            return f"part {part} is already mounted (rule 5)"
-        if not self.product.can_mount(part, self.mask_of(state)):
-            return f"part {part} violates the precedence rules (rules 1-4)"
-        return None
+        return forbidden_reason(self.product, self.tls, state, action)
 
     def permitted_actions(self, state: Sequence[int]) -> np.ndarray:
         """Boolean mask over the ``tls + 1`` actions."""
@@ -141,17 +229,10 @@ class CellModel:
         permitted one mounts the part, then the belt shifts (``tl_c`` leaves) and
         ``new_part`` arrives on TL 1, as after None.
         """
-        sv = list(state)
         if self.forbidden_reason(state, action) is not None:
-            return StepResult(tuple(sv), False, True)
-        n = self.n_parts
-        if action > 0:
-            idx = n + action - 1
-            part = sv[idx]
-            sv[part - 1] = part
-            sv[idx] = 0
-        sv[n:] = shift_belt(tuple(sv[n:]), int(new_part))
-        return StepResult(tuple(sv), self.is_target(sv), False)
+            return StepResult(tuple(int(v) for v in state), False, True)
+        nxt = next_state(self.product, self.tls, state, action, new_part)
+        return StepResult(nxt, self.is_target(nxt), False)
 
     def successors(self, state: Sequence[int], action: int) -> list[State]:
         """Every next state of a permitted ``action``, one per possible new part."""

@@ -6,11 +6,8 @@ every ``period_s`` of simulated time; to keep the GIF small whatever the run's l
 it halves its frame rate (drops every other frame, doubles the period) whenever it holds
 more than ``max_frames`` frames, so the frames always cover the whole run evenly.
 
-A backend can be recorded if it offers::
-
-    render_rgb(width: int, height: int, view: str = "cell") -> numpy uint8 array (h, w, 3)
-    add_step_listener(fn: Callable[[float], None]) -> None   # fn(sim_time_s) per sim step
-    remove_step_listener(fn) -> None
+A backend can be recorded if it declares the :class:`sbc.contracts.Renders` capability
+(frames from a camera view, and a hook called after every simulation step).
 """
 
 from __future__ import annotations
@@ -22,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from sbc.atomic import atomic_write_with, check_writable
+from sbc.contracts import Interface, Renders
 from sbc.errors import ConfigError, InputError
 
 #: Playback speed of the GIF relative to simulated time (e.g. 4 = four times faster).
@@ -70,7 +68,7 @@ class Recorder:
         self.period_s = float(period_s)
         self.speedup = float(speedup)
         self.frames: list[np.ndarray] = []
-        self._backend: Any = None
+        self._backend: Any = None  # a Renders Interface once attached
         self._next_t = 0.0
 
     @property
@@ -78,15 +76,30 @@ class Recorder:
         """Where :meth:`finish` writes the final-assembly PNG (``<stem>_final.png``)."""
         return self.path.with_name(self.path.stem + "_final.png")
 
-    def attach(self, backend: Any) -> None:
-        """Start sampling ``backend`` (connected) at every simulation step.
+    @staticmethod
+    def check(backend: Interface) -> None:
+        """Refuse a backend that cannot render, before anything runs.
+
+        Raises:
+            ConfigError: if the backend does not declare the :class:`Renders` capability.
+        """
+        if not isinstance(backend, Renders):
+            raise ConfigError(
+                f"--record: interface {backend.name!r} cannot render frames; use pybullet"
+            )
+
+    @property
+    def attached(self) -> bool:
+        """Whether :meth:`attach` has been called."""
+        return self._backend is not None
+
+    def attach(self, backend: Interface) -> None:
+        """Start sampling ``backend`` (connected, its run started) at every simulation step.
 
         Raises:
             ConfigError: if the backend cannot render.
         """
-        if not all(hasattr(backend, a) for a in ("render_rgb", "add_step_listener")):
-            name = getattr(backend, "name", type(backend).__name__)
-            raise ConfigError(f"--record: interface {name!r} cannot render frames; use pybullet")
+        self.check(backend)
         self._backend = backend
         self._next_t = float(backend.sim_time_s)
         backend.add_step_listener(self._on_step)
@@ -117,8 +130,7 @@ class Recorder:
         self.capture()
         if len(self.frames) > self.max_frames:
             self.frames = self.frames[-self.max_frames :]
-        if hasattr(self._backend, "remove_step_listener"):
-            self._backend.remove_step_listener(self._on_step)
+        self._backend.remove_step_listener(self._on_step)
         from PIL import Image
 
         images = [Image.fromarray(f) for f in self.frames]

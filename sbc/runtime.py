@@ -5,10 +5,10 @@ Each cycle::
     observe (IM) -> state vector (PM) -> action (CM) -> guard + plan (PM) -> execute (IM)
     -> belt advances (IM)
 
-When the observed state is the target (every part mounted), the process model's stop
-plan (robot to home) is executed and the run ends. The loop depends only on the small
-protocols below, never on a concrete layer, so any control model, process model and
-backend compose.
+A run starts with ``interface.reset(seed)``. When the observed state is the target
+(every part mounted), the process model's stop plan (robot to home) is executed and the
+run ends. The loop depends only on the contracts of :mod:`sbc.contracts`, never on a
+concrete layer, so any control model, process model and backend compose.
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
-from sbc.contracts import CellObservation, Interface, JointState, MotionPlan
+from sbc.contracts import ControlModel, Interface, MotionPlan, ProcessModel
 from sbc.errors import (
     ConfigError,
     ControlModelError,
@@ -28,7 +28,8 @@ from sbc.errors import (
     PlanningError,
     SBCError,
 )
-from sbc.product import Product
+from sbc.feed import check_seed
+from sbc.mdp import is_target, matches
 from sbc.tasks import Task
 
 log = logging.getLogger("sbc.runtime")
@@ -36,41 +37,6 @@ log = logging.getLogger("sbc.runtime")
 #: Cap on belt cycles when the caller gives none: far beyond any sensible assembly
 #: (the module needs ~10-40 cycles), small enough to end a run that never finishes.
 DEFAULT_MAX_CYCLES = 1000
-
-
-@runtime_checkable
-class ControlModelLike(Protocol):
-    """What the runtime needs from a control model (``control_models.ControlModel``)."""
-
-    product: Product
-    tls: int
-
-    def action_for(self, state: tuple[int, ...]) -> int:
-        """The action (0 = None, k = Pick&Place TL k) for a non-target state."""
-        ...
-
-
-@runtime_checkable
-class ProcessModelLike(Protocol):
-    """What the runtime needs from a process model (``process_models.ProcessModel``)."""
-
-    def state_vector(self, obs: CellObservation) -> tuple[int, ...]:
-        """Map an observation to ``[a_1..a_n, tl_1..tl_c]``."""
-        ...
-
-    def check_action(self, action: int, state: tuple[int, ...]) -> None:
-        """Raise ForbiddenTaskError if ``action`` is forbidden in ``state``."""
-        ...
-
-    def plan_action(
-        self, action: int, state: tuple[int, ...], joint_state: JointState
-    ) -> MotionPlan:
-        """Turn an action into motion starting at ``joint_state``."""
-        ...
-
-    def plan_stop(self, joint_state: JointState) -> MotionPlan:
-        """Motion back to home (the task ``stop``)."""
-        ...
 
 
 @dataclass(frozen=True)
@@ -136,16 +102,12 @@ class RunResult:
         }
 
 
-def is_target(state: tuple[int, ...], n_parts: int) -> bool:
-    """Whether every part 1..n is mounted (``a_p == p``)."""
-    return all(state[p - 1] == p for p in range(1, n_parts + 1))
-
-
 def run(
-    control_model: ControlModelLike,
-    process_model: ProcessModelLike,
+    control_model: ControlModel,
+    process_model: ProcessModel,
     interface: Interface,
     *,
+    seed: int,
     max_cycles: int = DEFAULT_MAX_CYCLES,
     on_cycle: Callable[[int, tuple[int, ...], int], None] | None = None,
 ) -> RunResult:
@@ -155,6 +117,7 @@ def run(
         control_model: Chooses the action per state.
         process_model: Maps observations to states, guards and plans actions.
         interface: A connected backend (the caller owns ``connect``/``close``).
+        seed: The run's seed: ``interface.reset(seed)`` starts the cell (belt feed).
         max_cycles: Maximum number of belt cycles; the run ends unassembled after them.
         on_cycle: Called as ``on_cycle(cycle, state, action)`` before each plan is sent
             (progress bars); ``action`` is ``STOP_ACTION`` for the final stop.
@@ -172,25 +135,26 @@ def run(
     """
     if type(max_cycles) is not int or max_cycles < 1:
         raise ConfigError(f"max_cycles: expected a positive integer, got {max_cycles!r}")
-    n = control_model.product.n_parts
+    check_seed(seed)
+    product = control_model.product
     records: list[TaskRecord] = []
     assembled = False
     state: tuple[int, ...] = ()
     expected: tuple[int, ...] | None = None
     deviations: list[int] = []
-    expect = getattr(process_model, "expected_state", None)  # optional PM feature
     cycle = 0
+    _call(0, "reset", lambda: interface.reset(seed))
     start_wall = time.perf_counter()
     while cycle < max_cycles:
         cycle += 1
         obs = _call(cycle, "observe", interface.observe)
         state = tuple(int(x) for x in process_model.state_vector(obs))
-        if expected is not None and not _matches(state, expected):
+        if expected is not None and not matches(state, expected):
             # Measured, not predicted: the cell did not do what the plan should have done.
             log.warning("cycle %d: observed state %s, expected %s", cycle, list(state), expected)
             deviations.append(cycle)
         joints = _call(cycle, "read_joint_state", interface.read_joint_state)
-        if is_target(state, n):
+        if is_target(product, state):
             plan = _plan(cycle, lambda js=joints: process_model.plan_stop(js))
             _send(cycle, state, STOP_ACTION, plan, interface, records, on_cycle)
             assembled = True
@@ -214,7 +178,7 @@ def run(
         )
         _send(cycle, state, action, plan, interface, records, on_cycle)
         _call(cycle, "advance_belt", interface.advance_belt)
-        expected = tuple(int(x) for x in expect(state, action)) if expect is not None else None
+        expected = tuple(int(x) for x in process_model.expected_state(state, action))
     wall = time.perf_counter() - start_wall
     sim = float(_call(cycle, "sim_time_s", lambda: interface.sim_time_s))
     if not assembled:
@@ -228,13 +192,6 @@ def run(
         log=records,
         final_state=state,
         deviations=deviations,
-    )
-
-
-def _matches(state: tuple[int, ...], expected: tuple[int, ...]) -> bool:
-    """Equality where a negative expected entry (the unknown new part on TL 1) matches any."""
-    return len(state) == len(expected) and all(
-        e < 0 or s == e for s, e in zip(state, expected, strict=True)
     )
 
 

@@ -36,6 +36,7 @@ from interfaces.opcua.security import (
 )
 from sbc.contracts import CellObservation, Interface, JointState, TrajectorySegment
 from sbc.errors import ConfigError, ConnectionLostError, InterfaceError, SBCError
+from sbc.feed import check_seed
 
 log = logging.getLogger("sbc.interfaces.opcua.client")
 
@@ -121,9 +122,8 @@ class OpcUaInterface(Interface):
 
     Args:
         product: The product (must match the controller's ``NumParts``).
-        layout: The cell layout (its TL count must match ``NumTransferLocations``).
-        robot: The robot model (its joint names must match the controller's).
-        seed: Seed of the belt's part feed; sent with ``Reset`` at connect.
+        cell: The cell (its TL count must match ``NumTransferLocations``).
+        robot: The robot (its joint names must match the controller's).
         endpoint: ``opc.tcp://HOST:PORT`` of the controller.
         user: User name (default ``SBC_OPCUA_USER``, else ``sbc`` when a password is
             available; neither: an anonymous session).
@@ -132,8 +132,8 @@ class OpcUaInterface(Interface):
             ``SBC_OPCUA_PASSWORD``).
         timeout_s: Longest wait for any one call [s] (trajectories get more).
         rate_hz: Rate at which segments are sampled for the wire.
-        reset: Call ``Reset(seed)`` at connect (default); False attaches to the running
-            cell and requires its seed to be ``seed``.
+        reset: ``reset(seed)`` calls the controller's ``Reset(seed)`` (default); False
+            attaches to the running cell and requires its seed to be ``seed``.
         security: ``none`` or ``sign-encrypt`` (see :data:`SECURITY_MODES`).
 
     Raises:
@@ -146,9 +146,8 @@ class OpcUaInterface(Interface):
         self,
         *,
         product: Any,
-        layout: Any,
+        cell: Any,
         robot: Any,
-        seed: int,
         endpoint: str = m.DEFAULT_ENDPOINT,
         user: str | None = None,
         password: str | None = None,
@@ -171,11 +170,12 @@ class OpcUaInterface(Interface):
             )
         self.endpoint = m.format_endpoint(self.host, self.port)
         self.product = product
-        self.tls = int(layout.tls)
-        self.seed = seed
+        self.tls = int(cell.tls)
+        self.seed: int | None = None
         self.timeout_s = float(timeout_s)
         self.rate_hz = float(rate_hz)
-        self.reset = bool(reset)
+        self.reset_cell = bool(reset)
+        self._controller_seed: int | None = None
         self.security = security
         self._names = tuple(robot.joint_names)
         self._robot_name = str(getattr(robot, "name", "") or "")
@@ -190,12 +190,10 @@ class OpcUaInterface(Interface):
 
     # -- lifecycle -------------------------------------------------------------------
     def connect(self) -> None:
-        """Open a session, check the controller's cell, and ``Reset`` it with the seed.
-
-        Idempotent while connected.
+        """Open a session and check the controller's cell. Idempotent while connected.
 
         Raises:
-            ConfigError: if asyncua is missing, or (``reset=False``) the seeds differ.
+            ConfigError: if asyncua is missing.
             ConnectionLostError: if the controller cannot be reached.
             InterfaceError: if the login is refused or the cell does not match.
         """
@@ -213,6 +211,7 @@ class OpcUaInterface(Interface):
 
     def close(self) -> None:
         """End the session and stop the loop thread (idempotent, never raises)."""
+        self.seed = None
         loop, client = self._loop, self._client
         self._loop, self._client = None, None
         self._nodes, self._axes = {}, []
@@ -457,15 +456,30 @@ class OpcUaInterface(Interface):
             },
         )
         self._axes = [(axes[f"q:{j}"], axes[f"dq:{j}"]) for j in names]
-        if self.reset:
-            await self._acall(
-                "controller", "reset", [ua.Variant(self.seed, ua.VariantType.Int64)], "Reset"
-            )
-        elif seed != self.seed:
+        self._controller_seed = seed
+
+    def reset(self, seed: int) -> None:
+        """Start a run: the controller's ``Reset(seed)`` rebuilds its cell (with
+        ``reset=False``: the running cell must already run ``seed``).
+
+        Raises:
+            ConfigError: (``reset=False``) if the controller runs another seed.
+        """
+        self._require(run=False)
+        self.seed = None
+        if self.reset_cell:
+            from asyncua import ua
+
+            args = [ua.Variant(check_seed(seed), ua.VariantType.Int64)]
+            # A reset rebuilds the cell (a simulator loads its robot): more than a call.
+            self._call("controller", "reset", args, "Reset", 3 * self.timeout_s)
+        elif seed != self._controller_seed:
             raise ConfigError(
-                f"opcua {self.endpoint}: the controller's cell runs seed {seed}, this run "
-                f"asks for {self.seed} (use the same --seed, or let the client reset the cell)"
+                f"opcua {self.endpoint}: the controller's cell runs seed "
+                f"{self._controller_seed}, this run asks for {seed} (use the same --seed, "
+                "or let the client reset the cell)"
             )
+        self.seed = seed
 
     async def _find_robot(self, ns: int) -> str:
         """The motion device to drive: the one named like the robot, else the only one."""
@@ -505,7 +519,7 @@ class OpcUaInterface(Interface):
         if tuple(segment.joint_names) != self._names:
             raise InterfaceError(
                 f"segment joints {tuple(segment.joint_names)} do not match the robot's {self._names}"
-            )
+            )  # the start is checked by the controller, against its measured joint state
         wire = m.wire_segment(segment, self.rate_hz)
         names, times, positions, velocities = m.encode_segment(wire)
         dbl = ua.VariantType.Double
@@ -557,13 +571,15 @@ class OpcUaInterface(Interface):
 
     def controller_state(self) -> str:
         """The motion device's ``State`` (Idle, Moving, Error), for diagnostics."""
-        self._require()
+        self._require(run=False)
         (s,) = self._run(self._read([self._nodes["state"]]), self.timeout_s, "State")
         return str(s)
 
-    def _require(self) -> None:
+    def _require(self, run: bool = True) -> None:
         if self._loop is None or not self._nodes:
             raise InterfaceError("opcua interface: not connected (call connect() first)")
+        if run and self.seed is None:
+            raise InterfaceError("opcua interface: no run started (call reset(seed) first)")
 
 
 def _alive(client: Any) -> bool:

@@ -69,7 +69,7 @@ class CellServer:
         interface: str,
         *,
         product: Any,
-        layout: Any,
+        cell: Any,
         robot: Any,
         seed: int,
         endpoint: str = m.DEFAULT_ENDPOINT,
@@ -83,7 +83,7 @@ class CellServer:
         self.host, self.port = m.parse_endpoint(endpoint)
         self.interface = interface
         self.product = product
-        self.layout = layout
+        self.cell = cell
         self.robot = robot
         self.seed = seed
         self.credentials = credentials
@@ -93,6 +93,7 @@ class CellServer:
         #: Number of method calls served (successful or not).
         self.calls = 0
         self._backend: Interface | None = None
+        self._seeded = False
         self._server: Any = None
         self._worker: concurrent.futures.ThreadPoolExecutor | None = None
         self._lock: asyncio.Lock | None = None
@@ -120,7 +121,7 @@ class CellServer:
         self._worker = concurrent.futures.ThreadPoolExecutor(
             max_workers=1, thread_name_prefix="sbc-opcua-backend"
         )
-        await self._in_worker(lambda: self._new_backend(self.seed))
+        await self._in_worker(self._new_backend)
         server = Server(user_manager=make_user_manager(self.credentials))
         await server.init()
         server.set_endpoint(f"{self.endpoint}/")
@@ -194,21 +195,14 @@ class CellServer:
         assert self._worker is not None
         return await asyncio.get_running_loop().run_in_executor(self._worker, fn)
 
-    def _new_backend(self, seed: int) -> None:
-        """(worker thread) Replace the backend by a fresh one for ``seed``, connected."""
+    def _new_backend(self) -> None:
+        """(worker thread) Create and connect the backend, and start its first run."""
         from interfaces import create_interface
 
-        if self._backend is not None:
-            self._backend.close()
-            self._backend = None
         backend = create_interface(
-            self.interface,
-            product=self.product,
-            layout=self.layout,
-            robot=self.robot,
-            seed=seed,
+            self.interface, product=self.product, cell=self.cell, robot=self.robot,
             **self.backend_options,
-        )
+        )  # fmt: skip
         if tuple(backend.joint_names) != self.joint_names:
             raise InterfaceError(
                 f"backend joints {tuple(backend.joint_names)} differ from the robot's "
@@ -216,12 +210,25 @@ class CellServer:
             )
         backend.connect()
         self._backend = backend
+        self._reset(self.seed)
+
+    def _reset(self, seed: int) -> None:
+        """(worker thread) Start a new run of the cell with ``seed``."""
+        backend = self._require_backend()
+        self._seeded = False
+        backend.reset(seed)
+        self._seeded = True
         self.seed = seed
 
     def _require_backend(self) -> Interface:
         if self._backend is None:
-            raise InterfaceError("no cell: the last Reset failed; call Reset again")
+            raise InterfaceError("no cell: the backend could not be started")
         return self._backend
+
+    def _require_run(self) -> Interface:
+        if not self._seeded:
+            raise InterfaceError("no cell: the last Reset failed; call Reset again")
+        return self._require_backend()
 
     # -- address space ---------------------------------------------------------------
     async def _build(self, server: Any) -> None:
@@ -341,7 +348,7 @@ class CellServer:
             cellps, (*m.CELL_PATH, m.PARAMETER_SET, m.V_NUM_PARTS), self.product.n_parts, vt.Int32
         )
         await var(
-            cellps, (*m.CELL_PATH, m.PARAMETER_SET, m.V_NUM_TLS), int(self.layout.tls), vt.Int32
+            cellps, (*m.CELL_PATH, m.PARAMETER_SET, m.V_NUM_TLS), int(self.cell.tls), vt.Int32
         )
         belt = await obj(cell, m.BELT_PATH)
         bps = await obj(belt, (*m.BELT_PATH, m.PARAMETER_SET))
@@ -432,22 +439,20 @@ class CellServer:
             seg = m.decode_segment(
                 _value(names), _value(times), _value(positions), _value(velocities)
             )
-            self._require_backend().execute_segment(seg)
+            self._require_run().execute_segment(seg)
 
         return await self._command(m.M_EXECUTE_TRAJECTORY, execute, moving=True)
 
     async def _m_open(self, parent: Any) -> Any:
-        return await self._command("Gripper.Open", lambda: self._require_backend().open_gripper())
+        return await self._command("Gripper.Open", lambda: self._require_run().open_gripper())
 
     async def _m_close(self, parent: Any, part: Any) -> Any:
         p = _value(part)
         p = int(p) if p is not None else 0
-        return await self._command(
-            "Gripper.Close", lambda: self._require_backend().close_gripper(p)
-        )
+        return await self._command("Gripper.Close", lambda: self._require_run().close_gripper(p))
 
     async def _m_advance(self, parent: Any) -> Any:
-        return await self._command("Belt.Advance", lambda: self._require_backend().advance_belt())
+        return await self._command("Belt.Advance", lambda: self._require_run().advance_belt())
 
     async def _m_reset(self, parent: Any, seed: Any) -> Any:
         s = _value(seed)
@@ -455,7 +460,7 @@ class CellServer:
         def reset() -> None:
             if type(s) is not int or s < 0:
                 raise ConfigError(f"Seed must be a non-negative integer, got {s!r}")
-            self._new_backend(s)
+            self._reset(s)
             log.info("reset: seed %d", s)
 
         return await self._command(m.M_RESET, reset)

@@ -1,11 +1,17 @@
-"""Shared fixtures of the interface tests: the module, its default layout, the robots."""
+"""Shared fixtures of the interface tests: the module, its cell and robots as backends
+see them (plain-data specs from the process model), and a running backend."""
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
+from typing import Any
+
 import pytest
 
-from process_models.layout import load_layout
-from process_models.robot import load_robot
+from interfaces import create_interface
+from process_models import ProcessModel
+from sbc.contracts import Interface
 from sbc.product import default_product
 
 
@@ -15,15 +21,31 @@ def product():
 
 
 @pytest.fixture(scope="session")
-def layout(product):
-    return load_layout(None, product, 3)
+def pm(product):
+    return ProcessModel.create(product, 3, robot="panda")
 
 
 @pytest.fixture(scope="session")
-def panda():
-    return load_robot("panda")
+def cell(pm):
+    return pm.cell_spec()
 
 
 @pytest.fixture(scope="session")
-def ur5():
-    return load_robot("ur5")
+def panda(pm):
+    return pm.robot_spec()
+
+
+@pytest.fixture(scope="session")
+def ur5(product):
+    return ProcessModel.create(product, 3, robot="ur5").robot_spec()
+
+
+@contextlib.contextmanager
+def running(name: str, pm: ProcessModel, seed: int, **options: Any) -> Iterator[Interface]:
+    """A backend for ``pm``'s cell, connected and reset with ``seed``."""
+    iface = create_interface(
+        name, product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(), **options
+    )
+    with iface:
+        iface.reset(seed)
+        yield iface

@@ -3,19 +3,19 @@ with a message naming the violated clause."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from interfaces import ConformanceError, check_interface, create_interface
 from interfaces.kinematic import KinematicInterface
-from sbc.feed import PartFeed
 
 
 @pytest.mark.parametrize("backend", ["kinematic", "pybullet"])
 @pytest.mark.parametrize("robot_name", ["panda", "ur5"])
-def test_builtin_backends_conform(backend, robot_name, product, layout, request):
+def test_builtin_backends_conform(backend, robot_name, product, cell, request):
     robot = request.getfixturevalue(robot_name)
     for seed in (0, 7):
-        iface = create_interface(backend, product=product, layout=layout, robot=robot, seed=seed)
+        iface = create_interface(backend, product=product, cell=cell, robot=robot)
         check_interface(iface, product, tls=3, seed=seed, home_rad=robot.home_rad)
 
 
@@ -27,9 +27,28 @@ class _NoShift(KinematicInterface):
 
 
 class _WrongFeed(KinematicInterface):
-    def _reset(self) -> None:
-        super()._reset()
-        self._feed = PartFeed(self.product.n_parts, self.geometry.tls, self.seed + 1)
+    def reset(self, seed: int) -> None:
+        super().reset(seed + 1)
+
+
+class _NotFresh(KinematicInterface):
+    def reset(self, seed: int) -> None:  # keeps the clock of the run before
+        t = getattr(self, "_t", 0.0)
+        super().reset(seed)
+        self._t = t
+
+
+class _NoStartCheck(KinematicInterface):
+    def execute_segment(self, segment) -> None:  # teleports wherever the segment starts
+        self._check()
+        self._q = np.asarray(segment.sample(segment.duration_s)[0], dtype=float)
+        self._t += float(segment.duration_s)
+
+
+class _CellBeforeReset(KinematicInterface):
+    def connect(self) -> None:
+        super().connect()
+        super().reset(0)
 
 
 class _Lagging(KinematicInterface):
@@ -67,9 +86,12 @@ class _CloseTwiceFails(KinematicInterface):
         (_NoClock, "advance the clock"),
         (_ShortJoints, "one per joint name"),
         (_CloseTwiceFails, "close"),
+        (_NotFresh, "after reset must be 0"),
+        (_NoStartCheck, "does not start at the joint state"),
+        (_CellBeforeReset, "before reset"),
     ],
 )
-def test_broken_backends_fail_with_a_clear_message(cls, message, product, layout, panda):
-    iface = cls(product=product, layout=layout, robot=panda, seed=5)
+def test_broken_backends_fail_with_a_clear_message(cls, message, product, cell, panda):
+    iface = cls(product=product, cell=cell, robot=panda)
     with pytest.raises(ConformanceError, match=message):
         check_interface(iface, product, tls=3, seed=5)

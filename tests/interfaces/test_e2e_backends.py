@@ -26,9 +26,9 @@ def pm(product):
 
 
 def _run(name, pm, seed):
-    iface = create_interface(name, product=pm.product, layout=pm.layout, robot=pm.robot, seed=seed)
+    iface = create_interface(name, product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec())
     with iface:
-        result = run(Greedy(pm.product, 3), pm, iface, max_cycles=400)
+        result = run(Greedy(pm.product, 3), pm, iface, seed=seed, max_cycles=400)
         poses = iface.part_poses()
         obs = iface.observe()
         loose = iface.loose_parts()

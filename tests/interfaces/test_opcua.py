@@ -7,6 +7,7 @@ and is stopped by its fixture.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import secrets
@@ -51,8 +52,8 @@ def _server(name, pm, credentials, **kwargs):
     return ServerThread(
         name,
         product=pm.product,
-        layout=pm.layout,
-        robot=pm.robot,
+        cell=pm.cell_spec(),
+        robot=pm.robot_spec(),
         seed=0,
         endpoint=LOOPBACK,
         credentials=credentials,
@@ -85,41 +86,48 @@ def insecure_slow_server(pm):
     server.stop()
 
 
-def _client(pm, endpoint, seed=0, **options):
+def _client(pm, endpoint, **options):
     options.setdefault("password", PASSWORD)
     return create_interface(
         "opcua",
         product=pm.product,
-        layout=pm.layout,
-        robot=pm.robot,
-        seed=seed,
+        cell=pm.cell_spec(),
+        robot=pm.robot_spec(),
         endpoint=endpoint,
         **options,
     )
 
 
+@contextlib.contextmanager
+def _running(pm, endpoint, seed=0, **options):
+    """A client, connected, with the controller's cell reset to ``seed``."""
+    with _client(pm, endpoint, **options) as iface:
+        iface.reset(seed)
+        yield iface
+
+
 # -- the contract ----------------------------------------------------------------------
 @pytest.mark.parametrize("seed", [0, 7])
 def test_conformance_over_opcua(seed, pm, kinematic_server):
-    iface = _client(pm, kinematic_server, seed)
-    check_interface(iface, pm.product, tls=3, seed=seed, home_rad=pm.robot.home_rad)
+    iface = _client(pm, kinematic_server)
+    check_interface(iface, pm.product, tls=3, seed=seed, home_rad=pm.home_configuration_rad)
 
 
 def test_conformance_over_opcua_with_pybullet_behind(pm):
     with _server("pybullet", pm, Credentials("sbc", PASSWORD)) as endpoint:
-        iface = _client(pm, endpoint, 3, security="sign-encrypt")
-        check_interface(iface, pm.product, tls=3, seed=3, home_rad=pm.robot.home_rad)
+        iface = _client(pm, endpoint, security="sign-encrypt")
+        check_interface(iface, pm.product, tls=3, seed=3, home_rad=pm.home_configuration_rad)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_same_task_log_as_the_direct_kinematic_backend(seed, pm, kinematic_server):
     direct = create_interface(
-        "kinematic", product=pm.product, layout=pm.layout, robot=pm.robot, seed=seed
+        "kinematic", product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec()
     )
     with direct:
-        expected = run(Greedy(pm.product, 3), pm, direct, max_cycles=400)
-    with _client(pm, kinematic_server, seed) as remote:
-        got = run(Greedy(pm.product, 3), pm, remote, max_cycles=400)
+        expected = run(Greedy(pm.product, 3), pm, direct, seed=seed, max_cycles=400)
+    with _client(pm, kinematic_server) as remote:
+        got = run(Greedy(pm.product, 3), pm, remote, seed=seed, max_cycles=400)
         assert remote.observe().mounted_parts == tuple(range(1, pm.product.n_parts + 1))
     assert expected.assembled and got.assembled
     assert [r.key() for r in got.log] == [r.key() for r in expected.log]
@@ -129,7 +137,7 @@ def test_same_task_log_as_the_direct_kinematic_backend(seed, pm, kinematic_serve
 
 
 def test_a_refused_command_reports_the_controllers_error(pm, kinematic_server):
-    with _client(pm, kinematic_server, 0) as iface:
+    with _running(pm, kinematic_server) as iface:
         q = np.asarray(iface.read_joint_state().positions_rad)
         far = smooth_segment(iface.joint_names, q + 0.3, q + 0.4, duration_s=0.2)
         with pytest.raises(InterfaceError, match="refused ExecuteTrajectory: segment starts"):
@@ -142,7 +150,7 @@ def test_a_refused_command_reports_the_controllers_error(pm, kinematic_server):
 def test_malformed_trajectory_is_a_bad_argument(pm, kinematic_server):
     from asyncua import ua
 
-    with _client(pm, kinematic_server, 0) as iface:
+    with _running(pm, kinematic_server) as iface:
         dbl = ua.VariantType.Double
         args = [
             ua.Variant(list(iface.joint_names), ua.VariantType.String),
@@ -161,12 +169,16 @@ def test_mismatched_cell_is_refused_at_connect(product, kinematic_server):
 
 
 def test_no_reset_requires_the_servers_seed(pm, kinematic_server):
-    with _client(pm, kinematic_server, 5):  # resets the cell to seed 5
-        pass
-    with _client(pm, kinematic_server, 5, reset=False) as iface:
+    with _client(pm, kinematic_server) as iface:
+        iface.reset(5)  # the controller's cell now runs seed 5
+    with _client(pm, kinematic_server, reset=False) as iface:
+        iface.reset(5)
         assert iface.sim_time_s == 0.0
-    with pytest.raises(ConfigError, match="runs seed 5.*asks for 6"):
-        _client(pm, kinematic_server, 6, reset=False).connect()
+    with (
+        _client(pm, kinematic_server, reset=False) as iface,
+        pytest.raises(ConfigError, match="runs seed 5.*asks for 6"),
+    ):
+        iface.reset(6)
 
 
 # -- security --------------------------------------------------------------------------
@@ -186,18 +198,18 @@ def test_anonymous_client_is_refused(pm, kinematic_server):
 
 def test_password_from_environment_and_file(pm, kinematic_server, monkeypatch, tmp_path):
     monkeypatch.setenv("SBC_OPCUA_PASSWORD", PASSWORD)
-    with _client(pm, kinematic_server, password=None) as iface:
+    with _running(pm, kinematic_server, password=None) as iface:
         assert iface.observe().mounted_parts == ()
     monkeypatch.delenv("SBC_OPCUA_PASSWORD")
     secret = tmp_path / "pw"
     secret.write_text(PASSWORD + "\n")
     secret.chmod(0o600)
-    with _client(pm, kinematic_server, password=None, password_file=str(secret)):
+    with _running(pm, kinematic_server, password=None, password_file=str(secret)):
         pass
 
 
 def test_insecure_server_admits_anonymous_clients(pm, insecure_slow_server):
-    with _client(pm, insecure_slow_server, password=None) as iface:
+    with _running(pm, insecure_slow_server, password=None) as iface:
         assert len(iface.observe().tl_parts) == 3
 
 
@@ -216,6 +228,7 @@ def test_no_server_is_a_clean_connection_error(pm):
 def test_a_hanging_controller_times_out(pm, insecure_slow_server):
     iface = _client(pm, insecure_slow_server, password=None, timeout_s=0.3)
     with iface:
+        iface.reset(0)
         _Slow.hang_s = 1.0
         try:
             start = time.perf_counter()
@@ -226,7 +239,8 @@ def test_a_hanging_controller_times_out(pm, insecure_slow_server):
                 iface.observe()  # fails fast until reconnected
         finally:
             _Slow.hang_s = 0.0
-    iface.connect()  # a reconnect starts afresh
+    iface.connect()  # a reconnect and a reset start afresh
+    iface.reset(0)
     assert iface.sim_time_s == 0.0
     iface.close()
 
@@ -237,6 +251,7 @@ def test_server_stopped_during_a_call_is_connection_lost(pm):
     endpoint = server.start()
     iface = _client(pm, endpoint, password=None, timeout_s=5.0)
     iface.connect()
+    iface.reset(0)
     _Slow.hang_s = 1.0
     try:
         threading.Timer(0.2, server.stop).start()
@@ -273,7 +288,7 @@ def _serve(*args, env_password=PASSWORD):
 def test_server_killed_mid_run_stops_the_run_naming_the_cycle(pm):
     proc, endpoint = _serve("--interface", "kinematic")
     try:
-        iface = _client(pm, endpoint, 1, timeout_s=2.0)
+        iface = _client(pm, endpoint, timeout_s=2.0)
 
         def kill_at_cycle_3(cycle, state, action):
             if cycle == 3:
@@ -283,7 +298,7 @@ def test_server_killed_mid_run_stops_the_run_naming_the_cycle(pm):
         with iface:
             start = time.perf_counter()
             with pytest.raises(ConnectionLostError, match=r"^cycle 3: \w+: opcua .*lost"):
-                run(Greedy(pm.product, 3), pm, iface, on_cycle=kill_at_cycle_3)
+                run(Greedy(pm.product, 3), pm, iface, seed=0, on_cycle=kill_at_cycle_3)
             assert time.perf_counter() - start < 2.0 + 1.0  # within the call timeout
     finally:
         proc.kill()
@@ -293,7 +308,7 @@ def test_server_killed_mid_run_stops_the_run_naming_the_cycle(pm):
 def test_sbc_serve_stops_on_sigterm_and_reports(pm):
     proc, endpoint = _serve("--interface", "kinematic", "--seed", "4")
     try:
-        with _client(pm, endpoint, 4) as iface:
+        with _running(pm, endpoint) as iface:
             iface.advance_belt()
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=20)

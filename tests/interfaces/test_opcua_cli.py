@@ -46,8 +46,8 @@ def endpoint(product):
     server = ServerThread(
         "kinematic",
         product=pm.product,
-        layout=pm.layout,
-        robot=pm.robot,
+        cell=pm.cell_spec(),
+        robot=pm.robot_spec(),
         seed=0,
         endpoint="opc.tcp://127.0.0.1:0",
         credentials=Credentials("cell-operator", PASSWORD),

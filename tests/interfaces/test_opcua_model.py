@@ -168,22 +168,20 @@ def test_passwords_never_show_in_repr():
 
 
 # -- the optional extra ----------------------------------------------------------------
-def test_missing_asyncua_is_a_config_error_naming_the_extra(monkeypatch, product, layout, panda):
+def test_missing_asyncua_is_a_config_error_naming_the_extra(monkeypatch, product, cell, panda):
     monkeypatch.setitem(sys.modules, "asyncua", None)  # import asyncua -> ImportError
     with pytest.raises(ConfigError, match=r"sbc\[opcua\]"):
         m.require_asyncua()
     # The backend constructs without asyncua; connecting names the extra.
-    iface = create_interface("opcua", product=product, layout=layout, robot=panda, seed=0)
+    iface = create_interface("opcua", product=product, cell=cell, robot=panda)
     with pytest.raises(ConfigError, match=r"sbc\[opcua\]"):
         iface.connect()
     iface.close()
 
 
-def test_client_options_are_checked_at_construction(product, layout, panda):
+def test_client_options_are_checked_at_construction(product, cell, panda):
     def make(**options):
-        return create_interface(
-            "opcua", product=product, layout=layout, robot=panda, seed=0, **options
-        )
+        return create_interface("opcua", product=product, cell=cell, robot=panda, **options)
 
     with pytest.raises(ConfigError, match="--call-timeout"):
         make(timeout_s=0)
@@ -196,7 +194,7 @@ def test_client_options_are_checked_at_construction(product, layout, panda):
 
 
 def test_run_takes_opcua_flags_only_for_the_opcua_interface():
-    from sbc.commands.run import _opcua_options
+    from sbc.cli.run import _opcua_options
 
     ns = argparse.Namespace(
         interface="kinematic",

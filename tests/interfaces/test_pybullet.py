@@ -8,11 +8,13 @@ import pybullet as pb
 import pytest
 
 from interfaces import create_interface
+from interfaces._cell import CellGeometry
 from interfaces.conformance import smooth_segment
 from process_models import ProcessModel
 from sbc.errors import InterfaceError
 from sbc.feed import PartFeed
 from sbc.tasks import Move, Pick, Place
+from tests.interfaces.conftest import running
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +28,7 @@ def _seed_with_part(n_parts, part, tl):
 
 
 def _iface(pm, seed, name="pybullet"):
-    return create_interface(name, product=pm.product, layout=pm.layout, robot=pm.robot, seed=seed)
+    return running(name, pm, seed)
 
 
 @pytest.mark.parametrize("name", ["pybullet", "kinematic"])
@@ -40,7 +42,8 @@ def test_pick_holds_and_place_mounts_the_part(pm, name):
         iface.execute(pm.plan_tasks([Move("station:1"), Place(1)], iface.read_joint_state()))
         obs = iface.observe()
         assert obs.held_part == 0 and obs.mounted_parts == (1,)
-        err, angle = iface.geometry.mount_error(1, iface.part_poses()[1])
+        geometry = CellGeometry(pm.cell_spec(), pm.product.n_parts)
+        err, angle = geometry.mount_error(1, iface.part_poses()[1])
         assert err < 1e-3 and angle < np.radians(0.5)
 
 
@@ -91,6 +94,10 @@ def test_segment_from_elsewhere_is_refused(pm):
             iface.execute_segment(smooth_segment(("a", "b"), [0, 0], [1, 1], 0.5))
     with pytest.raises(InterfaceError, match="not connected"):
         iface.observe()
+    iface.connect()
+    with pytest.raises(InterfaceError, match=r"call reset\(seed\) first"):
+        iface.observe()
+    iface.close()
 
 
 def test_same_seed_is_deterministic_and_renders(pm):
@@ -109,7 +116,7 @@ def test_same_seed_is_deterministic_and_renders(pm):
 def test_gui_without_display_fails_cleanly(pm, monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     iface = create_interface(
-        "pybullet", product=pm.product, layout=pm.layout, robot=pm.robot, seed=0, gui=True
+        "pybullet", product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(), gui=True
     )
     with pytest.raises(InterfaceError, match="needs a display"):
         iface.connect()

@@ -15,7 +15,7 @@ from sbc.runtime import run
 def test_server_lost_mid_run(product):
     pm = ProcessModel.create(product, 3, robot="panda")
     iface = create_interface(
-        "pybullet", product=pm.product, layout=pm.layout, robot=pm.robot, seed=2
+        "pybullet", product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec()
     )
 
     def kill_at_cycle_4(cycle, state, action):
@@ -23,7 +23,7 @@ def test_server_lost_mid_run(product):
             pb.disconnect(physicsClientId=iface._cid)  # the server dies under the runtime
 
     with iface, pytest.raises(ConnectionLostError, match=r"^cycle 4: .*physics server is gone"):
-        run(Greedy(product, 3), pm, iface, on_cycle=kill_at_cycle_4)
+        run(Greedy(product, 3), pm, iface, seed=2, on_cycle=kill_at_cycle_4)
 
 
 def test_failed_connect_releases_the_client(product, monkeypatch):
@@ -33,17 +33,17 @@ def test_failed_connect_releases_the_client(product, monkeypatch):
 
     pm = ProcessModel.create(product, 3, robot="panda")
     iface = create_interface(
-        "pybullet", product=pm.product, layout=pm.layout, robot=pm.robot, seed=2
+        "pybullet", product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec()
     )
 
     seen = []
 
-    def broken_build(self):
+    def broken_build(self, seed):
         seen.append(self._cid)
         raise RuntimeError("station missing")
 
     monkeypatch.setattr(PyBulletInterface, "_build", broken_build)
     with pytest.raises(RuntimeError, match="station missing"), iface:
-        pass
+        iface.reset(2)
     assert iface._cid is None
     assert seen and not bullet.isConnected(physicsClientId=seen[0])

@@ -14,26 +14,27 @@ def test_builtin_backends_are_registered():
     assert {"kinematic", "pybullet"} <= set(available_interfaces())
 
 
-def test_create_by_name_returns_unconnected_backend(product, layout, panda):
-    iface = create_interface("kinematic", product=product, layout=layout, robot=panda, seed=4)
+def test_create_by_name_returns_unconnected_backend(product, cell, panda):
+    iface = create_interface("kinematic", product=product, cell=cell, robot=panda)
     assert isinstance(iface, KinematicInterface)
     assert iface.joint_names == panda.joint_names
     with pytest.raises(InterfaceError, match="not connected"):
         iface.observe()
 
 
-def test_unknown_name_lists_the_known_ones(product, layout, panda):
+def test_unknown_name_lists_the_known_ones(product, cell, panda):
     with pytest.raises(ConfigError, match="unknown interface 'ros2'.*kinematic.*opcua.*pybullet"):
-        create_interface("ros2", product=product, layout=layout, robot=panda, seed=0)
+        create_interface("ros2", product=product, cell=cell, robot=panda)
 
 
-def test_bad_seed_and_bad_options_are_config_errors(product, layout, panda):
-    with pytest.raises(ConfigError, match="seed"):
-        create_interface("kinematic", product=product, layout=layout, robot=panda, seed=-1)
+def test_bad_seed_and_bad_options_are_config_errors(product, cell, panda):
+    iface = create_interface("kinematic", product=product, cell=cell, robot=panda)
+    with iface:
+        for bad in (-1, 2**63, 1.5, True):
+            with pytest.raises(ConfigError, match="seed"):
+                iface.reset(bad)
     with pytest.raises(ConfigError, match="bad options"):
-        create_interface(
-            "kinematic", product=product, layout=layout, robot=panda, seed=0, warp_drive=True
-        )
+        create_interface("kinematic", product=product, cell=cell, robot=panda, warp_drive=True)
 
 
 @pytest.fixture
@@ -41,9 +42,7 @@ def clean_registry(monkeypatch):
     monkeypatch.setattr(interfaces, "_REGISTRY", dict(interfaces._REGISTRY))
 
 
-def test_plugin_backend_registers_and_is_created_with_options(
-    clean_registry, product, layout, panda
-):
+def test_plugin_backend_registers_and_is_created_with_options(clean_registry, product, cell, panda):
     seen = {}
 
     class FakeDriver(KinematicInterface):
@@ -56,7 +55,7 @@ def test_plugin_backend_registers_and_is_created_with_options(
     register_interface("fake-driver", FakeDriver)
     assert "fake-driver" in available_interfaces()
     iface = create_interface(
-        "fake-driver", product=product, layout=layout, robot=panda, seed=1, host="10.0.0.2"
+        "fake-driver", product=product, cell=cell, robot=panda, host="10.0.0.2"
     )
     assert isinstance(iface, FakeDriver) and seen == {"host": "10.0.0.2"}
     with pytest.raises(ConfigError, match="already registered"):
@@ -64,18 +63,18 @@ def test_plugin_backend_registers_and_is_created_with_options(
     register_interface("fake-driver", KinematicInterface, replace=True)
 
 
-def test_lazy_string_registration_and_bad_factories(clean_registry, product, layout, panda):
+def test_lazy_string_registration_and_bad_factories(clean_registry, product, cell, panda):
     register_interface("dry", "interfaces.kinematic:KinematicInterface")
     assert isinstance(
-        create_interface("dry", product=product, layout=layout, robot=panda, seed=0),
+        create_interface("dry", product=product, cell=cell, robot=panda),
         KinematicInterface,
     )
     register_interface("broken", "interfaces.nope:Missing")
     with pytest.raises(InterfaceError, match="cannot load"):
-        create_interface("broken", product=product, layout=layout, robot=panda, seed=0)
+        create_interface("broken", product=product, cell=cell, robot=panda)
     register_interface("not-an-interface", lambda **kw: object())
     with pytest.raises(InterfaceError, match="not an Interface"):
-        create_interface("not-an-interface", product=product, layout=layout, robot=panda, seed=0)
+        create_interface("not-an-interface", product=product, cell=cell, robot=panda)
     for bad in ("", " x", 3):
         with pytest.raises(ConfigError):
             register_interface(bad, KinematicInterface)  # type: ignore[arg-type]

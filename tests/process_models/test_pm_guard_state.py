@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 from process_models import UNKNOWN_PART, ProcessModel
-from process_models.state import matches, observation_from_state
+from process_models.state import observation_from_state
+from sbc.mdp import matches
 from sbc.contracts import CellObservation
 from sbc.errors import CellError, ForbiddenTaskError
 from sbc.tasks import Move, Pick, Place
@@ -84,11 +85,11 @@ def test_expected_state_and_observation(pm_panda: ProcessModel):
     # None: only the shift; the part on TL 3 leaves the cell.
     assert pm_panda.expected_state(state, 0) == sv((1,), (UNKNOWN_PART, 6, 2))
     obs = CellObservation(tl_parts=(6, 2, 4), mounted_parts=(1,))
-    exp = pm_panda.expected_observation(obs, 1)
-    assert exp == CellObservation(tl_parts=(UNKNOWN_PART, 0, 2), mounted_parts=(1, 6))
-    assert matches(exp, CellObservation((3, 0, 2), (1, 6)))
-    assert matches(exp, CellObservation((0, 0, 2), (1, 6)))
-    assert not matches(exp, CellObservation((3, 1, 2), (1, 6)))
-    assert not matches(exp, CellObservation((3, 0, 2), (1,)))
+    exp = pm_panda.expected_state(pm_panda.state_vector(obs), 1)
+    assert exp == sv((1, 6), (UNKNOWN_PART, 0, 2))
+    assert matches(pm_panda.state_vector(CellObservation((3, 0, 2), (1, 6))), exp)
+    assert matches(pm_panda.state_vector(CellObservation((0, 0, 2), (1, 6))), exp)
+    assert not matches(pm_panda.state_vector(CellObservation((3, 1, 2), (1, 6))), exp)
+    assert not matches(pm_panda.state_vector(CellObservation((3, 0, 2), (1,))), exp)
     with pytest.raises(ForbiddenTaskError):
         pm_panda.expected_state(state, 3)

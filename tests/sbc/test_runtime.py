@@ -12,6 +12,7 @@ from PIL import Image
 from control_models.baseline import GreedyStrategy as Greedy
 from interfaces.kinematic import KinematicInterface
 from process_models import ProcessModel
+from sbc import runtime
 from sbc.cli import main
 from sbc.errors import (
     ConfigError,
@@ -21,20 +22,27 @@ from sbc.errors import (
     InterfaceError,
     TrajectoryError,
 )
+from sbc.mdp import is_target
 from sbc.product import default_product
-from sbc.runtime import STOP_ACTION, ControlModelLike, ProcessModelLike, is_target, run
+from sbc.runtime import STOP_ACTION
 from sbc.tasks import Move, Pick, Place, Stop, Wait
 
 
 class Spy(KinematicInterface):
-    """Kinematic backend that counts what reaches it and can fail on demand."""
+    """Kinematic backend that counts what reaches it and can fail on demand; its cell is
+    up (reset with ``seed``) as soon as it is connected."""
 
-    def __init__(self, *, fail_on_advance=None, error=RuntimeError, **kw):
+    def __init__(self, *, seed=0, fail_on_advance=None, error=RuntimeError, **kw):
         super().__init__(**kw)
+        self.seed = seed
         self.executed = 0
         self.advances = 0
         self.fail_on_advance = fail_on_advance
         self.error = error
+
+    def connect(self):
+        super().connect()
+        self.reset(self.seed)
 
     def execute(self, plan):
         self.executed += 1
@@ -58,12 +66,12 @@ def pm(product):
 
 
 def _spy(pm, seed=0, **kw):
-    return Spy(product=pm.product, layout=pm.layout, robot=pm.robot, seed=seed, **kw)
+    return Spy(product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(), seed=seed, **kw)
 
 
-def test_protocols_match_the_real_layers(pm, product):
-    assert isinstance(pm, ProcessModelLike)
-    assert isinstance(Greedy(product, 3), ControlModelLike)
+def run(cm, pm, iface, **kw):
+    """The runtime loop, seeded like the spy's cell."""
+    return runtime.run(cm, pm, iface, seed=iface.seed, **kw)
 
 
 def test_run_assembles_and_logs_every_task(pm, product, caplog):
@@ -71,9 +79,10 @@ def test_run_assembles_and_logs_every_task(pm, product, caplog):
     with caplog.at_level(logging.INFO, logger="sbc.runtime"), iface:
         result = run(Greedy(product, 3), pm, iface)
         final = iface.observe()
+        clock = iface.sim_time_s
     n = product.n_parts
     assert result.assembled and final.mounted_parts == tuple(range(1, n + 1))
-    assert is_target(result.final_state, n)
+    assert is_target(product, result.final_state)
     # One plan per cycle; the last cycle only stops (no belt advance after it).
     assert iface.executed == result.cycles and iface.advances == result.cycles - 1
     cycles = [r.cycle for r in result.log]
@@ -83,7 +92,7 @@ def test_run_assembles_and_logs_every_task(pm, product, caplog):
     for cycle in range(1, result.cycles):
         recs = [r for r in result.log if r.cycle == cycle]
         state, action = recs[0].state, recs[0].action
-        assert not is_target(state, n) and all(r.state == state for r in recs)
+        assert not is_target(product, state) and all(r.state == state for r in recs)
         if action == 0:
             assert [r.task for r in recs] == [Wait(1)]
         else:
@@ -96,7 +105,7 @@ def test_run_assembles_and_logs_every_task(pm, product, caplog):
             ]
             picks += 1
     assert picks == n  # each part picked exactly once
-    assert result.sim_seconds == pytest.approx(iface.sim_time_s) and result.sim_seconds > 0
+    assert result.sim_seconds == pytest.approx(clock) and result.sim_seconds > 0
     assert result.realtime_factor == pytest.approx(result.sim_seconds / result.wall_seconds)
     assert sum("cycle 1: state" in m for m in caplog.messages) >= 1
     assert set(result.summary()) == {
@@ -207,7 +216,7 @@ def test_failed_grasp_is_seen_as_a_deviation_and_recovered(pm, product, caplog):
                 self.dropped_once = True
                 self._held = 0  # the part slips out: it is gone
 
-    iface = Butterfingers(product=pm.product, layout=pm.layout, robot=pm.robot, seed=3)
+    iface = Butterfingers(product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(), seed=3)
     with caplog.at_level(logging.WARNING, logger="sbc.runtime"), iface:
         result = run(Greedy(product, 3), pm, iface)
     assert result.assembled  # part 1 comes again on the belt and is picked then

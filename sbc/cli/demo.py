@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from sbc.commands._common import non_negative
+from sbc.cli._common import non_negative
 
 HELP = "learn the 3-TL module with multiple agents, run it in PyBullet, record a GIF"
 
@@ -33,7 +33,7 @@ def _args(command: Any, *argv: str) -> argparse.Namespace:
 
 
 def execute(args: argparse.Namespace) -> dict[str, Any]:
-    from sbc.commands import evaluate, learn, run
+    from sbc.cli import evaluate, learn, run
 
     seed = non_negative("--seed", args.seed)
     out = Path(args.out)

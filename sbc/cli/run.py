@@ -79,26 +79,24 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         from sbc.recording import Recorder
 
         recorder = Recorder(args.record)
+    cell = pm.cell_spec()
     iface = create_interface(
-        args.interface,
-        product=pm.product,
-        layout=pm.layout,
-        robot=pm.robot,
-        seed=args.seed,
-        **options,
+        args.interface, product=pm.product, cell=cell, robot=pm.robot_spec(), **options
     )
+    if recorder is not None:
+        recorder.check(iface)  # before anything runs
     extra: dict[str, Any] = {}
     with iface:
-        if recorder is not None:
-            recorder.attach(iface)
         with _progress() as bar:
 
             def on_cycle(cycle: int, state: tuple[int, ...], action: int) -> None:
+                if cycle == 1 and recorder is not None and not recorder.attached:
+                    recorder.attach(iface)  # after reset: the recording starts with the run
                 bar.update(1)
 
-            result = run(cm, pm, iface, max_cycles=max_cycles, on_cycle=on_cycle)
+            result = run(cm, pm, iface, seed=args.seed, max_cycles=max_cycles, on_cycle=on_cycle)
         extra["deviations"] = len(result.deviations)
-        extra.update(_accuracy(iface))
+        extra.update(_accuracy(iface, cell, cm.product.n_parts))
         if recorder is not None:
             extra.update(recorder.finish())
     if args.log:
@@ -123,12 +121,15 @@ def _opcua_options(args: argparse.Namespace) -> dict[str, Any]:
     return given
 
 
-def _accuracy(iface: Any) -> dict[str, Any]:
+def _accuracy(iface: Any, cell: Any, n_parts: int) -> dict[str, Any]:
     """Worst mount error of the placed parts, if the backend measures part poses."""
-    poses = iface.part_poses() if hasattr(iface, "part_poses") else None
-    geometry = getattr(iface, "geometry", None)
-    if not poses or geometry is None:
+    from interfaces._cell import CellGeometry
+    from sbc.contracts import ReportsPartPoses
+
+    poses = iface.part_poses() if isinstance(iface, ReportsPartPoses) else None
+    if not poses:
         return {}
+    geometry = CellGeometry(cell, n_parts)
     errors = [geometry.mount_error(p, t) for p, t in poses.items()]
     return {
         "max_mount_error_mm": round(1000 * max(e[0] for e in errors), 3),

@@ -6,7 +6,7 @@ import argparse
 from typing import Any
 
 from learning.counting import count_agent_states, count_states
-from sbc.commands._common import add_product_args, product_and_tls
+from sbc.cli._common import add_product_args, product_and_tls
 
 HELP = "count the states of the environment (with or without the assembly rules)"
 

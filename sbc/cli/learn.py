@@ -21,7 +21,7 @@ from learning.plots import plot_learning_curve
 from learning.solver import optimum_if_feasible
 from learning.trainer import Learner
 from sbc.atomic import check_writable
-from sbc.commands._common import (
+from sbc.cli._common import (
     add_product_args,
     exact_figures,
     exact_record,

@@ -1,6 +1,7 @@
-"""The ``sbc`` command line: one entry point, one module per subcommand.
+"""The ``sbc`` command line, the top layer: one entry point, one module per subcommand.
 
-Each module in :mod:`sbc.commands` exposes ``HELP`` (one line), ``add_arguments(parser)``
+It composes every other layer and nothing imports it (checked by ``lint-imports``, see
+``pyproject.toml``). Each subcommand module in this package exposes ``HELP`` (one line), ``add_arguments(parser)``
 and ``execute(args) -> dict``; the returned mapping is printed last as ``key: value``
 lines (or one JSON object with ``--json``). Errors derived from :class:`sbc.errors.SBCError`
 become one line on stderr and exit code 2 (tracebacks only with ``--debug``).
@@ -18,7 +19,7 @@ from typing import Any
 
 from sbc.errors import SBCError
 
-#: Subcommand name -> module under sbc.commands (imported lazily: fast --help, and a
+#: Subcommand name -> module under sbc.cli (imported lazily: fast --help, and a
 #: command whose optional dependency is missing does not break the others).
 COMMANDS: dict[str, str] = {
     "states": "states",
@@ -44,9 +45,9 @@ def _available() -> dict[str, Any]:
     mods = {}
     for name, mod in COMMANDS.items():
         try:
-            mods[name] = importlib.import_module(f"sbc.commands.{mod}")
+            mods[name] = importlib.import_module(f"sbc.cli.{mod}")
         except ModuleNotFoundError as exc:
-            if exc.name and exc.name.startswith("sbc.commands"):
+            if exc.name and exc.name.startswith("sbc.cli"):
                 continue  # not built yet
             raise
     return mods
@@ -118,7 +119,3 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())

@@ -8,7 +8,7 @@ from typing import Any
 from control_models import load_control_model
 from learning.evaluation import evaluate_strategy, evaluate_strategy_exact
 from learning.solver import optimum_if_feasible
-from sbc.commands._common import exact_figures, non_negative, positive
+from sbc.cli._common import exact_figures, non_negative, positive
 
 HELP = "evaluate a control model: success probability, mean cycles and gap (exact)"
 

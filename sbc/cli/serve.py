@@ -103,8 +103,8 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     server = CellServer(
         args.interface,
         product=pm.product,
-        layout=pm.layout,
-        robot=pm.robot,
+        cell=pm.cell_spec(),
+        robot=pm.robot_spec(),
         seed=args.seed,
         endpoint=args.endpoint,
         credentials=credentials,

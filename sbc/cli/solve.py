@@ -7,7 +7,7 @@ import time
 from typing import Any
 
 from learning.solver import solve
-from sbc.commands._common import add_product_args, product_and_tls
+from sbc.cli._common import add_product_args, product_and_tls
 
 HELP = "compute the optimal expected cycles per assembly by value iteration"
 
