@@ -2,8 +2,8 @@
 
 Runs the greedy strategy (highest-index permitted TL) for several seeds and prints, per
 seed and in total, simulated seconds, wall seconds of the runtime loop, and the realtime
-factor (simulated / wall); also the factor including ``connect`` (URDF loading). Target
-(DESIGN.md): >= 50x. Usage::
+factor (simulated / wall); also the factor including ``connect`` and ``reset`` (URDF
+loading). Target: >= 80x on an idle machine. Usage::
 
     python benchmarks/bench_runtime.py [--seeds 5] [--robot panda] [--interface pybullet]
 """

@@ -6,7 +6,7 @@ kernel implements. What they share lives here, so the two views cannot drift apa
 
 - :func:`cell_settings` validates the constructor arguments (one-line ``sbc.errors``);
 - :class:`CellEpisode` runs one episode: start state, new-part draws, cycle count,
-  truncation at the cycle cap — the episode rules of DESIGN.md;
+  truncation at the cycle cap — the episode rules of :mod:`sbc.mdp`;
 - :func:`render_ansi` and :func:`render_rgb` draw a state as text or as a small image.
 
 This module does not import gymnasium or pettingzoo at module level: ``learning``'s
@@ -20,6 +20,7 @@ so a forbidden step consumes a draw too (as the compiled kernel's loops do).
 
 from __future__ import annotations
 
+import colorsys
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -287,69 +288,27 @@ def render_ansi(episode: CellEpisode, max_cycles: int) -> str:
     )
 
 
-# 3x5 pixel digits, one string of 15 bits per digit (rows top to bottom)
-_FONT = {
-    "0": "111101101101111",
-    "1": "010110010010111",
-    "2": "111001111100111",
-    "3": "111001111001111",
-    "4": "101101111001001",
-    "5": "111100111001111",
-    "6": "111100111101111",
-    "7": "111001001001001",
-    "8": "111101111101111",
-    "9": "111101111001111",
-}
-_CELL = 26  # pixels per cell: room for two scaled digits (2 * 3 * 3 + 3 = 21) and a border
-_SCALE = 3
+_CELL = 26  # pixels per cell: room for a two-digit number and a border
 _GAP = 6  # pixels between and around the rows
-_BG = np.array([255, 255, 255], dtype=np.uint8)
-_EMPTY = np.array([70, 70, 70], dtype=np.uint8)
-_SLOT = np.array([215, 215, 215], dtype=np.uint8)
+_BG = (255, 255, 255)
+_EMPTY = (70, 70, 70)
+_SLOT = (215, 215, 215)
 _STATUS = {
-    None: np.array([200, 200, 200], dtype=np.uint8),
-    "complete": np.array([40, 170, 60], dtype=np.uint8),
-    "forbidden": np.array([210, 40, 40], dtype=np.uint8),
-    "truncated": np.array([230, 160, 30], dtype=np.uint8),
+    None: (200, 200, 200),
+    "complete": (40, 170, 60),
+    "forbidden": (210, 40, 40),
+    "truncated": (230, 160, 30),
 }
 
 
-def part_colour(part: int, n_parts: int) -> np.ndarray:
+def part_colour(part: int, n_parts: int) -> tuple[int, int, int]:
     """A distinct RGB colour per part number (hues evenly spaced around the wheel)."""
-    h = (part - 1) / max(1, n_parts) * 6.0
-    s, v = 0.55, 0.95
-    i = int(h) % 6
-    f = h - int(h)
-    p, q, t = v * (1 - s), v * (1 - s * f), v * (1 - s * (1 - f))
-    rgb = [(v, t, p), (q, v, p), (p, v, t), (p, q, v), (t, p, v), (v, p, q)][i]
-    return (np.array(rgb) * 255).astype(np.uint8)
-
-
-def _draw_number(img: np.ndarray, y: int, x: int, number: int, colour: np.ndarray) -> None:
-    """Draw ``number`` centred in the cell whose top-left corner is (y, x)."""
-    text = str(number)
-    w = (4 * len(text) - 1) * _SCALE
-    h = 5 * _SCALE
-    y0 = y + (_CELL - h) // 2
-    x0 = x + (_CELL - w) // 2
-    for k, ch in enumerate(text):
-        bits = np.array([int(b) for b in _FONT[ch]], dtype=bool).reshape(5, 3)
-        glyph = np.kron(bits, np.ones((_SCALE, _SCALE), dtype=bool))
-        xs = x0 + k * 4 * _SCALE
-        img[y0 : y0 + h, xs : xs + 3 * _SCALE][glyph] = colour
-
-
-def _draw_cell(
-    img: np.ndarray, y: int, x: int, fill: np.ndarray, number: int, ink: np.ndarray | None
-) -> None:
-    img[y : y + _CELL, x : x + _CELL] = 0  # 2-pixel black border
-    img[y + 2 : y + _CELL - 2, x + 2 : x + _CELL - 2] = fill
-    if ink is not None:
-        _draw_number(img, y, x, number, ink)
+    r, g, b = colorsys.hsv_to_rgb((part - 1) / max(1, n_parts), 0.55, 0.95)
+    return (int(r * 255), int(g * 255), int(b * 255))
 
 
 def render_rgb(episode: CellEpisode) -> np.ndarray:
-    """A small ``(H, W, 3)`` uint8 picture, drawn with numpy only (no display).
+    """A small ``(H, W, 3)`` uint8 picture, drawn with Pillow (no display).
 
     Top row: the assembly station, one slot per part 1..n — the part's colour and
     number when mounted, light grey with a grey number when not. Bottom row: the belt,
@@ -357,33 +316,39 @@ def render_rgb(episode: CellEpisode) -> np.ndarray:
     empty. A strip at the bottom shows how the episode ended: grey running, green
     complete, red forbidden action, orange truncated.
     """
+    from PIL import Image, ImageDraw, ImageFont
+
     model = episode.model
     state = _require_state(episode.state)
     n, c = model.n_parts, model.tls
     cols = max(n, c)
     height = _GAP + _CELL + _GAP + _CELL + _GAP + 4
     width = _GAP + cols * (_CELL + 2) - 2 + _GAP
-    img = np.empty((height, width, 3), dtype=np.uint8)
-    img[:] = _BG
-    black = np.zeros(3, dtype=np.uint8)
-    grey = np.array([150, 150, 150], dtype=np.uint8)
-    y = _GAP
+    img = Image.new("RGB", (width, height), _BG)
+    draw = ImageDraw.Draw(img)
+    font = ImageFont.load_default()
+
+    def cell(x: int, y: int, fill: tuple[int, int, int], number: int, ink: Any) -> None:
+        draw.rectangle([x, y, x + _CELL - 1, y + _CELL - 1], fill=fill, outline=(0, 0, 0), width=2)
+        if ink is not None:
+            draw.text((x + _CELL / 2, y + _CELL / 2), str(number), fill=ink, font=font, anchor="mm")
+
     for p in range(1, n + 1):
         x = _GAP + (p - 1) * (_CELL + 2)
         if state[p - 1]:
-            _draw_cell(img, y, x, part_colour(p, n), p, black)
+            cell(x, _GAP, part_colour(p, n), p, (0, 0, 0))
         else:
-            _draw_cell(img, y, x, _SLOT, p, grey)
+            cell(x, _GAP, _SLOT, p, (150, 150, 150))
     y = _GAP + _CELL + _GAP
     for k in range(c):
         x = _GAP + k * (_CELL + 2)
         part = state[n + k]
         if part:
-            _draw_cell(img, y, x, part_colour(part, n), part, black)
+            cell(x, y, part_colour(part, n), part, (0, 0, 0))
         else:
-            _draw_cell(img, y, x, _EMPTY, 0, None)
-    img[height - 4 :, :] = _STATUS[episode.end]
-    return img
+            cell(x, y, _EMPTY, 0, None)
+    draw.rectangle([0, height - 4, width, height], fill=_STATUS[episode.end])
+    return np.asarray(img, dtype=np.uint8).copy()
 
 
 def render(episode: CellEpisode, render_mode: str | None, max_cycles: int) -> Any:

@@ -11,9 +11,14 @@ It sits between c identical agents and the environment:
 4. **route** the reward only to the selected agent; the others get an empty reward
    (``None``) and do not learn this step.
 
-When no agent proposes Pick&Place, None is forwarded. Our reading (DESIGN.md): *every*
-agent learns from that step, each from its own reduced next state with reward 0,
-because every agent's own action (None) was the one carried out.
+When no agent proposes Pick&Place, None is forwarded. Who learns from such a step the
+paper leaves open, except for its sentence that "only one agent is active in each
+iteration step". The default reading (``none_step="nobody"``): no agent's action was
+selected, so every agent gets the empty reward and none learns; together with the
+tie-break towards Pick&Place (criterion 1) it reaches the optimum on every seed we tried,
+where the other readings (``"all"``: every agent learns, each from its own reduced next
+state with reward 0; ``"last"``: agent c; ``"random"``: one agent drawn at random) drift
+(README, "Multi-agent learning"; ``benchmarks/bench_multi_agent.py``).
 
 The compiled kernel (:func:`learning.kernel.train_multi`) applies exactly these rules
 inline for speed; ``tests/learning/test_management.py`` checks the two agree.
@@ -23,6 +28,10 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+
+import numpy as np
+
+from sbc.errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -44,11 +53,17 @@ class Management:
     Args:
         n_parts: Parts n of the product.
         agents: Number of agents c (= transfer locations).
+        none_step: Who learns when None is forwarded (see the module doc).
     """
 
-    def __init__(self, n_parts: int, agents: int) -> None:
+    def __init__(self, n_parts: int, agents: int, none_step: str = "nobody") -> None:
+        if none_step not in ("nobody", "all", "last", "random"):
+            raise ConfigError(
+                f"none_step: expected 'nobody', 'all', 'last' or 'random', got {none_step!r}"
+            )
         self.n_parts = n_parts
         self.agents = agents
+        self.none_step = none_step
 
     def decompose(self, state: Sequence[int]) -> list[tuple[int, ...]]:
         """Reduced state ``[a_1..a_n, tl_i]`` of every agent i = 1..c (Figure 7)."""
@@ -63,9 +78,20 @@ class Management:
                 return Selection(env_action=i + 1, agent=i + 1)
         return Selection(env_action=0, agent=0)
 
-    def route_reward(self, selection: Selection, reward: float) -> list[float | None]:
+    def route_reward(
+        self, selection: Selection, reward: float, rng: np.random.Generator | None = None
+    ) -> list[float | None]:
         """Reward per agent: the selected agent gets ``reward``, the others ``None``
-        (empty: no learning). When None was forwarded every agent gets ``reward``."""
-        if selection.agent == 0:
-            return [reward] * self.agents
-        return [reward if i + 1 == selection.agent else None for i in range(self.agents)]
+        (empty: no learning). When None was forwarded, :attr:`none_step` decides who
+        gets ``reward`` (``"random"`` draws the agent from ``rng``)."""
+        who = selection.agent
+        if who == 0:
+            if self.none_step == "all":
+                return [reward] * self.agents
+            if self.none_step == "last":
+                who = self.agents
+            elif self.none_step == "random":
+                if rng is None:
+                    raise ConfigError("none_step 'random': route_reward needs an rng")
+                who = int(rng.integers(1, self.agents + 1))
+        return [reward if i + 1 == who else None for i in range(self.agents)]

@@ -11,8 +11,9 @@ into the environment action and routes the reward. The environment itself is the
 Rewards: the management gives the reward only to the selected agent; the others get an
 *empty* reward, which PettingZoo cannot express (a reward must be a number), so they get
 0.0 and ``infos[agent]["learns"] = False``: a learner following the paper skips its
-update. When no agent proposes Pick&Place, None is forwarded and *every* agent has
-``learns = True`` (each learns from its own reduced next state with reward 0).
+update. When no agent proposes Pick&Place, None is forwarded and, by default
+(``none_step="nobody"``, the learners' default reading), no agent learns from the step;
+``none_step="all"`` gives every agent ``learns = True`` (see :mod:`learning.management`).
 
 ``infos[agent]`` also holds ``action_mask`` (int8 over {None, Pick&Place}: Pick&Place is
 masked when the environment would forbid it on that agent's TL — another agent may still
@@ -72,10 +73,11 @@ class AssemblyCellParallelEnv(ParallelEnv[str, np.ndarray, int]):
         max_cycles: int = DEFAULT_MAX_CYCLES,
         forbidden_reward: float = FORBIDDEN_REWARD,
         render_mode: str | None = None,
+        none_step: str = "nobody",
     ) -> None:
         cell_settings(tls, product, max_cycles, forbidden_reward, render_mode).apply(self)
         n, c = self.model.n_parts, self.model.tls
-        self.management = Management(n, c)
+        self.management = Management(n, c, none_step)
         self.possible_agents = [f"tl_{i}" for i in range(1, c + 1)]
         self.agents: list[str] = []
         # one space object per agent, returned by identity (PettingZoo seeds them)
@@ -153,7 +155,7 @@ class AssemblyCellParallelEnv(ParallelEnv[str, np.ndarray, int]):
         out = self._episode.step(
             selection.env_action, self.np_random, self.max_cycles, self.forbidden_reward
         )
-        routed = self.management.route_reward(selection, out.reward)
+        routed = self.management.route_reward(selection, out.reward, self.np_random)
         live = self.agents
         obs = self._observe(out.result.state)
         masks = self._masks()

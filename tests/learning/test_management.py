@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from learning.config import LearnerConfig
 from learning.management import Management, Selection
 from learning.trainer import Learner
+from sbc.errors import ConfigError
 
 
 def test_decompose_gives_each_agent_its_tl():
@@ -30,9 +32,15 @@ def test_reward_goes_only_to_the_selected_agent():
     assert m.route_reward(Selection(3, 3), 0.0) == [None, None, 0.0]
 
 
-def test_none_case_every_agent_learns():
-    m = Management(n_parts=8, agents=4)
-    assert m.route_reward(Selection(0, 0), 0.0) == [0.0, 0.0, 0.0, 0.0]
+def test_none_case_readings():
+    none = Selection(0, 0)
+    assert Management(8, 4).route_reward(none, 0.0) == [None] * 4  # the default: nobody
+    assert Management(8, 4, "all").route_reward(none, 0.0) == [0.0] * 4
+    assert Management(8, 4, "last").route_reward(none, 0.0) == [None, None, None, 0.0]
+    routed = Management(8, 4, "random").route_reward(none, 0.0, np.random.default_rng(0))
+    assert routed.count(0.0) == 1 and routed.count(None) == 3
+    with pytest.raises(ConfigError, match="none_step"):
+        Management(8, 4, "everyone")
 
 
 def test_kernel_strategy_is_management_over_agents(module):

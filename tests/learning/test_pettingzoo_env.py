@@ -109,12 +109,13 @@ def test_highest_proposing_agent_wins_and_alone_learns():
     assert set(rewards.values()) == {0.0} and not any(terms.values())
 
 
-def test_none_forwarded_every_agent_learns():
-    e = AssemblyCellParallelEnv(tls=3)
-    e.reset(seed=0)
-    _, rewards, _, _, infos = e.step(dict.fromkeys(e.agents, 0))
-    assert all(i["learns"] and i["env_action"] == 0 for i in infos.values())
-    assert set(rewards.values()) == {0.0}
+def test_none_forwarded_nobody_learns_by_default_and_everyone_with_all():
+    for none_step, learns in (("nobody", False), ("all", True)):
+        e = AssemblyCellParallelEnv(tls=3, none_step=none_step)
+        e.reset(seed=0)
+        _, rewards, _, _, infos = e.step(dict.fromkeys(e.agents, 0))
+        assert all(i["learns"] is learns and i["env_action"] == 0 for i in infos.values())
+        assert set(rewards.values()) == {0.0}
 
 
 def test_forbidden_selection_penalises_the_selected_agent_and_ends_for_all():
@@ -200,7 +201,7 @@ def test_adapter_matches_kernel_for_1000_random_steps(product_fn, tls, max_cycle
         reward = FORBIDDEN_REWARD if status == 2 else k_reward
         for i, a in enumerate(live):
             assert infos[a]["env_action"] == env_action
-            learns = env_action == 0 or env_action == i + 1
+            learns = env_action == i + 1  # None forwarded: nobody learns (default)
             assert infos[a]["learns"] == learns
             assert rewards[a] == (reward if learns else 0.0)
             assert terms[a] == (status != 0)
