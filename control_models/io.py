@@ -15,6 +15,14 @@ from sbc.errors import ControlModelError, InputError
 from sbc.mdp import CellModel, State, dense_actions, feasible_masks, state_space
 from sbc.product import Product, validate_tls
 from sbc.tasks import task_from_dict
+from sbc.textfile import check_keys, parse_json, read_text
+
+#: Largest control-model file read (a 5-TL module's table is about 30 MB).
+MAX_FILE_BYTES = 512 * 1024 * 1024
+
+#: Top-level fields of a control-model file.
+FIELDS = ("format", "product", "tls", "learner", "actions", "strategy", "sequence", "trace",
+          "agents", "metadata")  # fmt: skip
 
 
 def _entries(table: dict[State, int]) -> list[dict[str, Any]]:
@@ -53,14 +61,14 @@ def to_json_dict(cm: ControlModel) -> dict[str, Any]:
     return doc
 
 
+def control_model_text(cm: ControlModel) -> str:
+    """The file's text: strict, compact JSON with a final newline."""
+    return json.dumps(to_json_dict(cm), allow_nan=False, separators=(",", ":")) + "\n"
+
+
 def save_control_model(cm: ControlModel, path: str | Path) -> None:
     """Write ``cm`` to ``path`` atomically as strict JSON."""
-    text = json.dumps(to_json_dict(cm), allow_nan=False, separators=(",", ":"))
-    atomic_write_text(path, text + "\n")
-
-
-def _reject_constant(name: str) -> None:
-    raise ValueError(f"non-finite number {name} is not allowed")
+    atomic_write_text(path, control_model_text(cm))
 
 
 def _table(raw: Any, where: str, model: CellModel, agent: bool = False) -> dict[State, int]:
@@ -104,15 +112,19 @@ def _table(raw: Any, where: str, model: CellModel, agent: bool = False) -> dict[
     return table
 
 
+#: Longest trace of a file: the rollout's cycle cap, plus the final ``cancel``.
+MAX_TRACE = 100_001
+
+
 def _trace(
     raw: Any, where: str, model: CellModel, table: dict[State, int]
 ) -> list[tuple[State, int | str]]:
     """The rollout of formula (1): consistent states, the strategy's own actions, each
     state following from the previous one, ending with ``cancel`` on the target."""
-    if raw is None:
-        return []
-    if not isinstance(raw, list) or not raw:
-        raise ControlModelError(f"{where}: expected a non-empty list of {{state, action}}")
+    if not isinstance(raw, list) or not raw or len(raw) > MAX_TRACE:
+        raise ControlModelError(
+            f"{where}: expected a non-empty list of at most {MAX_TRACE} {{state, action}}"
+        )
     n, c = model.n_parts, model.tls
     trace: list[tuple[State, int | str]] = []
     for i, e in enumerate(raw):
@@ -149,11 +161,10 @@ def from_json_dict(doc: Any, source: str = "<control model>") -> ControlModel:
         raise ControlModelError(f"{source}: expected a JSON object")
     if doc.get("format") != FORMAT:
         raise ControlModelError(
-            f"{source}: field 'format': expected {FORMAT!r}, got {doc.get('format')!r}"
+            f"{source}: field 'format': expected {FORMAT!r}, got {str(doc.get('format'))[:60]!r}"
         )
-    for key in ("product", "tls", "actions", "strategy", "sequence"):
-        if key not in doc:
-            raise ControlModelError(f"{source}: field {key!r} is missing")
+    check_keys(doc, FIELDS, source, ControlModelError,
+               required=("product", "tls", "actions", "strategy", "sequence", "trace"))  # fmt: skip
     try:
         product = Product.from_dict(doc["product"], f"{source}: product")
         tls = validate_tls(doc["tls"], f"{source}: field 'tls'")
@@ -173,24 +184,26 @@ def from_json_dict(doc: Any, source: str = "<control model>") -> ControlModel:
     )
     if sequence[-1].kind != "stop":
         raise ControlModelError(f"{source}: field 'sequence': must end with a 'stop' task")
-    trace = _trace(doc.get("trace"), f"{source}: field trace", model, table)
-    if trace and sequence != sequence_from_trace(model, trace):
+    trace = _trace(doc["trace"], f"{source}: field trace", model, table)
+    if sequence != sequence_from_trace(model, trace):
         raise ControlModelError(
             f"{source}: field 'sequence' is not the task sequence of field 'trace' (formula (2))"
         )
     agents = None
     if "agents" in doc:
         raw = doc["agents"]
-        if not isinstance(raw, list):
-            raise ControlModelError(f"{source}: field 'agents': expected a list")
+        if not isinstance(raw, list) or len(raw) != tls:
+            raise ControlModelError(
+                f"{source}: field 'agents': expected a list of {tls} agents (one per TL)"
+            )
         one = CellModel(product, 1)
         agents = []
         for i, ag in enumerate(raw):
-            if not isinstance(ag, dict):
-                raise ControlModelError(f"{source}: field 'agents[{i}]': expected an object")
-            agents.append(
-                _table(ag.get("strategy"), f"{source}: field agents[{i}].strategy", one, True)
-            )
+            w = f"{source}: field agents[{i}]"
+            check_keys(ag, ("agent", "strategy"), w, ControlModelError, required=("strategy",))
+            if ag.get("agent", i + 1) != i + 1:
+                raise ControlModelError(f"{w}.agent: expected {i + 1}, got {ag.get('agent')!r}")
+            agents.append(_table(ag["strategy"], f"{w}.strategy", one, True))
     learner = doc.get("learner", {})
     meta = doc.get("metadata", {})
     if not isinstance(learner, dict) or not isinstance(meta, dict):
@@ -205,13 +218,5 @@ def load_control_model(path: str | Path) -> ControlModel:
         ControlModelError: naming the file and the field for anything invalid.
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        reason = exc.strerror if isinstance(exc, OSError) else "not UTF-8 text"
-        raise ControlModelError(f"{p}: cannot read control model ({reason})") from None
-    try:
-        doc = json.loads(text, parse_constant=_reject_constant)
-    except (ValueError, RecursionError) as exc:
-        raise ControlModelError(f"{p}: not valid JSON ({exc})") from None
-    return from_json_dict(doc, str(p))
+    text = read_text(p, ControlModelError, "control model", MAX_FILE_BYTES)
+    return from_json_dict(parse_json(text, str(p), ControlModelError), str(p))

@@ -19,10 +19,10 @@ One agent of the multi-agent learner sees ``[a_1 .. a_n, tl_i]``: F * (n + 1) st
 
 from __future__ import annotations
 
-from sbc.mdp import feasible_masks
+from sbc.mdp import count_feasible, feasible_masks
 from sbc.product import Product
 
-__all__ = ["count_agent_states", "count_states", "feasible_masks"]
+__all__ = ["count_agent_states", "count_feasible", "count_states", "feasible_masks"]
 
 
 def count_states(product: Product, tls: int, rules: bool = True) -> int:
@@ -30,7 +30,7 @@ def count_states(product: Product, tls: int, rules: bool = True) -> int:
     n = product.n_parts
     belt = (n + 1) ** tls
     if rules:
-        return len(feasible_masks(product)) * belt
+        return count_feasible(product) * belt
     return (2**n - 1) * belt + 1
 
 

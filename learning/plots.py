@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 from learning.trainer import CurvePoint
@@ -11,8 +12,14 @@ from sbc.atomic import atomic_write_with
 def plot_learning_curve(
     curve: list[CurvePoint], optimum: float | None, path: str | Path, title: str = ""
 ) -> None:
-    """Exact mean cycles (and success probability) of the greedy strategy against
-    training episodes."""
+    """Write :func:`learning_curve_png` to ``path`` atomically."""
+    png = learning_curve_png(curve, optimum, title)
+    atomic_write_with(path, lambda fh: fh.write(png))
+
+
+def learning_curve_png(curve: list[CurvePoint], optimum: float | None, title: str = "") -> bytes:
+    """PNG of the exact mean cycles (and success probability) of the greedy strategy
+    against training episodes."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -37,5 +44,7 @@ def plot_learning_curve(
     ax.set_title(title or "learning curve")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    atomic_write_with(path, lambda fh: fig.savefig(fh, format="png"))
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
     plt.close(fig)
+    return buf.getvalue()

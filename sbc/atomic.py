@@ -1,64 +1,119 @@
-"""Atomic file writes: write to a temporary name in the same folder, flush, rename.
+"""Writing files so that nothing is ever half-written or silently clobbered.
 
-A crash or Ctrl-C leaves either the old file or the new one, never half of one.
+- Atomic: a file is written to a temporary sibling, flushed, synced and renamed over its
+  name, so a crash or Ctrl-C leaves either the old file or the new one.
+- Refused targets: a folder, a character or block device, a FIFO or socket; a symlink
+  is written through (its target is replaced, the link stays).
+- :class:`Outputs`: the files of one command, declared before any work. An output that
+  is one of the command's inputs, or another of its outputs, is refused (resolved
+  paths compared, like Git refusing to clobber); all outputs are staged to temporary
+  files first and renamed only when every one has been written, so a command writes all
+  of its outputs or none of them (a full disk leaves no half set behind).
+
+Failures are :class:`sbc.errors.OutputError` with one line naming the file.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import stat
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import IO
 
-from sbc.errors import ConfigError
+from sbc.errors import OutputError
+
+
+def _target(path: str | Path) -> Path:
+    """The file that writing ``path`` replaces (a symlink's target), checked."""
+    raw = Path(path)
+    if str(path) == "-":
+        raise OutputError("-: standard output is not accepted here; give a file name")
+    target = raw.resolve() if raw.is_symlink() else raw
+    try:
+        st = os.stat(target)
+    except FileNotFoundError:
+        st = None
+    except OSError as exc:
+        raise OutputError(f"{raw}: cannot write ({exc.strerror})") from None
+    if st is not None:
+        mode = st.st_mode
+        if stat.S_ISDIR(mode):
+            raise OutputError(f"{raw}: is a folder; expected a file name")
+        if not stat.S_ISREG(mode):
+            kind = "a FIFO" if stat.S_ISFIFO(mode) else "a device or socket"
+            raise OutputError(f"{raw}: is {kind}, not a regular file; give a file name")
+    folder = target.parent if str(target.parent) else Path(".")
+    if not folder.is_dir():
+        raise OutputError(f"{raw}: cannot write here (folder {folder} does not exist)")
+    if not os.access(folder, os.W_OK):
+        raise OutputError(f"{raw}: cannot write here (folder {folder} is not writable)")
+    return target
+
+
+def check_writable(path: str | Path) -> Path:
+    """Fail early (before long work) if ``path`` cannot be written; returns ``path``.
+
+    Raises:
+        OutputError: for a folder, a device, a FIFO, a missing or read-only folder.
+    """
+    _target(path)
+    return Path(path)
+
+
+def _temporary(target: Path, binary: bool) -> tuple[IO, str]:
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    except OSError as exc:
+        raise OutputError(f"{target}: cannot write here ({exc.strerror})") from None
+    return os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"encoding": "utf-8"})), tmp
+
+
+def _finish(fh: IO, tmp: str, label: Path) -> None:
+    """Flush and sync a staged file and give it the mode a plain open() would."""
+    try:
+        fh.flush()
+        os.fsync(fh.fileno())
+        fh.close()
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+    except OSError as exc:
+        raise OutputError(f"{label}: cannot write ({exc.strerror})") from None
+
+
+def _write_error(label: Path, exc: OSError) -> OutputError:
+    return OutputError(f"{label}: cannot write ({exc.strerror or exc})")
 
 
 @contextlib.contextmanager
 def atomic_open(path: str | Path, mode: str = "w") -> Iterator[IO]:
-    """Open a temporary sibling of ``path`` for writing; rename it over ``path`` on success.
+    """Open a temporary sibling of ``path``'s target for writing; rename it over the target
+    on success, remove it on any failure.
 
     Raises:
-        ConfigError: if the folder does not exist or is not writable.
+        OutputError: for a refused target or when writing fails (e.g. the disk is full).
     """
-    target = Path(path)
-    folder = target.parent if str(target.parent) else Path(".")
+    label = Path(path)
+    target = _target(path)
+    fh, tmp = _temporary(target, "b" in mode)
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=folder)
-    except OSError as exc:
-        raise ConfigError(f"{target}: cannot write here ({exc.strerror})") from None
-    try:
-        with os.fdopen(fd, mode, **({} if "b" in mode else {"encoding": "utf-8"})) as fh:
+        try:
             yield fh
-            fh.flush()
-            os.fsync(fh.fileno())
-        # mkstemp creates 0600; give the file the permissions a plain open() would.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, target)
+        except OSError as exc:
+            raise _write_error(label, exc) from None
+        _finish(fh, tmp, label)
+        try:
+            os.replace(tmp, target)
+        except OSError as exc:
+            raise _write_error(label, exc) from None
     except BaseException:
+        fh.close()
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
-
-
-def check_writable(path: str | Path) -> Path:
-    """Fail early (before long work) if ``path`` cannot be written.
-
-    Raises:
-        ConfigError: if its folder is missing or not writable, or it is a folder.
-    """
-    target = Path(path)
-    folder = target.parent if str(target.parent) else Path(".")
-    if target.is_dir():
-        raise ConfigError(f"{target}: is a folder; expected a file name")
-    if not folder.is_dir():
-        raise ConfigError(f"{target}: cannot write here (folder {folder} does not exist)")
-    if not os.access(folder, os.W_OK):
-        raise ConfigError(f"{target}: cannot write here (folder {folder} is not writable)")
-    return target
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:
@@ -71,3 +126,104 @@ def atomic_write_with(path: str | Path, writer: Callable[[IO], None], binary: bo
     """Let ``writer`` fill a temporary file, then rename it to ``path``."""
     with atomic_open(path, "wb" if binary else "w") as fh:
         writer(fh)
+
+
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether two paths name the same file (resolved; the file need not exist)."""
+    return Path(a).resolve() == Path(b).resolve()
+
+
+class Outputs:
+    """The output files of one command: declared up front, written all or none.
+
+    Args:
+        inputs: ``(label, path)`` of every file the command reads (None entries are
+            skipped); no output may be one of them.
+
+    Example::
+
+        outs = Outputs([("--product", args.product)])
+        cm_path = outs.add("--out", args.out)
+        png_path = outs.add("--curve", args.curve)
+        ...  # the long work
+        with outs.commit() as stage:
+            stage.text(cm_path, json_text)
+            stage.write(png_path, lambda fh: fig.savefig(fh, format="png"))
+    """
+
+    def __init__(self, inputs: Iterable[tuple[str, str | Path | None]] = ()) -> None:
+        self._inputs = [(label, Path(p)) for label, p in inputs if p is not None]
+        self._outputs: list[tuple[str, Path]] = []
+
+    def add(self, label: str, path: str | Path) -> Path:
+        """Declare an output; returns its path.
+
+        Raises:
+            OutputError: if it is an input, another output, or cannot be written.
+        """
+        p = Path(path)
+        for other_label, other in (*self._inputs, *self._outputs):
+            if same_file(p, other):
+                kind = "input" if (other_label, other) in self._inputs else "output"
+                raise OutputError(
+                    f"{label} {p}: is also the {kind} {other_label} {other}; "
+                    "give it another name (nothing was written)"
+                )
+        check_writable(p)
+        self._outputs.append((label, p))
+        return p
+
+    @contextlib.contextmanager
+    def commit(self) -> Iterator[Stage]:
+        """Stage the files (see :class:`Stage`); rename them all when the block ends
+        without an error, else remove every staged file."""
+        stage = Stage()
+        try:
+            yield stage
+            stage.publish()
+        finally:
+            stage.discard()
+
+
+class Stage:
+    """Files written to temporary siblings, renamed together by :meth:`publish`."""
+
+    def __init__(self) -> None:
+        self._staged: list[tuple[str, Path, Path]] = []  # (tmp, target, label)
+
+    def write(self, path: str | Path, writer: Callable[[IO], None], binary: bool = True) -> None:
+        """Stage ``path``: ``writer`` fills its temporary file."""
+        label = Path(path)
+        target = _target(path)
+        fh, tmp = _temporary(target, binary)
+        self._staged.append((tmp, target, label))
+        try:
+            writer(fh)
+        except OSError as exc:
+            fh.close()
+            raise _write_error(label, exc) from None
+        except BaseException:
+            fh.close()
+            raise
+        _finish(fh, tmp, label)
+
+    def text(self, path: str | Path, text: str) -> None:
+        """Stage ``path`` with ``text`` (UTF-8)."""
+        self.write(path, lambda fh: fh.write(text), binary=False)
+
+    def publish(self) -> None:
+        """Rename every staged file over its target."""
+        staged, self._staged = self._staged, []
+        for tmp, target, label in staged:
+            try:
+                os.replace(tmp, target)
+            except OSError as exc:
+                self._staged = [s for s in staged if os.path.exists(s[0])]
+                raise _write_error(label, exc) from None
+
+    def discard(self) -> None:
+        """Remove whatever is still staged."""
+        for tmp, _, _ in self._staged:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        self._staged = []

@@ -35,6 +35,10 @@ class CheckpointError(InputError):
     """A learner checkpoint is malformed or does not match the run it should resume."""
 
 
+class OutputError(SBCError):
+    """An output file cannot be written (refused path, full disk, no permission)."""
+
+
 class PlanningError(SBCError):
     """The process model could not turn a task into motion."""
 

@@ -41,24 +41,93 @@ State = tuple[int, ...]
 DEFAULT_MAX_CYCLES = 1000
 
 
-def feasible_masks(product: Product) -> list[int]:
-    """Every assembly state reachable under the rules, as sorted bit masks."""
-    pre = product.prerequisite_masks
+#: Most feasible assembly states the enumeration takes on (the dense state space and
+#: the solver need them one by one); beyond it, counts come from the components alone.
+MAX_FEASIBLE = 1 << 21
+
+
+def _components(product: Product) -> list[list[int]]:
+    """Parts (0-based) in groups that no rule connects (connected components)."""
     n = product.n_parts
+    parent = list(range(n))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for later, earlier in product.precedence:
+        parent[root(later - 1)] = root(earlier - 1)
+    groups: dict[int, list[int]] = {}
+    for i in range(n):
+        groups.setdefault(root(i), []).append(i)
+    return list(groups.values())
+
+
+def _ideals(product: Product, parts: list[int], limit: int) -> list[int] | None:
+    """Every feasible mask over ``parts`` (closed under the rules), or None beyond ``limit``."""
+    pre = product.prerequisite_masks
+    members = 0
+    for p in parts:
+        members |= 1 << p
     seen = {0}
     frontier = [0]
     while frontier:
         nxt = []
         for mask in frontier:
-            for p in range(n):
+            for p in parts:
                 bit = 1 << p
-                if not mask & bit and (mask & pre[p]) == pre[p]:
+                if not mask & bit and (mask & pre[p] & members) == (pre[p] & members):
                     m2 = mask | bit
                     if m2 not in seen:
                         seen.add(m2)
                         nxt.append(m2)
+                        if len(seen) > limit:
+                            return None
         frontier = nxt
     return sorted(seen)
+
+
+def count_feasible(product: Product) -> int:
+    """F, the number of feasible assembly states (empty and complete included), without
+    enumerating them all: the product of the counts of the rule-connected components
+    (a part that no rule names counts 2: mounted or not).
+
+    Raises:
+        ConfigError: if one component alone has more than :data:`MAX_FEASIBLE` states.
+    """
+    total = 1
+    for group in _components(product):
+        if len(group) == 1:
+            total *= 2
+            continue
+        ideals = _ideals(product, group, MAX_FEASIBLE)
+        if ideals is None:
+            raise ConfigError(
+                f"product {product.name!r}: a group of {len(group)} parts linked by rules has "
+                f"more than {MAX_FEASIBLE:,} feasible assembly states; too many to count"
+            )
+        total *= len(ideals)
+    return total
+
+
+@lru_cache(maxsize=64)
+def feasible_masks(product: Product) -> tuple[int, ...]:
+    """Every assembly state reachable under the rules, as sorted bit masks.
+
+    Raises:
+        ConfigError: if there are more than :data:`MAX_FEASIBLE` (checked first, by
+            :func:`count_feasible`).
+    """
+    f = count_feasible(product)
+    if f > MAX_FEASIBLE:
+        raise ConfigError(
+            f"product {product.name!r}: {f:,} feasible assembly states, more than the "
+            f"{MAX_FEASIBLE:,} SBC enumerates; add rules or use fewer parts"
+        )
+    masks = _ideals(product, list(range(product.n_parts)), MAX_FEASIBLE)
+    return tuple(masks or ())
 
 
 #: The part that arrives on TL 1 after a belt shift is not known in advance: an expected
@@ -239,6 +308,9 @@ class CellModel:
         return [self.step(state, action, new).state for new in range(self.n_parts + 1)]
 
 
+#: Largest dense state space the whole-strategy functions take on (about 60 bytes a state).
+MAX_DENSE_STATES = 20_000_000
+
 #: Kinds of a dense state under a strategy (see :func:`transitions`).
 NORMAL, COMPLETES, FORBIDDEN, MISSING, TARGET = 0, 1, 2, 3, 4
 
@@ -303,8 +375,18 @@ class StateSpace:
 
 @lru_cache(maxsize=16)
 def state_space(product: Product, tls: int) -> StateSpace:
-    """The (cached) dense state space of a product on ``tls`` TLs."""
+    """The (cached) dense state space of a product on ``tls`` TLs.
+
+    Raises:
+        ConfigError: beyond :data:`MAX_DENSE_STATES` states (checked before enumerating).
+    """
     validate_tls(tls)
+    size = count_feasible(product) * (product.n_parts + 1) ** tls
+    if size > MAX_DENSE_STATES:
+        raise ConfigError(
+            f"{size:,} states for c = {tls} and {product.n_parts} parts are more than a "
+            f"whole-strategy computation takes on ({MAX_DENSE_STATES:,}); use fewer TLs or parts"
+        )
     masks = np.array(feasible_masks(product), dtype=np.int64)
     index = {int(m): i for i, m in enumerate(masks)}
     n = product.n_parts
@@ -314,10 +396,6 @@ def state_space(product: Product, tls: int) -> StateSpace:
             if not m >> p & 1:
                 up[i, p] = index.get(m | (1 << p), -1)
     return StateSpace(product, tls, masks, up)
-
-
-#: Largest dense state space the whole-strategy functions take on (about 60 bytes a state).
-MAX_DENSE_STATES = 20_000_000
 
 
 def transitions(space: StateSpace, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

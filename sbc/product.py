@@ -28,14 +28,19 @@ from pathlib import Path
 from typing import Any
 
 from sbc.errors import CellError, ProductError
-from sbc.textfile import parse_toml, read_text
+from sbc.textfile import check_keys, file_kind, parse_toml, read_text
 
 #: Upper bounds that keep state keys inside one 64-bit integer (n bits + c * 5 bits).
 MAX_PARTS = 24
 MAX_TLS = 8
 
-_RULE_AFTER = re.compile(r"^\s*(\d+)\s+after\s+(\d+|all)\s*$")
-_RULE_FIRST = re.compile(r"^\s*(\d+)\s+first\s*$")
+#: Longest product, part or description text (names go into plots and files).
+MAX_NAME = 200
+MAX_DESCRIPTION = 2000
+MAX_RULES = 1000
+
+_RULE_AFTER = re.compile(r"^\s*(\d{1,3})\s+after\s+(\d{1,3}|all)\s*$")
+_RULE_FIRST = re.compile(r"^\s*(\d{1,3})\s+first\s*$")
 
 
 @dataclass(frozen=True)
@@ -197,8 +202,9 @@ def _transitive(masks: tuple[int, ...]) -> tuple[int, ...]:
 
 
 def _parse_rule(rule: Any, numbers: set[int], n: int, where: str) -> list[tuple[int, int]]:
-    if not isinstance(rule, str):
-        raise ProductError(f"{where}: expected a rule string like '7 after 3', got {rule!r}")
+    if not isinstance(rule, str) or len(rule) > MAX_NAME:
+        shown = repr(rule)[:60]
+        raise ProductError(f"{where}: expected a rule string like '7 after 3', got {shown}")
     m = _RULE_AFTER.match(rule)
     if m:
         later = int(m.group(1))
@@ -228,10 +234,15 @@ def _build(meta: dict[str, Any], parts_raw: Any, source: str) -> Product:
         raise ProductError(f"{source}: field 'parts' must be a non-empty list of [[parts]] tables")
     parts: list[Part] = []
     seen: set[int] = set()
+    if len(parts_raw) > MAX_PARTS:
+        raise ProductError(
+            f"{source}: field 'parts': at most {MAX_PARTS} parts supported, got {len(parts_raw)}"
+        )
     for i, entry in enumerate(parts_raw):
         where = f"{source}: field 'parts[{i}]"
         if not isinstance(entry, dict):
             raise ProductError(f"{where}' must be a table with 'number' and 'name'")
+        check_keys(entry, ("number", "name"), f"{where}'", ProductError, required=("number",))
         num = entry.get("number")
         if type(num) is not int:
             raise ProductError(f"{where}.number': expected an integer, got {num!r}")
@@ -239,8 +250,8 @@ def _build(meta: dict[str, Any], parts_raw: Any, source: str) -> Product:
             raise ProductError(f"{where}.number': duplicate part number {num}")
         seen.add(num)
         name = entry.get("name", f"part {num}")
-        if not isinstance(name, str):
-            raise ProductError(f"{where}.name': expected a string, got {name!r}")
+        if not isinstance(name, str) or len(name) > MAX_NAME:
+            raise ProductError(f"{where}.name': expected a string of at most {MAX_NAME} characters")
         parts.append(Part(num, name))
     n = len(parts)
     if n > MAX_PARTS:
@@ -252,8 +263,10 @@ def _build(meta: dict[str, Any], parts_raw: Any, source: str) -> Product:
         )
     parts.sort(key=lambda p: p.number)
     rules_raw = meta.get("rules", [])
-    if not isinstance(rules_raw, list):
-        raise ProductError(f"{source}: field 'product.rules' must be a list of strings")
+    if not isinstance(rules_raw, list) or len(rules_raw) > MAX_RULES:
+        raise ProductError(
+            f"{source}: field 'product.rules' must be a list of at most {MAX_RULES} strings"
+        )
     pairs: list[tuple[int, int]] = []
     for i, rule in enumerate(rules_raw):
         for pair in _parse_rule(rule, seen, n, f"{source}: field 'product.rules[{i}]'"):
@@ -266,11 +279,16 @@ def _build(meta: dict[str, Any], parts_raw: Any, source: str) -> Product:
             f"{source}: field 'product.rules' is cyclic ({path}); no assembly order exists"
         )
     name = meta.get("name", "product")
-    if not isinstance(name, str):
-        raise ProductError(f"{source}: field 'product.name': expected a string, got {name!r}")
+    if not isinstance(name, str) or not 0 < len(name) <= MAX_NAME:
+        raise ProductError(
+            f"{source}: field 'product.name': expected a string of 1..{MAX_NAME} characters"
+        )
     desc = meta.get("description", "")
-    if not isinstance(desc, str):
-        raise ProductError(f"{source}: field 'product.description': expected a string")
+    if not isinstance(desc, str) or len(desc) > MAX_DESCRIPTION:
+        raise ProductError(
+            f"{source}: field 'product.description': expected a string of at most "
+            f"{MAX_DESCRIPTION} characters"
+        )
     return Product(name, tuple(parts), tuple(pairs), tuple(rules_raw), desc)
 
 
@@ -305,16 +323,27 @@ def _find_cycle(n: int, pairs: list[tuple[int, int]]) -> list[int]:
 
 
 def parse_product(data: dict[str, Any], source: str = "<toml>") -> tuple[Product, Cell | None]:
-    """Build a product (and the cell, if the document has a ``[cell]`` table) from TOML data."""
+    """Build a product (and the cell, if the document has a ``[cell]`` table) from TOML data.
+
+    Raises:
+        ProductError: for unknown keys (naming the closest valid one), a file of another
+            kind (a layout, a robot file) or invalid content.
+    """
+    kind = file_kind(data)
+    if kind not in (None, "product"):
+        raise ProductError(f"{source}: this is a {kind} file, not a product file")
+    check_keys(data, ("product", "parts", "cell"), source, ProductError, required=("parts",))
     meta = data.get("product", {})
     if not isinstance(meta, dict):
         raise ProductError(f"{source}: field 'product' must be a table")
+    check_keys(meta, ("name", "description", "rules"), f"{source}: [product]", ProductError)
     product = _build(meta, data.get("parts"), source)
     cell = None
     if "cell" in data:
         raw = data["cell"]
         if not isinstance(raw, dict):
             raise CellError(f"{source}: field 'cell' must be a table")
+        check_keys(raw, ("tls",), f"{source}: [cell]", CellError)
         validate_tls(raw.get("tls", 1), f"{source}: field 'cell.tls'")
         cell = Cell(tls=raw.get("tls", 1))
     return product, cell

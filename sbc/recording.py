@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from sbc.atomic import atomic_write_with, check_writable
+from sbc.atomic import Stage, check_writable
 from sbc.contracts import Interface, Renders
 from sbc.errors import ConfigError, InputError
 
@@ -119,8 +119,9 @@ class Recorder:
             self.frames = self.frames[::2]
             self.period_s *= 2.0
 
-    def finish(self) -> dict[str, str | int]:
-        """Render the last frame and the final assembly, write both files atomically.
+    def finish(self, stage: Stage | None = None) -> dict[str, str | int]:
+        """Render the last frame and the final assembly and write both files: into
+        ``stage`` (published with the command's other outputs), else atomically together.
 
         Returns:
             ``{"record": gif path, "record_final": png path, "frames": count}``.
@@ -140,7 +141,9 @@ class Recorder:
         duration_ms = max(20, int(round(1000 * self.period_s / self.speedup)))
         durations = [duration_ms] * len(frames)
         durations[-1] = 2000  # hold the finished module on screen
-        atomic_write_with(
+        own = stage is None
+        stage = Stage() if stage is None else stage
+        stage.write(
             self.path,
             lambda fh: frames[0].save(
                 fh,
@@ -155,7 +158,12 @@ class Recorder:
         wide = np.asarray(self._backend.render_rgb(480, 360, "cell"))[:, :, :3]
         close = np.asarray(self._backend.render_rgb(480, 360, "station"))[:, :, :3]
         summary = Image.fromarray(np.concatenate([wide, close], axis=1).astype(np.uint8))
-        atomic_write_with(self.summary_path, lambda fh: summary.save(fh, format="PNG"))
+        stage.write(self.summary_path, lambda fh: summary.save(fh, format="PNG"))
+        if own:
+            try:
+                stage.publish()
+            finally:
+                stage.discard()
         return {
             "record": str(self.path),
             "record_final": str(self.summary_path),

@@ -1,8 +1,21 @@
-"""Reading the text files users give us (TOML, JSON) with one-line errors."""
+"""Reading the files users give us (TOML, JSON) with one-line errors.
+
+Every read checks that the path is a regular file (not a FIFO or a device, which could
+block or never end) no larger than a stated cap, accepts a UTF-8 byte-order mark, and
+turns every parse failure (syntax, nesting too deep, numbers JSON cannot hold, duplicate
+keys) into the caller's error type naming the file. :func:`check_keys` refuses unknown
+keys with the closest valid one, so a typo never silently drops a setting.
+"""
 
 from __future__ import annotations
 
+import difflib
+import json
+import math
+import os
+import stat
 import sys
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -13,18 +26,45 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+#: Default cap on a user text file (products, layouts, robots: a few kB in practice).
+MAX_TEXT_BYTES = 4 * 1024 * 1024
 
-def read_text(path: str | Path, error: type[InputError], what: str) -> str:
-    """The UTF-8 text of ``path``.
+
+def _size_text(n: int) -> str:
+    return f"{n / 1024 / 1024:.0f} MiB" if n >= 1024 * 1024 else f"{n:,} bytes"
+
+
+def read_text(
+    path: str | Path, error: type[InputError], what: str, max_bytes: int = MAX_TEXT_BYTES
+) -> str:
+    """The UTF-8 text of ``path`` (a byte-order mark is accepted and dropped).
 
     Raises:
-        error: naming the file when it cannot be read or is not UTF-8 text.
+        error: naming the file when it is not a regular file, is larger than
+            ``max_bytes``, cannot be read or is not UTF-8 text.
     """
     p = Path(path)
     try:
-        return p.read_text(encoding="utf-8")
+        st = os.stat(p)
     except OSError as exc:
         raise error(f"{p}: cannot read {what} ({exc.strerror or exc})") from None
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file"
+        raise error(f"{p}: cannot read {what} ({kind})")
+    if st.st_size > max_bytes:
+        raise error(
+            f"{p}: {what} is {_size_text(st.st_size)}, more than the {_size_text(max_bytes)} "
+            "a file of this kind may have"
+        )
+    try:
+        with open(p, "rb") as fh:
+            raw = fh.read(max_bytes + 1)
+    except OSError as exc:
+        raise error(f"{p}: cannot read {what} ({exc.strerror or exc})") from None
+    if len(raw) > max_bytes:  # it grew while we looked
+        raise error(f"{p}: {what} is larger than {_size_text(max_bytes)}")
+    try:
+        return raw.decode("utf-8-sig")
     except UnicodeDecodeError:
         raise error(f"{p}: cannot read {what} (not UTF-8 text)") from None
 
@@ -35,8 +75,94 @@ def parse_toml(text: str, source: str, error: type[InputError]) -> dict[str, Any
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{source}: TOML syntax error: {' '.join(str(exc).split())}") from None
+    except RecursionError:
+        raise error(f"{source}: TOML nested too deeply") from None
 
 
 def load_toml(path: str | Path, error: type[InputError], what: str) -> dict[str, Any]:
     """Read and parse a TOML file (see :func:`read_text`, :func:`parse_toml`)."""
     return parse_toml(read_text(path, error, what), str(path), error)
+
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"non-finite number {name} is not allowed")
+
+
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise ValueError(f"number {text[:20]} is out of range")
+    return value
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise ValueError(f"duplicate key {key!r}")
+        out[key] = value
+    return out
+
+
+def parse_json(text: str, source: str, error: type[InputError]) -> Any:
+    """Parse strict JSON: no NaN/Infinity, no number beyond a float (``1e999``), no
+    duplicate keys; every failure one line naming ``source``."""
+    try:
+        return json.loads(
+            text,
+            parse_constant=_no_constant,
+            parse_float=_finite_float,
+            object_pairs_hook=_unique_keys,
+        )
+    except RecursionError:
+        raise error(f"{source}: not valid JSON (nested too deeply)") from None
+    except ValueError as exc:  # JSONDecodeError included; int() of a 5,000-digit number too
+        raise error(f"{source}: not valid JSON ({' '.join(str(exc).split())[:200]})") from None
+
+
+def check_keys(
+    table: Any,
+    allowed: Iterable[str],
+    where: str,
+    error: type[InputError],
+    required: Iterable[str] = (),
+) -> dict[str, Any]:
+    """``table`` as a dict whose keys are all ``allowed`` (and include ``required``).
+
+    Raises:
+        error: for a non-table, a missing key, or an unknown key (naming the closest
+            valid one: "did you mean ...?").
+    """
+    if not isinstance(table, dict):
+        raise error(f"{where}: expected a table, got {type(table).__name__}")
+    allowed = tuple(allowed)
+    for key in table:
+        if key not in allowed:
+            near = difflib.get_close_matches(str(key), allowed, n=1)
+            hint = f"; did you mean {near[0]!r}?" if near else f"; expected one of {allowed}"
+            raise error(f"{where}: unknown key {str(key)[:60]!r}{hint}")
+    for key in required:
+        if key not in table:
+            raise error(f"{where}: key {key!r} is missing")
+    return table
+
+
+#: Top-level tables that tell the kinds of SBC's TOML files apart.
+_KIND_MARKS = {
+    "layout": ("belt", "station", "motion", "table"),
+    "robot": ("limits", "gripper"),
+    "line": ("arrivals", "buffer"),
+}
+
+
+def file_kind(data: Any) -> str | None:
+    """What kind of SBC file a parsed TOML document looks like (``"layout"``,
+    ``"robot"``, ``"line"``, ``"product"``), or None when it shows no marks."""
+    if not isinstance(data, dict):
+        return None
+    for kind, marks in _KIND_MARKS.items():
+        if any(m in data for m in marks):
+            return kind
+    if "parts" in data and ("product" in data or "robot" not in data):
+        return "product"
+    return None

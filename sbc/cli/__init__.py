@@ -5,6 +5,9 @@ It composes every other layer and nothing imports it (checked by ``lint-imports`
 and ``execute(args) -> dict``; the returned mapping is printed last as ``key: value``
 lines (or one JSON object with ``--json``). Errors derived from :class:`sbc.errors.SBCError`
 become one line on stderr and exit code 2 (tracebacks only with ``--debug``).
+
+Exit codes: 0 success; 2 bad input or a failure of the cell, the planner or a file;
+3 ``sbc run`` ended without the assembly; 130 interrupted (Ctrl-C).
 """
 
 from __future__ import annotations
@@ -118,4 +121,4 @@ def main(argv: Sequence[str] | None = None) -> int:
         import os
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-    return 0
+    return int(getattr(result, "exit_code", 0))

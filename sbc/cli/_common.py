@@ -7,6 +7,7 @@ import math
 from typing import TYPE_CHECKING, Any
 
 from sbc.errors import ConfigError
+from sbc.feed import check_seed
 
 if TYPE_CHECKING:
     from learning.exact import ExactEvaluation
@@ -35,18 +36,34 @@ def product_and_tls(args: argparse.Namespace) -> tuple[Product, int]:
     return product, tls
 
 
-def positive(name: str, value: Any) -> int:
-    """Check a positive integer argument."""
-    if value is None or value < 1:
-        raise ConfigError(f"{name}: expected a positive integer, got {value}")
+#: Largest counts the commands accept (far beyond use, well inside 64-bit arithmetic).
+MAX_EPISODES = 10**12
+MAX_RUN_CYCLES = 10**7
+
+
+class CommandResult(dict):
+    """A command's result mapping, with the process exit code it asks for."""
+
+    def __init__(self, values: dict[str, Any], exit_code: int = 0) -> None:
+        super().__init__(values)
+        self.exit_code = exit_code
+
+
+def bounded(name: str, value: Any, high: int, low: int = 1) -> int:
+    """Check an integer argument in ``low..high``."""
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise ConfigError(f"{name}: expected an integer {low}..{high:,}, got {value}")
     return int(value)
+
+
+def positive(name: str, value: Any) -> int:
+    """Check a positive integer argument (at most :data:`MAX_EPISODES`)."""
+    return bounded(name, value, MAX_EPISODES)
 
 
 def non_negative(name: str, value: Any) -> int:
-    """Check a non-negative integer argument (seeds)."""
-    if value is None or value < 0:
-        raise ConfigError(f"{name}: expected a non-negative integer, got {value}")
-    return int(value)
+    """Check a seed argument: an integer 0..2^63-1."""
+    return check_seed(value, name)
 
 
 def exact_figures(ev: ExactEvaluation, optimum: float | None) -> dict[str, Any]:

@@ -12,7 +12,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from sbc.cli._common import non_negative
+from sbc.cli._common import CommandResult, non_negative
+from sbc.errors import ConfigError, OutputError
+from sbc.product import validate_tls
 
 HELP = "learn the 3-TL module with multiple agents, run it in PyBullet, record a GIF"
 
@@ -36,8 +38,21 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     from sbc.cli import evaluate, learn, run
 
     seed = non_negative("--seed", args.seed)
+    validate_tls(args.tls, "--tls")  # every option before the folder is made
+    from interfaces import available_interfaces
+
+    if args.interface not in available_interfaces():
+        raise ConfigError(
+            f"--interface: unknown interface {args.interface!r}; expected one of "
+            f"{', '.join(available_interfaces())}"
+        )
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"--out {out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"--out {out}: cannot make the folder ({exc.strerror})") from None
     t0 = time.perf_counter()
     cm_path = out / "control_model.json"
     curve = out / "learning_curve.png"
@@ -93,4 +108,4 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         if key in ran:
             result[key] = ran[key]
     result["wall_seconds"] = time.perf_counter() - t0
-    return result
+    return CommandResult(result, exit_code=getattr(ran, "exit_code", 0))

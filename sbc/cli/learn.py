@@ -9,18 +9,19 @@ import sys
 import threading
 import time
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
-from control_models import save_control_model
+from control_models import control_model_text
 from learning.checkpoint import load_checkpoint, save_checkpoint
 from learning.config import LearnerConfig
 from learning.counting import count_agent_states, count_states
 from learning.kernel import ST_STEPS
 from learning.pipeline import control_model_from_learner
-from learning.plots import plot_learning_curve
+from learning.plots import learning_curve_png
 from learning.solver import optimum_if_feasible
 from learning.trainer import Learner
-from sbc.atomic import check_writable
+from sbc.atomic import Outputs, check_writable, same_file
 from sbc.cli._common import (
     add_product_args,
     exact_figures,
@@ -30,7 +31,7 @@ from sbc.cli._common import (
     product_and_tls,
     progress_bar,
 )
-from sbc.errors import CheckpointError, ConfigError
+from sbc.errors import CheckpointError, ConfigError, OutputError
 
 HELP = "learn an assembly strategy by Q-learning and write it as a control model"
 
@@ -117,8 +118,15 @@ def _resume(args: argparse.Namespace) -> Learner:
 
 
 def execute(args: argparse.Namespace) -> dict[str, Any]:
-    out = check_writable(args.out)
-    curve_path = check_writable(args.curve) if args.curve else out.with_suffix(".png")
+    outs = Outputs([("--product", args.product), ("--resume", args.resume)])
+    out = outs.add("--out", args.out)
+    curve_path = outs.add("--curve", args.curve or out.with_suffix(".png"))
+    default_ckpt = out.with_suffix(".ckpt.npz")
+    ckpt = Path(args.checkpoint or args.resume or default_ckpt)
+    for label, other in (("--out", out), ("--curve", curve_path), ("--product", args.product)):
+        if other is not None and same_file(ckpt, other):
+            raise OutputError(f"--checkpoint {ckpt}: is also {label}; give it another name")
+    check_writable(ckpt)
     if args.resume:
         learner = _resume(args)
         product, tls, config = learner.product, learner.tls, learner.config
@@ -126,13 +134,34 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         product, tls = product_and_tls(args)
         config = config_from_args(args)
         learner = Learner.create(product, tls, config)
-    default_ckpt = out.with_suffix(".ckpt.npz")
-    ckpt = check_writable(args.checkpoint or args.resume or default_ckpt)
     every = args.checkpoint_every
     if every is not None:
         positive("--checkpoint-every", every)
     else:
         every = max(1, learner.total_episodes // 10)
+    made_default = not ckpt.exists() and ckpt == default_ckpt and not args.checkpoint
+    try:
+        return _learn(args, learner, product, tls, config, outs, out, curve_path, ckpt, every)
+    except KeyboardInterrupt:
+        raise  # the checkpoint is how an interrupted run goes on
+    except BaseException:
+        if made_default:
+            ckpt.unlink(missing_ok=True)  # a failed run leaves nothing behind
+        raise
+
+
+def _learn(
+    args: argparse.Namespace,
+    learner: Learner,
+    product: Any,
+    tls: int,
+    config: LearnerConfig,
+    outs: Outputs,
+    out: Path,
+    curve_path: Path,
+    ckpt: Path,
+    every: int,
+) -> dict[str, Any]:
     optimum = optimum_if_feasible(product, tls)
     t0 = time.perf_counter()
     with (
@@ -157,13 +186,14 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     cm = control_model_from_learner(
         learner, metadata={"evaluation": exact_record(final), "optimal_mean_cycles": optimum}
     )
-    save_control_model(cm, out)
-    if ckpt == default_ckpt and not args.checkpoint and ckpt.exists():
+    title = f"{product.name}, c = {tls}, {config.agents} agent(s)"
+    png = learning_curve_png(learner.curve, optimum, title)
+    with outs.commit() as stage:  # the control model and its curve, or neither
+        stage.text(out, control_model_text(cm))
+        stage.write(curve_path, lambda fh: fh.write(png))
+    if ckpt == out.with_suffix(".ckpt.npz") and not args.checkpoint and ckpt.exists():
         ckpt.unlink()  # the run finished: its default checkpoint has served its purpose
     wall = time.perf_counter() - t0
-    plot_learning_curve(
-        learner.curve, optimum, curve_path, f"{product.name}, c = {tls}, {config.agents} agent(s)"
-    )
     steps = int(learner.stats[ST_STEPS])
     result: dict[str, Any] = {
         "agents": config.agents,

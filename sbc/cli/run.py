@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import logging
 import math
 import sys
-from pathlib import Path
 from typing import Any
 
-from sbc.atomic import check_writable
+from sbc.atomic import Outputs
+from sbc.cli._common import MAX_RUN_CYCLES, CommandResult, bounded
 from sbc.errors import ConfigError
+from sbc.feed import check_seed
 
 HELP = "run a control model on an interface (pybullet simulation, kinematic dry run, ...)"
 
@@ -33,7 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-cycles", type=int, default=None, help="cap on belt cycles")
     parser.add_argument("--robot", default="panda", help="robot: panda, ur5 or a robot TOML file")
     parser.add_argument("--layout", default=None, help="cell layout TOML (default: built-in)")
-    parser.add_argument("--log", metavar="FILE", help="also write the task log (JSON lines)")
+    parser.add_argument(
+        "--log", metavar="FILE", help="also write the task log (JSON lines; - for stdout)"
+    )
     # Backend options of --interface opcua (docs/opcua.md); the password is never a flag.
     opcua = parser.add_argument_group("OPC UA controller (--interface opcua)")
     opcua.add_argument("--endpoint", help="opc.tcp://HOST:PORT (default opc.tcp://127.0.0.1:4840)")
@@ -49,8 +51,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+#: Exit code of a run that ended without the assembly (documented in the README).
+EXIT_NOT_ASSEMBLED = 3
+
+
 def execute(args: argparse.Namespace) -> dict[str, Any]:
-    """Run the control model; returns the run's figures.
+    """Run the control model; returns the run's figures (exit code 3 if not assembled).
 
     Raises:
         SBCError subclasses for bad input (file, flags) and failures (interface, planning).
@@ -58,27 +64,34 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     from interfaces import create_interface
     from sbc.runtime import DEFAULT_MAX_CYCLES, run
 
-    if args.seed < 0:
-        raise ConfigError(f"--seed: expected a non-negative integer, got {args.seed}")
-    if args.log:
-        check_writable(args.log)  # before the run, not after it
+    # Every option is checked before anything is built, connected or reset.
+    check_seed(args.seed, "--seed")
     max_cycles = DEFAULT_MAX_CYCLES if args.max_cycles is None else args.max_cycles
-    if max_cycles < 1:
-        raise ConfigError(f"--max-cycles: expected a positive integer, got {max_cycles}")
+    bounded("--max-cycles", max_cycles, MAX_RUN_CYCLES)
     if args.gui and args.interface != "pybullet":
         raise ConfigError("--gui: only the pybullet interface has a GUI")
-
-    cm = _load_control_model(args.file)
-    from process_models import ProcessModel
-
-    pm = ProcessModel.create(cm.product, cm.tls, robot=args.robot, layout_path=args.layout)
-    options: dict[str, Any] = {"gui": True} if args.gui else {}
-    options.update(_opcua_options(args))
+    robot_file = args.robot if args.robot.endswith(".toml") else None
+    outs = Outputs(
+        [("FILE", args.file), ("--layout", args.layout), ("--robot", robot_file),
+         ("--password-file", getattr(args, "password_file", None))]
+    )  # fmt: skip
+    log_to_stdout = args.log == "-"
+    if args.log and not log_to_stdout:
+        outs.add("--log", args.log)
     recorder = None
     if args.record:
         from sbc.recording import Recorder
 
         recorder = Recorder(args.record)
+        outs.add("--record", recorder.path)
+        outs.add("--record (final picture)", recorder.summary_path)
+    options: dict[str, Any] = {"gui": True} if args.gui else {}
+    options.update(_opcua_options(args))
+
+    cm = _load_control_model(args.file)
+    from process_models import ProcessModel
+
+    pm = ProcessModel.create(cm.product, cm.tls, robot=args.robot, layout_path=args.layout)
     cell = pm.cell_spec()
     iface = create_interface(
         args.interface, product=pm.product, cell=cell, robot=pm.robot_spec(), **options
@@ -86,23 +99,30 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     if recorder is not None:
         recorder.check(iface)  # before anything runs
     extra: dict[str, Any] = {}
-    with iface:
-        with _progress() as bar:
+    with outs.commit() as stage:  # the log and the recording, all or none
+        with iface:
+            with _progress() as bar:
 
-            def on_cycle(cycle: int, state: tuple[int, ...], action: int) -> None:
-                if cycle == 1 and recorder is not None and not recorder.attached:
-                    recorder.attach(iface)  # after reset: the recording starts with the run
-                bar.update(1)
+                def on_cycle(cycle: int, state: tuple[int, ...], action: int) -> None:
+                    if cycle == 1 and recorder is not None and not recorder.attached:
+                        recorder.attach(iface)  # after reset: the recording starts with the run
+                    bar.update(1)
 
-            result = run(cm, pm, iface, seed=args.seed, max_cycles=max_cycles, on_cycle=on_cycle)
-        extra["deviations"] = len(result.deviations)
-        extra.update(_accuracy(iface, cell, cm.product.n_parts))
-        if recorder is not None:
-            extra.update(recorder.finish())
-    if args.log:
-        _write_log(Path(args.log), result.log)
-        extra["log"] = args.log
-    return {**result.summary(), **extra}
+                result = run(
+                    cm, pm, iface, seed=args.seed, max_cycles=max_cycles, on_cycle=on_cycle
+                )
+            extra["deviations"] = len(result.deviations)
+            extra.update(_accuracy(iface, cell, cm.product.n_parts))
+            if recorder is not None:
+                extra.update(recorder.finish(stage))
+        if log_to_stdout:
+            sys.stdout.write(_log_text(result.log))  # before the key: value lines
+        elif args.log:
+            stage.text(args.log, _log_text(result.log))
+            extra["log"] = args.log
+    return CommandResult(
+        {**result.summary(), **extra}, exit_code=0 if result.assembled else EXIT_NOT_ASSEMBLED
+    )
 
 
 def _opcua_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -150,10 +170,9 @@ def _progress() -> Any:
     return tqdm(unit="cycle", desc="run", leave=False, disable=not sys.stderr.isatty())
 
 
-def _write_log(path: Path, records: list[Any]) -> None:
+def _log_text(records: list[Any]) -> str:
+    """The task log as JSON lines."""
     import json
-
-    from sbc.atomic import atomic_write_text
 
     lines = [
         json.dumps(
@@ -167,5 +186,4 @@ def _write_log(path: Path, records: list[Any]) -> None:
         )
         for r in records
     ]
-    atomic_write_text(path, "\n".join(lines) + "\n")
-    logging.getLogger("sbc.runtime").info("task log written to %s", path)
+    return "\n".join(lines) + "\n"

@@ -97,10 +97,21 @@ def good_checkpoint(tmp_path_factory, module):
         return path, {k: data[k] for k in data.files}
 
 
-def _rewrite(tmp_path, arrays, **changes):
+def _rewrite(tmp_path, arrays, redigest=True, **changes):
+    """The checkpoint with ``changes``; with ``redigest`` its digest is recomputed, so
+    that the checks behind the digest are what is tested."""
+    from learning.checkpoint import _digest
+
+    new = {**arrays, **changes}
+    if redigest:
+        new["digest"] = np.array(_digest(new))
     out = tmp_path / "changed.npz"
-    np.savez(out, **{**arrays, **changes})
+    np.savez(out, **new)
     return out
+
+
+def _meta(a, old, new):
+    return {"meta": np.array(str(a["meta"]).replace(old, new))}
 
 
 @pytest.mark.parametrize(
@@ -108,14 +119,19 @@ def _rewrite(tmp_path, arrays, **changes):
     [
         (lambda a: {"rng": np.zeros(3, dtype=np.uint64)}, "rng"),
         (lambda a: {"stats": a["stats"][:3]}, "stats"),
-        (lambda a: {"keys": np.zeros_like(a["keys"])}, "DS"),  # no free slot: would hang
-        (lambda a: {"rows": a["rows"] + 10**6}, "Q rows that do not exist"),
+        (lambda a: {"stats": -a["stats"]}, "stats"),
         (lambda a: {"q": a["q"][:, :, :2]}, "Q-matrices"),
         (lambda a: {"q": np.full_like(a["q"], np.nan)}, "finite"),
+        (lambda a: {"visits": -a["visits"]}, "update counts"),
         (lambda a: {"n_rows": a["n_rows"] + 1}, "DS"),
-        (lambda a: {"meta": np.array(str(a["meta"]).replace('"tls": 2', '"tls": 0'))}, "tls"),
-        (lambda a: {"meta": np.array("{not json")}, "not JSON"),
+        (lambda a: {"state_keys": np.zeros_like(a["state_keys"])}, "duplicate"),
+        (lambda a: _meta(a, '"tls": 2', '"tls": 0'), "tls"),
+        (lambda a: _meta(a, '"agents": "single"', '"agents": "multi"'), "fit the recorded"),
+        (lambda a: _meta(a, '"episode": 1000', '"episode": 1e30'), "episode"),
+        (lambda a: _meta(a, '"episode": 1000', '"episode": ' + "[" * 5000), "not valid JSON"),
+        (lambda a: {"meta": np.array("{not json")}, "not valid JSON"),
         (lambda a: {"curve": np.zeros((2, 3))}, "curve"),
+        (lambda a: {"curve": np.full((2, 5), np.inf)}, "curve"),
     ],
 )
 def test_inconsistent_checkpoints_are_refused(tmp_path, good_checkpoint, change, needle):
@@ -123,6 +139,46 @@ def test_inconsistent_checkpoints_are_refused(tmp_path, good_checkpoint, change,
     path = _rewrite(tmp_path, arrays, **change(arrays))
     with pytest.raises(CheckpointError, match=needle):
         load_checkpoint(path)
+
+
+def test_a_changed_checkpoint_fails_its_digest(tmp_path, good_checkpoint):
+    """Plausible edits that no structural check can tell: only the digest does."""
+    _, arrays = good_checkpoint
+    q = arrays["q"].copy()
+    q[0, 0, 0] += 0.25
+    shifted = np.roll(arrays["state_keys"], 1, axis=1)  # every state gets another's row
+    for change in ({"q": q}, {"state_keys": shifted}):
+        path = _rewrite(tmp_path, arrays, redigest=False, **change)
+        with pytest.raises(CheckpointError, match="do not match its digest"):
+            load_checkpoint(path)
+
+
+def test_unknown_and_huge_arrays_are_refused_before_loading(tmp_path, good_checkpoint):
+    import zipfile
+
+    path, arrays = good_checkpoint
+    extra = _rewrite(tmp_path, arrays, payload=np.zeros(4))
+    with pytest.raises(CheckpointError, match=r"unknown \['payload'\]"):
+        load_checkpoint(extra)
+    # A member whose header claims 3 GB (the data is not even there): refused from the
+    # header alone, nothing is allocated.
+    huge = tmp_path / "huge.npz"
+    with zipfile.ZipFile(path) as src, zipfile.ZipFile(huge, "w") as dst:
+        for info in src.infolist():
+            if info.filename != "q.npy":
+                dst.writestr(info, src.read(info))
+        header = {"descr": "<f8", "fortran_order": False, "shape": (1, 10**8, 3)}
+        with dst.open("q.npy", "w") as fh:
+            np.lib.format.write_array_header_1_0(fh, header)
+    with pytest.raises(CheckpointError, match="Q-matrices of shape"):
+        load_checkpoint(huge)
+
+
+def test_a_checkpoint_holds_only_what_was_explored(good_checkpoint):
+    path, arrays = good_checkpoint
+    rows = int(arrays["n_rows"].max())
+    assert arrays["q"].shape[1] == rows  # not the table's spare capacity
+    assert path.stat().st_size < 64 * 1024
 
 
 def test_truncated_and_foreign_files_are_refused(tmp_path, good_checkpoint):

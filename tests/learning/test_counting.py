@@ -23,7 +23,7 @@ def test_module_feasible_assembly_states(module):
 
 def test_hand_checked_chain(chain3):
     # {}, {1}, {1,2}, {1,2,3}: 4 assembly states, 4 belt values per TL
-    assert feasible_masks(chain3) == [0b000, 0b001, 0b011, 0b111]
+    assert feasible_masks(chain3) == (0b000, 0b001, 0b011, 0b111)
     assert count_states(chain3, 1) == 16
     assert count_states(chain3, 2) == 64
     # without rules: (2^3 - 1) * 4 + 1

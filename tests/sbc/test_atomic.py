@@ -1,9 +1,15 @@
+"""Files are written atomically, never over an input, a device or a folder, and a
+command's outputs land all together or not at all."""
+
 from __future__ import annotations
+
+import errno
+import os
 
 import pytest
 
-from sbc.atomic import atomic_open, atomic_write_text
-from sbc.errors import ConfigError
+from sbc.atomic import Outputs, atomic_open, atomic_write_text, check_writable
+from sbc.errors import OutputError
 
 
 def test_failure_midway_keeps_the_old_file(tmp_path):
@@ -23,5 +29,72 @@ def test_write_replaces(tmp_path):
 
 
 def test_unwritable_folder_is_a_clear_error(tmp_path):
-    with pytest.raises(ConfigError, match="cannot write here"):
+    with pytest.raises(OutputError, match="folder .*missing does not exist"):
         atomic_write_text(tmp_path / "missing" / "x.txt", "x")
+
+
+def test_a_symlink_is_written_through(tmp_path):
+    target = tmp_path / "real.txt"
+    target.write_text("old")
+    link = tmp_path / "link.txt"
+    link.symlink_to(target)
+    atomic_write_text(link, "new")
+    assert link.is_symlink() and target.read_text() == "new"
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device", "folder"])
+def test_devices_fifos_and_folders_are_refused(tmp_path, kind):
+    if kind == "fifo":
+        path = tmp_path / "pipe"
+        os.mkfifo(path)
+    elif kind == "device":
+        path = "/dev/null"
+    else:
+        path = tmp_path
+    with pytest.raises(OutputError, match="not a regular file|is a folder"):
+        check_writable(path)
+    with pytest.raises(OutputError):
+        atomic_write_text(path, "x")
+    if kind == "device":
+        assert os.path.exists("/dev/null") and not os.path.isfile("/dev/null")
+
+
+def test_an_output_that_is_an_input_or_another_output_is_refused(tmp_path):
+    product = tmp_path / "p.toml"
+    product.write_text("x")
+    outs = Outputs([("--product", product)])
+    with pytest.raises(OutputError, match=r"--out .*is also the input --product"):
+        outs.add("--out", tmp_path / "." / "p.toml")
+    outs.add("--out", tmp_path / "cm.json")
+    with pytest.raises(OutputError, match=r"--curve .*is also the output --out"):
+        outs.add("--curve", tmp_path / "cm.json")
+    assert product.read_text() == "x"
+
+
+def test_outputs_are_written_all_or_none(tmp_path, monkeypatch):
+    a, b = tmp_path / "a.json", tmp_path / "b.png"
+    a.write_text("old a")
+    outs = Outputs()
+    outs.add("--out", a)
+    outs.add("--curve", b)
+
+    def full_disk(fh):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    with (
+        pytest.raises(OutputError, match=r"b.png: cannot write \(No space left on device\)"),
+        outs.commit() as stage,
+    ):
+        stage.text(a, "new a")
+        stage.write(b, full_disk)
+    assert a.read_text() == "old a" and not b.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json"]  # no temporary left
+    with outs.commit() as stage:
+        stage.text(a, "new a")
+        stage.write(b, lambda fh: fh.write(b"png"))
+    assert a.read_text() == "new a" and b.read_bytes() == b"png"
+
+
+def test_stdout_dash_is_refused_where_not_supported():
+    with pytest.raises(OutputError, match="standard output"):
+        check_writable("-")

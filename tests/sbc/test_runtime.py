@@ -311,7 +311,7 @@ def test_cli_record_writes_small_gif_and_png(cm_file, capsys, tmp_path):
         "--record",
         str(gif),
     ]
-    assert main(argv) == 0
+    assert main(argv) == 3  # two cycles: not assembled, a distinct exit code
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["record"] == str(gif) and 2 <= out["frames"] <= 150
     with Image.open(gif) as im:
