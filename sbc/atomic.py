@@ -31,6 +31,10 @@ def _target(path: str | Path) -> Path:
     raw = Path(path)
     if str(path) == "-":
         raise OutputError("-: standard output is not accepted here; give a file name")
+    absolute = raw.absolute()
+    if absolute.parts[1:2] in (("dev",), ("proc",)) and absolute.parts[1:3] != ("dev", "shm"):
+        # /dev/stdout, /dev/full, /proc/self/fd/1: streams and devices, never files
+        raise OutputError(f"{raw}: is a stream or device, not a regular file; give a file name")
     target = raw.resolve() if raw.is_symlink() else raw
     try:
         st = os.stat(target)
