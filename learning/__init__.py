@@ -1,15 +1,15 @@
-"""Learning: environment models, Q-learning, management, evaluation, solver, RL adapters.
+"""Learning: Q-learning (one agent, c agents + management), exact evaluation, the exact
+solver, Gymnasium/PettingZoo adapters and the complexity study.
 
-Importing the package registers the Gymnasium environment ``sbc/AssemblyCell-v0`` when
-gymnasium is installed. It imports nothing heavy: gymnasium only, never numba; the
-environment class itself is imported by ``gymnasium.make``.
+Importing the package imports nothing heavy. It registers the Gymnasium environment
+``sbc/AssemblyCell-v0`` when gymnasium has been imported already (``import gymnasium``
+then ``import learning``); ``import learning.gym_env`` registers it in any order, and
+``gymnasium.make("learning.gym_env:sbc/AssemblyCell-v0")`` imports it on the fly.
 """
 
-try:
-    import gymnasium as _gymnasium  # noqa: F401  (only to learn whether it is installed)
-except ImportError:  # gymnasium is optional (extra "rl"); nothing to register
-    pass
-else:
+import sys as _sys
+
+if "gymnasium" in _sys.modules:  # registering costs nothing once gymnasium is loaded
     from learning.envs import register as _register
 
     _register()

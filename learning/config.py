@@ -53,7 +53,8 @@ class LearnerConfig:
             provided it has ever tried Pick&Place in that state; ``"none"``: None.
         eval_episodes: Episodes of a sampled evaluation (exact evaluation needs none).
         eval_seed: Seed of the sampled evaluation episodes.
-        curve_points: Number of learning-curve points (each an exact evaluation).
+        curve_points: Learning-curve points (each an exact evaluation), spaced
+            geometrically over the run.
     """
 
     agents: Literal["single", "multi"] = "single"
@@ -73,7 +74,7 @@ class LearnerConfig:
     tie_break: TieBreak = "pick"
     eval_episodes: int = 5000
     eval_seed: int = 12345
-    curve_points: int = 20
+    curve_points: int = 12
 
     def __post_init__(self) -> None:
         if self.agents not in ("single", "multi"):

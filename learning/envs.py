@@ -43,8 +43,8 @@ RENDER_MODES = ("ansi", "rgb_array")
 def register() -> None:
     """Register :data:`ENV_ID` with gymnasium (idempotent).
 
-    Called by ``import learning`` when gymnasium is installed; registering twice would
-    only make gymnasium warn about overriding the id.
+    Called by ``import learning.gym_env`` (and by ``import learning`` once gymnasium is
+    loaded); registering twice would only make gymnasium warn about overriding the id.
     """
     import gymnasium
 

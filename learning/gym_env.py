@@ -25,7 +25,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from learning.envs import RENDER_MODES, CellEpisode, cell_settings, render
+from learning.envs import RENDER_MODES, CellEpisode, cell_settings, register, render
 from learning.model import DEFAULT_MAX_CYCLES, FORBIDDEN_REWARD
 from sbc.errors import InputError
 from sbc.product import Product
@@ -127,3 +127,6 @@ class AssemblyCellEnv(gym.Env[np.ndarray, np.int64]):
 
     def _info(self) -> dict[str, Any]:
         return {"action_mask": self._episode.action_mask(), "cycles": self._episode.cycles}
+
+
+register()  # importing the adapter makes gymnasium.make("sbc/AssemblyCell-v0") work

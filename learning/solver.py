@@ -12,81 +12,61 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
-from learning.counting import feasible_masks
 from sbc.errors import ConfigError
+from sbc.mdp import StateSpace, count_feasible, state_space
 from sbc.product import Product, validate_tls
 
+#: Up to this many states the vectorised solver is used (no compiled code to load:
+#: `sbc solve` on the 3-TL module starts and finishes in a fraction of a second).
+NUMPY_SOLVER_STATES = 200_000
 
-@njit(cache=True)
-def _solve(masks, mask_index_keys, prereq, n, c, tol, max_iter):  # noqa: ANN001
-    m = n + 1
-    belt = m**c
-    n_masks = masks.shape[0]
-    v = np.zeros((n_masks, belt))
-    pol = np.zeros((n_masks, belt), dtype=np.int8)
-    full = (np.int64(1) << np.int64(n)) - 1
-    digits = np.zeros(c, dtype=np.int64)
-    # powers[k]: weight of tl_{k+1} in the belt index (tl_1 least significant)
-    powers = np.ones(c, dtype=np.int64)
-    for k in range(1, c):
-        powers[k] = powers[k - 1] * m
-    pick_val = np.zeros((belt, c + 1))
-    for mi in range(n_masks - 1, -1, -1):
-        mask = masks[mi]
-        if mask == full:
-            continue
-        # Pick&Place values depend only on larger masks (already solved).
-        for b in range(belt):
-            rem = b
-            for k in range(c):
-                digits[k] = rem % m
-                rem //= m
-            for k in range(c):
-                part = digits[k]
-                pick_val[b, k + 1] = np.inf
-                if part == 0:
-                    continue
-                bit = np.int64(1) << np.int64(part - 1)
-                if mask & bit or (mask & prereq[part - 1]) != prereq[part - 1]:
-                    continue
-                m2 = mask | bit
-                if m2 == full:
-                    pick_val[b, k + 1] = 1.0
-                    continue
-                j = np.searchsorted(mask_index_keys, m2)
-                # after the pick TL k is empty, then the belt shifts
-                base = 0
-                for kk in range(c - 1):
-                    d = 0 if kk == k else digits[kk]
-                    base += d * powers[kk + 1]
-                acc = 0.0
-                for new in range(m):
-                    acc += v[j, base + new]
-                pick_val[b, k + 1] = 1.0 + acc / m
-        it = 0
-        while True:
-            delta = 0.0
-            for b in range(belt):
-                base = (b % powers[c - 1] if c > 1 else 0) * m if c > 1 else 0
-                acc = 0.0
-                for new in range(m):
-                    acc += v[mi, base + new]
-                best = 1.0 + acc / m
-                act = 0
-                for a in range(1, c + 1):
-                    if pick_val[b, a] < best - 1e-12:
-                        best = pick_val[b, a]
-                        act = a
-                d = abs(best - v[mi, b])
-                if d > delta:
-                    delta = d
-                v[mi, b] = best
-                pol[mi, b] = act
-            it += 1
-            if delta < tol or it >= max_iter:
+
+def _solve_numpy(space: StateSpace, tol: float, max_iter: int) -> tuple[np.ndarray, np.ndarray]:
+    """The same value iteration as the compiled solver, vectorised over the belt.
+
+    Masks are solved from the complete assembly down; the ``n + 1`` successors of a state
+    are one block of the next mask's values, so a Pick&Place's value is one block sum of
+    an already solved mask, and a None's value one block sum of the mask being solved.
+    Ties go to the lowest action (None first) within 1e-12, as in the compiled solver.
+    """
+    c, m, belts = space.tls, space.n_parts + 1, space.belts
+    n_masks = len(space.masks)
+    full = n_masks - 1
+    b = np.arange(belts, dtype=np.int64)
+    digits = space.digits(b)  # (belts, c): tl_1 .. tl_c
+    weights = m ** np.arange(c, dtype=np.int64)
+    none_block = b % (belts // m)  # after None: (tl_1 .. tl_{c-1}) moves up one place
+    pick_block = []
+    for k in range(c):
+        kept = digits[:, : c - 1].copy()
+        if k < c - 1:
+            kept[:, k] = 0  # the picked TL is empty before the shift
+        pick_block.append((kept * weights[: c - 1]).sum(axis=1))
+    v = np.zeros((n_masks, belts))
+    pol = np.zeros((n_masks, belts), dtype=np.int8)
+    sums = np.zeros((n_masks, belts // m))
+    for mi in range(n_masks - 2, -1, -1):
+        candidates = np.full((c + 1, belts), np.inf)
+        for k in range(c):
+            part = digits[:, k]
+            j = np.where(part > 0, space.up[mi, np.maximum(part - 1, 0)], -1)
+            ok = j >= 0
+            val = np.where(j == full, 1.0, 1.0 + sums[np.maximum(j, 0), pick_block[k]] / m)
+            candidates[k + 1] = np.where(ok, val, np.inf)
+        best_pick = candidates[1:].min(axis=0)
+        vm = np.zeros(belts)
+        for _ in range(max_iter):
+            wait = 1.0 + vm.reshape(-1, m).sum(axis=1)[none_block] / m
+            new = np.minimum(wait, best_pick)
+            delta = float(np.max(np.abs(new - vm)))
+            vm = new
+            if delta < tol:
                 break
+        candidates[0] = 1.0 + vm.reshape(-1, m).sum(axis=1)[none_block] / m
+        v[mi] = vm
+        pol[mi] = np.argmax(candidates <= vm + 1e-12, axis=0)  # the lowest near-best action
+        sums[mi] = vm.reshape(-1, m).sum(axis=1)
     return v, pol
 
 
@@ -129,22 +109,30 @@ class Solution:
 MAX_SOLVER_STATES = 50_000_000
 
 
-def solve(product: Product, tls: int, tol: float = 1e-10, max_iter: int = 100_000) -> Solution:
+def solve(product: Product, tls: int, tol: float = 1e-13, max_iter: int = 100_000) -> Solution:
     """Value iteration for the minimal expected number of cycles (see module doc).
 
     Raises:
         ConfigError: if the state space exceeds ``MAX_SOLVER_STATES``.
     """
     validate_tls(tls)
-    masks = np.array(feasible_masks(product), dtype=np.int64)
-    states = len(masks) * (product.n_parts + 1) ** tls
+    states = count_feasible(product) * (product.n_parts + 1) ** tls
     if states > MAX_SOLVER_STATES:
         raise ConfigError(
             f"the exact solver would need {states:,} states for c = {tls} "
             f"(limit {MAX_SOLVER_STATES:,}); use fewer TLs or parts"
         )
-    prereq = np.array(product.prerequisite_masks, dtype=np.int64)
-    v, pol = _solve(masks, masks, prereq, product.n_parts, tls, tol, max_iter)
+    if states <= NUMPY_SOLVER_STATES:
+        space = state_space(product, tls)
+        masks = space.masks
+        v, pol = _solve_numpy(space, tol, max_iter)
+    else:
+        from learning.solver_kernel import solve_compiled
+        from sbc.mdp import feasible_masks
+
+        masks = np.array(feasible_masks(product), dtype=np.int64)
+        prereq = np.array(product.prerequisite_masks, dtype=np.int64)
+        v, pol = solve_compiled(masks, masks, prereq, product.n_parts, tls, tol, max_iter)
     start = float(v[0].mean())
     return Solution(product, tls, masks, v, pol, start)
 

@@ -19,6 +19,8 @@ from sbc.product import Product, validate_tls
 
 #: Dense states the learning curve may evaluate in all (about a microsecond each).
 CURVE_WORK = 1_250_000
+#: The first curve point is at 1/CURVE_SPAN of the run.
+CURVE_SPAN = 200
 
 
 @dataclass(frozen=True)
@@ -150,6 +152,21 @@ class Learner:
             return 0
         return min(self.config.curve_points, max(2, CURVE_WORK // size))
 
+    def curve_episodes(self) -> frozenset[int]:
+        """Where the learning curve is evaluated: :attr:`curve_points` episodes spaced
+        geometrically from 1/200 of the run to its end (early learning is fast, so a
+        linear spacing would show nothing of it)."""
+        total, points = self.total_episodes, self.curve_points
+        if points < 1:
+            return frozenset()
+        if points == 1:
+            return frozenset({total})
+        first = max(1.0, total / CURVE_SPAN)
+        ratio = (total / first) ** (1.0 / (points - 1))
+        return frozenset(
+            {max(1, min(total, round(first * ratio**k))) for k in range(points)} | {total}
+        )
+
     @property
     def explored_states(self) -> list[int]:
         """Explored states per Q-matrix (one entry for a single agent or a shared Q)."""
@@ -189,9 +206,10 @@ class Learner:
     ) -> None:
         """Train until ``episodes`` (default: the config's total) have been run.
 
-        The learning curve is recorded at ``config.curve_points`` evenly spaced points.
-        Batches end at curve points and at multiples of ``checkpoint_every``, so a run
-        checkpointed and resumed makes exactly the same draws as an uninterrupted one.
+        The learning curve is recorded at :meth:`curve_episodes`. Batches end there and
+        at multiples of ``checkpoint_every``; the draws do not depend on where batches
+        end, so a run checkpointed and resumed makes exactly the same draws as an
+        uninterrupted one.
 
         Args:
             episodes: Episode count to reach (absolute, so that a resumed run continues).
@@ -201,11 +219,10 @@ class Learner:
             on_checkpoint: Receives the learner at each checkpoint boundary.
         """
         target = self.total_episodes if episodes is None else episodes
-        points = self.curve_points
-        step = max(1, self.total_episodes // points) if points else self.total_episodes
+        marks = self.curve_episodes()
         every = checkpoint_every or 0
         while self.episode < target:
-            nxt = min(target, (self.episode // step + 1) * step)
+            nxt = min([target, *(e for e in marks if e > self.episode)])
             if every:
                 nxt = min(nxt, (self.episode // every + 1) * every)
             before = self.episode
@@ -214,7 +231,7 @@ class Learner:
             self.train_seconds += time.perf_counter() - t0
             if progress is not None:
                 progress(self.episode - before)
-            if points and (self.episode % step == 0 or self.episode == self.total_episodes):
+            if self.episode in marks:
                 self.curve.append(
                     CurvePoint(
                         self.episode,

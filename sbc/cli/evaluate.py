@@ -5,9 +5,6 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from control_models import load_control_model
-from learning.evaluation import evaluate_strategy, evaluate_strategy_exact
-from learning.solver import optimum_if_feasible
 from sbc.cli._common import exact_figures, non_negative, positive
 
 HELP = "evaluate a control model: success probability, mean cycles and gap (exact)"
@@ -31,6 +28,10 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
 
         raise ConfigError("--episodes, --seed: only with --sampled (exact evaluation needs none)")
     max_cycles = positive("--max-cycles", 1000 if args.max_cycles is None else args.max_cycles)
+    from control_models import load_control_model
+    from learning.evaluation import evaluate_strategy, evaluate_strategy_exact
+    from learning.solver import optimum_if_feasible
+
     cm = load_control_model(args.file)
     optimum = optimum_if_feasible(cm.product, cm.tls)
     if args.sampled:

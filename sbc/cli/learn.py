@@ -10,17 +10,8 @@ import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from control_models import control_model_text
-from learning.checkpoint import load_checkpoint, save_checkpoint
-from learning.config import LearnerConfig
-from learning.counting import count_agent_states, count_states
-from learning.kernel import ST_STEPS
-from learning.pipeline import control_model_from_learner
-from learning.plots import learning_curve_png
-from learning.solver import optimum_if_feasible
-from learning.trainer import Learner
 from sbc.atomic import Outputs, check_writable, same_file
 from sbc.cli._common import (
     add_product_args,
@@ -32,6 +23,10 @@ from sbc.cli._common import (
     progress_bar,
 )
 from sbc.errors import CheckpointError, ConfigError, OutputError
+
+if TYPE_CHECKING:  # the learning layer is imported when a run starts, not for --help
+    from learning.config import LearnerConfig
+    from learning.trainer import Learner
 
 HELP = "learn an assembly strategy by Q-learning and write it as a control model"
 
@@ -77,6 +72,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def config_from_args(args: argparse.Namespace) -> LearnerConfig:
     """The learner config the arguments describe."""
+    from learning.config import LearnerConfig
+
     if args.episodes is not None:
         positive("--episodes", args.episodes)
     seed = 1 if args.seed is None else non_negative("--seed", args.seed)
@@ -107,6 +104,8 @@ def _resume(args: argparse.Namespace) -> Learner:
     if given:
         flags = ", ".join("--" + f.replace("_", "-") for f in given)
         raise CheckpointError(f"{flags}: a resumed run takes its settings from the checkpoint")
+    from learning.checkpoint import load_checkpoint
+
     learner = load_checkpoint(args.resume)
     if args.tls is not None and args.tls != learner.tls:
         raise CheckpointError(f"--tls {args.tls}: the checkpoint was made with --tls {learner.tls}")
@@ -127,6 +126,8 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         if other is not None and same_file(ckpt, other):
             raise OutputError(f"--checkpoint {ckpt}: is also {label}; give it another name")
     check_writable(ckpt)
+    from learning.trainer import Learner
+
     if args.resume:
         learner = _resume(args)
         product, tls, config = learner.product, learner.tls, learner.config
@@ -162,6 +163,14 @@ def _learn(
     ckpt: Path,
     every: int,
 ) -> dict[str, Any]:
+    from control_models import control_model_text
+    from learning.checkpoint import save_checkpoint
+    from learning.counting import count_agent_states, count_states
+    from learning.kernel import ST_STEPS
+    from learning.pipeline import control_model_from_learner
+    from learning.plots import learning_curve_png
+    from learning.solver import optimum_if_feasible
+
     optimum = optimum_if_feasible(product, tls)
     t0 = time.perf_counter()
     with (

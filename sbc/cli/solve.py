@@ -6,7 +6,6 @@ import argparse
 import time
 from typing import Any
 
-from learning.solver import solve
 from sbc.cli._common import add_product_args, product_and_tls
 
 HELP = "compute the optimal expected cycles per assembly by value iteration"
@@ -17,6 +16,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def execute(args: argparse.Namespace) -> dict[str, Any]:
+    from learning.solver import solve
+
     product, tls = product_and_tls(args)
     t0 = time.perf_counter()
     sol = solve(product, tls)

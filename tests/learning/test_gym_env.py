@@ -62,12 +62,18 @@ def run_python(code: str) -> str:
 
 
 def test_import_learning_is_cheap():
+    alone = "import sys, learning; print('numba' in sys.modules, 'gymnasium' in sys.modules)"
+    assert run_python(alone) == "False False"
     code = (
-        "import sys, learning, gymnasium;"
+        "import sys, gymnasium, learning;"
         "print('numba' in sys.modules, 'learning.gym_env' in sys.modules,"
         " 'sbc/AssemblyCell-v0' in gymnasium.registry)"
     )
     assert run_python(code) == "False False True"
+    any_order = (
+        "import learning.gym_env, gymnasium; print('sbc/AssemblyCell-v0' in gymnasium.registry)"
+    )
+    assert run_python(any_order) == "True"
 
 
 def test_import_learning_without_gymnasium():

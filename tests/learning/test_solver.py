@@ -66,3 +66,24 @@ def test_too_large_a_state_space_is_refused(module, monkeypatch):
         solve(module, 2)
     assert S.optimum_if_feasible(module, 2) is None
     assert S.optimum_if_feasible(module, 1) == pytest.approx(58.875)
+
+
+@pytest.mark.parametrize("rules", [[], ["2 after 1", "3 after 1", "4 after all"], ["2 after 1"]])
+@pytest.mark.parametrize("tls", [1, 2, 3])
+def test_vectorised_and_compiled_solvers_agree(rules, tls):
+    from learning.solver import _solve_numpy
+    from learning.solver_kernel import solve_compiled
+    from sbc.mdp import state_space
+
+    product = make_product(4, rules)
+    space = state_space(product, tls)
+    v1, p1 = _solve_numpy(space, 1e-13, 100_000)
+    prereq = np.array(product.prerequisite_masks, dtype=np.int64)
+    v2, p2 = solve_compiled(space.masks, space.masks, prereq, 4, tls, 1e-13, 100_000)
+    assert np.allclose(v1, v2, rtol=0, atol=1e-9)
+    # where the two pick different actions (ties), both strategies attain the optimum
+    from learning.exact import evaluate_actions
+
+    for policy in (p1, p2):
+        ev = evaluate_actions(space, policy.ravel())
+        assert ev.always_succeeds and abs(ev.mean_cycles - v1[0].mean()) < 1e-8
