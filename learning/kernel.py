@@ -508,3 +508,17 @@ def evaluate(pol, rng, prereq, n, c, bits, episodes, max_cycles):  # noqa: ANN00
                 break
         stats[ST_EPISODES] += 1
     return stats
+
+
+def cache_is_cold(*kernels: Any) -> bool:
+    """Whether any of ``kernels`` (default: the training kernels) is not in numba's
+    on-disk cache yet (the first run after installing compiles it, which takes seconds)."""
+    import os
+
+    for fn in kernels or (train_single, train_multi):
+        try:
+            if not os.path.exists(fn._cache._cache_file._index_path):
+                return True
+        except AttributeError:  # another numba layout: assume compiled, say nothing
+            return False
+    return False

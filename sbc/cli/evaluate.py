@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from sbc.cli._common import exact_figures, non_negative, positive
+from sbc.cli._common import announce_compilation, exact_figures, non_negative, positive
 
 HELP = "evaluate a control model: success probability, mean cycles and gap (exact)"
 
@@ -33,6 +33,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     from learning.solver import optimum_if_feasible
 
     cm = load_control_model(args.file)
+    announce_compilation(exact_only=not args.sampled)
     optimum = optimum_if_feasible(cm.product, cm.tls)
     if args.sampled:
         episodes = positive("--episodes", 10_000 if args.episodes is None else args.episodes)

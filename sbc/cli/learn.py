@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 from sbc.atomic import Outputs, check_writable, same_file
 from sbc.cli._common import (
     add_product_args,
+    announce_compilation,
     exact_figures,
     exact_record,
     non_negative,
@@ -141,6 +142,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     else:
         every = max(1, learner.total_episodes // 10)
     made_default = not ckpt.exists() and ckpt == default_ckpt and not args.checkpoint
+    announce_compilation()  # every option has been checked: the work starts
     try:
         return _learn(args, learner, product, tls, config, outs, out, curve_path, ckpt, every)
     except KeyboardInterrupt:

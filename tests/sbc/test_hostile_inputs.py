@@ -302,7 +302,7 @@ def test_hostile_input_is_refused_cleanly(
     before = _snapshot(tmp_path)
     got = main([a.replace("{d}", str(tmp_path)) for a in argv])
     out, err = capsys.readouterr()
-    lines = err.strip().splitlines()
+    lines = [ln for ln in err.strip().splitlines() if not ln.startswith("sbc: compiling")]
     assert got == code, (name, err)
     assert len(lines) == 1 and "Traceback" not in err, err
     assert needle in lines[0], lines[0]
