@@ -103,19 +103,23 @@ def progress_bar(total: int, desc: str):  # noqa: ANN201
 _announced = False
 
 
-def announce_compilation(exact_only: bool = False) -> None:
-    """One line on stderr (terminal or not) before the first run compiles the learning
-    kernels (or, with ``exact_only``, the exact evaluator's), so a first-time user knows
-    what the wait is. Printed at most once per process."""
+def announce_compilation(use: str = "learning") -> None:
+    """One line on stderr (terminal or not) before the first run compiles the kernels
+    a command needs (``use``: ``"learning"``, ``"exact"`` or ``"sampled"``), so a
+    first-time user knows what the wait is. Printed at most once per process."""
     global _announced
     import sys
 
     from learning import exact
-    from learning.kernel import cache_is_cold
+    from learning import kernel as K
 
-    kernels = (exact.dense_policy, exact._iterate) if exact_only else ()
-    if not _announced and cache_is_cold(*kernels):
+    kernels = {
+        "learning": (K.train_single, K.train_multi),
+        "exact": (exact.dense_policy, exact._iterate),
+        "sampled": (K.evaluate,),
+    }[use]
+    if not _announced and K.cache_is_cold(*kernels):
         _announced = True
-        what = "exact evaluator" if exact_only else "learning kernels"
+        what = "exact evaluator" if use == "exact" else "learning kernels"
         sys.stderr.write(f"sbc: compiling the {what} (first run after installing)...\n")
         sys.stderr.flush()

@@ -33,7 +33,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     from learning.solver import optimum_if_feasible
 
     cm = load_control_model(args.file)
-    announce_compilation(exact_only=not args.sampled)
+    announce_compilation("sampled" if args.sampled else "exact")
     optimum = optimum_if_feasible(cm.product, cm.tls)
     if args.sampled:
         episodes = positive("--episodes", 10_000 if args.episodes is None else args.episodes)
