@@ -4,7 +4,6 @@ validated on load against the product, the belt and the rules."""
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +14,7 @@ from sbc.errors import ControlModelError, InputError
 from sbc.mdp import CellModel, State, dense_actions, feasible_masks, state_space
 from sbc.product import Product, validate_tls
 from sbc.tasks import task_from_dict
-from sbc.textfile import check_keys, parse_json, read_text
+from sbc.textfile import check_keys, json_safe, parse_json, read_text
 
 #: Largest control-model file read (a 5-TL module's table is about 30 MB).
 MAX_FILE_BYTES = 512 * 1024 * 1024
@@ -29,24 +28,13 @@ def _entries(table: dict[State, int]) -> list[dict[str, Any]]:
     return [{"state": list(s), "action": a} for s, a in sorted(table.items())]
 
 
-def _finite(obj: Any) -> Any:
-    """Replace non-finite floats in metadata by None so the file stays strict JSON."""
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    return obj
-
-
 def to_json_dict(cm: ControlModel) -> dict[str, Any]:
     """The file's JSON document."""
     doc: dict[str, Any] = {
         "format": FORMAT,
         "product": cm.product.to_dict(),
         "tls": cm.tls,
-        "learner": _finite(cm.learner),
+        "learner": json_safe(cm.learner),
         "actions": action_names(cm.tls),
         "strategy": _entries(cm.strategy),
         "sequence": [t.to_dict() for t in cm.sequence],
@@ -57,7 +45,7 @@ def to_json_dict(cm: ControlModel) -> dict[str, Any]:
             {"agent": i + 1, "strategy": _entries(t)} for i, t in enumerate(cm.agent_strategies)
         ]
     if cm.metadata:
-        doc["metadata"] = _finite(cm.metadata)
+        doc["metadata"] = json_safe(cm.metadata)
     return doc
 
 

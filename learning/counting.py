@@ -19,7 +19,7 @@ One agent of the multi-agent learner sees ``[a_1 .. a_n, tl_i]``: F * (n + 1) st
 
 from __future__ import annotations
 
-from sbc.mdp import count_feasible, feasible_masks
+from sbc.mdp import count_feasible, feasible_masks, state_count
 from sbc.product import Product
 
 __all__ = ["count_agent_states", "count_feasible", "count_states", "feasible_masks"]
@@ -27,11 +27,10 @@ __all__ = ["count_agent_states", "count_feasible", "count_states", "feasible_mas
 
 def count_states(product: Product, tls: int, rules: bool = True) -> int:
     """Number of environment states for ``tls`` transfer locations (see module doc)."""
-    n = product.n_parts
-    belt = (n + 1) ** tls
     if rules:
-        return count_feasible(product) * belt
-    return (2**n - 1) * belt + 1
+        return state_count(product, tls)
+    n = product.n_parts
+    return (2**n - 1) * (n + 1) ** tls + 1
 
 
 def count_agent_states(product: Product, rules: bool = True) -> int:

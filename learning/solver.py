@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from sbc.errors import ConfigError
-from sbc.mdp import StateSpace, count_feasible, state_space
-from sbc.product import Product, validate_tls
+from sbc.mdp import StateSpace, state_count, state_space
+from sbc.product import Product
 
 #: Up to this many states the vectorised solver is used (no compiled code to load:
 #: `sbc solve` on the 3-TL module starts and finishes in a fraction of a second).
@@ -115,8 +115,7 @@ def solve(product: Product, tls: int, tol: float = 1e-13, max_iter: int = 100_00
     Raises:
         ConfigError: if the state space exceeds ``MAX_SOLVER_STATES``.
     """
-    validate_tls(tls)
-    states = count_feasible(product) * (product.n_parts + 1) ** tls
+    states = state_count(product, tls)
     if states > MAX_SOLVER_STATES:
         raise ConfigError(
             f"the exact solver would need {states:,} states for c = {tls} "

@@ -132,6 +132,22 @@ def atomic_write_with(path: str | Path, writer: Callable[[IO], None], binary: bo
         writer(fh)
 
 
+def make_folder(label: str, path: str | Path) -> Path:
+    """An output folder (created with its parents if missing).
+
+    Raises:
+        OutputError: naming ``label`` if the path is a file or cannot be created.
+    """
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{label} {out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{label} {out}: cannot make the folder ({exc.strerror})") from None
+    return out
+
+
 def same_file(a: str | Path, b: str | Path) -> bool:
     """Whether two paths name the same file (resolved; the file need not exist)."""
     return Path(a).resolve() == Path(b).resolve()

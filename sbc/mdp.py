@@ -373,6 +373,11 @@ class StateSpace:
         return np.where(ok, i_ok * self.belts + belt, -1)
 
 
+def state_count(product: Product, tls: int) -> int:
+    """States of the MDP with its rules: ``F (n+1)^c``, without enumerating them."""
+    return count_feasible(product) * (product.n_parts + 1) ** validate_tls(tls)
+
+
 @lru_cache(maxsize=16)
 def state_space(product: Product, tls: int) -> StateSpace:
     """The (cached) dense state space of a product on ``tls`` TLs.
@@ -380,8 +385,7 @@ def state_space(product: Product, tls: int) -> StateSpace:
     Raises:
         ConfigError: beyond :data:`MAX_DENSE_STATES` states (checked before enumerating).
     """
-    validate_tls(tls)
-    size = count_feasible(product) * (product.n_parts + 1) ** tls
+    size = state_count(product, tls)
     if size > MAX_DENSE_STATES:
         raise ConfigError(
             f"{size:,} states for c = {tls} and {product.n_parts} parts are more than a "

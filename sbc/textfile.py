@@ -120,6 +120,18 @@ def parse_json(text: str, source: str, error: type[InputError]) -> Any:
         raise error(f"{source}: not valid JSON ({' '.join(str(exc).split())[:200]})") from None
 
 
+def json_safe(value: Any) -> Any:
+    """``value`` ready for strict JSON: a non-finite float (JSON has no such number)
+    becomes None, in nested dicts, lists and tuples too."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    return value
+
+
 def check_keys(
     table: Any,
     allowed: Iterable[str],

@@ -21,6 +21,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from sbc.errors import SBCError
+from sbc.textfile import json_safe
 
 #: Subcommand name -> module under sbc.cli (imported lazily: fast --help, and a
 #: command whose optional dependency is missing does not break the others).
@@ -84,17 +85,6 @@ def format_value(value: Any) -> str:
     return str(value)
 
 
-def _strict(value: Any) -> Any:
-    """JSON-ready: a non-finite float (no such number in JSON) becomes null."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _strict(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_strict(v) for v in value]
-    return value
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the process exit code."""
     parser, mods = build_parser()
@@ -111,7 +101,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     try:
         if args.json:
-            print(json.dumps(_strict(result), allow_nan=False))
+            print(json.dumps(json_safe(result), allow_nan=False))
         else:
             for key, value in result.items():
                 print(f"{key}: {format_value(value)}")

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 from typing import Any
 
+from sbc.atomic import make_folder
 from sbc.cli._common import CommandResult, non_negative
-from sbc.errors import ConfigError, OutputError
+from sbc.errors import ConfigError
 from sbc.product import validate_tls
 
 HELP = "learn the 3-TL module with multiple agents, run it in PyBullet, record a GIF"
@@ -46,13 +46,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
             f"--interface: unknown interface {args.interface!r}; expected one of "
             f"{', '.join(available_interfaces())}"
         )
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"--out {out}: exists and is not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"--out {out}: cannot make the folder ({exc.strerror})") from None
+    out = make_folder("--out", args.out)
     t0 = time.perf_counter()
     cm_path = out / "control_model.json"
     curve = out / "learning_curve.png"
