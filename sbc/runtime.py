@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from sbc.contracts import ControlModel, Interface, MotionPlan, ProcessModel
+from sbc.contracts import ControlModel, Interface, MotionPlan, ProcessModel, RunObserver
 from sbc.errors import (
     ConfigError,
     ControlModelError,
@@ -110,6 +110,7 @@ def run(
     seed: int,
     max_cycles: int = DEFAULT_MAX_CYCLES,
     on_cycle: Callable[[int, tuple[int, ...], int], None] | None = None,
+    observers: Sequence[RunObserver] = (),
 ) -> RunResult:
     """Run the control model on a connected interface until the target or ``max_cycles``.
 
@@ -121,6 +122,7 @@ def run(
         max_cycles: Maximum number of belt cycles; the run ends unassembled after them.
         on_cycle: Called as ``on_cycle(cycle, state, action)`` before each plan is sent
             (progress bars); ``action`` is ``STOP_ACTION`` for the final stop.
+        observers: :class:`sbc.contracts.RunObserver` objects (viewers, recorders).
 
     Returns:
         The :class:`RunResult`; ``assembled`` is False if ``max_cycles`` ran out.
@@ -144,6 +146,17 @@ def run(
     deviations: list[int] = []
     cycle = 0
     _call(0, "reset", lambda: interface.reset(seed))
+    for o in observers:
+        o.run_started(interface, seed)
+
+    def send(action: int, plan: MotionPlan) -> None:
+        if on_cycle is not None:
+            on_cycle(cycle, state, action)
+        t = float(_call(cycle, "sim_time_s", lambda: interface.sim_time_s))
+        for o in observers:
+            o.plan_started(cycle, state, action, plan, t)
+        _send(cycle, state, action, plan, interface, records, t)
+
     start_wall = time.perf_counter()
     while cycle < max_cycles:
         cycle += 1
@@ -154,9 +167,13 @@ def run(
             log.warning("cycle %d: observed state %s, expected %s", cycle, list(state), expected)
             deviations.append(cycle)
         joints = _call(cycle, "read_joint_state", interface.read_joint_state)
+        if observers:
+            now = float(_call(cycle, "sim_time_s", lambda: interface.sim_time_s))
+            for o in observers:
+                o.cell_observed(cycle, obs, state, joints, now)
         if is_target(product, state):
             plan = _plan(cycle, lambda js=joints: process_model.plan_stop(js))
-            _send(cycle, state, STOP_ACTION, plan, interface, records, on_cycle)
+            send(STOP_ACTION, plan)
             assembled = True
             break
         try:
@@ -176,13 +193,15 @@ def run(
         plan = _plan(
             cycle, lambda a=action, s=state, js=joints: process_model.plan_action(a, s, js)
         )
-        _send(cycle, state, action, plan, interface, records, on_cycle)
+        send(action, plan)
         _call(cycle, "advance_belt", interface.advance_belt)
         expected = tuple(int(x) for x in process_model.expected_state(state, action))
     wall = time.perf_counter() - start_wall
     sim = float(_call(cycle, "sim_time_s", lambda: interface.sim_time_s))
     if not assembled:
         log.warning("no assembly after %d cycles (state %s)", cycle, state)
+    for o in observers:
+        o.run_ended(assembled, cycle, sim)
     return RunResult(
         assembled=assembled,
         cycles=cycle,
@@ -202,14 +221,11 @@ def _send(
     plan: MotionPlan,
     interface: Interface,
     records: list[TaskRecord],
-    on_cycle: Callable[[int, tuple[int, ...], int], None] | None,
+    sim_time_s: float,
 ) -> None:
-    t = float(interface.sim_time_s)
     for task in plan.tasks:
-        records.append(TaskRecord(cycle, state, action, task, t))
+        records.append(TaskRecord(cycle, state, action, task, sim_time_s))
         log.info("cycle %d: state %s: action %d: %s", cycle, list(state), action, task.to_dict())
-    if on_cycle is not None:
-        on_cycle(cycle, state, action)
     _call(cycle, "execute", lambda: interface.execute(plan))
 
 

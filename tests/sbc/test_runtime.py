@@ -319,3 +319,40 @@ def test_cli_record_writes_small_gif_and_png(cm_file, capsys, tmp_path):
     with Image.open(tmp_path / "run_final.png") as im:
         assert im.size == (960, 360)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp files left
+
+
+def test_observers_see_every_cycle_in_order(pm, product):
+    from sbc.contracts import RunObserver
+
+    class Watcher(RunObserver):
+        def __init__(self):
+            self.events = []
+
+        def run_started(self, interface, seed):
+            self.events.append(("start", seed))
+
+        def cell_observed(self, cycle, obs, state, joints, sim_time_s):
+            self.events.append(("observed", cycle, state, sim_time_s))
+
+        def plan_started(self, cycle, state, action, plan, sim_time_s):
+            self.events.append(("plan", cycle, action, len(plan.tasks), sim_time_s))
+
+        def run_ended(self, assembled, cycles, sim_time_s):
+            self.events.append(("end", assembled, cycles))
+
+    watcher = Watcher()
+    with _spy(pm, seed=5) as iface:
+        result = runtime.run(Greedy(product, 3), pm, iface, seed=5, observers=[watcher])
+    ev = watcher.events
+    assert ev[0] == ("start", 5) and ev[-1] == ("end", True, result.cycles)
+    body = ev[1:-1]
+    assert [e[0] for e in body] == ["observed", "plan"] * result.cycles
+    assert [e[1] for e in body[::2]] == list(range(1, result.cycles + 1))
+    assert body[-1][2] == STOP_ACTION  # the last plan is the stop
+    times = [e[-1] for e in body]
+    assert times == sorted(times)  # the clock never runs backwards
+    first = {}
+    for r in result.log:
+        first.setdefault(r.cycle, r.state)
+    logged = [first[c] for c in range(1, result.cycles + 1)]
+    assert [e[2] for e in body[::2]] == logged
