@@ -22,7 +22,7 @@ from sbc.contracts import (
     ReportsPartPoses,
     RobotSpec,
     TrajectorySegment,
-    check_segment_start,
+    check_segment,
 )
 from sbc.errors import ConfigError, InterfaceError
 from sbc.feed import PartFeed, shift_belt
@@ -105,7 +105,7 @@ class KinematicInterface(Interface, ReportsPartPoses):
 
     def execute_segment(self, segment: TrajectorySegment) -> None:
         self._check()
-        check_segment_start(segment, self._names, self._q)
+        check_segment(segment, self.robot, self._q)
         q1, _, _ = segment.sample(segment.duration_s)
         self._q = np.asarray(q1, dtype=float).copy()
         self._t += float(segment.duration_s)

@@ -49,7 +49,7 @@ from sbc.contracts import (
     ReportsPartPoses,
     RobotSpec,
     TrajectorySegment,
-    check_segment_start,
+    check_segment,
 )
 from sbc.errors import ConfigError, ConnectionLostError, InterfaceError
 from sbc.feed import PartFeed
@@ -61,6 +61,10 @@ log = logging.getLogger("sbc.interfaces.pybullet")
 SETTLE_TOL_RAD = 1e-4
 #: ... or at most this long [s].
 SETTLE_MAX_S = 0.25
+#: A segment whose end point is still farther than this [rad] after settling has not been
+#: reached (a blocked joint, too little force): an error, never success. Settled joints
+#: end within ~3e-4 rad.
+REACH_TOL_RAD = 5e-3
 
 # Collision groups: environment (belt, table) and parts; the robot collides with nothing.
 _ENV, _PART = 1, 2
@@ -396,7 +400,7 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses):
     def execute_segment(self, segment: TrajectorySegment) -> None:
         self._c()
         try:
-            check_segment_start(segment, self._names, self._q())
+            check_segment(segment, self.robot, self._q())
             duration = float(segment.duration_s)
             n = int(math.ceil(duration / self.dt - 1e-9))
             for i in range(1, n + 1):
@@ -412,8 +416,18 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses):
                 if float(np.max(np.abs(self._q() - self._target))) <= SETTLE_TOL_RAD:
                     break
                 self._step()
+            # Report what was measured, not what was commanded.
+            q_end = self._q()
+            k = int(np.argmax(np.abs(q_end - self._target)))
         except pb.error as exc:
             raise InterfaceError(f"pybullet: execute_segment: {exc}") from None
+        off = abs(float(q_end[k] - self._target[k]))
+        if not off <= REACH_TOL_RAD:
+            raise InterfaceError(
+                f"pybullet: segment end not reached: joint {self._names[k]} is at "
+                f"{q_end[k]:.4f} rad, target {self._target[k]:.4f} rad (off by {off:.4f} > "
+                f"{REACH_TOL_RAD} rad)"
+            )
 
     def tcp_pose(self) -> np.ndarray:
         """Measured world pose of the TCP."""

@@ -61,3 +61,17 @@ class InterfaceError(SBCError):
 
 class ConnectionLostError(InterfaceError):
     """The connection to the robot backend (simulator, controller) was lost."""
+
+
+class SegmentError(InterfaceError):
+    """A trajectory segment does not fit the robot, whatever its state: other joints, too
+    long, or outside the position or velocity limits (:func:`sbc.contracts.check_segment`).
+
+    Attributes:
+        field: What does not fit: ``joint_names``, ``times``, ``positions`` or
+            ``velocities`` (a controller names the argument it came in).
+    """
+
+    def __init__(self, message: str, field: str = "") -> None:
+        super().__init__(message)
+        self.field = field
