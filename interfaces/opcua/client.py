@@ -11,38 +11,57 @@ raise :class:`~sbc.errors.ConnectionLostError` (after that every call fails fast
 ``close()``/``connect()``); a refused login, a missing model or a command the controller
 refuses raise :class:`~sbc.errors.InterfaceError` with the controller's ``LastError``.
 
-The seed: the server's backend owns the part feed. ``connect()`` calls the controller's
-``Reset(seed)``, which rebuilds the cell with this client's seed, so ``sbc run --seed S``
-gives the same run as a direct backend. With ``reset=False`` the client attaches to the
-cell as it is and requires the controller's ``Seed`` to equal its own.
+The seed: the server's backend owns the part feed. ``reset(seed)`` calls the
+controller's ``Reset(seed)``, which rebuilds the cell with this client's seed, so ``sbc
+run --seed S`` gives the same run as a direct backend. With ``reset=False`` the client
+attaches to the cell as it is and requires the controller's ``Seed`` to equal its own.
+
+The robot: the controller is the authority on its robot. At connect the client reads its
+joint names and limits (``JointNames``, ``LowerLimits``, ``UpperLimits``,
+``MaxVelocities``), requires the joint names to be the process model's, and checks every
+segment against the *controller's* limits before sending it (the controller checks again).
+
+Trust: with a trust list (``server_cert`` and/or ``trust_dir``) the server's certificate
+must be in it before anything secret is sent (both security modes: the password is
+encrypted with that certificate); ``sign-encrypt`` requires one.
 """
 
 from __future__ import annotations
 
 import asyncio
 import concurrent.futures
-import contextlib
+import dataclasses
 import logging
 import math
-import threading
 from collections.abc import Coroutine, Sequence
 from typing import Any
 
 from interfaces.opcua import model as m
+from interfaces.opcua.loop import LoopThread
 from interfaces.opcua.security import (
+    CERT_FILES,
     CLIENT_APPLICATION_URI,
+    TrustList,
+    check_cert_dir,
     client_credentials,
-    ephemeral_certificate,
+    describe_certificate,
+    load_identity,
 )
-from sbc.contracts import CellObservation, Interface, JointState, TrajectorySegment
+from sbc.contracts import (
+    CellObservation,
+    Interface,
+    JointState,
+    TrajectorySegment,
+    check_segment_limits,
+)
 from sbc.errors import ConfigError, ConnectionLostError, InterfaceError, SBCError
 from sbc.feed import check_seed
 
 log = logging.getLogger("sbc.interfaces.opcua.client")
 
 #: Security modes of the channel: ``none`` (the password token is still RSA-encrypted
-#: with the server's certificate) or ``sign-encrypt`` (Basic256Sha256, ephemeral client
-#: certificate).
+#: with the server's certificate) or ``sign-encrypt`` (Basic256Sha256; the server's
+#: certificate must be trusted).
 SECURITY_MODES = ("none", "sign-encrypt")
 
 #: Interval of asyncua's keep-alive probe [s] (see ``_aconnect``).
@@ -77,46 +96,6 @@ _REFUSED = {
 }
 
 
-class _LoopThread:
-    """A private asyncio loop in a daemon thread; :meth:`run` blocks with a timeout."""
-
-    def __init__(self) -> None:
-        self.loop = asyncio.new_event_loop()
-        self.thread = threading.Thread(
-            target=self.loop.run_forever, name="sbc-opcua-client", daemon=True
-        )
-        self.thread.start()
-
-    def run(self, coro: Coroutine[Any, Any, Any], timeout_s: float) -> Any:
-        """Run ``coro`` on the loop; raise ``TimeoutError`` after ``timeout_s``."""
-        fut = asyncio.run_coroutine_threadsafe(asyncio.wait_for(coro, timeout_s), self.loop)
-        try:
-            # The inner wait_for cancels the coroutine; this outer bound only guards
-            # against a loop that no longer runs at all.
-            return fut.result(timeout_s + 2.0)
-        except concurrent.futures.TimeoutError:
-            fut.cancel()
-            raise asyncio.TimeoutError from None
-
-    def stop(self) -> None:
-        """Cancel what still runs (asyncua's watchdogs), stop and close the loop."""
-
-        async def cancel_all() -> None:
-            me = asyncio.current_task()
-            tasks = [t for t in asyncio.all_tasks() if t is not me]
-            for t in tasks:
-                t.cancel()
-            await asyncio.gather(*tasks, return_exceptions=True)
-
-        if self.loop.is_running():
-            with contextlib.suppress(Exception):
-                asyncio.run_coroutine_threadsafe(cancel_all(), self.loop).result(2.0)
-            self.loop.call_soon_threadsafe(self.loop.stop)
-            self.thread.join(2.0)
-        if not self.loop.is_running():
-            self.loop.close()
-
-
 class OpcUaInterface(Interface):
     """A robot cell behind an OPC UA controller (``--interface opcua``).
 
@@ -135,9 +114,14 @@ class OpcUaInterface(Interface):
         reset: ``reset(seed)`` calls the controller's ``Reset(seed)`` (default); False
             attaches to the running cell and requires its seed to be ``seed``.
         security: ``none`` or ``sign-encrypt`` (see :data:`SECURITY_MODES`).
+        server_cert: The server's certificate file (DER or PEM): trusted.
+        trust_dir: A folder of trusted server certificates.
+        cert_dir: Folder of this client's certificate and key (made on first use), for
+            servers that trust client certificates; None: an ephemeral one.
 
     Raises:
-        ConfigError: for a bad endpoint, timeout, rate, security mode or credentials.
+        ConfigError: for a bad endpoint, timeout, rate, security mode, credentials or
+            certificate file or folder, or ``sign-encrypt`` without a trust list.
     """
 
     name = "opcua"
@@ -156,6 +140,9 @@ class OpcUaInterface(Interface):
         rate_hz: float = m.DEFAULT_RATE_HZ,
         reset: bool = True,
         security: str = "none",
+        server_cert: str | None = None,
+        trust_dir: str | None = None,
+        cert_dir: str | None = None,
     ) -> None:
         self.host, self.port = m.parse_endpoint(endpoint)
         if not (isinstance(timeout_s, (int, float)) and math.isfinite(timeout_s) and timeout_s > 0):
@@ -168,6 +155,20 @@ class OpcUaInterface(Interface):
             raise ConfigError(
                 f"--security: expected one of {', '.join(SECURITY_MODES)}, got {security!r}"
             )
+        self.trust = (
+            TrustList(
+                [server_cert] if server_cert is not None else [],
+                [trust_dir] if trust_dir is not None else [],
+            )
+            if server_cert is not None or trust_dir is not None
+            else None
+        )
+        if security == "sign-encrypt" and self.trust is None:
+            raise ConfigError(
+                "--security sign-encrypt: give --server-cert FILE or --trust-dir DIR (an "
+                "encrypted channel to an unverified server protects nothing)"
+            )
+        self.cert_dir = check_cert_dir(cert_dir)
         self.endpoint = m.format_endpoint(self.host, self.port)
         self.product = product
         self.tls = int(cell.tls)
@@ -177,16 +178,21 @@ class OpcUaInterface(Interface):
         self.reset_cell = bool(reset)
         self._controller_seed: int | None = None
         self.security = security
+        self._robot = robot
         self._names = tuple(robot.joint_names)
         self._robot_name = str(getattr(robot, "name", "") or "")
         self._credentials = client_credentials(user, password, password_file)
         #: Requests sent to the controller since construction (benchmarks).
         self.round_trips = 0
-        self._loop: _LoopThread | None = None
+        #: The controller's robot (the process model's, with the controller's limits).
+        self.controller_robot: Any = None
+        self._loop: LoopThread | None = None
         self._client: Any = None
         self._nodes: dict[str, Any] = {}
         self._axes: list[tuple[Any, Any]] = []
         self._broken: str | None = None
+        self._untrusted: bytes | None = None
+        self._client_cert: bytes | None = None
 
     # -- lifecycle -------------------------------------------------------------------
     def connect(self) -> None:
@@ -201,7 +207,7 @@ class OpcUaInterface(Interface):
             return
         self.close()
         m.require_asyncua()
-        self._loop = _LoopThread()
+        self._loop = LoopThread("sbc-opcua-client")
         try:
             # Connecting takes several round trips (and a key for sign-encrypt).
             self._run(self._aconnect(), 3 * self.timeout_s, "connect")
@@ -210,7 +216,12 @@ class OpcUaInterface(Interface):
             raise
 
     def close(self) -> None:
-        """End the session and stop the loop thread (idempotent, never raises)."""
+        """End the session and stop the loop thread (idempotent, never raises).
+
+        The socket is closed even when the goodbye fails (a server busy with a segment
+        answers nothing else on the connection): a closed connection is what makes the
+        controller stop the motion and release the control lease.
+        """
         self.seed = None
         loop, client = self._loop, self._client
         self._loop, self._client = None, None
@@ -223,6 +234,15 @@ class OpcUaInterface(Interface):
                 loop.run(client.disconnect(), min(self.timeout_s, 2.0))
             except BaseException as exc:  # the server may be gone; nothing to save
                 log.debug("disconnect: %r", exc)
+        if client is not None:
+
+            async def drop() -> None:
+                client.disconnect_socket()
+
+            try:
+                loop.run(drop(), 1.0)
+            except BaseException as exc:
+                log.debug("disconnect_socket: %r", exc)
         loop.stop()
 
     # -- plumbing --------------------------------------------------------------------
@@ -253,6 +273,32 @@ class OpcUaInterface(Interface):
         where = f"opcua {self.endpoint}: {what}"
         if isinstance(exc, ua.UaStatusCodeError):
             name = ua.StatusCode(exc.code).name
+            if name == "BadCertificateUntrusted" and self._untrusted is not None:
+                assert self.trust is not None
+                return InterfaceError(
+                    f"{where}: the server's certificate ({describe_certificate(self._untrusted)})"
+                    f" is not trusted; if it is your controller's ('sbc serve' prints its "
+                    f"thumbprint), {self.trust.where()} (its --cert-dir holds "
+                    f"{CERT_FILES['server'][0]})"
+                )
+            if name == "BadCertificateUntrusted":
+                mine = describe_certificate(self._client_cert) if self._client_cert else "none"
+                hint = (
+                    f"copy {self.cert_dir / CERT_FILES['client'][0]} into the server's --trust-dir"
+                    if self.cert_dir is not None
+                    else "give this client a --cert-dir and copy its "
+                    f"{CERT_FILES['client'][0]} into the server's --trust-dir"
+                )
+                return InterfaceError(
+                    f"{where}: the controller does not trust this client's certificate "
+                    f"({mine}) ({name}); {hint}"
+                )
+            if name in ("BadSecurityPolicyRejected", "BadSecurityModeRejected"):
+                return InterfaceError(
+                    f"{where}: the controller refuses this channel ({name}); it may accept "
+                    "only --security sign-encrypt with a client certificate it trusts "
+                    "(--cert-dir)"
+                )
             if name in _REFUSED:
                 who = (
                     f"user {self._credentials.user!r}" if self._credentials else "anonymous client"
@@ -277,32 +323,73 @@ class OpcUaInterface(Interface):
             return ConnectionLostError(f"{where}: connection lost ({reason})")
         return InterfaceError(f"{where}: {type(exc).__name__}: {exc}")
 
-    def _call(
-        self, obj: str, method: str, args: Sequence[Any], what: str, timeout_s: float
+    def call_method(
+        self, method: str, args: Sequence[Any] = (), timeout_s: float | None = None
     ) -> None:
-        """Call ``obj.method(*args)``; a Bad result raises with the controller's LastError."""
-        self._run(self._acall(obj, method, args, what), timeout_s, what)
+        """Call the model's method ``method`` (a key of :data:`~interfaces.opcua.model.
+        NODES`, e.g. ``"close"``) with ``args`` (``ua.Variant`` objects) as they are.
 
-    async def _acall(self, obj: str, method: str, args: Sequence[Any], what: str) -> None:
+        For the contract's own calls, diagnostics and tests; a Bad result raises with the
+        controller's ``LastError``.
+
+        Raises:
+            InterfaceError: if the controller refuses (``ConnectionLostError`` if it or
+                its backend is gone).
+        """
+        self._require(run=False)
+        row = m.node(method)
+        self._run(
+            self._acall(row, args),
+            self.timeout_s if timeout_s is None else timeout_s,
+            row.label,
+        )
+
+    async def _acall(self, row: m.Node, args: Sequence[Any]) -> None:
         from asyncua import ua
 
+        parent = m.parent_of(row)
+        assert parent is not None
         req = ua.CallMethodRequest()
-        req.ObjectId = self._nodes[obj]
-        req.MethodId = self._nodes[method]
+        req.ObjectId = self._nodes[parent.key]
+        req.MethodId = self._nodes[row.key]
         req.InputArguments = list(args)
         self.round_trips += 1
         res = (await self._client.uaclient.call([req]))[0]
         if res.StatusCode.is_good():
             return
         name = res.StatusCode.name
-        self.round_trips += 1
-        detail = await self._read([self._nodes["error"]])
-        message = str(detail[0] or name)
+        where = f"opcua {self.endpoint}"
+        if name == "BadShutdown":
+            # The server is going down: no time to ask it why.
+            self._broken = name
+            raise ConnectionLostError(
+                f"{where}: {row.label}: the controller is shutting down; the server is "
+                f"stopping ({name})"
+            )
+        if name == "BadLocked":
+            # Another session holds the control lease; LastError is that session's.
+            owner = await self._detail("owner")
+            raise InterfaceError(
+                f"{where}: {row.label} refused: the controller is commanded by "
+                f"{owner or 'another client'}; this client may only read until that one "
+                f"disconnects ({name})"
+            )
+        message = await self._detail("error") or row.label
         if name == "BadNoCommunication":
             # The server is up but its backend (simulator, drive) lost its connection.
             self._broken = message
-            raise ConnectionLostError(f"opcua {self.endpoint}: controller: {message} ({name})")
-        raise InterfaceError(f"opcua {self.endpoint}: controller refused {message} ({name})")
+            raise ConnectionLostError(f"{where}: controller: {message} ({name})")
+        raise InterfaceError(f"{where}: controller refused {message} ({name})")
+
+    async def _detail(self, key: str) -> str:
+        """The string variable ``key`` (LastError, ControlOwner) that explains a Bad
+        result; "" if it cannot be read (the status code still says what happened)."""
+        try:
+            (value,) = await self._read([self._nodes[key]])
+        except Exception as exc:
+            log.debug("reading %s after a Bad result: %r", key, exc)
+            return ""
+        return str(value or "")
 
     async def _read(self, nodes: Sequence[Any]) -> list[Any]:
         """Values of ``nodes`` (NodeIds) in one Read request."""
@@ -374,19 +461,24 @@ class OpcUaInterface(Interface):
         client.application_uri = CLIENT_APPLICATION_URI
         client.name = client.description = "SBC opcua interface"
         client.session_timeout = 600_000  # ms
+        if self.trust is not None:
+            # Runs on CreateSession, before ActivateSession sends the password.
+            client.certificate_validator = self._validate_server
         if self._credentials is not None:
             client.set_user(self._credentials.user)
             client.set_password(self._credentials.password)
         if self.security == "sign-encrypt":
             from cryptography.hazmat.primitives import serialization
 
-            cert, key = await asyncio.get_running_loop().run_in_executor(
-                None, lambda: ephemeral_certificate(CLIENT_APPLICATION_URI, self.host, server=False)
+            identity = await asyncio.get_running_loop().run_in_executor(
+                None,
+                lambda: load_identity(self.cert_dir, "client", CLIENT_APPLICATION_URI, self.host),
             )
+            self._client_cert = identity.der
             await client.set_security(
                 security_policies.SecurityPolicyBasic256Sha256,
-                cert.public_bytes(serialization.Encoding.DER),
-                key.private_bytes(
+                identity.der,
+                identity.key.private_bytes(
                     serialization.Encoding.DER,
                     serialization.PrivateFormat.PKCS8,
                     serialization.NoEncryption(),
@@ -394,8 +486,8 @@ class OpcUaInterface(Interface):
                 mode=ua.MessageSecurityMode.SignAndEncrypt,
             )
         self.round_trips += 4  # hello, channel, session create + activate
-        await client.connect()
         self._client = client
+        await client.connect()
         self.round_trips += 1
         namespaces = await client.get_namespace_array()
         if m.NAMESPACE_URI not in namespaces:
@@ -405,35 +497,22 @@ class OpcUaInterface(Interface):
             )
         ns = namespaces.index(m.NAMESPACE_URI)
         robot = await self._find_robot(ns)
-        rp = m.robot_path(robot)
-        nodes = await self._resolve(
+        # Every node of the table but the per-axis ones (the joints are not known yet).
+        self._nodes = await self._resolve(
             ns,
             {
-                "joint_names": (*rp, m.PARAMETER_SET, m.V_JOINT_NAMES),
-                "state": (*rp, m.PARAMETER_SET, m.V_STATE),
-                "trajectory": (*rp, m.M_EXECUTE_TRAJECTORY),
-                "robot": rp,
-                "gripper": (*rp, m.GRIPPER),
-                "open": (*rp, m.GRIPPER, m.M_OPEN),
-                "close": (*rp, m.GRIPPER, m.M_CLOSE),
-                "held": (*rp, m.GRIPPER, m.PARAMETER_SET, m.V_HELD_PART),
-                "controller": m.CONTROLLER_PATH,
-                "reset": (*m.CONTROLLER_PATH, m.M_RESET),
-                "seed": (*m.CONTROLLER_PATH, m.PARAMETER_SET, m.V_SEED),
-                "error": (*m.CONTROLLER_PATH, m.PARAMETER_SET, m.V_LAST_ERROR),
-                "backend": (*m.CONTROLLER_PATH, m.PARAMETER_SET, m.V_BACKEND),
-                "n_parts": (*m.CELL_PATH, m.PARAMETER_SET, m.V_NUM_PARTS),
-                "n_tls": (*m.CELL_PATH, m.PARAMETER_SET, m.V_NUM_TLS),
-                "belt": m.BELT_PATH,
-                "advance": (*m.BELT_PATH, m.M_ADVANCE),
-                "tl": (*m.BELT_PATH, m.PARAMETER_SET, m.V_TL_PARTS),
-                "mounted": (*m.STATION_PATH, m.PARAMETER_SET, m.V_MOUNTED_PARTS),
-                "time": (*m.CLOCK_PATH, m.PARAMETER_SET, m.V_SIM_TIME),
+                row.key: row.concrete(robot)
+                for row in m.NODES
+                if not row.per_joint and row.kind != m.FOLDER
             },
         )
-        self._nodes = nodes
-        names, n_parts, n_tls, seed = await self._read(
-            [nodes["joint_names"], nodes["n_parts"], nodes["n_tls"], nodes["seed"]]
+        nodes = self._nodes
+        names, lower, upper, vmax, n_parts, n_tls, seed = await self._read(
+            [
+                nodes[k]
+                for k in ("joint_names", "lower", "upper", "max_velocity", "n_parts", "n_tls")
+            ]
+            + [nodes["seed"]]
         )
         names = tuple(names or ())
         if names != self._names:
@@ -447,32 +526,76 @@ class OpcUaInterface(Interface):
                 f"{n_tls} TLs, the control model {self.product.n_parts} and {self.tls} "
                 f"(start 'sbc serve' with the same --product and --tls)"
             )
+        self.controller_robot = self._controller_robot(names, lower, upper, vmax)
         axes = await self._resolve(
             ns,
             {
-                f"{kind}:{j}": (*m.axis_path(robot, j), var)
+                row.concrete_key(j): row.concrete(robot, j)
+                for row in (m.node("q"), m.node("dq"))
                 for j in names
-                for kind, var in (("q", m.V_ACTUAL_POSITION), ("dq", m.V_ACTUAL_SPEED))
             },
         )
         self._axes = [(axes[f"q:{j}"], axes[f"dq:{j}"]) for j in names]
         self._controller_seed = seed
+
+    def _controller_robot(self, names: tuple[str, ...], lower: Any, upper: Any, vmax: Any) -> Any:
+        """The process model's robot with the controller's limits (the controller is the
+        authority on them); a difference is worth one warning."""
+        limits = {}
+        for field, values in (
+            ("lower_rad", lower),
+            ("upper_rad", upper),
+            ("max_velocity_rad_s", vmax),
+        ):
+            got = tuple(float(v) for v in (values or ()))
+            if len(got) != len(names) or not all(math.isfinite(v) for v in got):
+                raise InterfaceError(
+                    f"opcua {self.endpoint}: the controller's {field} {got} do not fit its "
+                    f"{len(names)} joints"
+                )
+            limits[field] = got
+            mine = tuple(float(v) for v in getattr(self._robot, field))
+            if any(abs(a - b) > 1e-9 for a, b in zip(got, mine, strict=True)):
+                log.warning(
+                    "opcua %s: the controller's %s %s differ from the process model's %s; "
+                    "the controller's apply",
+                    self.endpoint,
+                    field,
+                    got,
+                    mine,
+                )
+        return dataclasses.replace(self._robot, joint_names=names, **limits)
+
+    async def _validate_server(self, certificate: Any, description: Any) -> None:
+        """asyncua's CreateSession hook: refuse a server certificate not in the trust list
+        (before ActivateSession sends the password)."""
+        from asyncua import ua
+        from asyncua.common.utils import ServiceError
+        from cryptography.hazmat.primitives import serialization
+
+        assert self.trust is not None
+        der = certificate.public_bytes(serialization.Encoding.DER)
+        if self.trust.problem(der) is not None:
+            self._untrusted = der
+            raise ServiceError(ua.StatusCodes.BadCertificateUntrusted)
 
     def reset(self, seed: int) -> None:
         """Start a run: the controller's ``Reset(seed)`` rebuilds its cell (with
         ``reset=False``: the running cell must already run ``seed``).
 
         Raises:
-            ConfigError: (``reset=False``) if the controller runs another seed.
+            ConfigError: for a bad seed, or (``reset=False``) if the controller runs
+                another seed.
         """
         self._require(run=False)
+        seed = check_seed(seed, "--seed")
         self.seed = None
         if self.reset_cell:
             from asyncua import ua
 
-            args = [ua.Variant(check_seed(seed), ua.VariantType.Int64)]
+            args = [ua.Variant(seed, ua.VariantType.Int64)]
             # A reset rebuilds the cell (a simulator loads its robot): more than a call.
-            self._call("controller", "reset", args, "Reset", 3 * self.timeout_s)
+            self.call_method("reset", args, 3 * self.timeout_s)
         elif seed != self._controller_seed:
             raise ConfigError(
                 f"opcua {self.endpoint}: the controller's cell runs seed "
@@ -485,7 +608,7 @@ class OpcUaInterface(Interface):
         """The motion device to drive: the one named like the robot, else the only one."""
         from asyncua import ua
 
-        found = await self._resolve(ns, {"devices": (m.MOTION_DEVICE_SYSTEM, m.MOTION_DEVICES)})
+        found = await self._resolve(ns, {"devices": m.node("devices").path})
         devices = self._client.get_node(found["devices"])
         self.round_trips += 1
         descriptions = await devices.get_children_descriptions(nodeclassmask=ua.NodeClass.Object)
@@ -513,14 +636,19 @@ class OpcUaInterface(Interface):
         )
 
     def execute_segment(self, segment: TrajectorySegment) -> None:
+        """Send ``segment`` (sampled for the wire) to ``ExecuteTrajectory``.
+
+        Raises:
+            SegmentError: if it does not fit the controller's robot (checked here, before
+                sending; the start is checked by the controller, against its measured
+                joint state).
+            InterfaceError: if the controller refuses it or does not reach its end.
+        """
         self._require()
         from asyncua import ua
 
-        if tuple(segment.joint_names) != self._names:
-            raise InterfaceError(
-                f"segment joints {tuple(segment.joint_names)} do not match the robot's {self._names}"
-            )  # the start is checked by the controller, against its measured joint state
         wire = m.wire_segment(segment, self.rate_hz)
+        check_segment_limits(wire, self.controller_robot)
         names, times, positions, velocities = m.encode_segment(wire)
         dbl = ua.VariantType.Double
         args = [
@@ -529,24 +657,19 @@ class OpcUaInterface(Interface):
             ua.Variant(positions, dbl),
             ua.Variant(velocities, dbl),
         ]
-        self._call(
-            "robot",
-            "trajectory",
-            args,
-            m.M_EXECUTE_TRAJECTORY,
-            m.trajectory_timeout_s(self.timeout_s, wire.duration_s),
+        self.call_method(
+            "trajectory", args, m.trajectory_timeout_s(self.timeout_s, wire.duration_s)
         )
 
     def close_gripper(self, part: int) -> None:
         self._require()
         from asyncua import ua
 
-        args = [ua.Variant(int(part), ua.VariantType.Int32)]
-        self._call("gripper", "close", args, "Gripper.Close", self.timeout_s)
+        self.call_method("close", [ua.Variant(int(part), ua.VariantType.Int32)])
 
     def open_gripper(self) -> None:
         self._require()
-        self._call("gripper", "open", [], "Gripper.Open", self.timeout_s)
+        self.call_method("open")
 
     # -- cell ------------------------------------------------------------------------
     def observe(self) -> CellObservation:
@@ -561,7 +684,7 @@ class OpcUaInterface(Interface):
 
     def advance_belt(self) -> None:
         self._require()
-        self._call("belt", "advance", [], "Belt.Advance", self.timeout_s)
+        self.call_method("advance")
 
     @property
     def sim_time_s(self) -> float:
@@ -571,9 +694,18 @@ class OpcUaInterface(Interface):
 
     def controller_state(self) -> str:
         """The motion device's ``State`` (Idle, Moving, Error), for diagnostics."""
+        return str(self.read_variable("state"))
+
+    def read_variable(self, key: str) -> Any:
+        """The value of the model's variable ``key`` (e.g. ``"error"``, ``"owner"``)."""
         self._require(run=False)
-        (s,) = self._run(self._read([self._nodes["state"]]), self.timeout_s, "State")
-        return str(s)
+        (value,) = self._run(self._read([self._nodes[key]]), self.timeout_s, m.node(key).name)
+        return value
+
+    def abort(self) -> None:
+        """Call ``Abort()``: stop the controller's running motion (needs no control lease;
+        from another connection than the one waiting for the motion)."""
+        self.call_method("abort")
 
     def _require(self, run: bool = True) -> None:
         if self._loop is None or not self._nodes:

@@ -7,24 +7,36 @@ Decisions (see ``docs/opcua.md``):
 - Passwords come from the environment (``SBC_OPCUA_PASSWORD``) or a password file
   (first line), never from a command-line argument (process lists show those). A server
   given no password generates a random one and prints it once to stderr.
-- The server makes an ephemeral self-signed certificate (in memory, new at every start)
-  so the password travels encrypted with its public key (RSA-OAEP) even on an unsigned
-  channel, and so clients may ask for a signed and encrypted channel (Basic256Sha256).
-- Nothing here logs, prints (except the generated password, once) or writes a secret.
+- Every application has a self-signed certificate: ephemeral (in memory, new at every
+  start) or, with ``--cert-dir DIR``, kept in ``DIR`` (made on first use; the folder is
+  0700, the key 0600). The password travels encrypted with the server's public key
+  (RSA-OAEP) even on an unsigned channel, and clients may ask for a signed and encrypted
+  channel (Basic256Sha256).
+- Trust is pinning: a :class:`TrustList` holds the peers' own certificates (files named
+  directly, and every ``*.der``/``*.pem``/``*.crt`` in trust folders, rescanned at each
+  check, so a certificate copied in takes effect without a restart). A peer is trusted
+  if its certificate is in the list, byte for byte, and has not expired. Certificates are
+  named by their SHA-256 thumbprint (:func:`thumbprint`).
+- Nothing here logs, prints (except the generated password, once) or writes a secret
+  (the private key goes only into the key file of ``--cert-dir``).
 """
 
 from __future__ import annotations
 
+import datetime
+import hashlib
 import hmac
 import logging
 import os
 import secrets
 import socket
 import stat
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from sbc.atomic import atomic_write_with
 from sbc.errors import ConfigError
 
 log = logging.getLogger("sbc.interfaces.opcua")
@@ -130,11 +142,15 @@ def server_credentials(
     return Credentials(name, secrets.token_urlsafe(16), generated=True)
 
 
-def make_user_manager(credentials: Credentials | None) -> Any:
+def make_user_manager(credentials: Credentials | None, trust: TrustList | None = None) -> Any:
     """An ``asyncua`` user manager: one user checked in constant time, or (None) anyone.
 
     Anonymous sessions get no user name and are refused when ``credentials`` is given
     (the server also stops advertising the anonymous token, so this is a second line).
+    With ``trust``, the session's secure channel must also be signed with a trusted
+    client certificate: asyncua hands over the *channel's* certificate here (its key
+    signed the ActivateSession request), so a client cannot present a trusted
+    certificate in CreateSession while holding the key of another.
     """
     from asyncua.crypto.permission_rules import User, UserRole
 
@@ -146,6 +162,14 @@ def make_user_manager(credentials: Credentials | None) -> Any:
             password: str | None = None,
             certificate: Any = None,
         ) -> Any:
+            if trust is not None:
+                der = _der(certificate)
+                if der is None or trust.problem(der) is not None:
+                    log.warning(
+                        "refused an OPC UA session: its channel is not signed with a trusted "
+                        "client certificate"
+                    )
+                    return None
             if credentials is None:
                 return User(role=UserRole.User, name=username or "anonymous")
             if username is None or password is None:
@@ -162,13 +186,16 @@ def make_user_manager(credentials: Credentials | None) -> Any:
     return _UserManager()
 
 
-def ephemeral_certificate(application_uri: str, host: str, *, server: bool) -> tuple[Any, Any]:
+def ephemeral_certificate(
+    application_uri: str, host: str, *, server: bool, days: int = 30
+) -> tuple[Any, Any]:
     """A fresh RSA-2048 key and self-signed application certificate, in memory only.
 
     Args:
         application_uri: The application URI (subjectAltName URI, as OPC UA requires).
         host: Host name or IP address for the subjectAltName.
         server: Server (True) or client (False) extended key usage.
+        days: Validity.
 
     Returns:
         ``(certificate, private_key)`` as ``cryptography`` objects.
@@ -190,6 +217,265 @@ def ephemeral_certificate(application_uri: str, host: str, *, server: bool) -> t
         names.append(x509.DNSName(host))
     usage = ExtendedKeyUsageOID.SERVER_AUTH if server else ExtendedKeyUsageOID.CLIENT_AUTH
     cert = cert_gen.generate_self_signed_app_certificate(
-        key, application_uri.rsplit(":", 1)[-1], {}, names, [usage], days=30
+        key, application_uri.rsplit(":", 1)[-1], {}, names, [usage], days=days
     )
     return cert, key
+
+
+# -- certificates and trust ---------------------------------------------------------------
+#: File names of an application's own certificate and key in its ``--cert-dir``.
+CERT_FILES = {
+    "server": ("server-cert.der", "server-key.pem"),
+    "client": ("client-cert.der", "client-key.pem"),
+}
+#: Validity of a certificate made for ``--cert-dir`` (ephemeral ones: 30 days).
+CERT_DAYS = 5 * 365
+#: File name endings read from a trust folder.
+TRUST_SUFFIXES = (".der", ".pem", ".crt", ".cer")
+
+
+def thumbprint(der: bytes) -> str:
+    """The SHA-256 thumbprint of a DER certificate: 64 hex digits (what messages show)."""
+    return hashlib.sha256(der).hexdigest()
+
+
+def short_thumbprint(der: bytes) -> str:
+    """The first 16 hex digits of :func:`thumbprint`, grouped (for one-line messages)."""
+    t = thumbprint(der)
+    return ":".join(t[i : i + 4] for i in range(0, 16, 4))
+
+
+def _der(cert: Any) -> bytes | None:
+    """DER bytes of a ``cryptography`` certificate, or of DER bytes themselves."""
+    if cert is None:
+        return None
+    if isinstance(cert, bytes | bytearray):
+        return bytes(cert)
+    from cryptography.hazmat.primitives import serialization
+
+    return cert.public_bytes(serialization.Encoding.DER)
+
+
+def _load_certificate(path: Path, flag: str) -> bytes:
+    """The DER bytes of the certificate in ``path`` (DER or PEM).
+
+    Raises:
+        ConfigError: naming ``flag`` and the file if it is unreadable or no certificate.
+    """
+    from cryptography import x509
+
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"{flag}: cannot read {str(path)!r}: {exc.strerror}") from None
+    try:
+        cert = (
+            x509.load_pem_x509_certificate(data)
+            if data.lstrip().startswith(b"-----BEGIN")
+            else x509.load_der_x509_certificate(data)
+        )
+    except ValueError:
+        raise ConfigError(
+            f"{flag}: {str(path)!r} is not an X.509 certificate (DER or PEM)"
+        ) from None
+    return _der(cert)  # type: ignore[return-value]
+
+
+def _not_after(cert: Any) -> datetime.datetime:
+    when = getattr(cert, "not_valid_after_utc", None)
+    if when is None:  # cryptography < 42
+        when = cert.not_valid_after.replace(tzinfo=datetime.timezone.utc)
+    return when
+
+
+def describe_certificate(der: bytes) -> str:
+    """``CN=..., SHA-256 abcd:...`` for one-line messages."""
+    from cryptography import x509
+
+    try:
+        subject = x509.load_der_x509_certificate(der).subject.rfc4514_string()
+    except ValueError:
+        subject = "unreadable certificate"
+    return f"{subject}, SHA-256 {short_thumbprint(der)}"
+
+
+class TrustList:
+    """The peers' certificates this application trusts (pinned, self-signed).
+
+    Args:
+        files: Certificates named directly (``--server-cert FILE``).
+        folders: Trust folders (``--trust-dir DIR``), rescanned at every check.
+        flags: How the command line names ``files`` and ``folders`` (for messages).
+
+    Raises:
+        ConfigError: for a missing or unreadable file or folder, or a file that holds no
+            certificate -- before anything connects.
+    """
+
+    def __init__(
+        self,
+        files: Sequence[str | os.PathLike[str]] = (),
+        folders: Sequence[str | os.PathLike[str]] = (),
+        *,
+        flags: tuple[str, str] = ("--server-cert", "--trust-dir"),
+    ) -> None:
+        self.flags = flags
+        self.files = [Path(f) for f in files]
+        self.folders = [Path(d) for d in folders]
+        self._pinned = {_load_certificate(f, flags[0]) for f in self.files}
+        for folder in self.folders:
+            if not folder.is_dir():
+                raise ConfigError(f"{flags[1]}: {str(folder)!r} is not a folder")
+        self.trusted()  # read every folder once now: a broken file fails here, not later
+
+    def trusted(self) -> set[bytes]:
+        """Every trusted certificate (DER), the folders read afresh."""
+        certs = set(self._pinned)
+        for folder in self.folders:
+            try:
+                entries = sorted(folder.iterdir())
+            except OSError as exc:
+                raise ConfigError(
+                    f"{self.flags[1]}: cannot read {str(folder)!r}: {exc.strerror}"
+                ) from None
+            for entry in entries:
+                if entry.suffix.lower() in TRUST_SUFFIXES and entry.is_file():
+                    certs.add(_load_certificate(entry, self.flags[1]))
+        return certs
+
+    def problem(self, der: bytes) -> str | None:
+        """None if ``der`` is trusted; else why not (one phrase)."""
+        from cryptography import x509
+
+        try:
+            trusted = self.trusted()
+        except ConfigError as exc:  # a file broke while running: trust nothing new
+            log.warning("%s", exc)
+            trusted = set(self._pinned)
+        if der not in trusted:
+            return "not in the trust list"
+        try:
+            expires = _not_after(x509.load_der_x509_certificate(der))
+        except ValueError:
+            return "unreadable"
+        if expires < datetime.datetime.now(datetime.timezone.utc):
+            return f"expired on {expires:%Y-%m-%d}"
+        return None
+
+    def where(self) -> str:
+        """Where trusted certificates go, for hints (``--trust-dir /x`` or ``--server-cert``)."""
+        if self.folders:
+            return f"copy it into {self.flags[1]} {self.folders[0]}"
+        return f"pass it as {self.flags[0]} FILE"
+
+
+@dataclass(frozen=True)
+class Identity:
+    """An application's own certificate and private key.
+
+    Attributes:
+        certificate: The ``cryptography`` certificate.
+        key: Its private key.
+        path: The certificate file (None: ephemeral, in memory only).
+    """
+
+    certificate: Any
+    key: Any = field(repr=False)
+    path: Path | None = None
+
+    @property
+    def der(self) -> bytes:
+        return _der(self.certificate)  # type: ignore[return-value]
+
+    def describe(self) -> str:
+        """``SHA-256 abcd:... (DIR/server-cert.der)`` or ``... (ephemeral)``."""
+        where = str(self.path) if self.path is not None else "ephemeral: new at every start"
+        return f"SHA-256 {thumbprint(self.der)} ({where})"
+
+
+def check_cert_dir(path: str | os.PathLike[str] | None, flag: str = "--cert-dir") -> Path | None:
+    """``path`` as a folder that exists or can be made (its parent exists).
+
+    Raises:
+        ConfigError: if it is a file, or its parent folder does not exist.
+    """
+    if path is None:
+        return None
+    folder = Path(path)
+    if folder.exists() and not folder.is_dir():
+        raise ConfigError(f"{flag}: {str(folder)!r} is not a folder")
+    parent = folder.parent if str(folder.parent) else Path(".")
+    if not folder.exists() and not parent.is_dir():
+        raise ConfigError(f"{flag}: cannot make {str(folder)!r}: {str(parent)!r} does not exist")
+    return folder
+
+
+def load_identity(
+    cert_dir: str | os.PathLike[str] | None,
+    role: str,
+    application_uri: str,
+    host: str,
+    flag: str = "--cert-dir",
+) -> Identity:
+    """The application's certificate: from ``cert_dir`` (made there on first use), or an
+    ephemeral one when ``cert_dir`` is None.
+
+    Args:
+        cert_dir: The folder, or None.
+        role: ``server`` or ``client`` (file names, key usage).
+        application_uri: The application URI (subjectAltName URI, as OPC UA requires).
+        host: Host name or IP address for the subjectAltName.
+        flag: How the command line names ``cert_dir``.
+
+    Raises:
+        ConfigError: if the folder cannot be made or written, or holds a certificate
+            without its key (or the reverse), or files that do not match.
+    """
+    from cryptography.hazmat.primitives import serialization
+
+    folder = check_cert_dir(cert_dir, flag)
+    if folder is None:
+        cert, key = ephemeral_certificate(application_uri, host, server=role == "server")
+        return Identity(cert, key)
+    cert_name, key_name = CERT_FILES[role]
+    cert_path, key_path = folder / cert_name, folder / key_name
+    try:
+        folder.mkdir(mode=0o700, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"{flag}: cannot make {str(folder)!r}: {exc.strerror}") from None
+    if folder.stat().st_mode & (stat.S_IRWXG | stat.S_IRWXO):
+        log.warning("certificate folder %s is accessible by group/others (chmod 700 it)", folder)
+    have = cert_path.exists(), key_path.exists()
+    if have == (True, True):
+        from cryptography import x509
+
+        try:
+            cert = x509.load_der_x509_certificate(cert_path.read_bytes())
+            key = serialization.load_pem_private_key(key_path.read_bytes(), password=None)
+        except (OSError, ValueError, TypeError) as exc:
+            raise ConfigError(
+                f"{flag}: cannot load {cert_name}/{key_name} in {folder}: {exc}"
+            ) from None
+        if cert.public_key().public_numbers() != key.public_key().public_numbers():
+            raise ConfigError(f"{flag}: {key_name} in {folder} is not the key of {cert_name}")
+        return Identity(cert, key, cert_path)
+    if have != (False, False):
+        present = cert_name if have[0] else key_name
+        raise ConfigError(
+            f"{flag}: {folder} holds {present} but not its partner; remove it to make a new pair"
+        )
+    cert, key = ephemeral_certificate(
+        application_uri, host, server=role == "server", days=CERT_DAYS
+    )
+    pem = key.private_bytes(
+        serialization.Encoding.PEM,
+        serialization.PrivateFormat.PKCS8,
+        serialization.NoEncryption(),
+    )
+    # The key first (inside the 0700 folder, then 0600): a certificate without its key
+    # would be refused at the next start, a key without a certificate likewise.
+    atomic_write_with(key_path, lambda fh: fh.write(pem))
+    os.chmod(key_path, 0o600)
+    atomic_write_with(cert_path, lambda fh: fh.write(_der(cert)))
+    log.info("made a certificate in %s", cert_path)
+    return Identity(cert, key, cert_path)

@@ -49,6 +49,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     opcua.add_argument(
         "--security", choices=["none", "sign-encrypt"], help="channel security (default none)"
     )
+    opcua.add_argument(
+        "--server-cert",
+        metavar="FILE",
+        help="trust this server certificate (DER/PEM; the server's --cert-dir holds it)",
+    )
+    opcua.add_argument(
+        "--trust-dir", metavar="DIR", help="trust the server certificates in this folder"
+    )
+    opcua.add_argument(
+        "--cert-dir",
+        metavar="DIR",
+        help="keep this client's certificate here (made on first use) for servers that "
+        "trust client certificates",
+    )
 
 
 #: Exit code of a run that ended without the assembly (documented in the README).
@@ -133,6 +147,9 @@ def _opcua_options(args: argparse.Namespace) -> dict[str, Any]:
         "password_file": ("--password-file", getattr(args, "password_file", None)),
         "timeout_s": ("--call-timeout", getattr(args, "call_timeout", None)),
         "security": ("--security", getattr(args, "security", None)),
+        "server_cert": ("--server-cert", getattr(args, "server_cert", None)),
+        "trust_dir": ("--trust-dir", getattr(args, "trust_dir", None)),
+        "cert_dir": ("--cert-dir", getattr(args, "cert_dir", None)),
     }
     given = {key: value for key, (_, value) in flags.items() if value is not None}
     if given and args.interface != "opcua":

@@ -6,21 +6,32 @@ information model of :mod:`interfaces.opcua.model` until Ctrl-C or SIGTERM; ``sb
 ``--endpoint`` says otherwise and, unless ``--insecure``, admits one user with a
 password from ``SBC_OPCUA_PASSWORD`` or ``--password-file`` (none given: a random one,
 printed once to stderr). See ``docs/opcua.md``.
+
+Stopping, as systemd expects of a service: the first SIGTERM or SIGINT stops gracefully
+(the running motion is aborted, clients get ``BadShutdown``, the backend closes; exit 0
+with the usual summary); if that takes longer than :data:`~interfaces.opcua.server.
+STOP_GRACE_S`, or a second signal comes, the process exits at once with
+:data:`EXIT_FORCED`, whatever the backend is doing.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
 import ipaddress
+import os
 import signal
 import sys
+import threading
 from typing import Any
 
 from sbc.errors import ConfigError
 
 HELP = "serve a cell backend as an OPC UA robot controller (virtual controller)"
+
+#: Exit code of a forced stop: the graceful stop did not finish in time (a backend stuck
+#: in a call) or a second SIGTERM/SIGINT came.
+EXIT_FORCED = 3
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -63,6 +74,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="accept any client, anonymous included (no password)",
     )
+    p.add_argument(
+        "--cert-dir",
+        metavar="DIR",
+        help="keep the server's certificate and key here (made on first start), so clients "
+        "can trust it; default: an ephemeral certificate, new at every start",
+    )
+    p.add_argument(
+        "--trust-dir",
+        metavar="DIR",
+        help="folder of trusted client certificates; given, only signed+encrypted channels "
+        "with one of them are accepted",
+    )
     p.add_argument("--gui", action="store_true", help="open the PyBullet GUI (needs a display)")
 
 
@@ -77,12 +100,14 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
 
     m.require_asyncua()
     from interfaces.opcua.security import server_credentials
-    from interfaces.opcua.server import CellServer, serve
+    from interfaces.opcua.server import STOP_GRACE_S, CellServer, serve
     from process_models import ProcessModel
+    from sbc.feed import check_seed
     from sbc.product import load_product, validate_tls
 
-    if args.seed < 0:
-        raise ConfigError(f"--seed: expected a non-negative integer, got {args.seed}")
+    # Every flag is checked before anything starts (a seed that does not fit the model's
+    # Int64 would otherwise surface as an internal error in every client).
+    seed = check_seed(args.seed, "--seed")
     if args.interface == "opcua":
         raise ConfigError("--interface: serve a cell backend (pybullet, kinematic), not opcua")
     if args.gui and args.interface != "pybullet":
@@ -105,10 +130,12 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         product=pm.product,
         cell=pm.cell_spec(),
         robot=pm.robot_spec(),
-        seed=args.seed,
+        seed=seed,
         endpoint=args.endpoint,
         credentials=credentials,
         backend_options={"gui": True} if args.gui else {},
+        cert_dir=args.cert_dir,
+        trust_dir=args.trust_dir,
     )
 
     def on_ready() -> None:
@@ -122,22 +149,29 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
             _say("warning: --insecure: any client can drive this cell, anonymous included")
             if not _loopback(host):
                 _say(f"warning: --insecure on {host}, reachable beyond this machine")
+        assert server.identity is not None
+        _say(f"server certificate {server.identity.describe()}")
+        if server.trust is not None:
+            _say(f"clients need --security sign-encrypt and a certificate in {args.trust_dir}")
         who = "no login" if credentials is None else f"user {credentials.user!r}"
         _say(
             f"listening on {server.endpoint} ({args.interface} cell, {tls} TLs, robot "
-            f"{pm.robot.name}, seed {args.seed}; {who}; Ctrl-C stops)"
+            f"{pm.robot.name}, seed {seed}; {who}; Ctrl-C stops)"
         )
 
-    async def main() -> None:
-        stop = asyncio.Event()
-        loop = asyncio.get_running_loop()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            # Not available off the main thread or on Windows: Ctrl-C still interrupts.
-            with contextlib.suppress(NotImplementedError, RuntimeError):
-                loop.add_signal_handler(sig, stop.set)
-        await serve(server, stop, on_ready)
+    disarm = _Disarm()
 
-    asyncio.run(main())
+    async def main() -> bool:
+        stop = asyncio.Event()
+        _install_stop_signals(asyncio.get_running_loop(), stop, STOP_GRACE_S, disarm)
+        return await serve(server, stop, on_ready)
+
+    try:
+        clean = asyncio.run(main())
+    finally:
+        disarm()
+    if not clean:
+        _force_exit("the backend did not stop in time; stopped by force")
     _say("stopped")
     return {
         "endpoint": server.endpoint,
@@ -145,6 +179,61 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         "calls": server.calls,
         "seed": server.seed,
     }
+
+
+class _Disarm:
+    """Undo :func:`_install_stop_signals` once the server has stopped: the deadline
+    timer, the alarm and the signal handlers."""
+
+    def __init__(self) -> None:
+        self.timer: threading.Timer | None = None
+        self.previous: dict[int, Any] = {}
+
+    def __call__(self) -> None:
+        if self.timer is not None:
+            self.timer.cancel()
+        if self.previous and hasattr(signal, "alarm"):
+            signal.alarm(0)
+        for sig, handler in self.previous.items():
+            signal.signal(sig, handler)
+        self.previous = {}
+
+
+def _install_stop_signals(
+    loop: asyncio.AbstractEventLoop, stop: asyncio.Event, grace_s: float, disarm: _Disarm
+) -> None:
+    """SIGTERM/SIGINT: the first stops gracefully, with a deadline; a second at once.
+
+    Plain ``signal.signal`` handlers, not the event loop's: they run in the main thread
+    between any two bytecodes, so they work whatever the loop is waiting for. The
+    deadline is a daemon timer thread (it needs no event loop), backed by ``alarm()``,
+    whose default action ends the process even if no Python code can run any more.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return  # signals reach only the main thread; an embedding caller stops us itself
+
+    def on_signal(signum: int, frame: Any) -> None:
+        name = signal.Signals(signum).name
+        if stop.is_set():
+            _force_exit(f"second {name}: stopped at once")
+        _say(f"{name}: stopping (at most {grace_s:g} s)")
+        disarm.timer = threading.Timer(
+            grace_s, _force_exit, (f"not stopped {grace_s:g} s after {name}; stopped by force",)
+        )
+        disarm.timer.daemon = True
+        disarm.timer.start()
+        if hasattr(signal, "alarm"):
+            signal.alarm(int(grace_s) + 2)
+        loop.call_soon_threadsafe(stop.set)
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        disarm.previous[sig] = signal.signal(sig, on_signal)
+
+
+def _force_exit(message: str) -> None:
+    """Exit now with :data:`EXIT_FORCED` (no cleanup: whatever hangs stays hung)."""
+    _say(message)
+    os._exit(EXIT_FORCED)
 
 
 def _say(message: str) -> None:

@@ -113,9 +113,12 @@ def test_conformance_over_opcua(seed, pm, kinematic_server):
     check_interface(iface, pm.product, tls=3, seed=seed, home_rad=pm.home_configuration_rad)
 
 
-def test_conformance_over_opcua_with_pybullet_behind(pm):
-    with _server("pybullet", pm, Credentials("sbc", PASSWORD)) as endpoint:
-        iface = _client(pm, endpoint, security="sign-encrypt")
+def test_conformance_over_opcua_with_pybullet_behind(pm, tmp_path):
+    server = _server("pybullet", pm, Credentials("sbc", PASSWORD), cert_dir=str(tmp_path))
+    with server as endpoint:
+        iface = _client(
+            pm, endpoint, security="sign-encrypt", server_cert=str(tmp_path / "server-cert.der")
+        )
         check_interface(iface, pm.product, tls=3, seed=3, home_rad=pm.home_configuration_rad)
 
 
@@ -159,7 +162,7 @@ def test_malformed_trajectory_is_a_bad_argument(pm, kinematic_server):
             ua.Variant([0.0], dbl),
         ]
         with pytest.raises(InterfaceError, match=r"2 samples x 7 joints.*BadInvalidArgument"):
-            iface._call("robot", "trajectory", args, "ExecuteTrajectory", 5.0)
+            iface.call_method("trajectory", args, 5.0)
 
 
 def test_mismatched_cell_is_refused_at_connect(product, kinematic_server):
@@ -252,13 +255,13 @@ def test_server_stopped_during_a_call_is_connection_lost(pm):
     iface = _client(pm, endpoint, password=None, timeout_s=5.0)
     iface.connect()
     iface.reset(0)
-    _Slow.hang_s = 1.0
+    _Slow.hang_s = 3.0  # longer than a stopping server waits for a running command
     try:
         threading.Timer(0.2, server.stop).start()
         start = time.perf_counter()
         with pytest.raises(ConnectionLostError, match="Belt.Advance: connection lost"):
             iface.advance_belt()
-        assert time.perf_counter() - start < 1.0  # not the timeout: the socket closed
+        assert time.perf_counter() - start < 2.9  # not the hang, not the timeout
     finally:
         _Slow.hang_s = 0.0
         iface.close()
