@@ -313,6 +313,13 @@ class OpcUaInterface(Interface):
                 self._broken = f"{name}"
                 return ConnectionLostError(f"{where}: connection lost ({name})")
             return InterfaceError(f"{where}: {name}")
+        if isinstance(exc, ua.UaError) and str(exc).startswith("No matching endpoints"):
+            # The controller offers no endpoint for our security mode (asyncua's words).
+            return InterfaceError(
+                f"{where}: the controller offers no endpoint with --security {self.security}; "
+                "it may accept only --security sign-encrypt with a client certificate it "
+                "trusts (--cert-dir)"
+            )
         if isinstance(exc, (ConnectionError, OSError, EOFError, asyncio.IncompleteReadError)):
             reason = " ".join(str(exc).split()) or type(exc).__name__
             self._broken = reason
@@ -475,15 +482,34 @@ class OpcUaInterface(Interface):
                 lambda: load_identity(self.cert_dir, "client", CLIENT_APPLICATION_URI, self.host),
             )
             self._client_cert = identity.der
+            policy = security_policies.SecurityPolicyBasic256Sha256
+            mode = ua.MessageSecurityMode.SignAndEncrypt
+            # Check the server's certificate before opening a channel to it: GetEndpoints
+            # on a temporary unsecured channel carries it and sends nothing of ours.
+            self.round_trips += 3
+            endpoints = await client.connect_and_get_server_endpoints()
+            offered = [
+                e for e in endpoints if e.SecurityMode == mode and e.SecurityPolicyUri == policy.URI
+            ]
+            if not offered:
+                raise InterfaceError(
+                    f"opcua {self.endpoint}: the controller offers no signed and encrypted "
+                    "(Basic256Sha256) endpoint"
+                )
+            server_der = _first_certificate(offered[0].ServerCertificate)
+            if self.trust is not None and self.trust.problem(server_der) is not None:
+                self._untrusted = server_der
+                raise ua.UaStatusCodeError(ua.StatusCodes.BadCertificateUntrusted)
             await client.set_security(
-                security_policies.SecurityPolicyBasic256Sha256,
+                policy,
                 identity.der,
                 identity.key.private_bytes(
                     serialization.Encoding.DER,
                     serialization.PrivateFormat.PKCS8,
                     serialization.NoEncryption(),
                 ),
-                mode=ua.MessageSecurityMode.SignAndEncrypt,
+                server_certificate=server_der,
+                mode=mode,
             )
         self.round_trips += 4  # hello, channel, session create + activate
         self._client = client
@@ -712,6 +738,21 @@ class OpcUaInterface(Interface):
             raise InterfaceError("opcua interface: not connected (call connect() first)")
         if run and self.seed is None:
             raise InterfaceError("opcua interface: no run started (call reset(seed) first)")
+
+
+def _first_certificate(chain: bytes | None) -> bytes:
+    """The first certificate (DER) of a DER chain, as an endpoint carries it."""
+    if not chain:
+        return b""
+    # A DER SEQUENCE: tag 0x30, then its length in short or long form.
+    if len(chain) < 2 or chain[0] != 0x30:
+        return bytes(chain)
+    first = chain[1]
+    if first < 0x80:
+        return bytes(chain[: 2 + first])
+    n = first & 0x7F
+    length = int.from_bytes(chain[2 : 2 + n], "big")
+    return bytes(chain[: 2 + n + length])
 
 
 def _alive(client: Any) -> bool:

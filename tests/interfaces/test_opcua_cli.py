@@ -3,6 +3,7 @@ direct backend; bad OPC UA flags are one-line errors."""
 
 from __future__ import annotations
 
+import re
 import secrets
 
 import pytest
@@ -41,7 +42,7 @@ def cm_file(product, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def endpoint(product):
+def controller(product, tmp_path_factory):
     pm = ProcessModel.create(product, 3, robot="panda")
     server = ServerThread(
         "kinematic",
@@ -51,9 +52,16 @@ def endpoint(product):
         seed=0,
         endpoint="opc.tcp://127.0.0.1:0",
         credentials=Credentials("cell-operator", PASSWORD),
+        cert_dir=str(tmp_path_factory.mktemp("controller-pki")),
     )
-    yield server.start()
+    server.start()
+    yield server
     server.stop()
+
+
+@pytest.fixture(scope="module")
+def endpoint(controller):
+    return controller.server.endpoint
 
 
 def _run(capsys, *argv):
@@ -113,3 +121,70 @@ def test_bad_opcua_flags_are_one_line_errors(capsys, cm_file, argv, needle):
     code, _, err = _run(capsys, "run", cm_file, *argv)
     assert code == 2 and needle in err and "Traceback" not in err
     assert "pw@" not in err
+
+
+def test_run_over_a_verified_encrypted_channel(capsys, monkeypatch, cm_file, controller):
+    monkeypatch.setenv("SBC_OPCUA_PASSWORD", PASSWORD)
+    code, remote, err = _run(
+        capsys, "run", cm_file, "--interface", "opcua", "--endpoint", controller.server.endpoint,
+        "--user", "cell-operator", "--security", "sign-encrypt",
+        "--server-cert", str(controller.server.cert_dir / "server-cert.der"),
+    )  # fmt: skip
+    assert code == 0, err
+    assert remote["assembled"] == "true"
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--record", "{tmp}/x.gif"], "--record: interface 'opcua' cannot render frames"),
+        (["--seed", str(2**64)], "--seed: expected an integer 0..9223372036854775807, got 1844"),
+        (["--seed", "-1"], "--seed: expected an integer"),
+        (["--security", "sign-encrypt"], "--security sign-encrypt: give --server-cert FILE"),
+        (["--server-cert", "{tmp}/missing.der"], "--server-cert: cannot read"),
+        (["--trust-dir", "{tmp}/missing"], "--trust-dir: .* is not a folder"),
+        (["--cert-dir", "{tmp}/no/such/dir"], "--cert-dir: cannot make"),
+        (["--max-cycles", "0"], "--max-cycles"),
+    ],
+)
+def test_bad_run_options_change_nothing_on_the_controller(
+    capsys, monkeypatch, cm_file, controller, tmp_path, argv, needle
+):
+    """Every option is checked before the client connects (let alone resets the cell)."""
+    monkeypatch.setenv("SBC_OPCUA_PASSWORD", PASSWORD)
+    calls, seed = controller.server.calls, controller.server.seed
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    code, _, err = _run(
+        capsys, "run", cm_file, "--interface", "opcua", "--endpoint",
+        controller.server.endpoint, "--user", "cell-operator", *argv,
+    )  # fmt: skip
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert re.search(needle, err) and "Traceback" not in err
+    assert (controller.server.calls, controller.server.seed) == (calls, seed)
+    assert controller.server._holder is None  # no session ever took control
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--seed", "99999999999999999999"], "--seed: expected an integer 0..9223372036854775807"),
+        (["--seed", "-3"], "--seed: expected an integer"),
+        (["--trust-dir", "{tmp}/missing"], "--trust-dir: .* is not a folder"),
+        (["--cert-dir", "{tmp}/no/such/dir"], "--cert-dir: cannot make"),
+        (["--endpoint", "opc.tcp://u:pw@127.0.0.1:0"], "--endpoint: credentials in the URL"),
+        (["--interface", "opcua"], "--interface: serve a cell backend"),
+    ],
+)
+def test_bad_serve_options_stop_before_anything_starts(capsys, monkeypatch, tmp_path, argv, needle):
+    from interfaces.opcua import server
+
+    async def never(self):
+        raise AssertionError("the server was started")
+
+    monkeypatch.setattr(server.CellServer, "start", never)
+    monkeypatch.setenv("SBC_OPCUA_PASSWORD", PASSWORD)
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    code = main(["serve", "--interface", "kinematic", "--endpoint", "opc.tcp://127.0.0.1:0", *argv])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert re.search(needle, err) and "pw@" not in err
