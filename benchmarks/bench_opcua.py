@@ -18,9 +18,12 @@ import argparse
 import os
 import re
 import secrets
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 from control_models.baseline import GreedyStrategy as Greedy
 from interfaces import create_interface
@@ -29,11 +32,11 @@ from sbc.product import default_product
 from sbc.runtime import run
 
 
-def start_server(backend: str, password: str) -> tuple[subprocess.Popen, str]:
+def start_server(backend: str, password: str, cert_dir: str) -> tuple[subprocess.Popen, str]:
     """``sbc serve`` in a subprocess; returns it and its endpoint once it listens."""
     env = dict(os.environ, SBC_OPCUA_PASSWORD=password, PYTHONUNBUFFERED="1")
     cmd = [sys.executable, "-m", "sbc.cli", "serve", "--interface", backend]
-    cmd += ["--endpoint", "opc.tcp://127.0.0.1:0"]
+    cmd += ["--endpoint", "opc.tcp://127.0.0.1:0", "--cert-dir", cert_dir]
     proc = subprocess.Popen(
         cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env
     )
@@ -56,7 +59,9 @@ def main() -> None:
     pm = ProcessModel.create(product, 3, robot="panda")
     cm = Greedy(product, 3)
     password = secrets.token_urlsafe(16)
-    proc, endpoint = start_server(args.backend, password)
+    # The server keeps its certificate here, so the client can trust it (sign-encrypt).
+    pki = tempfile.mkdtemp(prefix="sbc-bench-opcua-")
+    proc, endpoint = start_server(args.backend, password, pki)
     try:
         direct_wall = remote_wall = connect_wall = 0.0
         cycles = requests = 0
@@ -74,6 +79,7 @@ def main() -> None:
                 endpoint=endpoint,
                 password=password,
                 security=args.security,
+                server_cert=str(Path(pki) / "server-cert.der"),
                 rate_hz=args.rate_hz,
             )
             t0 = time.perf_counter()
@@ -98,6 +104,7 @@ def main() -> None:
     finally:
         proc.terminate()
         proc.wait(30)
+        shutil.rmtree(pki, ignore_errors=True)
     d = 1000 * direct_wall / cycles
     r = 1000 * remote_wall / cycles
     print(f"backend: {args.backend}")

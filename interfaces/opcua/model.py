@@ -121,18 +121,7 @@ def unece_unit_id(code: str) -> int:
     return uid
 
 
-# Browse paths from the Objects folder, as tuples of browse names. "<robot>" and
-# "<joint>" are filled in from the server's robot.
-def robot_path(robot: str) -> tuple[str, ...]:
-    """``MotionDeviceSystem/MotionDevices/<robot>``."""
-    return (MOTION_DEVICE_SYSTEM, MOTION_DEVICES, robot)
-
-
-def axis_path(robot: str, joint: str) -> tuple[str, ...]:
-    """``.../<robot>/Axes/<joint>/ParameterSet``."""
-    return (*robot_path(robot), AXES, joint, PARAMETER_SET)
-
-
+# Browse paths from the Objects folder, as tuples of browse names.
 CONTROLLER_PATH = (MOTION_DEVICE_SYSTEM, CONTROLLERS, CONTROLLER)
 CELL_PATH = (CELL,)
 BELT_PATH = (CELL, BELT)
@@ -492,7 +481,11 @@ def _argument(index: int, arg: Arg, variant: Any) -> Any:
     if arg.array:
         items = list(value) if value is not None else []
         kind = str if arg.vtype == "String" else float if arg.vtype == "Double" else int
-        for i, item in enumerate(items):
+        # A typed numeric array as asyncua decodes it holds only numbers of its type (and
+        # trajectories hold thousands: the hot path); strings may be null, plain Python
+        # values anything.
+        typed = getattr(variant, "VariantType", None) is not None and kind is not str
+        for i, item in enumerate(() if typed else items):
             ok = (
                 isinstance(item, kind) and not isinstance(item, bool)
                 if kind is not float

@@ -209,3 +209,95 @@ def test_run_takes_opcua_flags_only_for_the_opcua_interface():
     ns.interface = "opcua"
     ns.call_timeout = 2.5
     assert _opcua_options(ns) == {"endpoint": "opc.tcp://127.0.0.1:4840", "timeout_s": 2.5}
+
+
+# -- the node table --------------------------------------------------------------------
+def test_the_node_table_lists_parents_before_children():
+    seen: set[tuple[str, ...]] = set()
+    keys = [key for key, _, _ in m.address_space("panda", ["j1", "j2"])]
+    assert len(keys) == len(set(keys))  # every concrete key names one node
+    for _, _row, path in m.address_space("panda", ["j1", "j2"]):
+        assert len(path) == 1 or path[:-1] in seen, path
+        seen.add(path)
+    assert ("MotionDeviceSystem", "MotionDevices", "panda", "Axes", "j2", "ParameterSet",
+            "ActualSpeed") in seen  # fmt: skip
+    for row in m.NODES:
+        if row.kind == m.METHOD:
+            assert m.parent_of(row) is not None and m.parent_of(row).kind == m.OBJECT
+            assert row.commands == (row.key != "abort")  # only Abort needs no lease
+
+
+def test_the_docs_describe_every_node_of_the_table():
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "docs" / "opcua.md").read_text()
+    for row in m.NODES:
+        if m.ROBOT not in row.path[-1:] and m.JOINT not in row.path[-1:]:
+            assert row.name in text, row.name
+    for row in m.NODES:
+        for arg in row.args:
+            assert f"{arg.name}: {arg.vtype}" in text, (row.name, arg.name)
+
+
+# -- method arguments ------------------------------------------------------------------
+class _Variant:
+    """What asyncua hands a method callback (duck-typed, no asyncua needed)."""
+
+    def __init__(self, value, vtype, is_array=None, dims=None):
+        self.Value = value
+        self.VariantType = type("VT", (), {"name": vtype})()
+        self.is_array = isinstance(value, list) if is_array is None else is_array
+        self.Dimensions = dims
+
+
+@pytest.mark.parametrize(
+    ("key", "args", "expected"),
+    [
+        ("close", [_Variant(3, "Int32")], [3]),
+        ("close", [_Variant(3, "Int64")], [3]),  # generic tools send Int64
+        ("reset", [_Variant(2**63 - 1, "Int64")], [2**63 - 1]),
+        ("open", [], []),
+        ("trajectory", [_Variant(["a"], "String"), _Variant([0, 1.0], "Double"),
+                        _Variant([0.0, 1.0], "Float"), _Variant(None, "Double", True)],
+         [["a"], [0.0, 1.0], [0.0, 1.0], []]),
+    ],
+)  # fmt: skip
+def test_well_formed_arguments_become_python_values(key, args, expected):
+    assert m.parse_arguments(m.node(key), args) == expected
+
+
+@pytest.mark.parametrize(
+    ("key", "args", "index", "code", "needle"),
+    [
+        ("close", [_Variant("abc", "String")], 0, "BadTypeMismatch", "Part: expected Int32, got String 'abc'"),
+        ("close", [_Variant(1.5, "Double")], 0, "BadTypeMismatch", "got Double 1.5"),
+        ("close", [_Variant(True, "Boolean")], 0, "BadTypeMismatch", "got Boolean True"),
+        ("close", [], None, "BadArgumentsMissing", r"expected 1 argument \(Part: Int32\), got 0"),
+        ("open", [_Variant(1, "Int32")], None, "BadTooManyArguments", r"expected 0 arguments"),
+        ("trajectory", [_Variant(["a"], "String"), _Variant(["0"], "String"),
+                        _Variant([], "Double"), _Variant([], "Double")],
+         1, "BadTypeMismatch", r"Times: expected Double\[\], got String\[1\]"),
+        ("trajectory", [_Variant(["a"], "String"), _Variant([[0.0], [1.0]], "Double", True, [2, 1]),
+                        _Variant([], "Double"), _Variant([], "Double")],
+         1, "BadTypeMismatch", r"Times: expected Double\[\]"),
+    ],
+)  # fmt: skip
+def test_malformed_arguments_name_the_argument(key, args, index, code, needle):
+    with pytest.raises(m.ArgumentError, match=needle) as info:
+        m.parse_arguments(m.node(key), args)
+    assert (info.value.index, info.value.code) == (index, code)
+
+
+@pytest.mark.parametrize(
+    ("times", "needle"),
+    [
+        ([0.0, 1e9], r"Times: the segment lasts 1e\+09 s, longer than 600 s"),
+        (list(np.linspace(0.0, 0.001, 50)), "denser than 10000 Hz"),
+        ([0.0] * (m.MAX_SAMPLES + 1), f"more than {m.MAX_SAMPLES}"),
+    ],
+)
+def test_segments_are_bounded_in_duration_samples_and_rate(times, needle):
+    n = len(times)
+    with pytest.raises(m.ArgumentError, match=needle) as info:
+        m.decode_segment(["a"], times, [0.0] * n, [0.0] * n)
+    assert info.value.index == 1

@@ -12,26 +12,21 @@ from tests.interfaces.conftest import running
 
 
 @pytest.mark.parametrize("backend", ["kinematic", "pybullet"])
-@pytest.mark.parametrize(("joint", "target"), [(3, 1e300), (3, 100.0), (0, -3.5)])
-def test_targets_beyond_the_joint_limits_are_refused(backend, joint, target, pm):
+def test_segments_beyond_the_robots_limits_are_refused(backend, pm):
     with running(backend, pm, 0) as iface:
         q = np.asarray(iface.read_joint_state().positions_rad)
-        goal = q.copy()
-        goal[joint] = target
-        seg = smooth_segment(iface.joint_names, q, goal, duration_s=1.0)
-        with pytest.raises(SegmentError, match=f"{iface.joint_names[joint]} .*outside its limits"):
-            iface.execute_segment(seg)
+        for joint, target in [(3, 1e300), (3, 100.0), (0, -3.5)]:
+            goal = q.copy()
+            goal[joint] = target
+            seg = smooth_segment(iface.joint_names, q, goal, duration_s=1.0)
+            name = iface.joint_names[joint]
+            with pytest.raises(SegmentError, match=f"{name} .*outside its limits"):
+                iface.execute_segment(seg)
+        too_fast = smooth_segment(iface.joint_names, q, q + 0.5, duration_s=0.05)
+        with pytest.raises(SegmentError, match="beyond its limit"):
+            iface.execute_segment(too_fast)
         # Refused before anything moved.
         np.testing.assert_array_equal(iface.read_joint_state().positions_rad, q)
-
-
-@pytest.mark.parametrize("backend", ["kinematic", "pybullet"])
-def test_too_fast_segments_are_refused(backend, pm):
-    with running(backend, pm, 0) as iface:
-        q = np.asarray(iface.read_joint_state().positions_rad)
-        seg = smooth_segment(iface.joint_names, q, q + 0.5, duration_s=0.05)
-        with pytest.raises(SegmentError, match="beyond its limit"):
-            iface.execute_segment(seg)
 
 
 def test_pybullet_reports_a_target_it_did_not_reach(pm):
