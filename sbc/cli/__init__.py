@@ -7,7 +7,8 @@ lines (or one JSON object with ``--json``). Errors derived from :class:`sbc.erro
 become one line on stderr and exit code 2 (tracebacks only with ``--debug``).
 
 Exit codes: 0 success; 2 bad input or a failure of the cell, the planner or a file;
-3 ``sbc run`` ended without the assembly; 130 interrupted (Ctrl-C).
+3 ``sbc run`` ended without the assembly; 4 ``sbc serve`` stopped by force (its
+graceful stop did not finish in time); 130 interrupted (Ctrl-C).
 """
 
 from __future__ import annotations

@@ -30,8 +30,8 @@ from sbc.errors import ConfigError
 HELP = "serve a cell backend as an OPC UA robot controller (virtual controller)"
 
 #: Exit code of a forced stop: the graceful stop did not finish in time (a backend stuck
-#: in a call) or a second SIGTERM/SIGINT came.
-EXIT_FORCED = 3
+#: in a call) or a second SIGTERM/SIGINT came (3 is ``sbc run``'s "not assembled").
+EXIT_FORCED = 4
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -389,7 +389,7 @@ def test_a_stuck_backend_is_stopped_by_force_within_5_s(stuck, pm):
     stuck.proc.send_signal(signal.SIGTERM)
     code = stuck.finish(10.0)
     elapsed = time.monotonic() - start
-    assert code == 3 and elapsed <= 5.0, (code, elapsed, stuck.lines)
+    assert code == 4 and elapsed <= 5.0, (code, elapsed, stuck.lines)
     assert stuck.lines[-1].startswith("sbc serve: ") and "stopped by force" in stuck.lines[-1]
     assert isinstance(hanging.result(10.0), ConnectionLostError)
     a.close()
