@@ -38,6 +38,7 @@ from typing import Any
 
 from sbc.atomic import atomic_write_with
 from sbc.errors import ConfigError
+from sbc.textfile import read_text
 
 log = logging.getLogger("sbc.interfaces.opcua")
 
@@ -76,13 +77,9 @@ def read_password_file(path: str | os.PathLike[str]) -> str:
         ConfigError: if the file cannot be read or its first line is empty.
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-        mode = p.stat().st_mode
-    except OSError as exc:
-        raise ConfigError(f"--password-file: cannot read {str(p)!r}: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"--password-file: {str(p)!r} is not UTF-8 text") from None
+    # A regular file of at most 4 kB: /dev/zero or a FIFO must not fill memory or block.
+    text = read_text(p, ConfigError, "--password-file", max_bytes=4096)
+    mode = p.stat().st_mode
     if mode & (stat.S_IRWXG | stat.S_IRWXO):
         log.warning("password file %s is accessible by group/others (chmod 600 it)", p)
     first = text.splitlines()[0] if text else ""

@@ -152,6 +152,18 @@ def test_password_files(tmp_path):
     empty.write_text("\n")
     with pytest.raises(ConfigError, match="empty"):
         read_password_file(empty)
+    # unbounded or blocking reads are refused before anything is read
+    import os
+
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    for path in ("/dev/zero", fifo):
+        with pytest.raises(ConfigError, match="not a regular file"):
+            read_password_file(path)
+    big = tmp_path / "big"
+    big.write_text("x" * 10_000)
+    with pytest.raises(ConfigError, match="4,096 bytes"):
+        read_password_file(big)
 
 
 def test_server_generates_a_password_when_none_is_given(monkeypatch):
