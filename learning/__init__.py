@@ -9,7 +9,7 @@ then ``import learning``); ``import learning.gym_env`` registers it in any order
 
 import sys as _sys
 
-if "gymnasium" in _sys.modules:  # registering costs nothing once gymnasium is loaded
+if _sys.modules.get("gymnasium") is not None:  # registering is free once it is loaded
     from learning.envs import register as _register
 
     _register()

@@ -104,7 +104,8 @@ def test_multi_agent_states_are_per_agent(module):
 
 def test_curve_is_recorded_by_exact_evaluation(chain3):
     learner = train(chain3, 1)
-    assert [p.episodes for p in learner.curve] == [4000, 8000, 12000, 16000, 20000]
+    # five points spaced geometrically from 1/200 of the run (100 episodes) to its end
+    assert [p.episodes for p in learner.curve] == [100, 376, 1414, 5318, 20000]
     last = learner.curve[-1].evaluation
     exact = learner.evaluate_exact()
     assert (last.success_probability, last.mean_cycles) == (
