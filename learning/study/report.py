@@ -304,7 +304,7 @@ def markdown(results: dict[str, Any]) -> str:
         "",
         "Criterion: the greedy strategy always succeeds and its mean cycles are within "
         f"{grid['tolerance']:.0%} of the exact optimum, both computed exactly (policy "
-        "evaluation; sampled pre-screens of 50 and 400 episodes skip strategies that "
+        "evaluation; sampled pre-screens of 1, 50 and 400 episodes skip strategies that "
         "visibly fail). "
         f"Constant ε = {grid['epsilon']}, α = {grid['alpha']}, γ = {grid['gamma']}; "
         f"checkpoints every ×{grid['checkpoint_ratio']:.3g} episodes from "

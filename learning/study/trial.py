@@ -13,13 +13,16 @@ import math
 import time
 from typing import Any
 
+import numpy as np
+
 from learning import kernel as K
 from learning.config import LearnerConfig
-from learning.exact import ExactEvaluation
+from learning.exact import ExactEvaluation, evaluate_actions
 from learning.families import make_family
 from learning.solver import solve
 from learning.study.grid import LEARNERS, learner_config, quick_grid
 from learning.trainer import Learner
+from sbc.mdp import state_space
 
 _warm = False
 
@@ -56,6 +59,7 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
     """
     warm_up()
     t0 = time.perf_counter()
+    c0 = time.process_time()
     try:
         if task["kind"] == "solve":
             out = _solve(task)
@@ -66,6 +70,9 @@ def run_task(task: dict[str, Any]) -> dict[str, Any]:
     except Exception as exc:  # noqa: BLE001 - recorded, reported, never swallowed silently
         out = {**_identity(task), "status": "error", "error": f"{type(exc).__name__}: {exc}"}
     out["wall_seconds"] = time.perf_counter() - t0
+    # The task's CPU seconds (training and evaluation): unlike wall seconds, nearly
+    # insensitive to other processes sharing the cores.
+    out["task_cpu_seconds"] = time.process_time() - c0
     return out
 
 
@@ -97,28 +104,63 @@ def meets(ev: ExactEvaluation, optimum: float, tolerance: float) -> bool:
     return gap is not None and gap <= tolerance
 
 
-#: Columns of a trial's ``curve`` (one row per checkpoint evaluated).
-CURVE_COLUMNS = ("episodes", "steps", "seconds", "success", "mean_cycles", "cpu_seconds")
+#: Columns of a trial's ``curve`` (one row per checkpoint evaluated). ``sampled`` is the
+#: number of sampled episodes behind ``success`` and ``mean_cycles`` (a pre-screen that
+#: found a failure), 0 when they are exact.
+CURVE_COLUMNS = (
+    "episodes",
+    "steps",
+    "seconds",
+    "success",
+    "mean_cycles",
+    "cpu_seconds",
+    "sampled",
+)
 
 #: Episodes of the sampled pre-screens of an evaluation (see :func:`_evaluate`).
-SCREENS = (50, 400)
+SCREENS = (1, 50, 400)
 
 
-def _evaluate(learner: Learner) -> tuple[float, float, ExactEvaluation | None]:
-    """``(success, mean cycles, exact evaluation or None)`` of the learner's strategy.
+class _LastExact:
+    """The strategy (action per dense state) last evaluated exactly, and its result."""
+
+    def __init__(self) -> None:
+        self.actions: np.ndarray | None = None
+        self.evaluation: ExactEvaluation | None = None
+
+
+def _evaluate(
+    learner: Learner, last: _LastExact
+) -> tuple[float, float, int, ExactEvaluation | None]:
+    """``(success, mean cycles, sampled episodes, exact evaluation or None)`` of the
+    learner's strategy.
 
     The criterion is judged exactly. Sampled pre-screens come first: one failing sampled
     episode proves that the strategy can fail, so the criterion cannot hold and the
-    (costlier) exact evaluation is skipped; the figures then describe the screen.
-    Early, bad strategies loop until the cycle cap, and this saves most of a trial's
-    evaluation time without changing any criterion decision.
+    (costlier) exact evaluation is skipped; the figures then describe the screen (its
+    episode count is returned). The screens share one seeded stream, so each is a prefix
+    of the next: a strategy passes them all exactly when it passes the last, and the
+    small first screen only makes the common case cheap — an early strategy fails its
+    very first episode, often by waiting until the cycle cap, and 50 such episodes cost
+    50 times as much. Criterion decisions are those of the last screen alone.
+
+    The exact evaluation is a function of the strategy alone: when the greedy strategy
+    is the one evaluated last (``last``; training between checkpoints often changes no
+    greedy action), its result is reused rather than recomputed.
     """
     for k in SCREENS:
         screen = learner.evaluate(episodes=k)
         if screen.success < 1.0:
-            return screen.success, screen.mean_cycles, None
-    ev = learner.evaluate_exact(detail=False)
-    return ev.success_probability, ev.mean_cycles, ev
+            return screen.success, screen.mean_cycles, k, None
+    # What Learner.evaluate_exact does, with the dense strategy kept for the comparison.
+    actions = learner.dense_actions()
+    if last.evaluation is not None and np.array_equal(actions, last.actions):
+        ev = last.evaluation
+    else:
+        space = state_space(learner.product, learner.tls)
+        ev = evaluate_actions(space, actions, learner.config.max_cycles, detail=False)
+        last.actions, last.evaluation = actions, ev
+    return ev.success_probability, ev.mean_cycles, 0, ev
 
 
 def _trial(task: dict[str, Any]) -> dict[str, Any]:
@@ -130,6 +172,7 @@ def _trial(task: dict[str, Any]) -> dict[str, Any]:
     curve: list[list[Any]] = []
     hit: list[Any] | None = None
     hit_rows: list[int] = []
+    last = _LastExact()
     cpu = 0.0
     for target in task["checkpoints"]:
         # The study's own geometric checkpoints rather than the trainer's evenly spaced
@@ -140,7 +183,7 @@ def _trial(task: dict[str, Any]) -> dict[str, Any]:
         # CPU seconds beside the learner's wall seconds: insensitive to other processes
         # sharing the cores, which the wall clock is not.
         cpu += time.process_time() - c0
-        success, mean_cycles, ev = _evaluate(learner)
+        success, mean_cycles, sampled, ev = _evaluate(learner, last)
         mean = _finite(mean_cycles)
         # Rounded to what is meaningful (µs, 1e-4 cycles): keeps results.json small.
         point = [
@@ -150,6 +193,7 @@ def _trial(task: dict[str, Any]) -> dict[str, Any]:
             round(success, 6),
             None if mean is None else round(mean, 4),
             round(cpu, 6),
+            sampled,
         ]
         curve.append(point)
         if ev is not None and meets(ev, optimum, tol):

@@ -21,7 +21,7 @@ from learning.study.report import (
     write_report,
 )
 from learning.study.runner import FORMAT, run_study
-from learning.study.trial import run_task
+from learning.study.trial import CURVE_COLUMNS, run_task
 from sbc.cli import main
 from sbc.errors import ConfigError
 
@@ -33,6 +33,7 @@ TIMING = {
     "final_cpu_seconds",
     "wall_seconds",
     "solve_seconds",
+    "task_cpu_seconds",
 }
 
 
@@ -51,7 +52,9 @@ def tiny(**kw) -> G.StudyGrid:
 def strip(result: dict) -> dict:
     out = {k: v for k, v in result.items() if k not in TIMING}
     if "curve" in out:
-        out["curve"] = [[p[0], p[1], p[3], p[4]] for p in out["curve"]]  # no seconds
+        # every column but the measured seconds
+        keep = [i for i, col in enumerate(CURVE_COLUMNS) if "seconds" not in col]
+        out["curve"] = [[p[i] for i in keep] for p in out["curve"]]
     return out
 
 
