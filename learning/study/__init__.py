@@ -7,8 +7,9 @@ learning time grows like O(n^c), with c coordinated agents like O(n), independen
   caps and the skipped cells;
 - :mod:`learning.study.trial`: one task (exact solve or learning trial), a pure function
   of a JSON-able dict;
-- :mod:`learning.study.backends`: where tasks run (this process, local processes, Ray);
-- :mod:`learning.study.runner`: run a grid, collect the results document;
+- :mod:`learning.study.backends`: where tasks run — ``concurrent.futures`` executors for
+  this process, local processes, Ray;
+- :mod:`learning.study.runner`: run a grid on an executor, collect the results document;
 - :mod:`learning.study.report`: medians, growth exponents, Markdown table, PNG plots.
 
 Command line: ``sbc study complexity [--quick] [--out DIR] [--workers K]
@@ -17,7 +18,13 @@ Command line: ``sbc study complexity [--quick] [--out DIR] [--workers K]
 
 from __future__ import annotations
 
-from learning.study.backends import BACKENDS, make_backend
+from learning.study.backends import (
+    BACKENDS,
+    LocalExecutor,
+    RayExecutor,
+    SerialExecutor,
+    make_backend,
+)
 from learning.study.grid import GRIDS, LEARNERS, StudyGrid, full_grid, plan, quick_grid
 from learning.study.report import write_report
 from learning.study.runner import run_study
@@ -27,6 +34,9 @@ __all__ = [
     "BACKENDS",
     "GRIDS",
     "LEARNERS",
+    "LocalExecutor",
+    "RayExecutor",
+    "SerialExecutor",
     "StudyGrid",
     "full_grid",
     "make_backend",

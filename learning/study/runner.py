@@ -1,7 +1,8 @@
-"""Run a study grid on a backend and collect one JSON-able results document."""
+"""Run a study grid on an executor and collect one JSON-able results document."""
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import os
 import platform
 import time
@@ -9,9 +10,9 @@ from collections.abc import Callable
 from datetime import datetime, timezone
 from typing import Any
 
-from learning.study.backends import Backend
+from learning.study.backends import executor_name, executor_workers
 from learning.study.grid import StudyGrid, plan
-from learning.study.trial import CURVE_COLUMNS
+from learning.study.trial import CURVE_COLUMNS, SCREENS, run_task
 
 #: Version tag of the results document (``results.json``).
 FORMAT = "sbc.complexity-study/1"
@@ -33,18 +34,20 @@ def _machine() -> dict[str, Any]:
 
 def run_study(
     grid: StudyGrid,
-    backend: Backend,
+    executor: cf.Executor,
     progress: Callable[[dict[str, Any]], None] | None = None,
     on_total: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
-    """Run every task of ``grid`` on ``backend``.
+    """Run every task of ``grid`` on ``executor``.
 
     Solves run first (cheapest first); a cell's trials are submitted as soon as its
     optimum is known, so workers never idle while a big cell is being solved.
 
     Args:
         grid: The grid.
-        backend: An open backend (the caller owns and closes it).
+        executor: An open executor (:func:`learning.study.backends.make_backend`, or any
+            :class:`concurrent.futures.Executor` that can run
+            :func:`learning.study.trial.run_task`); the caller owns and closes it.
         progress: Called with each finished task's result.
         on_total: Called once with the number of tasks.
 
@@ -57,17 +60,21 @@ def run_study(
         on_total(p.n_tasks)
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
     t0 = time.perf_counter()
-    tasks: dict[Any, dict[str, Any]] = {}
+    tasks: dict[cf.Future, dict[str, Any]] = {}
     solves: list[dict[str, Any]] = []
     trials: list[dict[str, Any]] = []
     skipped = list(p.skipped)
     for task in p.solves:
-        tasks[backend.submit(task)] = task
+        tasks[executor.submit(run_task, task)] = task
     pending = set(tasks)
     while pending:
-        done, pending = backend.wait(pending)
-        for handle, result in done:
-            task = tasks.pop(handle)
+        done, pending = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+        for fut in done:
+            task = tasks.pop(fut)
+            try:
+                result = fut.result()
+            except Exception as exc:  # a worker died (e.g. killed for memory), Ray lost it
+                result = {"status": "error", "error": f"{type(exc).__name__}: {exc}"}
             # A crashed worker returns no identity: restore it from the task.
             ident = {k: v for k, v in task.items() if k not in ("checkpoints", "config")}
             result = {**ident, **result}
@@ -89,9 +96,9 @@ def run_study(
                 continue
             for t in cell:
                 t = {**t, "optimum": result["optimum"]}
-                h = backend.submit(t)
-                tasks[h] = t
-                pending.add(h)
+                fut = executor.submit(run_task, t)
+                tasks[fut] = t
+                pending.add(fut)
     key_order = ("family", "n", "tls", "learner", "seed")
     trials.sort(key=lambda r: tuple(r.get(k) for k in key_order))
     solves.sort(key=lambda r: tuple(r.get(k) for k in key_order[:3]))
@@ -102,11 +109,13 @@ def run_study(
         "format": FORMAT,
         "grid": grid.to_dict(),
         "machine": _machine(),
-        "backend": backend.name,
-        "workers": backend.workers,
+        "backend": executor_name(executor),
+        "workers": executor_workers(executor),
         "started": started,
         "wall_seconds": time.perf_counter() - t0,
+        "task_cpu_seconds": sum(r.get("task_cpu_seconds", 0.0) for r in solves + trials),
         "curve_columns": list(CURVE_COLUMNS),
+        "screens": list(SCREENS),
         "cells": p.cells,
         "solves": solves,
         "trials": trials,

@@ -28,6 +28,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--address", metavar="ADDR", help="Ray cluster address (default: a private local Ray)"
     )
+    p.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="seconds to reach a Ray --address before giving up (default 5)",
+    )
     p.add_argument("--seeds", type=int, metavar="S", help="seeds 1..S (default: 5 quick, 10 full)")
     p.add_argument(
         "--families",
@@ -101,6 +108,8 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         raise ConfigError(f"--workers: expected a positive integer, got {args.workers}")
     if args.address is not None and args.backend != "ray":
         raise ConfigError("--address: only valid with --backend ray")
+    if args.connect_timeout is not None and args.address is None:
+        raise ConfigError("--connect-timeout: only valid with --backend ray --address")
     if args.replot:
         results = _load_results(args.replot)
         return _summary(results, write_report(results, _out_dir(args.out)))
@@ -119,7 +128,8 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         bar.refresh()
 
     try:
-        with make_backend(args.backend, args.workers, args.address) as backend:
+        timeout = {} if args.connect_timeout is None else {"connect_timeout": args.connect_timeout}
+        with make_backend(args.backend, args.workers, args.address, **timeout) as backend:
             results = run_study(grid, backend, progress=progress, on_total=on_total)
     finally:
         bar.close()

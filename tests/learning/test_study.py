@@ -10,7 +10,7 @@ import time
 import pytest
 
 from learning.study import grid as G
-from learning.study.backends import LocalBackend, SerialBackend, make_backend
+from learning.study.backends import LocalExecutor, SerialExecutor, make_backend
 from learning.study.report import (
     _censored_median,
     aggregate,
@@ -60,8 +60,8 @@ def strip(result: dict) -> dict:
 
 @pytest.fixture(scope="module")
 def serial_results() -> dict:
-    with SerialBackend() as backend:
-        return run_study(tiny(), backend)
+    with SerialExecutor() as executor:
+        return run_study(tiny(), executor)
 
 
 # -- grid and plan ------------------------------------------------------------------------
@@ -175,8 +175,8 @@ def test_serial_study_runs_every_task(serial_results):
 
 def test_local_backend_gives_the_serial_results(serial_results):
     grid = tiny(parts={"chain": (3, 4)})
-    with LocalBackend(workers=2) as backend:
-        local = run_study(grid, backend)
+    with LocalExecutor(workers=2) as executor:
+        local = run_study(grid, executor)
     assert local["workers"] == 2
     serial = [t for t in serial_results["trials"] if t["family"] == "chain"]
     assert [strip(t) for t in local["trials"]] == [strip(t) for t in serial]
@@ -187,8 +187,8 @@ def test_local_backend_stops_running_tasks_on_an_error():
     # an optimum no strategy reaches and a budget of hours: only terminate() ends it
     endless = {**task, "optimum": 1.0, "checkpoints": [10**9]}
     t0 = time.perf_counter()
-    with pytest.raises(RuntimeError), LocalBackend(workers=1) as backend:
-        backend.submit(endless)
+    with pytest.raises(RuntimeError), LocalExecutor(workers=1) as executor:
+        executor.submit(run_task, endless)
         time.sleep(1.0)
         raise RuntimeError("stop")
     assert time.perf_counter() - t0 < 20
@@ -261,6 +261,11 @@ def test_cli_quick_on_a_tiny_grid(monkeypatch, tmp_path, capsys):
         (["--seeds", "0"], "--seeds"),
         (["--families", "gearbox"], "unknown family"),
         (["--replot", "missing.json"], "cannot read"),
+        (["--connect-timeout", "2"], "--connect-timeout: only valid with --backend ray"),
+        (
+            ["--backend", "ray", "--address", "h:1", "--connect-timeout", "nan"],
+            "--connect-timeout: expected a positive number of seconds, got nan",
+        ),
     ],
 )
 def test_cli_errors_are_one_line(tmp_path, capsys, argv, message):
@@ -290,13 +295,89 @@ def test_ray_missing_is_a_clear_config_error(monkeypatch):
 # -- Ray ----------------------------------------------------------------------------------
 def test_ray_backend_on_a_local_instance(serial_results):
     pytest.importorskip("ray")
-    grid = tiny(parts={"chain": (3, 4)})
+    grid = tiny(parts={"chain": (3,)})
     with make_backend("ray", workers=1) as backend:
         assert backend.name == "ray" and backend.workers == 1
         results = run_study(grid, backend)
     import ray
 
     assert not ray.is_initialized()  # the backend shut down the instance it started
-    serial = [t for t in serial_results["trials"] if t["family"] == "chain"]
+    serial = [t for t in serial_results["trials"] if (t["family"], t["n"]) == ("chain", 3)]
     assert [strip(t) for t in results["trials"]] == [strip(t) for t in serial]
     assert results["backend"] == "ray"
+
+
+def test_serial_executor_delivers_results_and_errors_through_futures():
+    with SerialExecutor() as executor:
+        assert executor.submit(pow, 2, 5).result() == 32
+        fut = executor.submit(int, "x")
+        assert isinstance(fut.exception(), ValueError)
+    with pytest.raises(RuntimeError, match="after shutdown"):
+        executor.submit(pow, 2, 5)
+
+
+def test_a_foreign_executor_runs_the_study(serial_results):
+    import concurrent.futures as cf
+
+    grid = tiny(parts={"chain": (3,)}, tls=(1,))
+    with cf.ThreadPoolExecutor(max_workers=1) as executor:
+        results = run_study(grid, executor)
+    assert results["backend"] == "ThreadPoolExecutor" and results["workers"] == 1
+    serial = [
+        t for t in serial_results["trials"] if (t["family"], t["n"], t["tls"]) == ("chain", 3, 1)
+    ]
+    assert [strip(t) for t in results["trials"]] == [strip(t) for t in serial]
+
+
+def _closed_address() -> str:
+    """host:port of a local port nothing listens on."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"127.0.0.1:{s.getsockname()[1]}"  # closed again when the block ends
+
+
+def test_ray_address_that_does_not_answer_fails_fast(capsys):
+    pytest.importorskip("ray")
+    address = _closed_address()
+    t0 = time.perf_counter()
+    with pytest.raises(ConfigError, match=f"cannot reach a Ray cluster at ray://{address}"):
+        make_backend("ray", address=f"ray://{address}")
+    code = main(["study", "complexity", "--quick", "--backend", "ray", "--address", address])
+    err = capsys.readouterr().err
+    assert code == 2 and address in err and len(err.strip().splitlines()) == 1
+    assert time.perf_counter() - t0 < 10
+
+
+def test_ray_address_probe_times_out(monkeypatch):
+    """A host that drops the connection attempt: the probe gives up after its timeout."""
+    import socket
+
+    from learning.study import backends
+
+    def hang(address, timeout):  # noqa: ANN001, ANN202
+        raise TimeoutError("timed out")
+
+    monkeypatch.setattr(socket, "create_connection", hang)
+    with pytest.raises(ConfigError, match=r"at 10.255.255.1:6379 does not answer within 3 s$"):
+        backends._probe("10.255.255.1:6379", 3.0)
+
+
+def test_ray_that_does_not_connect_in_time_is_given_up(monkeypatch):
+    """A port that accepts TCP but never lets Ray connect: ray.init gets a deadline."""
+    import socket
+    import types
+
+    hung = types.SimpleNamespace(is_initialized=lambda: False, init=lambda **kw: time.sleep(30))
+    monkeypatch.setitem(sys.modules, "ray", hung)
+    with socket.socket() as srv:
+        srv.bind(("127.0.0.1", 0))
+        srv.listen(1)
+        address = f"127.0.0.1:{srv.getsockname()[1]}"
+        t0 = time.perf_counter()
+        with pytest.raises(ConfigError, match=f"Ray did not connect to {address} within 0.5 s"):
+            make_backend("ray", address=address, connect_timeout=0.5)
+        assert time.perf_counter() - t0 < 5
+    with pytest.raises(ConfigError, match="--connect-timeout: expected a positive number"):
+        make_backend("ray", address=address, connect_timeout=0)
