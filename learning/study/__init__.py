@@ -1,7 +1,9 @@
-"""The complexity study: state counts and learning time against n, c and the learner.
+"""The complexity study: state counts, explored states and learning time against n, c
+and the learner.
 
 Reproduces and checks the paper's claims (Sections 3 and 4): with one agent and c TLs
-learning time grows like O(n^c), with c coordinated agents like O(n), independent of c.
+the state space to analyse (and the learning time) grows like O(n^c), with c
+coordinated agents like O(n), independent of c.
 
 - :mod:`learning.study.grid`: what to run (products x c x learner x seeds), budgets,
   caps and the skipped cells;
@@ -10,7 +12,10 @@ learning time grows like O(n^c), with c coordinated agents like O(n), independen
 - :mod:`learning.study.backends`: where tasks run — ``concurrent.futures`` executors for
   this process, local processes, Ray;
 - :mod:`learning.study.runner`: run a grid on an executor, collect the results document;
-- :mod:`learning.study.report`: medians, growth exponents, Markdown table, PNG plots.
+- :mod:`learning.study.analysis`: medians, growth exponents (explored Q-table rows, time,
+  steps, episode length), the paper comparison;
+- :mod:`learning.study.plots` and :mod:`learning.study.report`: PNG plots, Markdown table
+  and ``results.json``.
 
 Command line: ``sbc study complexity [--quick] [--out DIR] [--workers K]
 [--backend local|ray|serial] [--address ADDR] [--seeds S]``.

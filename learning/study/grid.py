@@ -176,6 +176,15 @@ def learner_states(learner: str, feasible: int, n: int, c: int) -> int:
     return feasible * (n + 1)
 
 
+def table_states(learner: str, feasible: int, n: int, c: int) -> int:
+    """Rows of one of the learner's Q-matrices if it explores everything.
+
+    One agent: its only table, ``F (n+1)^c``; c agents (separate or shared): one table of
+    ``F (n+1)`` rows whatever c is.
+    """
+    return feasible * (n + 1) ** c if learner == "single" else feasible * (n + 1)
+
+
 def budget(grid: StudyGrid, learner: str, feasible: int, n: int, c: int) -> int:
     """Episode budget: grows with the learner's state space, within the grid's bounds."""
     want = grid.episodes_per_state * learner_states(learner, feasible, n, c)

@@ -9,7 +9,9 @@ from typing import Any
 
 from sbc.errors import ConfigError
 
-HELP = "complexity study: states and time to learn against parts n and TLs c (tables, plots)"
+HELP = (
+    "complexity study: states explored and time to learn against parts n and TLs c (tables, plots)"
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -138,7 +140,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
 
 def _summary(results: dict[str, Any], files: dict[str, str]) -> dict[str, Any]:
     """The command's printed results: counts, the paper's headline figures, files."""
-    from learning.study.report import aggregate, fits, paper_comparison
+    from learning.study.analysis import aggregate, fits, optimum_fits, paper_comparison
 
     rows = aggregate(results)
     ours = paper_comparison(rows, fits(rows))
@@ -156,10 +158,17 @@ def _summary(results: dict[str, Any], files: dict[str, str]) -> dict[str, Any]:
         "skipped": len(results["skipped"]),
         "wall_seconds": results["wall_seconds"],
     }
+    if "task_cpu_seconds" in results:  # absent from results of older versions
+        summary["task_cpu_seconds"] = results["task_cpu_seconds"]
     for key in (
         "states_c1",
         "states_c3",
         "agent_states",
+        "explored_single_c1",
+        "explored_single_c3",
+        "explored_multi_c3_largest",
+        "explored_multi_c3_sum",
+        "explored_shared_c3",
         "ratio_single_c3_over_c1_seconds",
         "ratio_single_c3_over_c1_steps",
         "ratio_single_c3_over_multi_c3_seconds",
@@ -169,8 +178,16 @@ def _summary(results: dict[str, Any], files: dict[str, str]) -> dict[str, Any]:
     ):
         if ours.get(key) is not None:
             summary[key] = ours[key]
+    # Growth exponents in n (module family): explored rows beside their table size's,
+    # time, and the steps split into episode length and the learner's cost.
+    prefixes = ("explored_exponent_", "exponent_", "optimal_episodes_exponent_")
     for key, value in ours.items():
-        if key.startswith("exponent_") and value is not None:
+        if value is None:
+            continue
+        if key.startswith(prefixes) or key.startswith("explored_theory_exponent_single"):
             summary[key] = value
+    for o in optimum_fits(results["solves"]):
+        if o["family"] == "module":
+            summary[f"episode_length_exponent_c{o['tls']}"] = o["exponent"]
     summary.update(files)
     return summary

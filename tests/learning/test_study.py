@@ -4,22 +4,24 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 import time
 
 import pytest
 
 from learning.study import grid as G
-from learning.study.backends import LocalExecutor, SerialExecutor, make_backend
-from learning.study.report import (
+from learning.study.analysis import (
     _censored_median,
     aggregate,
     c_dependence,
     fits,
     loglog_fit,
-    markdown,
-    write_report,
+    optimum_fits,
+    paper_comparison,
 )
+from learning.study.backends import LocalExecutor, SerialExecutor, make_backend
+from learning.study.report import markdown, write_report
 from learning.study.runner import FORMAT, run_study
 from learning.study.trial import CURVE_COLUMNS, run_task
 from sbc.cli import main
@@ -212,20 +214,34 @@ def test_aggregate_fits_and_markdown(serial_results):
     assert {f["tls"] for f in fits(rows, min_points=2)} == {1, 3}
 
 
+def _only(results: dict, family: str) -> dict:
+    """The results of one family (fewer plots to draw)."""
+    keep = ("cells", "solves", "trials", "skipped")
+    return {
+        k: [r for r in v if r["family"] == family] if k in keep else v for k, v in results.items()
+    }
+
+
 def test_write_report_writes_table_plots_and_json(serial_results, tmp_path):
-    files = write_report(serial_results, tmp_path)
-    for key in (
+    files = write_report(_only(serial_results, "module"), tmp_path)
+    assert set(files) == {
         "results",
         "table",
         "summary_plot",
+        "explored_plot",
+        "explored_c_plot",
         "states_plot",
         "time_plot_module",
-        "c_plot_chain",
-    ):
-        assert (tmp_path / files[key].split("/")[-1]).stat().st_size > 0
+        "c_plot_module",
+    }
+    for path in files.values():
+        assert (tmp_path / path.split("/")[-1]).stat().st_size > 0
+    for name in ("summary", "explored_vs_n", "explored_vs_c", "time_vs_n_module"):
+        assert (tmp_path / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
     doc = json.loads((tmp_path / "results.json").read_text())
     assert doc["summary"]["ours"]["states_c3"] == 11664
-    assert (tmp_path / "time_vs_n_chain.png").read_bytes()[:4] == b"\x89PNG"
+    assert doc["summary"]["ours"]["explored_multi_c3_largest"] <= 144
+    assert doc["screens"] == [1, 50, 400] and doc["task_cpu_seconds"] > 0
     assert not list(tmp_path.glob(".*tmp"))  # atomic writes leave no temporaries
 
 
@@ -238,6 +254,170 @@ def test_loglog_fit_and_censored_median():
     assert _censored_median([1, 2, None, None]) is None
 
 
+def test_loglog_fit_r2_comes_from_the_residuals():
+    xs, ys = [1, 2, 4, 8], [1.0, 2.5, 3.5, 9.0]
+    slope, intercept, r2 = loglog_fit(xs, ys)
+    lx, ly = [math.log(x) for x in xs], [math.log(y) for y in ys]
+    pred = [intercept + slope * x for x in lx]
+    mean = sum(ly) / len(ly)
+    ss_res = sum((y - p) ** 2 for y, p in zip(ly, pred, strict=True))
+    ss_tot = sum((y - mean) ** 2 for y in ly)
+    assert 0 < r2 < 1 and r2 == pytest.approx(1 - ss_res / ss_tot)
+    # a constant is fitted exactly: slope 0, R² 1
+    assert loglog_fit([1, 2, 3], [5, 5, 5])[0::2] == pytest.approx((0.0, 1.0))
+
+
+@pytest.mark.parametrize(
+    ("xs", "ys", "message"),
+    [
+        ([1, 2], [1, 0], "positive and finite, got 0"),
+        ([1, -2], [1, 1], "positive and finite, got -2"),
+        ([1, 2], [1, math.inf], "positive and finite, got inf"),
+        ([2, 2], [1, 3], "two distinct x values, got [2, 2]"),
+        ([1, 2, 3], [1, 2], "3 x values but 2 y values"),
+    ],
+)
+def test_loglog_fit_refuses_bad_input_naming_it(xs, ys, message):
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        loglog_fit(xs, ys)
+
+
+# -- aggregation and fits on hand-made results whose exponents are known ------------------
+F = 400  # feasible assembly states of the made-up cells, the same for every n
+
+
+def _made_trial(n: int, c: int, learner: str, seed: int, explored: list[int] | None) -> dict:
+    """A trial record; ``explored`` None: the criterion was never met."""
+    scale = {1: 1, 2: 2, 3: 4}[seed]  # medians over the 3 seeds are seed 2's values
+    reached = explored is not None
+    steps = 6 * n**3 * scale  # steps to criterion grow like n^3
+    return {
+        "kind": "trial",
+        "family": "module",
+        "n": n,
+        "tls": c,
+        "learner": learner,
+        "seed": seed,
+        "status": "ok",
+        "reached": reached,
+        "feasible": F,
+        "env_states": F * (n + 1) ** c,
+        "env_states_without_rules": 1,
+        "agent_states": F * (n + 1),
+        "budget_episodes": 10**6,
+        "steps": steps if reached else None,
+        "episodes": 2 * n**2 * scale if reached else None,
+        "seconds": 1e-6 * steps if reached else None,
+        "cpu_seconds": 1e-6 * steps if reached else None,
+        # rows at the end of the budget when not reached: must not enter any median
+        "explored_states": [int(x * scale) for x in explored] if reached else [10**9] * c,
+    }
+
+
+@pytest.fixture(scope="module")
+def made_results() -> dict:
+    ns = (2, 4, 8, 16)
+    trials = []
+    for n in ns:
+        for seed in (1, 2, 3):
+            # one agent: explored rows 3 n^2; never reached at n = 16 for seeds 2 and 3
+            censored = n == 16 and seed > 1
+            trials.append(_made_trial(n, 1, "single", seed, None if censored else [3 * n**2]))
+            # two agents: tables of 5 n and 7 n rows, largest 7 n, sum 12 n
+            trials.append(_made_trial(n, 2, "multi", seed, [5 * n, 7 * n]))
+    for c in (1, 2, 4):  # at n = 4: c tables of 40 rows each
+        for seed in (1, 2, 3):
+            if c != 2:
+                trials.append(_made_trial(4, c, "multi", seed, [40] * c))
+    cells = {(t["n"], t["tls"]) for t in trials}
+    solves = [
+        {"kind": "solve", "family": "module", "n": n, "tls": c, "status": "ok", "optimum": 2 * n**2}
+        for n, c in sorted(cells)
+    ]
+    grid = tiny(seeds=(1, 2, 3)).to_dict()  # only the header reads it
+    machine = {"cpus": 2, "processor": "x", "python": "3", "numba": "0"}
+    return {
+        "grid": grid,
+        "machine": machine,
+        "backend": "serial",
+        "workers": 1,
+        "started": "now",
+        "wall_seconds": 1.0,
+        "screens": [1, 50, 400],
+        "cells": [],
+        "solves": solves,
+        "trials": trials,
+        "skipped": [],
+    }
+
+
+def test_aggregate_explored_rows_largest_table_and_sum(made_results):
+    rows = {(r["n"], r["tls"], r["learner"]): r for r in aggregate(made_results)}
+    one = rows[(8, 1, "single")]
+    assert one["explored_max_median"] == one["explored_sum_median"] == 2 * 3 * 64
+    assert (one["explored_max_min"], one["explored_max_max"]) == (3 * 64, 4 * 3 * 64)
+    assert one["tables"] == 1 and one["table_states"] == F * 9
+    assert one["optimal_episodes_median"] == pytest.approx(2 * 6 * 8**3 / (2 * 64))
+    two = rows[(8, 2, "multi")]
+    assert two["explored_max_median"] == 2 * 7 * 8 and two["explored_sum_median"] == 2 * 12 * 8
+    assert two["tables"] == 2 and two["table_states"] == F * 9
+    assert two["learner_states"] == 2 * F * 9
+    assert two["explored_fraction"] == pytest.approx(2 * 7 * 8 / (F * 9))
+    # two of three seeds never met the criterion: no median, spread of the one that did
+    cut = rows[(16, 1, "single")]
+    assert cut["reached"] == 1 and cut["explored_max_median"] is None
+    assert cut["explored_max_min"] == cut["explored_max_max"] == 3 * 256
+
+
+def test_fits_recover_the_known_exponents(made_results):
+    by = {(f["learner"], f["tls"]): f for f in fits(aggregate(made_results))}
+    one, two = by[("single", 1)], by[("multi", 2)]
+    assert one["explored_max_exponent"] == pytest.approx(2)
+    assert one["explored_max_r2"] == pytest.approx(1)
+    assert one["explored_max_n"] == [2, 4, 8] and one["explored_max_censored"] == [16]
+    # the table size F (n+1) fitted over the same n
+    assert one["explored_max_theory_exponent"] == pytest.approx(
+        loglog_fit([2, 4, 8], [F * 3, F * 5, F * 9])[0]
+    )
+    assert two["explored_max_exponent"] == pytest.approx(1)
+    assert two["explored_sum_exponent"] == pytest.approx(1)
+    assert two["explored_max_n"] == [2, 4, 8, 16]
+    # steps n^3 = episode length n^2 x steps per optimal episode n^1, exactly additive
+    for f in (one, two):
+        assert f["steps_exponent"] == pytest.approx(3)
+        assert f["optimum_exponent"] == pytest.approx(2)
+        assert f["optimal_episodes_exponent"] == pytest.approx(1)
+        assert f["episodes_exponent"] == pytest.approx(2)
+    assert optimum_fits(made_results["solves"])[0]["exponent"] == pytest.approx(2)
+
+
+def test_c_dependence_of_explored_rows(made_results):
+    deps = c_dependence(aggregate(made_results))
+    d = next(d for d in deps if (d["n"], d["learner"]) == (4, "multi"))
+    assert d["explored_max_c"] == [1, 2, 4]
+    # c = 1, 4: c tables of 40 rows; c = 2: tables of 20 and 28 (the n-series)
+    assert d["explored_max_ratio"] == pytest.approx({"1": 1.0, "2": 56 / 80, "4": 1.0})
+    assert d["explored_sum_ratio"] == pytest.approx({"1": 1.0, "2": 96 / 80, "4": 4.0})
+    assert d["explored_max_theory_c_exponent"] == pytest.approx(0, abs=1e-12)
+    assert d["explored_sum_theory_c_exponent"] == pytest.approx(1)
+
+
+def test_paper_comparison_and_markdown_of_explored_rows(made_results):
+    rows = aggregate(made_results)
+    cmp_ = paper_comparison(rows, fits(rows))
+    assert cmp_["explored_single_c1"] == 2 * 3 * 64
+    assert cmp_["explored_multi_c3_largest"] is None  # no c = 3 in the made-up grid
+    assert cmp_["explored_exponent_single_c1"] == pytest.approx(2)
+    text = markdown(made_results)
+    assert (
+        "| states explored, c = 1, one agent | all 144 (the state space) | 384 of 3,600 |" in text
+    )
+    assert "| module | c agents | 2 | 1.00 (R² 1.00) |" in text
+    assert "| module | one agent | 1 | 2.00 (R² 1.00) | " in text
+    assert "| 2, 4, 8 | 16 |" in text  # n fitted, censored n
+    assert "sampled pre-screens of 1, 50, 400 episodes" in text
+
+
 # -- CLI ----------------------------------------------------------------------------------
 def test_cli_quick_on_a_tiny_grid(monkeypatch, tmp_path, capsys):
     monkeypatch.setattr(G, "quick_grid", lambda: tiny(parts={"chain": (3, 4, 5)}, tls=(1, 2)))
@@ -247,10 +427,20 @@ def test_cli_quick_on_a_tiny_grid(monkeypatch, tmp_path, capsys):
     assert code == 0
     assert lines["grid"] == "tiny" and lines["errors"] == "0"
     assert int(lines["trials"]) == 3 * 2 * 3 * 2
-    assert (out / "table.md").exists() and (out / "time_vs_n_chain.png").exists()
-    # rebuild the report from the JSON alone
+    assert float(lines["task_cpu_seconds"]) > 0
+    assert (out / "table.md").exists() and (out / "explored_vs_n.png").exists()
+    # Rebuild the report from the JSON alone. The plots are the same code as above
+    # (and test_write_report's); not drawing them again saves seconds.
+    from learning.study import report
+
+    table = (out / "table.md").read_text()
+    (out / "table.md").unlink()
+    for name in dir(report):
+        if name.startswith("plot_"):
+            monkeypatch.setattr(report, name, lambda *a, **k: None)
     code = main(["study", "complexity", "--replot", str(out / "results.json"), "--out", str(out)])
     assert code == 0 and "trials: 36" in capsys.readouterr().out
+    assert (out / "table.md").read_text() == table
 
 
 @pytest.mark.parametrize(
