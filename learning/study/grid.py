@@ -117,7 +117,7 @@ class StudyGrid:
 
 
 def quick_grid() -> StudyGrid:
-    """About two minutes on two cores: three families, n up to 12, c = 1..5, 5 seeds."""
+    """About 1.5 minutes on two idle cores: three families, n up to 12, c = 1..5, 5 seeds."""
     return StudyGrid(
         name="quick",
         parts={
@@ -128,9 +128,11 @@ def quick_grid() -> StudyGrid:
         tls=(1, 2, 3, 4, 5),
         seeds=(1, 2, 3, 4, 5),
         max_episodes=1_000_000,
-        # Solving c = 5 for n = 10 (2-3.5 M states) takes 10-16 s each; keep the quick
-        # sweep to the cells solved in a few seconds.
-        max_solver_states=1_500_000,
+        # Every trial judges its criterion by exact policy evaluation over all states
+        # (about 1.5 CPU seconds per evaluation at a million states, several per trial),
+        # and the solve is dearer still: keep the quick sweep to cells of at most a
+        # million states (module n = 8 at c = 5 stays in, loose n = 7 at c = 5 does not).
+        max_solver_states=1_000_000,
     )
 
 
