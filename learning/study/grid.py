@@ -137,7 +137,13 @@ def quick_grid() -> StudyGrid:
 
 
 def full_grid() -> StudyGrid:
-    """All three families over 4 <= n <= 16, c = 1..5, 10 seeds (~10 min on two cores)."""
+    """All three families over 4 <= n <= 16, c = 1..5, 10 seeds.
+
+    Far longer than the quick grid: its cells reach 20 M states, and every trial
+    evaluates its strategies exactly over all of them (seconds per evaluation at
+    millions of states), besides the exact solve of each cell. Meant for a cluster
+    (``--backend ray``) or a long run.
+    """
     return StudyGrid(
         name="full",
         parts={
