@@ -6,7 +6,10 @@ computed here.
 
 Measures per trial, all taken at the first checkpoint that met the criterion:
 
-- ``seconds``, ``cpu_seconds``, ``steps``, ``episodes``: the learner's cost;
+- ``seconds``, ``cpu_seconds``, ``steps``, ``episodes``: the learner's cost. Its time is
+  :data:`TIME`, the CPU seconds of training: the wall seconds of a trial of a few
+  milliseconds change several-fold with the other processes sharing the cores, its CPU
+  seconds far less (both are kept);
 - ``optimal_episodes``: steps divided by the exact optimum (the mean cycles of one
   optimal episode). Steps to criterion = episode length x this, so the growth of
   ``steps`` in n splits exactly into the episode getting longer (the optimum's
@@ -55,8 +58,10 @@ PAPER = {
     "hours_multi_c3": 1.0,
 }
 
+#: The learner's time to criterion: CPU seconds of training (see the module doc).
+TIME = "cpu_seconds"
 #: The learner's cost to criterion (time, steps, episodes).
-METRICS = ("seconds", "steps", "episodes")
+METRICS = (TIME, "steps", "episodes")
 #: Every measure aggregated per cell (censored median, min, max over seeds).
 MEASURES = (
     "seconds",
@@ -68,9 +73,9 @@ MEASURES = (
     "explored_sum",
 )
 #: The measures fitted against n.
-FIT_MEASURES = ("seconds", "steps", "episodes", "optimal_episodes", "explored_max", "explored_sum")
+FIT_MEASURES = (TIME, "steps", "episodes", "optimal_episodes", "explored_max", "explored_sum")
 #: The measures fitted against c at fixed n.
-C_MEASURES = ("seconds", "steps", "explored_max", "explored_sum")
+C_MEASURES = (TIME, "steps", "explored_max", "explored_sum")
 #: Theoretical size behind each explored measure (row key of :func:`aggregate`).
 THEORY = {"explored_max": "table_states", "explored_sum": "learner_states"}
 
@@ -349,17 +354,17 @@ def paper_comparison(rows: list[dict[str, Any]], fit_rows: list[dict[str, Any]])
         "states_c3": (s3 or m3 or {}).get("env_states"),
         "agent_states": (m3 or {}).get("agent_states"),
         "states_without_rules_c1": s1["env_states_without_rules"] if s1 else None,
-        "seconds_single_c1": s1 and s1["seconds_median"],
-        "seconds_single_c3": s3 and s3["seconds_median"],
-        "seconds_multi_c3": m3 and m3["seconds_median"],
-        "seconds_shared_c3": sh3 and sh3["seconds_median"],
+        "cpu_seconds_single_c1": s1 and s1[f"{TIME}_median"],
+        "cpu_seconds_single_c3": s3 and s3[f"{TIME}_median"],
+        "cpu_seconds_multi_c3": m3 and m3[f"{TIME}_median"],
+        "cpu_seconds_shared_c3": sh3 and sh3[f"{TIME}_median"],
         "explored_single_c1": s1 and s1["explored_max_median"],
         "explored_single_c3": s3 and s3["explored_max_median"],
         "explored_multi_c3_largest": m3 and m3["explored_max_median"],
         "explored_multi_c3_sum": m3 and m3["explored_sum_median"],
         "explored_shared_c3": sh3 and sh3["explored_max_median"],
     }
-    for m in ("seconds", "steps", "explored_max"):
+    for m in (TIME, "steps", "explored_max"):
         out[f"ratio_single_c3_over_c1_{m}"] = ratio(s3, s1, m)
         out[f"ratio_single_c3_over_multi_c3_{m}"] = ratio(s3, m3, m)
         out[f"ratio_multi_c3_over_single_c1_{m}"] = ratio(m3, s1, m)
@@ -368,8 +373,8 @@ def paper_comparison(rows: list[dict[str, Any]], fit_rows: list[dict[str, Any]])
         for c in range(1, 6):
             f = fit.get(("module", learner, c))
             if f:
-                out[f"exponent_{learner}_c{c}"] = f["seconds_exponent"]
-                out[f"r2_{learner}_c{c}"] = f["seconds_r2"]
+                out[f"time_exponent_{learner}_c{c}"] = f[f"{TIME}_exponent"]
+                out[f"time_r2_{learner}_c{c}"] = f[f"{TIME}_r2"]
                 out[f"steps_exponent_{learner}_c{c}"] = f["steps_exponent"]
                 out[f"explored_exponent_{learner}_c{c}"] = f["explored_max_exponent"]
                 out[f"explored_r2_{learner}_c{c}"] = f["explored_max_r2"]

@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from learning.study.analysis import LEARNER_LABEL, fits
+from learning.study.analysis import LEARNER_LABEL, TIME, fits
 from learning.study.grid import PAPER_N
 from sbc.atomic import atomic_write_with
 
@@ -241,15 +241,15 @@ def plot_explored_vs_c(rows: list[dict[str, Any]], path: Path) -> None:
 
 # -- cost to criterion ---------------------------------------------------------------
 def plot_learning_vs_n(rows: list[dict[str, Any]], family: str, path: Path) -> None:
-    """Log-log, one column per learner: learning seconds, environment steps, and steps
+    """Log-log, one column per learner: learning CPU seconds, environment steps, and steps
     per optimal episode (the learner's cost without the episode-length effect) to the
     criterion against n, one line per c, with fitted slopes."""
     plt = _plt()
     fit_rows = {(f["learner"], f["tls"]): f for f in fits(rows) if f["family"] == family}
     learners = [x for x in LEARNER_LABEL if any(r["learner"] == x for r in rows)]
-    metrics = ("seconds", "steps", "optimal_episodes")
+    metrics = (TIME, "steps", "optimal_episodes")
     ylabel = {
-        "seconds": "learning seconds to criterion",
+        TIME: "learning CPU seconds to criterion",
         "steps": "environment steps to criterion",
         "optimal_episodes": "steps / optimal episode length",
     }
@@ -298,7 +298,7 @@ def plot_learning_vs_n(rows: list[dict[str, Any]], family: str, path: Path) -> N
 
 
 def plot_time_vs_c(rows: list[dict[str, Any]], family: str, path: Path) -> None:
-    """Learning seconds and steps to criterion against c, one line per n, per learner."""
+    """Learning CPU seconds and steps to criterion against c, one line per n, per learner."""
     plt = _plt()
     learners = [x for x in LEARNER_LABEL if any(r["learner"] == x for r in rows)]
     fig, axes = plt.subplots(
@@ -308,7 +308,7 @@ def plot_time_vs_c(rows: list[dict[str, Any]], family: str, path: Path) -> None:
     ns = sorted({r["n"] for r in fr})
     cs = sorted({r["tls"] for r in fr})
     for j, learner in enumerate(learners):
-        for i, m in enumerate(("seconds", "steps")):
+        for i, m in enumerate((TIME, "steps")):
             ax = axes[i][j]
             for k, n in enumerate(ns):
                 pts = sorted(
@@ -328,7 +328,7 @@ def plot_time_vs_c(rows: list[dict[str, Any]], family: str, path: Path) -> None:
             ax.set_xticks(cs)
             ax.set_xlabel("transfer locations c")
             ax.set_ylabel(
-                "learning seconds to criterion" if m == "seconds" else "steps to criterion"
+                "learning CPU seconds to criterion" if m == TIME else "steps to criterion"
             )
             ax.set_title(LEARNER_LABEL[learner])
             ax.grid(alpha=0.3, which="both")
@@ -396,7 +396,7 @@ def plot_summary(rows: list[dict[str, Any]], path: Path, family: str = "module")
 
     Top left: rows explored at the criterion against n, one agent (c = 1, 3) and three
     agents (largest table, sum), with ``F (n+1)^c`` and ``F (n+1)``. Top right: the same
-    against c at n = 8. Bottom left: learning seconds to criterion against n. Bottom
+    against c at n = 8. Bottom left: learning CPU seconds to criterion against n. Bottom
     right: steps to criterion split into the optimal episode length (the exact optimum)
     and the learner's cost in optimal episodes.
     """
@@ -469,15 +469,15 @@ def plot_summary(rows: list[dict[str, Any]], path: Path, family: str = "module")
         _explored_vs_c_panel(ax2, rows, family, n_fixed)
         ax2.set_title(f"{family}, n = {n_fixed}: states explored against c")
 
-    # Bottom left: learning seconds against n (the paper's measure).
+    # Bottom left: learning time against n (the paper's measure), as CPU seconds.
     for (learner, c), (label, color, ls) in styles.items():
         f = fit_rows.get((learner, c), {})
         lab = label + (
-            f" (slope {f['seconds_exponent']:.1f})" if f.get("seconds_exponent") is not None else ""
+            f" (slope {f[f'{TIME}_exponent']:.1f})" if f.get(f"{TIME}_exponent") is not None else ""
         )
-        line(ax3, learner, c, "seconds", lab, color, ls)
+        line(ax3, learner, c, TIME, lab, color, ls)
     _log_axes(ax3, ns)
-    ax3.set_ylabel("learning seconds to criterion (median)")
+    ax3.set_ylabel("learning CPU seconds to criterion (median)")
     ax3.set_title(f"{family}: time to criterion against n")
     ax3.legend(fontsize=7, loc="upper left")
 

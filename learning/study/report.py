@@ -16,6 +16,7 @@ from typing import Any
 from learning.study.analysis import (
     LEARNER_LABEL,
     PAPER,
+    TIME,
     aggregate,
     c_dependence,
     fits,
@@ -53,11 +54,12 @@ def _secs(x: float | None) -> str:
 
 def _spread(r: dict[str, Any], m: str) -> str:
     med = r[f"{m}_median"]
-    fmt = _secs if m == "seconds" else _num
+    secs = m.endswith("seconds")
+    fmt = _secs if secs else _num
     core = "not reached" if med is None else fmt(med)
     lo, hi = r[f"{m}_min"], r[f"{m}_max"]
     if lo is not None and hi is not None and r["reached"] > 1:
-        rng = f"{_secs(lo)}–{_secs(hi)}" if m == "seconds" else f"{_num(lo)}–{_num(hi)}"
+        rng = f"{_secs(lo)}–{_secs(hi)}" if secs else f"{_num(lo)}–{_num(hi)}"
         core += f" ({rng})"
     return core
 
@@ -124,8 +126,10 @@ def _header(results: dict[str, Any]) -> list[str]:
         f"row of all the learner's Q-tables, within {grid['min_episodes']:,}.."
         f"{grid['max_episodes']:,}. Seeds {', '.join(map(str, grid['seeds']))}. "
         "Every figure is taken at the first checkpoint that meets the criterion: "
-        "learning seconds (evaluation excluded), environment steps, episodes, and the "
-        "Q-table rows (states) the learner had explored. Medians over seeds (a seed "
+        "learning time as CPU seconds of training (evaluation excluded; wall seconds, "
+        "which depend on the other jobs sharing the cores, are in results.json), "
+        "environment steps, episodes, and the Q-table rows (states) the learner had "
+        "explored. Medians over seeds (a seed "
         "that never got there counts as +∞), min–max of the seeds that got there in "
         "brackets.",
         "",
@@ -145,7 +149,7 @@ def _paper_table(rows: list[dict[str, Any]], cmp_: dict[str, Any]) -> list[str]:
         if not r:
             return "not run"
         return (
-            f"{_spread(r, 'seconds')}; {_num(r['episodes_median'])} episodes, "
+            f"{_spread(r, TIME)}; {_num(r['episodes_median'])} episodes, "
             f"{_num(r['steps_median'])} steps ({r['reached']}/{r['seeds']} seeds)"
         )
 
@@ -154,7 +158,7 @@ def _paper_table(rows: list[dict[str, Any]], cmp_: dict[str, Any]) -> list[str]:
         return _explored(r) if r else "not run"
 
     def rat(key: str) -> str:
-        a, b = cmp_.get(f"{key}_seconds"), cmp_.get(f"{key}_steps")
+        a, b = cmp_.get(f"{key}_{TIME}"), cmp_.get(f"{key}_steps")
         e = cmp_.get(f"{key}_explored_max")
         return f"{_num(a, 2)} (steps: {_num(b, 2)}; explored rows: {_num(e, 2)})"
 
@@ -206,13 +210,13 @@ def _paper_table(rows: list[dict[str, Any]], cmp_: dict[str, Any]) -> list[str]:
     for c in (1, 2, 3):
         lines.append(
             f"| growth of time in n, one agent, c = {c} | O(n^c) | "
-            f"{_fit_str(cmp_.get(f'exponent_single_c{c}'), cmp_.get(f'r2_single_c{c}'))} |"
+            f"{_fit_str(cmp_.get(f'time_exponent_single_c{c}'), cmp_.get(f'time_r2_single_c{c}'))} |"
         )
     for c in range(1, 6):
-        if f"exponent_multi_c{c}" in cmp_:
+        if f"time_exponent_multi_c{c}" in cmp_:
             lines.append(
                 f"| growth of time in n, c = {c} agents | O(n) for every c | "
-                f"{_fit_str(cmp_.get(f'exponent_multi_c{c}'), cmp_.get(f'r2_multi_c{c}'))} |"
+                f"{_fit_str(cmp_.get(f'time_exponent_multi_c{c}'), cmp_.get(f'time_r2_multi_c{c}'))} |"
             )
     return lines
 
@@ -306,7 +310,7 @@ def markdown(results: dict[str, Any]) -> str:
     for f in fit_rows:
         lines.append(
             f"| {f['family']} | {LEARNER_LABEL[f['learner']]} | {f['tls']} | "
-            f"{_fit_str(f['seconds_exponent'], f['seconds_r2'])} | "
+            f"{_fit_str(f[f'{TIME}_exponent'], f[f'{TIME}_r2'])} | "
             f"{_fit_str(f['steps_exponent'], f['steps_r2'])} | "
             f"{_exp(f['optimum_exponent'])} | "
             f"{_fit_str(f['optimal_episodes_exponent'], f['optimal_episodes_r2'])} | "
@@ -342,18 +346,18 @@ def markdown(results: dict[str, Any]) -> str:
         "",
         "## Time and steps against c at fixed n",
         "",
-        "Median learning seconds (environment steps) at c relative to c = 1, and the "
+        "Median learning CPU seconds (environment steps) at c relative to c = 1, and the "
         "log-log slope against c. Independent of c means ratios ≈ 1, slope ≈ 0.",
         "",
         "| family | n | learner | time ratio by c | steps ratio by c | slope in c: time, steps |",
         "|---|---|---|---|---|---|",
     ]
     for d in deps:
-        if d["learner"] == "single" and len(d["seconds_ratio"]) < 2:
+        if d["learner"] == "single" and len(d[f"{TIME}_ratio"]) < 2:
             continue
-        tr = ", ".join(f"{c}: {v:.2g}" for c, v in d["seconds_ratio"].items()) or "–"
+        tr = ", ".join(f"{c}: {v:.2g}" for c, v in d[f"{TIME}_ratio"].items()) or "–"
         sr = ", ".join(f"{c}: {v:.2g}" for c, v in d["steps_ratio"].items()) or "–"
-        slope = f"{_exp(d['seconds_c_exponent'])}, {_exp(d['steps_c_exponent'])}"
+        slope = f"{_exp(d[f'{TIME}_c_exponent'])}, {_exp(d['steps_c_exponent'])}"
         lines.append(
             f"| {d['family']} | {d['n']} | {LEARNER_LABEL[d['learner']]} | {tr} | {sr} | {slope} |"
         )
@@ -374,7 +378,7 @@ def markdown(results: dict[str, Any]) -> str:
             f"{_explored(r)} | {_num(r['optimum'], 4)} | "
             f"{_num(r['budget_episodes'])} | {r['reached']}/{r['seeds']}{errs} | "
             f"{_spread(r, 'episodes')} | {_spread(r, 'steps')} | "
-            f"{_spread(r, 'optimal_episodes')} | {_spread(r, 'seconds')} |"
+            f"{_spread(r, 'optimal_episodes')} | {_spread(r, TIME)} |"
         )
     if results["skipped"]:
         lines += ["", "## Skipped cells", "", "| family | n | c | learner | reason |"]

@@ -169,18 +169,21 @@ def _summary(results: dict[str, Any], files: dict[str, str]) -> dict[str, Any]:
         "explored_multi_c3_largest",
         "explored_multi_c3_sum",
         "explored_shared_c3",
-        "ratio_single_c3_over_c1_seconds",
+        "ratio_single_c3_over_c1_cpu_seconds",
         "ratio_single_c3_over_c1_steps",
-        "ratio_single_c3_over_multi_c3_seconds",
+        "ratio_single_c3_over_multi_c3_cpu_seconds",
         "ratio_single_c3_over_multi_c3_steps",
-        "ratio_multi_c3_over_single_c1_seconds",
+        "ratio_multi_c3_over_single_c1_cpu_seconds",
         "ratio_multi_c3_over_single_c1_steps",
+        "ratio_single_c3_over_c1_explored_max",
+        "ratio_single_c3_over_multi_c3_explored_max",
+        "ratio_multi_c3_over_single_c1_explored_max",
     ):
         if ours.get(key) is not None:
             summary[key] = ours[key]
     # Growth exponents in n (module family): explored rows beside their table size's,
     # time, and the steps split into episode length and the learner's cost.
-    prefixes = ("explored_exponent_", "exponent_", "optimal_episodes_exponent_")
+    prefixes = ("explored_exponent_", "time_exponent_", "optimal_episodes_exponent_")
     for key, value in ours.items():
         if value is None:
             continue

@@ -388,6 +388,7 @@ def test_fits_recover_the_known_exponents(made_results):
         assert f["optimum_exponent"] == pytest.approx(2)
         assert f["optimal_episodes_exponent"] == pytest.approx(1)
         assert f["episodes_exponent"] == pytest.approx(2)
+        assert f["cpu_seconds_exponent"] == pytest.approx(3)  # the time measure
     assert optimum_fits(made_results["solves"])[0]["exponent"] == pytest.approx(2)
 
 
@@ -408,6 +409,7 @@ def test_paper_comparison_and_markdown_of_explored_rows(made_results):
     assert cmp_["explored_single_c1"] == 2 * 3 * 64
     assert cmp_["explored_multi_c3_largest"] is None  # no c = 3 in the made-up grid
     assert cmp_["explored_exponent_single_c1"] == pytest.approx(2)
+    assert cmp_["time_exponent_single_c1"] == pytest.approx(3)
     text = markdown(made_results)
     assert (
         "| states explored, c = 1, one agent | all 144 (the state space) | 384 of 3,600 |" in text
