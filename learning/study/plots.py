@@ -215,6 +215,8 @@ def _explored_vs_c_panel(ax: Any, rows: list[dict[str, Any]], family: str, n: in
             )
     ax.set_yscale("log")
     ax.set_xticks(cs)
+    # Major ticks per decade suffice; log minor ticks cost most of a figure's drawing.
+    ax.minorticks_off()
     ax.set_xlabel("transfer locations c")
     ax.set_ylabel("rows explored at the criterion")
     ax.set_title(f"{family}, n = {n}")
@@ -326,6 +328,7 @@ def plot_time_vs_c(rows: list[dict[str, Any]], family: str, path: Path) -> None:
                     )
             ax.set_yscale("log")
             ax.set_xticks(cs)
+            ax.minorticks_off()  # as in _explored_vs_c_panel: drawing time
             ax.set_xlabel("transfer locations c")
             ax.set_ylabel(
                 "learning CPU seconds to criterion" if m == TIME else "steps to criterion"
