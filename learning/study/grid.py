@@ -129,10 +129,11 @@ def quick_grid() -> StudyGrid:
         seeds=(1, 2, 3, 4, 5),
         max_episodes=1_000_000,
         # Every trial judges its criterion by exact policy evaluation over all states
-        # (about 1.5 CPU seconds per evaluation at a million states, several per trial),
-        # and the solve is dearer still: keep the quick sweep to cells of at most a
-        # million states (module n = 8 at c = 5 stays in, loose n = 7 at c = 5 does not).
-        max_solver_states=1_000_000,
+        # (about a CPU second per evaluation at a million states, one to three per
+        # trial), so the largest cells dominate the sweep: module n = 8 at c = 5 (944,784
+        # states) alone took a tenth of it. The quick sweep keeps to cells of at most
+        # 700,000 states (c = 5 up to n = 8 for the chain, n = 6 for the others).
+        max_solver_states=700_000,
     )
 
 
