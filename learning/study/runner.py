@@ -12,10 +12,8 @@ from typing import Any
 
 from learning.study.backends import executor_name, executor_workers
 from learning.study.grid import StudyGrid, plan
+from learning.study.schema import FORMAT
 from learning.study.trial import CURVE_COLUMNS, SCREENS, run_task
-
-#: Version tag of the results document (``results.json``).
-FORMAT = "sbc.complexity-study/1"
 
 
 def _machine() -> dict[str, Any]:

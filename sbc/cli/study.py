@@ -86,19 +86,12 @@ def _out_dir(path: str) -> Path:
 
 
 def _load_results(path: str) -> dict[str, Any]:
-    import json
+    """A results file, checked field by field (see :mod:`learning.study.schema`)."""
+    from learning.study.schema import check_results
+    from sbc.textfile import parse_json, read_text
 
-    from learning.study.runner import FORMAT
-
-    try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"--replot: cannot read {path} ({exc.strerror})") from None
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"--replot: {path} is not JSON ({exc})") from None
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise ConfigError(f"--replot: {path} is not a study results file (format {FORMAT})")
-    return doc
+    text = read_text(path, ConfigError, "--replot results", max_bytes=256 * 1024 * 1024)
+    return check_results(parse_json(text, f"--replot: {path}", ConfigError), f"--replot: {path}")
 
 
 def execute(args: argparse.Namespace) -> dict[str, Any]:

@@ -573,3 +573,39 @@ def test_ray_that_does_not_connect_in_time_is_given_up(monkeypatch):
         assert time.perf_counter() - t0 < 5
     with pytest.raises(ConfigError, match="--connect-timeout: expected a positive number"):
         make_backend("ray", address=address, connect_timeout=0)
+
+
+_EDITS = {
+    "trials is a number": lambda d: d.__setitem__("trials", 5),
+    "a trial without its family": lambda d: d["trials"][0].pop("family"),
+    "n as a word": lambda d: d["trials"][0].__setitem__("n", "eight"),
+    "no grid": lambda d: d.pop("grid"),
+    "steps as a word": lambda d: d["trials"][0].__setitem__("steps", "x"),
+    "a curve point with text": lambda d: d["trials"][0].__setitem__("curve", [[1, "a"]]),
+    "an optimum as a word": lambda d: d["solves"][0].__setitem__("optimum", "a"),
+    "no machine": lambda d: d.pop("machine"),
+    "explored rows as words": lambda d: d["trials"][0].__setitem__("explored_states", ["a"]),
+    "zero TLs": lambda d: d["trials"][0].__setitem__("tls", 0),
+    "negative seconds": lambda d: d["trials"][0].__setitem__("seconds", -1.0),
+    "an unknown learner": lambda d: d["trials"][0].__setitem__("learner", "x"),
+    "grid parts as words": lambda d: d["grid"].__setitem__("parts", {"module": ["a"]}),
+    "a root list": None,
+}
+
+
+@pytest.mark.parametrize("name", list(_EDITS))
+def test_replot_of_an_edited_results_file_is_one_line_and_writes_nothing(
+    serial_results, tmp_path, capsys, name
+):
+    import copy
+
+    doc = [1, 2] if _EDITS[name] is None else copy.deepcopy(serial_results)
+    if _EDITS[name] is not None:
+        _EDITS[name](doc)
+    src = tmp_path / "edited.json"
+    src.write_text(json.dumps(doc))
+    out = tmp_path / "out"
+    code = main(["study", "complexity", "--replot", str(src), "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "edited.json" in err[0] and "Traceback" not in err[0]
+    assert not out.exists()
