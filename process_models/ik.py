@@ -1,4 +1,4 @@
-"""Inverse kinematics of TCP poses: damped least squares on our own chain FK.
+"""Inverse kinematics of TCP poses: damped least squares on pinocchio's frame Jacobians.
 
 The solver iterates ``dq = J^T (J J^T + lambda^2 I)^-1 e`` on the 6-D pose error, clamps
 to the joint limits every step, and (for redundant arms) pulls the null space towards the
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from process_models.kinematics import tcp_pose, tcp_pose_jacobian
 from process_models.robot import RobotModel
 from sbc.errors import UnreachablePoseError
 
@@ -51,12 +52,13 @@ def _dls(
     lo = np.asarray(robot.lower_rad)
     hi = np.asarray(robot.upper_rad)
     q = np.clip(seed.astype(float), lo, hi)
-    chain = robot.chain
+    kin = robot.kinematics
+    data = kin.create_data()  # a workspace of our own: callers may hold robot's FK data
     eye6 = np.eye(6)
     m = robot.dof
     damping = 1e-2
     for _ in range(max_iter):
-        pose, jac = chain.fk_jacobian(q)
+        pose, jac = tcp_pose_jacobian(kin, data, q)
         err = np.concatenate(
             [target[:3, 3] - pose[:3, 3], rotation_error(target[:3, :3], pose[:3, :3])]
         )
@@ -74,7 +76,7 @@ def _dls(
         if step > 0.3:
             dq *= 0.3 / step
         q = np.clip(q + dq, lo, hi)
-    pose = chain.fk(q)
+    pose = tcp_pose(kin, data, q)
     pos, rot = pose_error(target, pose)
     return q, pos, rot
 

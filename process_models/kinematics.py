@@ -1,155 +1,218 @@
-"""Forward kinematics of a serial joint chain, and its geometric Jacobian.
+"""Robot kinematics on pinocchio: forward kinematics, frame Jacobians, the mounted model.
 
-yourdfpy parses the URDF once; its own forward kinematics walks a scene graph and is
-too slow for inverse kinematics in a loop, so we extract the chain from the URDF root
-to the TCP link into fixed 4x4 transforms and revolute axes and multiply them in numpy.
+pinocchio builds the kinematic tree and the collision geometry from the URDF (the meshes
+of example-robot-data are found through ``package_dirs``), and computes frame placements
+and Jacobians in C++. We follow its model/data split: :class:`Kinematics` is constant
+(built once per robot and base pose) and the :class:`pinocchio.Data` workspaces are
+separate, used by the free functions :func:`tcp_pose` and :func:`tcp_pose_jacobian`.
+
+The model is *mounted*: the base pose is folded into the placements of the joints, frames
+and geometries attached to the universe, so every placement pinocchio computes is already
+in the world frame. Finger joints stay in the model (the collision world needs them) and
+are held at the positions a caller gives; the arm joints are the configured ones, in
+their configured order.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
-import yourdfpy
+import pinocchio as pin
 
 from sbc.errors import CellError
 
-_REVOLUTE = ("revolute", "continuous")
+#: Name of the frame pinocchio computes as the tool centre point.
+TCP_FRAME = "sbc_tcp"
 
 
 @dataclass(frozen=True, eq=False)
-class JointChain:
-    """A serial chain ``T_pre[0] R(q0) T_pre[1] R(q1) ... R(q_{m-1}) T_tip``.
+class Kinematics:
+    """The constant kinematic model of one robot, mounted in the world.
 
     Attributes:
-        joint_names: The actuated (revolute) joints along the chain, root to tip.
-        pre: Fixed transforms before each joint, shape (m, 4, 4); ``pre[0]`` includes
-            the robot base pose.
-        axes: Unit rotation axes in each joint's frame, shape (m, 3).
-        tip: Fixed transform from the last joint frame to the TCP.
+        model: pinocchio model of the whole URDF (arm and finger joints), mounted.
+        geometry: pinocchio collision geometry of the robot (meshes as in the URDF),
+            mounted like ``model``.
+        joint_names: The arm joints, root to tip (the order of every arm vector).
+        arm_q: Index of each arm joint in pinocchio's configuration vector.
+        arm_v: Index of each arm joint in pinocchio's velocity vector.
+        finger_q: Index of each gripper joint in the configuration vector.
+        tcp_frame: Frame id of the TCP (``tcp_link`` times ``tcp_offset``).
+        last_joint: pinocchio joint id that carries the TCP (the last arm joint).
+        q_template: Full configuration used for the joints that are not arm joints
+            (fingers open), read-only.
     """
 
+    model: pin.Model = field(repr=False)
+    geometry: pin.GeometryModel = field(repr=False)
     joint_names: tuple[str, ...]
-    pre: np.ndarray
-    axes: np.ndarray
-    tip: np.ndarray
+    arm_q: np.ndarray
+    arm_v: np.ndarray
+    finger_q: np.ndarray
+    tcp_frame: int
+    last_joint: int
+    q_template: np.ndarray
 
-    def with_base(self, base: np.ndarray, old_base: np.ndarray) -> JointChain:
-        """The same chain mounted at ``base`` instead of ``old_base``."""
-        pre = self.pre.copy()
-        pre[0] = base @ np.linalg.inv(old_base) @ pre[0]
-        return JointChain(self.joint_names, pre, self.axes, self.tip)
+    @property
+    def dof(self) -> int:
+        """Number of arm joints."""
+        return len(self.joint_names)
 
-    def fk(self, q: np.ndarray) -> np.ndarray:
-        """TCP pose (4x4) for joint positions ``q``."""
-        t = np.eye(4)
-        for i in range(len(self.joint_names)):
-            t = t @ self.pre[i] @ _rot4(self.axes[i], q[i])
-        return t @ self.tip
+    def full_configuration(
+        self, q_arm: np.ndarray, fingers: np.ndarray | None = None
+    ) -> np.ndarray:
+        """pinocchio's configuration vector for arm positions ``q_arm`` (fingers at
+        ``fingers``, default as in ``q_template``)."""
+        q = self.q_template.copy()
+        q[self.arm_q] = q_arm
+        if fingers is not None and len(self.finger_q):
+            q[self.finger_q] = fingers
+        return q
 
-    def fk_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """TCP pose and the 6 x m geometric Jacobian (linear rows first, world frame)."""
-        m = len(self.joint_names)
-        origins = np.empty((m, 3))
-        axes = np.empty((m, 3))
-        t = np.eye(4)
-        for i in range(m):
-            t = t @ self.pre[i]
-            origins[i] = t[:3, 3]
-            axes[i] = t[:3, :3] @ self.axes[i]
-            t = t @ _rot4(self.axes[i], q[i])
-        t = t @ self.tip
-        jac = np.empty((6, m))
-        jac[:3] = np.cross(axes, t[:3, 3] - origins).T
-        jac[3:] = axes.T
-        return t, jac
+    def create_data(self) -> pin.Data:
+        """A fresh workspace for the free functions."""
+        return self.model.createData()
+
+    def mounted(self, base: np.ndarray, old_base: np.ndarray) -> Kinematics:
+        """The same robot mounted at ``base`` instead of ``old_base`` (4x4 world poses)."""
+        delta = pin.SE3(np.asarray(base) @ np.linalg.inv(np.asarray(old_base)))
+        model = pin.Model(self.model)
+        geometry = self.geometry.copy()
+        _mount(model, geometry, delta)
+        return Kinematics(
+            model,
+            geometry,
+            self.joint_names,
+            self.arm_q,
+            self.arm_v,
+            self.finger_q,
+            self.tcp_frame,
+            self.last_joint,
+            self.q_template,
+        )
 
 
-def _rot4(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Homogeneous rotation about a unit ``axis`` (Rodrigues)."""
-    x, y, z = axis
-    c, s = np.cos(angle), np.sin(angle)
-    v = 1.0 - c
-    return np.array(
-        [
-            [c + x * x * v, x * y * v - z * s, x * z * v + y * s, 0.0],
-            [y * x * v + z * s, c + y * y * v, y * z * v - x * s, 0.0],
-            [z * x * v - y * s, z * y * v + x * s, c + z * z * v, 0.0],
-            [0.0, 0.0, 0.0, 1.0],
-        ]
+def _mount(model: pin.Model, geometry: pin.GeometryModel, base: pin.SE3) -> None:
+    """Fold the base pose into everything attached to the universe (joint 0)."""
+    for j in range(1, model.njoints):
+        if model.parents[j] == 0:
+            model.jointPlacements[j] = base * model.jointPlacements[j]
+    for frame in model.frames:
+        if frame.parentJoint == 0:
+            frame.placement = base * frame.placement
+    for obj in geometry.geometryObjects:
+        if obj.parentJoint == 0:
+            obj.placement = base * obj.placement
+
+
+def build_kinematics(
+    urdf_path: Path,
+    package_dir: Path,
+    arm_joints: tuple[str, ...],
+    gripper_joints: tuple[str, ...],
+    gripper_open: tuple[float, ...],
+    tcp_link: str,
+    tcp_offset: np.ndarray,
+    base: np.ndarray,
+    source: str,
+) -> Kinematics:
+    """Load the URDF with pinocchio and check it against the robot configuration.
+
+    Args:
+        urdf_path: The URDF (``package://`` mesh URIs are resolved in ``package_dir``).
+        package_dir: Directory that holds the URDF's packages (example-robot-data's
+            ``cmeel.prefix/share``).
+        arm_joints: The configured arm joints, root to tip.
+        gripper_joints: The configured finger joints.
+        gripper_open: Their open positions (used while nothing is held).
+        tcp_link: Link whose frame (times ``tcp_offset``) is the TCP.
+        tcp_offset: Fixed 4x4 transform from ``tcp_link`` to the TCP.
+        base: 4x4 world pose of the URDF root.
+        source: Config file name for error messages.
+
+    Raises:
+        CellError: for a URDF pinocchio cannot load, an unknown link, a moving joint on
+            the chain that is not declared as an arm joint, or a non-revolute arm joint.
+    """
+    try:
+        model, geometry = pin.buildModelsFromUrdf(
+            str(urdf_path),
+            package_dirs=[str(package_dir)],
+            geometry_types=pin.GeometryType.COLLISION,
+        )
+    except (ValueError, RuntimeError, OSError) as exc:
+        raise CellError(f"{urdf_path}: pinocchio cannot load the URDF ({exc})") from None
+    if not model.existFrame(tcp_link):
+        raise CellError(f"{source}: field 'robot.tcp_link': link {tcp_link!r} not in the URDF")
+    link_frame = model.frames[model.getFrameId(tcp_link)]
+    parent = int(link_frame.parentJoint)
+    chain = [model.names[j] for j in model.supports[parent][1:]]
+    if tuple(chain) != tuple(arm_joints):
+        raise CellError(
+            f"{source}: field 'robot.arm_joints': the chain to {tcp_link!r} has moving "
+            f"joints {chain}, configured {list(arm_joints)}"
+        )
+    arm_q, arm_v = [], []
+    for name in arm_joints:
+        joint = model.joints[model.getJointId(name)]
+        if joint.nq != 1 or joint.nv != 1 or "Prismatic" in joint.shortname():
+            raise CellError(
+                f"{source}: arm joint {name!r} is {joint.shortname()}; only revolute arms "
+                "are supported"
+            )
+        arm_q.append(joint.idx_q)
+        arm_v.append(joint.idx_v)
+    finger_q = []
+    for name in gripper_joints:
+        if not model.existJointName(name):
+            raise CellError(f"{source}: field 'gripper.joints': joint {name!r} not in the URDF")
+        finger_q.append(model.joints[model.getJointId(name)].idx_q)
+    placement = link_frame.placement * pin.SE3(np.asarray(tcp_offset, dtype=float))
+    tcp_frame = model.addFrame(
+        pin.Frame(TCP_FRAME, parent, model.getFrameId(tcp_link), placement, pin.OP_FRAME)
     )
+    _mount(model, geometry, pin.SE3(np.asarray(base, dtype=float)))
+    q_template = pin.neutral(model)
+    if finger_q:
+        q_template[finger_q] = gripper_open
+    q_template.flags.writeable = False
+    return Kinematics(
+        model,
+        geometry,
+        tuple(arm_joints),
+        np.array(arm_q, dtype=int),
+        np.array(arm_v, dtype=int),
+        np.array(finger_q, dtype=int),
+        int(tcp_frame),
+        parent,
+        q_template,
+    )
+
+
+def tcp_pose(kin: Kinematics, data: pin.Data, q_arm: np.ndarray) -> np.ndarray:
+    """World pose (4x4) of the TCP for arm positions ``q_arm``."""
+    q = kin.full_configuration(q_arm)
+    pin.forwardKinematics(kin.model, data, q)
+    return pin.updateFramePlacement(kin.model, data, kin.tcp_frame).homogeneous
+
+
+def tcp_pose_jacobian(
+    kin: Kinematics, data: pin.Data, q_arm: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """TCP pose and its 6 x m geometric Jacobian over the arm joints (linear rows
+    first, world-aligned axes at the TCP: the convention of the old chain code)."""
+    q = kin.full_configuration(q_arm)
+    jac = pin.computeFrameJacobian(kin.model, data, q, kin.tcp_frame, pin.LOCAL_WORLD_ALIGNED)
+    # computeFrameJacobian ran the forward kinematics; the placement is one call away.
+    pose = pin.updateFramePlacement(kin.model, data, kin.tcp_frame).homogeneous
+    return pose, jac[:, kin.arm_v]
 
 
 def pose_from_xyz_rpy(xyz: tuple[float, ...], rpy: tuple[float, ...]) -> np.ndarray:
     """4x4 pose from a position [m] and URDF roll-pitch-yaw angles [rad] (R = Rz Ry Rx)."""
-    r, p, y = rpy
-    t = _rot4(np.array([0.0, 0.0, 1.0]), y) @ _rot4(np.array([0.0, 1.0, 0.0]), p)
-    t = t @ _rot4(np.array([1.0, 0.0, 0.0]), r)
+    t = np.eye(4)
+    t[:3, :3] = pin.rpy.rpyToMatrix(*(float(a) for a in rpy))
     t[:3, 3] = xyz
     return t
-
-
-def root_link(urdf: yourdfpy.URDF) -> str:
-    """The link that is no joint's child."""
-    children = {j.child for j in urdf.robot.joints}
-    roots = [link.name for link in urdf.robot.links if link.name not in children]
-    if len(roots) != 1:
-        raise CellError(f"URDF {urdf.robot.name!r}: expected one root link, found {roots}")
-    return roots[0]
-
-
-def extract_chain(
-    urdf: yourdfpy.URDF,
-    tcp_link: str,
-    arm_joints: tuple[str, ...],
-    base: np.ndarray,
-    tcp_offset: np.ndarray,
-    source: str,
-) -> JointChain:
-    """Build the chain from the URDF root to ``tcp_link``.
-
-    Args:
-        urdf: The parsed URDF.
-        tcp_link: Link whose frame (times ``tcp_offset``) is the tool centre point.
-        arm_joints: The joints the configuration declares as the arm, root to tip.
-        base: Pose of the URDF root in the world.
-        tcp_offset: Fixed transform from ``tcp_link`` to the TCP.
-        source: Config file name for error messages.
-
-    Raises:
-        CellError: for an unknown link, a joint not on the chain, or a moving joint on
-            the chain that is not declared as an arm joint.
-    """
-    if tcp_link not in urdf.link_map:
-        raise CellError(f"{source}: field 'robot.tcp_link': link {tcp_link!r} not in the URDF")
-    by_child = {j.child: j for j in urdf.robot.joints}
-    path = []
-    link = tcp_link
-    while link in by_child:
-        joint = by_child[link]
-        path.append(joint)
-        link = joint.parent
-    path.reverse()
-    moving = [j.name for j in path if j.type != "fixed"]
-    if tuple(moving) != tuple(arm_joints):
-        raise CellError(
-            f"{source}: field 'robot.arm_joints': the chain to {tcp_link!r} has moving "
-            f"joints {moving}, configured {list(arm_joints)}"
-        )
-    pre: list[np.ndarray] = []
-    axes: list[np.ndarray] = []
-    acc = base.copy()
-    for joint in path:
-        origin = joint.origin if joint.origin is not None else np.eye(4)
-        acc = acc @ origin
-        if joint.type == "fixed":
-            continue
-        if joint.type not in _REVOLUTE:
-            raise CellError(
-                f"{source}: arm joint {joint.name!r} is {joint.type}; only revolute arms are supported"
-            )
-        axis = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), float)
-        pre.append(acc)
-        axes.append(axis / np.linalg.norm(axis))
-        acc = np.eye(4)
-    return JointChain(tuple(moving), np.array(pre), np.array(axes), acc @ tcp_offset)

@@ -18,7 +18,12 @@ import numpy as np
 import yourdfpy
 
 from process_models import urdf as urdf_files
-from process_models.kinematics import JointChain, extract_chain, pose_from_xyz_rpy
+from process_models.kinematics import (
+    Kinematics,
+    build_kinematics,
+    pose_from_xyz_rpy,
+    tcp_pose,
+)
 from sbc.errors import CellError
 from sbc.textfile import load_toml
 
@@ -55,6 +60,9 @@ class RobotModel:
         gripper_closed_positions: Finger positions when fully closed.
         home_rad: The home configuration.
         base_pose: 4x4 pose of the URDF root link in the world frame.
+        kinematics: The pinocchio model (arm, fingers, collision geometry), mounted at
+            ``base_pose``.
+        srdf_path: The SRDF whose disabled collision pairs apply (None: none).
     """
 
     name: str
@@ -73,7 +81,14 @@ class RobotModel:
     gripper_closed_positions: tuple[float, ...]
     home_rad: np.ndarray
     base_pose: np.ndarray
-    chain: JointChain = field(repr=False)
+    kinematics: Kinematics = field(repr=False)
+    srdf_path: Path | None = None
+    _data: Any = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        # The FK workspace of this robot (pinocchio's model/data split: the model is
+        # shared and constant, each user owns its data).
+        object.__setattr__(self, "_data", self.kinematics.create_data())
 
     @property
     def dof(self) -> int:
@@ -82,7 +97,7 @@ class RobotModel:
 
     def fk(self, q: np.ndarray | tuple[float, ...]) -> np.ndarray:
         """World pose (4x4) of the TCP for arm joint positions ``q`` [rad]."""
-        return self.chain.fk(np.asarray(q, dtype=float))
+        return tcp_pose(self.kinematics, self._data, np.asarray(q, dtype=float))
 
     def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> bool:
         """Whether ``q`` respects the position limits (with tolerance ``tol``)."""
@@ -91,8 +106,8 @@ class RobotModel:
     def with_base_pose(self, base_pose: np.ndarray) -> RobotModel:
         """A copy of this robot mounted at ``base_pose`` (4x4, world frame)."""
         base = _frozen(base_pose)
-        chain = self.chain.with_base(np.asarray(base), np.asarray(self.base_pose))
-        return dataclasses.replace(self, base_pose=base, chain=chain)
+        kin = self.kinematics.mounted(np.asarray(base), np.asarray(self.base_pose))
+        return dataclasses.replace(self, base_pose=base, kinematics=kin)
 
     def resolved_urdf_path(self, cache_dir: Path | str | None = None) -> Path:
         """A copy of the URDF with absolute mesh paths (for pybullet), written atomically.
@@ -213,7 +228,23 @@ def _parse_robot(data: dict[str, Any], source: Path) -> RobotModel:
         tuple(rob.floats("tcp_offset_rpy_rad", 3, [0.0, 0.0, 0.0])),
     )
     tcp_link = rob.text("tcp_link")
-    chain = extract_chain(model, tcp_link, joints, base, tcp_offset, str(source))
+    g_joints = grip.texts("joints", [])
+    for name in g_joints:
+        if name not in model.joint_map:
+            raise CellError(f"{grip.where('joints')}: joint {name!r} not in {urdf_path.name}")
+    g_open = grip.floats("open", len(g_joints), [])
+    g_closed = grip.floats("closed", len(g_joints), [])
+    kinematics = build_kinematics(
+        urdf_path,
+        urdf_files.share_dir(),
+        joints,
+        g_joints,
+        tuple(float(x) for x in g_open),
+        tcp_link,
+        tcp_offset,
+        base,
+        str(source),
+    )
     urdf_joints = [model.joint_map[n] for n in joints]
     for j in urdf_joints:
         if j.limit is None and j.type != "continuous":
@@ -229,12 +260,6 @@ def _parse_robot(data: dict[str, Any], source: Path) -> RobotModel:
     home = rob.floats("home_rad", m)
     if not (np.all(home >= lower) and np.all(home <= upper)):
         raise CellError(f"{rob.where('home_rad')}: {home.tolist()} is outside the joint limits")
-    g_joints = grip.texts("joints", [])
-    for name in g_joints:
-        if name not in model.joint_map:
-            raise CellError(f"{grip.where('joints')}: joint {name!r} not in {urdf_path.name}")
-    g_open = grip.floats("open", len(g_joints), [])
-    g_closed = grip.floats("closed", len(g_joints), [])
     return RobotModel(
         name=rob.text("name"),
         urdf_path=urdf_path,
@@ -252,5 +277,23 @@ def _parse_robot(data: dict[str, Any], source: Path) -> RobotModel:
         gripper_closed_positions=tuple(float(x) for x in g_closed),
         home_rad=_frozen(home),
         base_pose=_frozen(base),
-        chain=chain,
+        kinematics=kinematics,
+        srdf_path=_find_srdf(rob, urdf_path, source),
     )
+
+
+def _find_srdf(rob: _Fields, urdf_path: Path, source: Path) -> Path | None:
+    """The SRDF whose disabled collision pairs apply (``robot.srdf``, else the one
+    example-robot-data ships beside the URDF: ``../srdf/<urdf stem>.srdf``)."""
+    ref = rob.data.get("srdf")
+    if ref is None:
+        guess = urdf_path.parent.parent / "srdf" / f"{urdf_path.stem}.srdf"
+        return guess if guess.is_file() else None
+    if not isinstance(ref, str) or not ref:
+        raise CellError(f"{rob.where('srdf')}: expected a non-empty string, got {ref!r}")
+    path = Path(ref) if Path(ref).is_absolute() else urdf_files.robots_dir() / ref
+    if not path.is_file():
+        path = source.parent / ref
+    if not path.is_file():
+        raise CellError(f"{rob.where('srdf')}: SRDF {ref!r} not found")
+    return path
