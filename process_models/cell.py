@@ -41,6 +41,30 @@ class Box:
 
 
 @dataclass(frozen=True)
+class Obstacle:
+    """A static box of the cell the robot must keep clear of (``[[obstacles]]``).
+
+    Attributes:
+        name: Name used in messages (``obstacle 'NAME'``).
+        center_xyz_m: Centre of the box in the world.
+        size_m: Full extents along its own x, y, z axes.
+        rpy_rad: Its orientation as roll-pitch-yaw (R = Rz Ry Rx).
+        rgba: Colour.
+    """
+
+    name: str
+    center_xyz_m: Vec3
+    size_m: Vec3
+    rpy_rad: Vec3
+    rgba: Rgba
+
+    @property
+    def pose(self) -> np.ndarray:
+        """4x4 world pose of the box centre."""
+        return pose_from_xyz_rpy(self.center_xyz_m, self.rpy_rad)
+
+
+@dataclass(frozen=True)
 class PartGeometry:
     """Simulation geometry of one part: a box of ``size_m`` with colour ``rgba``."""
 
@@ -77,6 +101,12 @@ class CellLayout:
         mount_order: A topological order of the product (the order parts are laid out).
         mount_centers_m: Per part, its centre when mounted (see :func:`mount_centers`).
         home_overrides: Optional per-robot home configuration ``(robot name, q)``.
+        obstacles: Further static boxes (``[[obstacles]]``).
+        clearance_m: Minimum distance the robot and the part it holds keep from every
+            other body during transit moves (grasp and place moves: see
+            :mod:`process_models.collision`).
+        planning_budget_s: Time one sampling-based detour may take before planning fails.
+        sibling_gap_m: Gap between parts laid side by side on a common support.
     """
 
     source: str
@@ -96,6 +126,10 @@ class CellLayout:
     mount_order: tuple[int, ...]
     mount_centers_m: tuple[Vec3, ...] = ()
     home_overrides: tuple[tuple[str, tuple[float, ...]], ...] = ()
+    obstacles: tuple[Obstacle, ...] = ()
+    clearance_m: float = 0.005
+    planning_budget_s: float = 5.0
+    sibling_gap_m: float = 0.012
 
     @property
     def robot_base_pose(self) -> np.ndarray:
@@ -146,6 +180,27 @@ class CellLayout:
         """The taught point above :meth:`mount_pose`."""
         return self._pose(self.mount_part_center_m(part), part, self.approach_height_m)
 
+    def supports(self, part: int) -> tuple[object, ...]:
+        """What ``part`` rests on when mounted: ``("station",)`` or the slots
+        ``("mount", q)`` of its direct predecessors whose tops it touches."""
+        self._check_part(part)
+        bottom = self.mount_part_center_m(part)[2] - self.part_geometry(part).height_m / 2
+        out: list[object] = []
+        for q in range(1, len(self.parts) + 1):
+            if q == part:
+                continue
+            top = self.mount_part_center_m(q)[2] + self.part_geometry(q).height_m / 2
+            if abs(top - bottom) < 1e-6 and self._overlaps(part, q):
+                out.append(("mount", q))
+        if abs(bottom - self.station.top_z_m) < 1e-6:
+            out.append("station")
+        return tuple(out)
+
+    def _overlaps(self, a: int, b: int) -> bool:
+        ca, cb = self.mount_part_center_m(a), self.mount_part_center_m(b)
+        sa, sb = self.part_geometry(a).size_m, self.part_geometry(b).size_m
+        return all(abs(ca[i] - cb[i]) < (sa[i] + sb[i]) / 2 - 1e-9 for i in (0, 1))
+
     def home_rad(self, robot_name: str) -> tuple[float, ...] | None:
         """The layout's home configuration for ``robot_name``, or None to use the robot's."""
         return dict(self.home_overrides).get(robot_name)
@@ -192,12 +247,17 @@ def direct_predecessors(product: Product, part: int) -> tuple[int, ...]:
     return tuple(q for q in range(1, product.n_parts + 1) if (need & ~implied) >> (q - 1) & 1)
 
 
-#: Gap between parts laid side by side on a common support.
-SIBLING_GAP_M = 0.003
+#: Default gap between parts laid side by side on a common support: the Panda's finger
+#: pads are 22 mm wide, so a 12 mm pin held between them overhangs by 5 mm on each
+#: side; 12 mm leaves the fingers about 7 mm from the neighbour.
+SIBLING_GAP_M = 0.012
 
 
 def mount_centers(
-    product: Product, parts: tuple[PartGeometry, ...], station: Box
+    product: Product,
+    parts: tuple[PartGeometry, ...],
+    station: Box,
+    sibling_gap_m: float = SIBLING_GAP_M,
 ) -> tuple[Vec3, ...]:
     """Where each part sits in the finished module, derived from the precedence rules.
 
@@ -220,10 +280,10 @@ def mount_centers(
 
     def place_row(row: list[int], cx: float, cy: float, z: float) -> None:
         widths = [parts[p - 1].size_m[0] for p in row]
-        x = cx - (sum(widths) + SIBLING_GAP_M * (len(row) - 1)) / 2
+        x = cx - (sum(widths) + sibling_gap_m * (len(row) - 1)) / 2
         for p, w in zip(row, widths, strict=True):
             centers[p] = (x + w / 2, cy, z + parts[p - 1].height_m / 2)
-            x += w + SIBLING_GAP_M
+            x += w + sibling_gap_m
 
     sx, sy, _ = station.center_xyz_m
     place_row([p for p in order if not direct[p]], sx, sy, station.top_z_m)

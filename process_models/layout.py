@@ -14,8 +14,10 @@ from typing import Any
 import numpy as np
 
 from process_models.cell import (
+    SIBLING_GAP_M,
     Box,
     CellLayout,
+    Obstacle,
     PartGeometry,
     Rgba,
     direct_predecessors,
@@ -29,6 +31,7 @@ from sbc.textfile import parse_toml, read_text
 __all__ = [
     "Box",
     "CellLayout",
+    "Obstacle",
     "PartGeometry",
     "direct_predecessors",
     "load_layout",
@@ -141,7 +144,9 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
         belt.rgba("rgba", (0.15, 0.15, 0.15, 1.0)),
     )
     parts = _parts(data, source, product)
-    station = table("station").box()
+    station_table = table("station")
+    station = station_table.box()
+    sibling_gap = station_table.num("sibling_gap_m", SIBLING_GAP_M, lo=0.0)
     homes = data.get("home", {})
     if not isinstance(homes, dict) or not all(
         isinstance(v, list) and all(type(x) in (int, float) for x in v) for v in homes.values()
@@ -158,14 +163,46 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
         tl_positions_m=tl_pos,
         station=station,
         approach_height_m=motion.num("approach_height_m", 0.10, lo=0.01),
-        grasp_height_m=motion.num("grasp_height_m", 0.011, lo=0.0),
+        grasp_height_m=motion.num("grasp_height_m", 0.014, lo=0.0),
         grasp_yaw_rad=motion.num("grasp_yaw_rad", 0.0),
         approach_waypoints=_count(motion, "approach_waypoints", 1),
         parts=parts,
         mount_order=mount_order(product),
-        mount_centers_m=mount_centers(product, parts, station),
+        mount_centers_m=mount_centers(product, parts, station, sibling_gap),
         home_overrides=tuple((k, tuple(float(x) for x in v)) for k, v in homes.items()),
+        obstacles=_obstacles(data, source),
+        clearance_m=motion.num("clearance_m", 0.005, lo=0.0),
+        planning_budget_s=motion.num("planning_budget_s", 5.0, lo=0.01),
+        sibling_gap_m=sibling_gap,
     )
+
+
+def _obstacles(data: dict[str, Any], source: str) -> tuple[Obstacle, ...]:
+    """``[[obstacles]]``: static boxes (``size_m``, ``center_xyz_m``, optional
+    ``rpy_rad``, ``name``, ``rgba``)."""
+    raw = data.get("obstacles", [])
+    if not isinstance(raw, list):
+        raise CellError(f"{source}: field 'obstacles' must be a list of [[obstacles]] tables")
+    out: list[Obstacle] = []
+    names: set[str] = set()
+    for i, entry in enumerate(raw):
+        r = _Reader(entry, f"{source}: field 'obstacles[{i}]")
+        name = entry.get("name", f"obstacle {i + 1}")
+        if not isinstance(name, str) or not name.strip():
+            raise CellError(f"{r.where}.name': expected a non-empty string, got {name!r}")
+        if name in names:
+            raise CellError(f"{r.where}.name': duplicate obstacle name {name!r}")
+        names.add(name)
+        out.append(
+            Obstacle(
+                name,
+                r.vec("center_xyz_m", 3),
+                r.vec("size_m", 3, pos=True),
+                r.vec("rpy_rad", 3, [0.0, 0.0, 0.0]),
+                r.rgba("rgba", (0.80, 0.25, 0.25, 1.0)),
+            )
+        )
+    return tuple(out)
 
 
 def _count(reader: _Reader, key: str, default: int) -> int:

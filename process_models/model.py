@@ -9,9 +9,10 @@ import numpy as np
 
 from process_models import guard, state
 from process_models.cell import Box
+from process_models.collision import Scene
 from process_models.contract import TaskTransformer, final_configuration
 from process_models.layout import CellLayout, load_layout
-from process_models.planning import PlanningContext
+from process_models.planning import PlanningContext, scene_after
 from process_models.robot import RobotModel, load_robot
 from process_models.tasks import build_transformers
 from sbc import contracts
@@ -25,8 +26,13 @@ class ProcessModel(contracts.ProcessModel):
     """Turns learned actions and basic tasks into motion plans for one robot cell.
 
     Every taught point (home, above and at each TL, above and at each mount pose) is
-    solved by IK when the model is built, so an unreachable layout fails at once with
-    :class:`sbc.errors.UnreachablePoseError` and planning afterwards only runs ruckig.
+    solved by IK when the model is built, and checked against the static cell, so an
+    unreachable layout fails at once with :class:`sbc.errors.UnreachablePoseError` (or
+    :class:`sbc.errors.PlanningError` naming the taught point and the obstacle). Every
+    planned move is then checked against the collision world of the cell in the state
+    the plan starts in (:mod:`process_models.collision`) and planned around obstacles
+    where the direct move collides; those checks are cached per move and per body, so
+    after the first cycles planning mostly runs ruckig.
 
     Args:
         product: The product and its precedence rules.
@@ -71,6 +77,7 @@ class ProcessModel(contracts.ProcessModel):
         self.context = PlanningContext(self.robot, layout, home, speed_scale)
         self.transformers: dict[str, TaskTransformer] = build_transformers(self.context)
         self.context.taught.teach_all()
+        self.context.check_taught_points()
 
     @classmethod
     def create(
@@ -178,7 +185,16 @@ class ProcessModel(contracts.ProcessModel):
         """
         self.check_action(action, state_vector)
         belt = tuple(int(v) for v in tuple(state_vector)[self.product.n_parts :])
+        self.context.scene = self.scene_of(state_vector)
         return self.plan_tasks(action_tasks(int(action), belt), joint_state)
+
+    def scene_of(self, state_vector: Sequence[int]) -> Scene:
+        """The collision scene of a state vector: parts on the belt, mounted parts, and
+        nothing held (every plan starts with an empty gripper)."""
+        values = tuple(int(v) for v in state_vector)
+        n = self.product.n_parts
+        belt = tuple(max(0, v) for v in values[n:])  # UNKNOWN_PART (-1): nothing known
+        return Scene(belt, frozenset(p for p in values[:n] if p > 0), 0)
 
     def plan_task(
         self,
@@ -199,6 +215,7 @@ class ProcessModel(contracts.ProcessModel):
         """
         if state_vector is not None:
             self.check_task(task, state_vector)
+            self.context.scene = self.scene_of(state_vector)
         transformer = self.transformers.get(task.kind)
         if transformer is None or not isinstance(task, transformer.task_type):
             raise PlanningError(f"no transformer for task {task!r}")
@@ -213,6 +230,7 @@ class ProcessModel(contracts.ProcessModel):
         steps: list = []
         for task in tasks:
             plan = self.plan_task(task, q)
+            self.context.scene = scene_after(task, self.context.scene)
             done.extend(plan.tasks)
             steps.extend(plan.steps)
             q = final_configuration(plan, q)

@@ -13,12 +13,15 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from process_models.collision import NO_ALLOWANCE, SNAP_TOL_RAD, Allowance, Scene, build_world
 from process_models.ik import solve_ik
 from process_models.layout import CellLayout
+from process_models.motion import PathChecker, plan_detour
 from process_models.robot import RobotModel
 from process_models.trajectory import STILL_RAD, TrajectoryGenerator
 from sbc.contracts import GripperCommand, TrajectorySegment
 from sbc.errors import CellError, PlanningError
+from sbc.tasks import Pick, Place, Task
 
 Step = TrajectorySegment | GripperCommand
 
@@ -37,6 +40,7 @@ class TaughtPoints:
         self.layout = layout
         self.home_rad = np.asarray(home_rad, dtype=float)
         self._cache: dict[tuple[str, int, int, int], np.ndarray] = {}
+        self._points: np.ndarray | None = None
 
     def _solve(
         self, key: tuple[str, int, int, int], pose: np.ndarray, seed: np.ndarray
@@ -53,6 +57,23 @@ class TaughtPoints:
     def __len__(self) -> int:
         """Number of taught points solved so far."""
         return len(self._cache)
+
+    def points(self) -> np.ndarray:
+        """Every taught point solved so far (and home), one per row."""
+        if self._points is None or len(self._points) != len(self._cache) + 1:
+            self._points = np.array([self.home_rad, *self._cache.values()])
+        return self._points
+
+    def named_points(self) -> list[tuple[str, np.ndarray, bool]]:
+        """``(name, configuration, near a surface)`` of every taught point solved so
+        far; grasp poses and their approach waypoints are near a surface."""
+        out = [("home", self.home_rad, False)]
+        for (kind, a, b, via), q in self._cache.items():
+            name = f"{kind} {'TL' if 'tl' in kind else 'part'} {a}" + (f" (part {b})" if b else "")
+            if via:
+                name += f" waypoint {via}"
+            out.append((name, q, kind.startswith("at") or "approach" in kind))
+        return out
 
     def tl_above(self, tl: int) -> np.ndarray:
         """Above transfer location ``tl`` (the target of ``move tl:K``)."""
@@ -135,14 +156,33 @@ class TaughtPoints:
         return len(self._cache)
 
 
+def scene_after(task: Task, scene: Scene) -> Scene:
+    """The cell's movable contents after ``task`` (what the next task is checked in)."""
+    if isinstance(task, Pick):
+        belt = tuple(0 if k == task.tl else p for k, p in enumerate(scene.belt, start=1))
+        return Scene(belt, scene.mounted, task.part)
+    if isinstance(task, Place):
+        return Scene(scene.belt, scene.mounted | {task.part}, 0)
+    return scene
+
+
 class PlanningContext:
     """Shared state of the transformers of one process model.
+
+    Every move is checked against the collision world before it becomes a segment (see
+    :mod:`process_models.collision` for the guarantee); a transit move that collides is
+    planned around the obstacle (:func:`process_models.motion.plan_detour`), a grasp or
+    place move that collides is an error.
 
     Attributes:
         robot: Robot mounted at the layout's base.
         layout: The cell layout.
         taught: The taught-point cache.
         generator: The ruckig segment generator.
+        world: The collision world of the cell.
+        checker: Cached collision checks of joint-space lines.
+        scene: The cell's movable contents the next plan starts in (set by the process
+            model from the state vector; the transformers read it, never change it).
     """
 
     def __init__(
@@ -156,6 +196,22 @@ class PlanningContext:
         self.layout = layout
         self.taught = TaughtPoints(robot, layout, home_rad)
         self.generator = TrajectoryGenerator(robot, speed_scale)
+        offsets = {
+            p: np.linalg.solve(layout.tl_pose(1, p), _translation(layout.tl_part_center_m(1, p)))
+            for p in range(1, len(layout.parts) + 1)
+        }
+        self.world = build_world(
+            robot.kinematics,
+            robot.srdf_path,
+            layout,
+            robot.gripper_open_positions,
+            robot.gripper_closed_positions,
+            offsets,
+        )
+        self.checker = PathChecker(self.world)
+        self.scene = Scene((0,) * layout.tls)
+        self._detours: dict[tuple, list[np.ndarray]] = {}
+        self._known: np.ndarray | None = None
 
     def start_configuration(self, joint_state: Sequence[float] | np.ndarray) -> np.ndarray:
         """Validate a start configuration (plans start at rest; velocities are not used).
@@ -171,25 +227,156 @@ class PlanningContext:
             )
         return q
 
-    def path(self, start: np.ndarray, *waypoints: np.ndarray) -> tuple[list[Step], np.ndarray]:
-        """Segments through ``waypoints`` from ``start``, skipping moves of zero length.
+    def _snap(self, q: np.ndarray) -> np.ndarray:
+        """The taught point within :data:`SNAP_TOL_RAD` of ``q`` (a measured joint state
+        at a taught point), else ``q``; the collision margins carry the difference."""
+        known = self.taught.points()
+        if len(known):
+            err = np.max(np.abs(known - q), axis=1)
+            i = int(np.argmin(err))
+            if err[i] <= SNAP_TOL_RAD:
+                return known[i]
+        return q
+
+    def path(
+        self,
+        start: np.ndarray,
+        *waypoints: np.ndarray,
+        what: str = "move",
+        scene: Scene | None = None,
+        contact: bool = False,
+        allowance: Allowance = NO_ALLOWANCE,
+    ) -> tuple[list[Step], np.ndarray]:
+        """Collision-checked segments through ``waypoints`` from ``start``, skipping moves
+        of zero length.
+
+        Args:
+            start: Where the robot is.
+            *waypoints: Configurations to pass, at rest, in order.
+            what: The task and move, for error messages.
+            scene: The cell's movable contents (default: :attr:`scene`).
+            contact: A grasp or place move (finer checks, no clearance, no detours).
+            allowance: The contacts a grasp or place move is for.
 
         Returns:
             The segments and the final configuration.
+
+        Raises:
+            PlanningError: naming ``what`` and the colliding bodies, if a grasp or place
+                move collides or no detour around a collision is found in the budget.
         """
+        scene = self.scene if scene is None else scene
         steps: list[Step] = []
         q = start
         for wp in waypoints:
             if float(np.max(np.abs(wp - q))) > STILL_RAD:
-                steps.append(self.generator.segment(q, wp))
+                for a, b in self._checked(q, wp, what, scene, contact, allowance):
+                    steps.append(self.generator.segment(a, b, contact=contact))
             q = wp
         return steps, q
 
+    def _checked(
+        self,
+        q: np.ndarray,
+        goal: np.ndarray,
+        what: str,
+        scene: Scene,
+        contact: bool,
+        allowance: Allowance,
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The collision-free lines from ``q`` to ``goal`` (one, or a detour)."""
+        start = self._snap(q)
+        hit = self.checker.line(start, goal, scene, contact, allowance)
+        if hit is None:
+            return [(q, goal)]
+        if contact or hit.fraction == 0.0 or hit.fraction == 1.0:
+            where = (
+                "starts in" if hit.fraction == 0.0 else "ends in" if hit.fraction == 1.0 else "hits"
+            )
+            raise PlanningError(
+                f"{what}: the move {where} a collision ({hit}; layout {self.layout.source})"
+            )
+        key = (start.tobytes(), goal.tobytes(), scene.held)
+        detour = self._detours.get(key)
+        if detour is not None and not self._free(start, detour, scene):
+            detour = None
+        if detour is None:
+            detour = plan_detour(
+                self.checker,
+                start,
+                goal,
+                scene,
+                np.asarray(self.robot.lower_rad),
+                np.asarray(self.robot.upper_rad),
+                self.layout.planning_budget_s,
+                vias=(self.taught.home_rad,),
+            )
+            if detour is None:
+                raise PlanningError(
+                    f"{what}: the direct move hits {hit} and no collision-free detour was "
+                    f"found within {self.layout.planning_budget_s:g} s "
+                    f"(layout {self.layout.source})"
+                )
+            self._detours[key] = detour
+        out = []
+        a = q
+        for b in detour:
+            out.append((a, b))
+            a = b
+        return out
+
+    def _free(self, start: np.ndarray, detour: list[np.ndarray], scene: Scene) -> bool:
+        a = start
+        for b in detour:
+            if self.checker.line(a, b, scene) is not None:
+                return False
+            a = b
+        return True
+
     def dip(
-        self, start: np.ndarray, above: np.ndarray, via: tuple[np.ndarray, ...], grip: Step
+        self,
+        start: np.ndarray,
+        above: np.ndarray,
+        via: tuple[np.ndarray, ...],
+        grip: GripperCommand,
+        what: str,
+        before: Scene,
+        after: Scene,
+        down: Allowance,
+        up: Allowance,
     ) -> tuple[Step, ...]:
         """Go to ``above``, descend through ``via``, act with ``grip``, ascend the same
-        straight line back to ``above`` (the shape of both pick and place)."""
-        down, q = self.path(start, above, *via)
-        up, _ = self.path(q, *via[-2::-1], above)
-        return (*down, grip, *up)
+        straight line back to ``above`` (the shape of both pick and place).
+
+        The descent is checked in ``before`` allowing ``down``, the ascent in ``after``
+        allowing ``up``: the contacts of the grasp itself.
+        """
+        to_above, q = self.path(start, above, what=f"{what}: move above", scene=before)
+        down_steps, q = self.path(
+            q, *via, what=f"{what}: descent", scene=before, contact=True, allowance=down
+        )
+        up_steps, _ = self.path(
+            q, *via[-2::-1], above, what=f"{what}: ascent", scene=after, contact=True, allowance=up
+        )
+        return (*to_above, *down_steps, grip, *up_steps)
+
+    def check_taught_points(self) -> None:
+        """Check every taught point against the static cell (no parts) now, so an
+        obstacle in the way of a TL or the station fails before anything moves.
+
+        Raises:
+            PlanningError: naming the taught point and the colliding bodies.
+        """
+        empty = Scene((0,) * self.layout.tls)
+        for name, q, contact in self.taught.named_points():
+            hit = self.checker.configuration(q, empty, contact)
+            if hit is not None:
+                raise PlanningError(
+                    f"taught point {name!r} collides: {hit} (layout {self.layout.source})"
+                )
+
+
+def _translation(xyz: Sequence[float]) -> np.ndarray:
+    t = np.eye(4)
+    t[:3, 3] = xyz
+    return t

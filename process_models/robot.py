@@ -190,10 +190,13 @@ def _find_urdf(ref: str, source: Path) -> Path:
     elif Path(ref).is_absolute():
         path = Path(ref)
     else:
-        # Relative to example-robot-data's robots/ first, then to the config file.
+        # Relative to example-robot-data's robots/ first, then to the config file, then
+        # to the built-in robot directory (a copied robot file keeps working).
         path = urdf_files.robots_dir() / ref
         if not path.exists():
             path = source.parent / ref
+        if not path.exists():
+            path = Path(str(resources.files("process_models").joinpath(f"data/robots/{ref}")))
     if not path.is_file():
         raise CellError(f"{source}: field 'robot.urdf': URDF {ref!r} not found")
     return path

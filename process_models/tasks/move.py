@@ -23,5 +23,5 @@ class MoveTransformer(TaskTransformer):
         if not isinstance(task, Move):
             raise self.wrong_task(task)
         goal = self.context.taught.target(task.target)
-        steps, _ = self.context.path(start_rad, goal)
+        steps, _ = self.context.path(start_rad, goal, what=f"move({task.target})")
         return MotionPlan((task,), tuple(steps))

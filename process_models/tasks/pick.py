@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from process_models.collision import Allowance, Scene
 from process_models.contract import TaskTransformer
+from process_models.planning import scene_after
 from sbc.contracts import GripperCommand, MotionPlan
 from sbc.tasks import Pick, Task
 
@@ -14,7 +16,8 @@ class PickTransformer(TaskTransformer):
 
     Steps: (to the point above the TL, if the robot is elsewhere), descend to the grasp
     pose, close the gripper on ``part``, ascend back to the point above the TL. The
-    vertical moves pass through IK waypoints on the straight Cartesian line.
+    vertical moves pass through IK waypoints on the straight Cartesian line. The descent
+    may touch the part, the ascent may lift it off the belt; nothing else may touch.
     """
 
     task_type = Pick
@@ -23,8 +26,27 @@ class PickTransformer(TaskTransformer):
         """See :meth:`TaskTransformer.transform`; ends above the TL holding the part."""
         if not isinstance(task, Pick):
             raise self.wrong_task(task)
-        taught = self.context.taught
+        ctx = self.context
+        taught = ctx.taught
         above = taught.tl_above(task.tl)
         via = taught.tl_descent(task.tl, task.part)
         grip = GripperCommand(True, task.part)
-        return MotionPlan((task,), self.context.dip(start_rad, above, via, grip))
+        # The part lies on the TL and nothing is held, whatever the scene said.
+        belt = tuple(
+            task.part if k == task.tl else p for k, p in enumerate(ctx.scene.belt, start=1)
+        )
+        before = Scene(belt, ctx.scene.mounted, 0)
+        after = scene_after(task, before)
+        slot = ("tl", task.tl, task.part)
+        steps = ctx.dip(
+            start_rad,
+            above,
+            via,
+            grip,
+            f"pick(tl={task.tl}, part={task.part})",
+            before,
+            after,
+            down=Allowance(gripper=frozenset({slot})),
+            up=Allowance(held=frozenset({"belt"})),
+        )
+        return MotionPlan((task,), steps)

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from process_models.collision import Allowance, Scene
 from process_models.contract import TaskTransformer
+from process_models.planning import scene_after
 from sbc.contracts import GripperCommand, MotionPlan
 from sbc.tasks import Place, Task
 
@@ -13,7 +15,8 @@ class PlaceTransformer(TaskTransformer):
     """Places ``part`` at its mount pose on the assembly station.
 
     Steps: (to the point above the mount pose, if the robot is elsewhere), descend to
-    the mount pose, open the gripper (releasing ``part``), ascend back.
+    the mount pose, open the gripper (releasing ``part``), ascend back. The part may
+    touch what it is set down on; the open gripper may touch it on the way up.
     """
 
     task_type = Place
@@ -22,8 +25,23 @@ class PlaceTransformer(TaskTransformer):
         """See :meth:`TaskTransformer.transform`; ends above the mount pose, gripper open."""
         if not isinstance(task, Place):
             raise self.wrong_task(task)
-        taught = self.context.taught
+        ctx = self.context
+        taught = ctx.taught
         above = taught.station_above(task.part)
         via = taught.station_descent(task.part)
         grip = GripperCommand(False, task.part)
-        return MotionPlan((task,), self.context.dip(start_rad, above, via, grip))
+        before = Scene(ctx.scene.belt, ctx.scene.mounted - {task.part}, task.part)
+        after = scene_after(task, before)
+        support = ctx.layout.supports(task.part)
+        steps = ctx.dip(
+            start_rad,
+            above,
+            via,
+            grip,
+            f"place(part={task.part})",
+            before,
+            after,
+            down=Allowance(held=frozenset(support)),
+            up=Allowance(gripper=frozenset({("mount", task.part)})),
+        )
+        return MotionPlan((task,), steps)

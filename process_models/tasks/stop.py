@@ -18,5 +18,5 @@ class StopTransformer(TaskTransformer):
         """See :meth:`TaskTransformer.transform`; ends at home."""
         if not isinstance(task, Stop):
             raise self.wrong_task(task)
-        steps, _ = self.context.path(start_rad, self.context.taught.home_rad)
+        steps, _ = self.context.path(start_rad, self.context.taught.home_rad, what="stop")
         return MotionPlan((task,), tuple(steps))

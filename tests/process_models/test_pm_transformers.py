@@ -129,12 +129,13 @@ def test_ruckig_invalid_input_raises_trajectory_error(pm_panda: ProcessModel):
         gen.segment(q, q[:3])
     with pytest.raises(TrajectoryError):
         gen.segment(q, np.full_like(q, np.inf))
-    gen._inp.max_jerk = [-1.0] * pm_panda.robot.dof  # corrupt limits: ruckig refuses
+    jerk = gen._jerk
+    gen._jerk = np.full(pm_panda.robot.dof, -1.0)  # corrupt limits: ruckig refuses
     try:
         with pytest.raises(TrajectoryError, match="ruckig"):
             gen.segment(q, q + 0.1)
     finally:
-        gen._inp.max_jerk = list(pm_panda.robot.max_jerk_rad_s3)
+        gen._jerk = jerk
     assert isinstance(gen.segment(q, q + 0.1)._trajectory, ruckig.Trajectory)
 
 
