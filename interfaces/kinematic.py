@@ -4,7 +4,10 @@ Joint states follow every commanded segment exactly; parts move by bookkeeping, 
 the same geometric rules as in the simulation: the gripper takes the part whose box
 contains the TCP (forward kinematics of the commanded joints), a released part stays at
 the pose the TCP carried it to, and it counts as mounted only within 5 mm / 3 degrees of
-its mount pose. It is therefore a fast but honest dry run of a process model's plans.
+its mount pose. Contacts and clearance come from the process model's collision world
+(``RobotSpec.check_motion``), measured on every segment in the cell's state while it
+runs, so a dry run reports the same collisions a simulation would. It is therefore a
+fast but honest dry run of a process model's plans.
 """
 
 from __future__ import annotations
@@ -17,8 +20,10 @@ from interfaces._cell import CellGeometry
 from sbc.contracts import (
     CellObservation,
     CellSpec,
+    CollisionReport,
     Interface,
     JointState,
+    ReportsCollisions,
     ReportsPartPoses,
     RobotSpec,
     TrajectorySegment,
@@ -31,8 +36,9 @@ from sbc.product import Product
 log = logging.getLogger("sbc.interfaces.kinematic")
 
 
-class KinematicInterface(Interface, ReportsPartPoses):
-    """Kinematic cell: exact joint tracking, bookkeeping of parts.
+class KinematicInterface(Interface, ReportsPartPoses, ReportsCollisions):
+    """Kinematic cell: exact joint tracking, bookkeeping of parts, contacts measured in
+    the process model's collision world (when the robot spec carries one).
 
     Args:
         product: The product.
@@ -81,6 +87,9 @@ class KinematicInterface(Interface, ReportsPartPoses):
         self._held_offset = np.eye(4)  # part pose in the TCP frame while held
         self._placed: dict[int, np.ndarray] = {}  # part -> pose where released and fixed
         self.dropped: list[tuple[int, np.ndarray]] = []  # parts released outside a fixture
+        self._collisions = 0
+        self._pairs: list[tuple[str, str]] = []
+        self._clearance = float("inf")
         self._seeded = True
 
     def close(self) -> None:
@@ -106,9 +115,29 @@ class KinematicInterface(Interface, ReportsPartPoses):
     def execute_segment(self, segment: TrajectorySegment) -> None:
         self._check()
         check_segment(segment, self.robot, self._q)
+        self._measure(segment)
         q1, _, _ = segment.sample(segment.duration_s)
         self._q = np.asarray(q1, dtype=float).copy()
         self._t += float(segment.duration_s)
+
+    def _measure(self, segment: TrajectorySegment) -> None:
+        """Contacts and clearance of ``segment`` in the cell as it is now."""
+        check = self.robot.check_motion
+        if check is None:
+            return
+        report = check(segment, self.observe())
+        for pair in report.contacts:
+            self._collisions += 1
+            if len(self._pairs) < 5:
+                self._pairs.append(pair)
+            log.warning("collision: %s - %s", *pair)
+        self._clearance = min(self._clearance, report.min_clearance_m)
+
+    def collision_report(self) -> CollisionReport:
+        """Contacts and clearance since ``reset`` (none measured without a collision
+        world in the robot spec)."""
+        self._check()
+        return CollisionReport(self._collisions, tuple(self._pairs), self._clearance)
 
     def tcp_pose(self) -> np.ndarray:
         """World pose of the TCP at the current joint state."""

@@ -10,9 +10,16 @@ fixed simulation step (240 Hz by default). Observations are measured from body p
 Decisions that keep it fast and reliable (the belt and contact dynamics are not what the
 simulation is for):
 
-- The robot does not collide (its motion is planned collision-free by the process
-  model); parts collide only with the belt and the table, not with each other, the
-  station or the robot. One step costs ~30 us.
+- The robot collides with the cell (table, belt, station, obstacles) and with the parts
+  like any body; parts collide with the belt, the table, the obstacles and the robot,
+  not with each other or the station (placed parts are held by the fixture). Robot
+  contacts are counted (:meth:`PyBulletInterface.collision_report`): every contact of
+  the robot or its held part other than the grasp contacts, which are the gripper
+  touching parts and the held part touching the belt during gripper commands and grasp
+  and place moves (``sbc.contracts.is_contact_move``), the held part touching the
+  robot, and the robot's base standing on the table. During transit moves the
+  smallest distance of the robot and its held part from every other body is measured
+  every step.
 - The belt transports by teleporting parts to the next TL, then lets them settle.
 - Grasping is a fixed constraint to the TCP link, created when the gripper closes while
   the TCP lies inside a part's box (+5 mm); releasing removes it. The station fixture
@@ -43,13 +50,16 @@ from sbc.contracts import (
     BoxSpec,
     CellObservation,
     CellSpec,
+    CollisionReport,
     Interface,
     JointState,
     Renders,
+    ReportsCollisions,
     ReportsPartPoses,
     RobotSpec,
     TrajectorySegment,
     check_segment,
+    is_contact_move,
 )
 from sbc.errors import ConfigError, ConnectionLostError, InterfaceError
 from sbc.feed import PartFeed
@@ -66,8 +76,11 @@ SETTLE_MAX_S = 0.25
 #: end within ~3e-4 rad.
 REACH_TOL_RAD = 5e-3
 
-# Collision groups: environment (belt, table) and parts; the robot collides with nothing.
-_ENV, _PART = 1, 2
+# Collision groups: environment (belt, table, obstacles), parts, the robot, the station
+# (the robot's only: placed parts are held by the fixture, not by contacts).
+_ENV, _PART, _ROBOT, _STATION = 1, 2, 4, 8
+#: Distances [m] beyond this are not measured as clearance (nothing is that close).
+_CLEARANCE_RANGE_M = 0.1
 _PART_MASS_KG = 0.05
 
 
@@ -90,7 +103,7 @@ def _pose(pos: Any, quat: Any) -> np.ndarray:
     return t
 
 
-class PyBulletInterface(Interface, Renders, ReportsPartPoses):
+class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions):
     """The cell simulated in PyBullet.
 
     Args:
@@ -206,9 +219,17 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses):
         if self.gui:
             pb.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0, physicsClientId=c)
         cell = self.cell
-        self._table = self._static_box(cell.table, collide=True)
-        self._belt_body = self._static_box(cell.belt, collide=True)
-        self._station = self._static_box(cell.station, collide=False)
+        self._table = self._static_box(cell.table, group=_ENV)
+        self._belt_body = self._static_box(cell.belt, group=_ENV)
+        self._station = self._static_box(cell.station, group=_STATION)
+        self._names_of: dict[int, str] = {
+            self._table: "table",
+            self._belt_body: "belt",
+            self._station: "station",
+        }
+        for i, box in enumerate(cell.obstacles):
+            body = self._static_box(box, group=_ENV)
+            self._names_of[body] = f"obstacle {box.name or i + 1!r}"
         for k in range(1, self.geometry.tls + 1):
             # Thin visual markers on the belt surface (no collision).
             x, y, z = self.geometry.tl_surface[k - 1]
@@ -232,16 +253,23 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses):
         joints: dict[str, int] = {}
         links: dict[str, int] = {}
         efforts: dict[str, float] = {}
+        robot_mask = _ENV | _PART | _STATION
+        # Links fixed to the base (no moving joint in between) stand on the table.
+        self._mount_links = {-1}
+        self._link_names = {-1: pb.getBodyInfo(self._robot, physicsClientId=c)[0].decode()}
         for i in range(pb.getNumJoints(self._robot, physicsClientId=c)):
             info = pb.getJointInfo(self._robot, i, physicsClientId=c)
             joints[info[1].decode()] = i
             links[info[12].decode()] = i
+            self._link_names[i] = info[12].decode()
+            if info[2] == pb.JOINT_FIXED and info[16] in self._mount_links:
+                self._mount_links.add(i)
             efforts[info[1].decode()] = float(info[10])
-            pb.setCollisionFilterGroupMask(self._robot, i, 0, 0, physicsClientId=c)
+            pb.setCollisionFilterGroupMask(self._robot, i, _ROBOT, robot_mask, physicsClientId=c)
             pb.changeDynamics(
                 self._robot, i, linearDamping=0.0, angularDamping=0.0, physicsClientId=c
             )
-        pb.setCollisionFilterGroupMask(self._robot, -1, 0, 0, physicsClientId=c)
+        pb.setCollisionFilterGroupMask(self._robot, -1, _ROBOT, robot_mask, physicsClientId=c)
         missing = [n for n in (*self._names, *self.robot.gripper_joint_names) if n not in joints]
         if missing:
             raise InterfaceError(f"pybullet: joints {missing} not in {self._urdf}")
@@ -277,20 +305,21 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses):
         self._grasp: tuple[int, int] | None = None  # (body, constraint) while holding
         self._fixed: dict[int, int] = {}  # body -> fixture constraint at the station
         self._steps = 0
+        self._collisions = 0
+        self._collision_pairs: list[tuple[str, str]] = []
+        self._touching: set[tuple[int, int, int]] = set()
+        self._clearance = float("inf")
+        self._phase = "hold"  # "transit", "contact" (grasp/place move) or "hold"
         self._feed = PartFeed(self.product.n_parts, self.geometry.tls, seed)
         for k, p in enumerate(self._feed.initial(), start=1):
             if p:
                 self._spawn(p, k)
         self._wall0 = time.perf_counter()
 
-    def _static_box(self, box: BoxSpec, *, collide: bool) -> int:
+    def _static_box(self, box: BoxSpec, *, group: int) -> int:
         c = self._cid
         half = [s / 2 for s in box.size_m]
-        col = (
-            pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
-            if collide
-            else -1
-        )
+        col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
         vis = pb.createVisualShape(
             pb.GEOM_BOX, halfExtents=half, rgbaColor=list(box.rgba), physicsClientId=c
         )
@@ -299,11 +328,11 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses):
             col,
             vis,
             list(box.center_xyz_m),
-            pb.getQuaternionFromEuler([0, 0, box.yaw_rad]),
+            pb.getQuaternionFromEuler(list(box.rpy_rad)),
             physicsClientId=c,
         )
-        if collide:
-            pb.setCollisionFilterGroupMask(body, -1, _ENV, _PART, physicsClientId=c)
+        mask = _ROBOT if group == _STATION else _PART | _ROBOT
+        pb.setCollisionFilterGroupMask(body, -1, group, mask, physicsClientId=c)
         return body
 
     def _spawn(self, part: int, tl: int) -> int:
@@ -311,7 +340,7 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses):
         col, vis = self._shapes[part]
         centre = self.geometry.tl_part_pose(tl, part)[:3, 3]
         body = pb.createMultiBody(_PART_MASS_KG, col, vis, centre.tolist(), physicsClientId=c)
-        pb.setCollisionFilterGroupMask(body, -1, _PART, _ENV, physicsClientId=c)
+        pb.setCollisionFilterGroupMask(body, -1, _PART, _ENV | _ROBOT, physicsClientId=c)
         # Resting parts may sleep: a part asleep on the belt costs (almost) nothing per step.
         pb.changeDynamics(
             body,
@@ -355,6 +384,9 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses):
     def _step(self) -> None:
         pb.stepSimulation(physicsClientId=self._cid)
         self._steps += 1
+        self._count_contacts()
+        if self._phase == "transit":
+            self._measure_clearance()
         t = self._steps * self.dt
         for fn in tuple(self._listeners):
             fn(t)
@@ -399,6 +431,7 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses):
 
     def execute_segment(self, segment: TrajectorySegment) -> None:
         self._c()
+        self._phase = "contact" if is_contact_move(segment) else "transit"
         try:
             check_segment(segment, self.robot, self._q())
             duration = float(segment.duration_s)
@@ -421,6 +454,8 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses):
             k = int(np.argmax(np.abs(q_end - self._target)))
         except pb.error as exc:
             raise InterfaceError(f"pybullet: execute_segment: {exc}") from None
+        finally:
+            self._phase = "hold"
         off = abs(float(q_end[k] - self._target[k]))
         if not off <= REACH_TOL_RAD:
             raise InterfaceError(
@@ -428,6 +463,71 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses):
                 f"{q_end[k]:.4f} rad, target {self._target[k]:.4f} rad (off by {off:.4f} > "
                 f"{REACH_TOL_RAD} rad)"
             )
+
+    # -- contacts and clearance -------------------------------------------------------------
+    def _body_name(self, body: int, link: int = -1) -> str:
+        if body == self._robot:
+            return self._link_names.get(link, f"link {link}")
+        if body in self._parts:
+            held = self._grasp is not None and self._grasp[0] == body
+            return f"part {self._parts[body]}" + (" (held)" if held else "")
+        return self._names_of.get(body, f"body {body}")
+
+    def _allowed(self, body: int, link: int, other: int) -> bool:
+        """Whether a contact of the robot's ``link`` (or of the held part ``body``) with
+        ``other`` is a grasp contact (module docstring)."""
+        held = self._grasp[0] if self._grasp is not None else None
+        grasping = self._phase != "transit"
+        if body == self._robot:
+            if other == held:
+                return True
+            if other == self._table and link in self._mount_links:
+                return True
+            return grasping and other in self._parts
+        # The held part: lifted off (or set down on) the belt while grasping.
+        return other == self._robot or (grasping and other in (self._belt_body, self._table))
+
+    def _count_contacts(self) -> None:
+        c = self._cid
+        now: set[tuple[int, int, int]] = set()
+        sources = [self._robot]
+        if self._grasp is not None:
+            sources.append(self._grasp[0])
+        for body in sources:
+            for pt in pb.getContactPoints(bodyA=body, physicsClientId=c):
+                other, link, dist = pt[2], pt[3], pt[8]
+                if dist >= 0.0 or self._allowed(body, link, other):
+                    continue
+                key = (body, link, other)
+                now.add(key)
+                if key not in self._touching:
+                    self._collisions += 1
+                    names = (self._body_name(body, link), self._body_name(other, pt[4]))
+                    if len(self._collision_pairs) < 5:
+                        self._collision_pairs.append(names)
+                    log.warning("collision: %s - %s (%.1f mm)", *names, -1000 * dist)
+        self._touching = now
+
+    def _measure_clearance(self) -> None:
+        c = self._cid
+        held = self._grasp[0] if self._grasp is not None else None
+        others = [self._table, self._belt_body, self._station, *self._names_of]
+        others += [b for b in self._parts if b != held]
+        best = self._clearance
+        for body in (self._robot, held):
+            if body is None:
+                continue
+            for other in set(others):
+                for pt in pb.getClosestPoints(body, other, _CLEARANCE_RANGE_M, physicsClientId=c):
+                    if body == self._robot and other == self._table and pt[3] in self._mount_links:
+                        continue
+                    best = min(best, float(pt[8]))
+        self._clearance = best
+
+    def collision_report(self) -> CollisionReport:
+        """Robot contacts and clearance since ``reset`` (module docstring)."""
+        self._c()
+        return CollisionReport(self._collisions, tuple(self._collision_pairs), self._clearance)
 
     def tcp_pose(self) -> np.ndarray:
         """Measured world pose of the TCP."""

@@ -66,11 +66,14 @@ class Obstacle:
 
 @dataclass(frozen=True)
 class PartGeometry:
-    """Simulation geometry of one part: a box of ``size_m`` with colour ``rgba``."""
+    """Simulation geometry of one part: a box of ``size_m`` with colour ``rgba``; a tall
+    part may be grasped higher than the layout's ``grasp_height_m`` (``grasp_height_m``
+    here, None: the layout's)."""
 
     number: int
     size_m: Vec3
     rgba: Rgba
+    grasp_height_m: float | None = None
 
     @property
     def height_m(self) -> float:
@@ -93,7 +96,8 @@ class CellLayout:
         tl_positions_m: Per TL, the point on the belt surface under a part's centre.
         station: The assembly station box; the module is built on its top centre.
         approach_height_m: Height of the taught points above grasp poses.
-        grasp_height_m: Height of the TCP above a part's bottom face when grasping.
+        grasp_height_m: Height of the TCP above a part's bottom face when grasping (a
+            part's own ``grasp_height_m`` replaces it).
         grasp_yaw_rad: Rotation of the grasp about world z (0: TCP x = world x).
         approach_waypoints: IK waypoints between a taught point and its grasp pose, so
             that the vertical approach and retreat stay close to a straight line.
@@ -159,7 +163,12 @@ class CellLayout:
 
     def tcp_to_part_center_m(self, part: int) -> float:
         """Part centre z minus grasping TCP z (the held part's offset along world z)."""
-        return self.part_geometry(part).height_m / 2 - self.grasp_height_m
+        return self.part_geometry(part).height_m / 2 - self.grasp_height(part)
+
+    def grasp_height(self, part: int) -> float:
+        """Height of the TCP above ``part``'s bottom face when grasping it."""
+        own = self.part_geometry(part).grasp_height_m
+        return self.grasp_height_m if own is None else own
 
     def tl_pose(self, tl: int, part: int | None = None) -> np.ndarray:
         """TCP grasp pose for ``part`` (default: the tallest part) on transfer location ``tl``."""

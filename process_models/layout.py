@@ -244,11 +244,18 @@ def _parts(data: dict[str, Any], source: str, product: Product) -> tuple[PartGeo
             raise CellError(f"{r.where}.number': expected a part number >= 1, got {num!r}")
         if num in given:
             raise CellError(f"{r.where}.number': duplicate part {num}")
+        grasp = entry.get("grasp_height_m")
         geo = PartGeometry(
             num,
             r.vec("size_m", 3, list(size), pos=True),
             r.rgba("rgba", _PALETTE[(num - 1) % len(_PALETTE)]),
+            None if grasp is None else r.num("grasp_height_m", lo=0.0),
         )
+        if geo.grasp_height_m is not None and geo.grasp_height_m > geo.size_m[2]:
+            raise CellError(
+                f"{r.where}.grasp_height_m': {geo.grasp_height_m} m is above part {num}'s "
+                f"top ({geo.size_m[2]} m)"
+            )
         if min(geo.size_m[:2]) > MAX_GRASP_WIDTH_M:
             raise CellError(
                 f"{r.where}.size_m': part {num} is too wide to grasp "

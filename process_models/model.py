@@ -12,6 +12,7 @@ from process_models.cell import Box
 from process_models.collision import Scene
 from process_models.contract import TaskTransformer, final_configuration
 from process_models.layout import CellLayout, load_layout
+from process_models.motion import MotionMeter
 from process_models.planning import PlanningContext, scene_after
 from process_models.robot import RobotModel, load_robot
 from process_models.tasks import build_transformers
@@ -78,6 +79,7 @@ class ProcessModel(contracts.ProcessModel):
         self.transformers: dict[str, TaskTransformer] = build_transformers(self.context)
         self.context.taught.teach_all()
         self.context.check_taught_points()
+        self._meter: MotionMeter | None = None
 
     @classmethod
     def create(
@@ -116,6 +118,19 @@ class ProcessModel(contracts.ProcessModel):
             part_sizes_m=tuple(tuple(lay.part_geometry(p).size_m) for p in range(1, n + 1)),
             part_rgba=tuple(tuple(lay.part_geometry(p).rgba) for p in range(1, n + 1)),
             mount_centers_m=tuple(tuple(lay.mount_part_center_m(p)) for p in range(1, n + 1)),
+            obstacles=tuple(
+                BoxSpec(
+                    tuple(ob.center_xyz_m),
+                    tuple(ob.size_m),
+                    float(ob.rpy_rad[2]),
+                    tuple(ob.rgba),
+                    float(ob.rpy_rad[0]),
+                    float(ob.rpy_rad[1]),
+                    ob.name,
+                )
+                for ob in lay.obstacles
+            ),
+            clearance_m=float(lay.clearance_m),
         )
 
     def robot_spec(self) -> RobotSpec:
@@ -137,7 +152,15 @@ class ProcessModel(contracts.ProcessModel):
             base_pose=np.asarray(r.base_pose, dtype=float),
             home_rad=tuple(map(float, self.home_configuration_rad)),
             tcp_pose=r.fk,
+            check_motion=self.motion_meter(),
         )
+
+    def motion_meter(self) -> MotionMeter:
+        """The collision world as a measuring function for backends (one per model, so
+        its cache serves every run)."""
+        if self._meter is None:
+            self._meter = MotionMeter(self.context.world)
+        return self._meter
 
     # --- state mapping -------------------------------------------------------------
 

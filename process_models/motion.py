@@ -35,9 +35,13 @@ from process_models.collision import (
     Scene,
     check_configuration,
     check_line,
+    colliding_at_zero,
     create_data,
+    min_distance,
+    pair_names,
     query,
 )
+from sbc.contracts import CellObservation, MotionReport, TrajectorySegment, is_contact_move
 
 #: Samples after which RRT-Connect gives up (keeps failures deterministic).
 MAX_SAMPLES = 3000
@@ -256,3 +260,67 @@ def _shortcut(path: list[np.ndarray], free, rng: np.random.Generator) -> list[np
         out.append(path[j])
         i = j
     return out
+
+
+class MotionMeter:
+    """The collision world as a measuring instrument (``RobotSpec.check_motion``).
+
+    It measures what a segment does in the cell's state while it runs: which body pairs
+    touch (other than grasp contacts, on grasp and place moves) and, on transit moves,
+    the smallest distance of the robot and its held part from every other body. The
+    segment is sampled in time at the checks' resolution (its chord bound, doubled), so
+    any motion a backend was given is measured, not only the planner's lines.
+
+    A backend does not know which part a grasp move is for, so on grasp and place moves
+    the gripper may touch any part and the held part the belt, the station and the
+    mounted parts.
+
+    Args:
+        world: The collision world.
+    """
+
+    def __init__(self, world: CollisionWorld) -> None:
+        self.world = world
+        self.data = create_data(world)
+        self._cache: dict[tuple, tuple[tuple[tuple[str, str], ...], float]] = {}
+
+    def __call__(self, segment: TrajectorySegment, obs: CellObservation) -> MotionReport:
+        """Measure ``segment`` run while the cell holds ``obs``."""
+        world = self.world
+        n_tl = len(obs.tl_parts)
+        scene = Scene(
+            tuple(max(0, int(p)) for p in obs.tl_parts),
+            frozenset(int(p) for p in obs.mounted_parts),
+            int(obs.held_part),
+        )
+        contact = is_contact_move(segment)
+        if contact:
+            slots = frozenset(scene.slots())
+            allowance = Allowance(
+                gripper=slots,
+                held=frozenset({"belt", "station", *(s for s in slots if s[0] == "mount")}),
+            )
+        else:
+            allowance = NO_ALLOWANCE
+        duration = float(segment.duration_s)
+        q0 = np.asarray(segment.sample(0.0)[0], float)
+        q1 = np.asarray(segment.sample(duration)[0], float)
+        key = (q0.tobytes(), q1.tobytes(), duration, contact, scene, n_tl)
+        if key not in self._cache:
+            step = CONTACT_STEP_M if contact else STEP_M
+            n = 2 * world.samples(q0, q1, step)
+            q = query(world, scene, contact, allowance)
+            touching: dict[tuple[str, str], None] = {}
+            best = np.inf
+            for i in range(n + 1):
+                qi = np.asarray(segment.sample(duration * i / n)[0], float)
+                d, k = min_distance(world, self.data, qi, q)
+                if k < 0:
+                    continue
+                if d <= 0.0:
+                    for pk in colliding_at_zero(world, self.data, qi, q):
+                        touching[pair_names(world, pk)] = None
+                best = min(best, d)
+            self._cache[key] = (tuple(touching), float("inf") if contact else float(best))
+        contacts, clearance = self._cache[key]
+        return MotionReport(contacts, clearance)

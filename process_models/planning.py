@@ -69,10 +69,19 @@ class TaughtPoints:
         far; grasp poses and their approach waypoints are near a surface."""
         out = [("home", self.home_rad, False)]
         for (kind, a, b, via), q in self._cache.items():
-            name = f"{kind} {'TL' if 'tl' in kind else 'part'} {a}" + (f" (part {b})" if b else "")
-            if via:
-                name += f" waypoint {via}"
-            out.append((name, q, kind.startswith("at") or "approach" in kind))
+            if kind == "above tl":
+                name = f"above TL {a}"
+            elif kind == "at tl":
+                name = f"at TL {a} (part {b})"
+            elif kind == "above station":
+                name = f"above the station (part {a})"
+            elif kind == "at station":
+                name = f"at the station (part {a})"
+            elif kind == "tl approach":
+                name = f"approach waypoint {via} of TL {a} (part {b})"
+            else:
+                name = f"approach waypoint {via} of the station (part {a})"
+            out.append((name, q, not kind.startswith("above")))
         return out
 
     def tl_above(self, tl: int) -> np.ndarray:
@@ -154,6 +163,17 @@ class TaughtPoints:
         for part in range(1, n + 1):
             self.station_descent(part)
         return len(self._cache)
+
+
+def scene_before(task: Task, scene: Scene) -> Scene:
+    """The scene ``task`` is planned in: a ``pick`` finds its part on its TL and an
+    empty gripper, a ``place`` holds its part (whatever ``scene`` said)."""
+    if isinstance(task, Pick):
+        belt = tuple(task.part if k == task.tl else p for k, p in enumerate(scene.belt, start=1))
+        return Scene(belt, scene.mounted, 0)
+    if isinstance(task, Place):
+        return Scene(scene.belt, scene.mounted - {task.part}, task.part)
+    return scene
 
 
 def scene_after(task: Task, scene: Scene) -> Scene:

@@ -16,8 +16,9 @@ One control cycle of :func:`sbc.runtime.run` reads, in terms of this module only
   (:class:`CellSpec`, :class:`RobotSpec`), so a backend never calls into the PM.
 - :class:`Interface` (IM layer): a backend that executes plans and measures the cell.
   Optional capabilities are declared by inheriting :class:`Renders` (frames for
-  recordings) or :class:`ReportsPartPoses` (measured part poses, for accuracy), and
-  tested with ``isinstance``.
+  recordings), :class:`ReportsPartPoses` (measured part poses, for accuracy) or
+  :class:`ReportsCollisions` (robot contacts and the clearance kept), and tested with
+  ``isinstance``.
 
 Each abstract class's docstring is the contract; ``interfaces.check_interface`` and
 ``process_models.contract.check_transformer`` are the conformance checks.
@@ -66,6 +67,7 @@ class TrajectorySegment(Protocol):
     """A timed joint trajectory that starts and ends at rest.
 
     Implementations: the process model's ruckig segments and :class:`SampledSegment`.
+    A segment may carry ``contact_move = True`` (see :func:`is_contact_move`).
     """
 
     joint_names: tuple[str, ...]
@@ -94,6 +96,7 @@ class SampledSegment:
     times_s: np.ndarray
     positions_rad: np.ndarray
     velocities_rad_s: np.ndarray
+    contact_move: bool = False
 
     @property
     def duration_s(self) -> float:
@@ -115,7 +118,25 @@ class SampledSegment:
             q, dq, _ = segment.sample(float(t))
             qs.append(q)
             dqs.append(dq)
-        return SampledSegment(tuple(segment.joint_names), times, np.array(qs), np.array(dqs))
+        return SampledSegment(
+            tuple(segment.joint_names),
+            times,
+            np.array(qs),
+            np.array(dqs),
+            is_contact_move(segment),
+        )
+
+
+def is_contact_move(segment: TrajectorySegment) -> bool:
+    """Whether ``segment`` is a grasp or place move (its ``contact_move`` attribute).
+
+    The process model marks the vertical moves into and out of a grasp or a place: on
+    them the gripper may touch the part it takes or leaves and that part may touch what
+    it lies on, and the clearance of the layout does not apply (the fingers pass the belt
+    and the stack within millimetres). Every other move is a transit move: no contact,
+    and at least the clearance from every body.
+    """
+    return bool(getattr(segment, "contact_move", False))
 
 
 @dataclass(frozen=True)
@@ -283,12 +304,23 @@ class CellObservation:
 # -- what a backend is told about the cell and the robot (plain data) -------------------
 @dataclass(frozen=True)
 class BoxSpec:
-    """A box of the scene: centre [m], full size [m], rotation about world z, colour."""
+    """A box of the scene: centre [m], full size [m], orientation, colour.
+
+    The orientation is roll-pitch-yaw ``(roll_rad, pitch_rad, yaw_rad)``, R = Rz Ry Rx.
+    """
 
     center_xyz_m: tuple[float, float, float]
     size_m: tuple[float, float, float]
     yaw_rad: float = 0.0
     rgba: tuple[float, float, float, float] = (0.7, 0.7, 0.7, 1.0)
+    roll_rad: float = 0.0
+    pitch_rad: float = 0.0
+    name: str = ""
+
+    @property
+    def rpy_rad(self) -> tuple[float, float, float]:
+        """``(roll, pitch, yaw)``."""
+        return (self.roll_rad, self.pitch_rad, self.yaw_rad)
 
 
 @dataclass(frozen=True)
@@ -318,6 +350,7 @@ class CellSpec:
     part_rgba: tuple[tuple[float, float, float, float], ...]
     mount_centers_m: tuple[tuple[float, float, float], ...]
     obstacles: tuple[BoxSpec, ...] = ()
+    clearance_m: float = 0.0
 
     @property
     def n_parts(self) -> int:
@@ -349,6 +382,10 @@ class RobotSpec:
         home_rad: Where the robot starts and ends.
         tcp_pose: Forward kinematics: arm joint positions [rad] -> 4x4 world TCP pose
             (a backend without its own physics uses it to know where the gripper is).
+        check_motion: The process model's collision world as a function: a segment and
+            the cell's contents while it runs -> :class:`MotionReport` (a backend
+            without its own geometry measures contacts and clearance with it; None if
+            the process model has no collision world).
     """
 
     name: str
@@ -365,6 +402,25 @@ class RobotSpec:
     base_pose: np.ndarray
     home_rad: tuple[float, ...]
     tcp_pose: Callable[[np.ndarray], np.ndarray] = field(repr=False)
+    check_motion: Callable[[TrajectorySegment, CellObservation], MotionReport] | None = field(
+        default=None, repr=False
+    )
+
+
+@dataclass(frozen=True)
+class MotionReport:
+    """What a segment does in the collision world (:attr:`RobotSpec.check_motion`).
+
+    Attributes:
+        contacts: Body pairs ``(a, b)`` that touch during the segment, other than the
+            contacts a grasp or place move is for.
+        min_clearance_m: Smallest distance of the robot and its held part from every
+            other body over a transit move (``inf`` for grasp and place moves, which are
+            held to no clearance).
+    """
+
+    contacts: tuple[tuple[str, str], ...] = ()
+    min_clearance_m: float = float("inf")
 
 
 # -- the interface model ----------------------------------------------------------------
@@ -490,6 +546,33 @@ class ReportsPartPoses(abc.ABC):
         """Parts neither on a TL, nor held, nor at the station (dropped), with poses."""
 
 
+@dataclass(frozen=True)
+class CollisionReport:
+    """Robot contacts and clearance measured since the last ``reset``.
+
+    Attributes:
+        collisions: Contacts of the robot or its held part with anything, other than
+            the grasp contacts (gripper and the part it takes or leaves, that part and
+            its support, during grasp and place moves and gripper commands), and the
+            robot's base standing on the table. Each contact counts once, when it starts.
+        pairs: The body pairs of the first few of them.
+        min_clearance_m: Smallest distance of the robot and its held part from every
+            other body measured during transit moves (``inf`` if none was measured).
+    """
+
+    collisions: int = 0
+    pairs: tuple[tuple[str, str], ...] = ()
+    min_clearance_m: float = float("inf")
+
+
+class ReportsCollisions(abc.ABC):
+    """Capability of an :class:`Interface`: it measures robot contacts and clearance."""
+
+    @abc.abstractmethod
+    def collision_report(self) -> CollisionReport:
+        """Contacts and clearance since the last ``reset`` (see :class:`CollisionReport`)."""
+
+
 class RunObserver:
     """Watches a run without taking part: viewers, recorders, progress bars.
 
@@ -546,6 +629,15 @@ class ProcessModel(abc.ABC):
     rules, and turns actions into :class:`MotionPlan` objects for its robot; every plan
     starts at the joint state it is given and ends at rest. It also tells backends what
     to build: :meth:`cell_spec` and :meth:`robot_spec`.
+
+    Collision guarantee of every plan (in the cell the state vector describes, the parts
+    it moves included): on transit moves the robot and the part it holds keep at least
+    ``cell_spec().clearance_m`` from every other body and from each other's links; on
+    grasp and place moves (:func:`is_contact_move`) nothing touches except the gripper
+    and the part it takes or leaves, and that part and what it lies on. The guarantee
+    holds for the continuous motion, not only at samples; where the direct move would
+    collide, the plan goes around, and where no way is found, ``plan_action`` raises
+    ``PlanningError`` naming the task and the colliding bodies.
     """
 
     product: Product
@@ -582,7 +674,8 @@ class ProcessModel(abc.ABC):
 
         Raises:
             sbc.errors.ForbiddenTaskError: if the rules forbid ``action``.
-            sbc.errors.PlanningError: if no motion can be planned.
+            sbc.errors.PlanningError: if no collision-free motion can be planned (one
+                line naming the task and the colliding bodies).
         """
 
     @abc.abstractmethod

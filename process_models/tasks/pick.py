@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from process_models.collision import Allowance, Scene
+from process_models.collision import Allowance
 from process_models.contract import TaskTransformer
-from process_models.planning import scene_after
+from process_models.planning import scene_after, scene_before
 from sbc.contracts import GripperCommand, MotionPlan
 from sbc.tasks import Pick, Task
 
@@ -31,11 +31,7 @@ class PickTransformer(TaskTransformer):
         above = taught.tl_above(task.tl)
         via = taught.tl_descent(task.tl, task.part)
         grip = GripperCommand(True, task.part)
-        # The part lies on the TL and nothing is held, whatever the scene said.
-        belt = tuple(
-            task.part if k == task.tl else p for k, p in enumerate(ctx.scene.belt, start=1)
-        )
-        before = Scene(belt, ctx.scene.mounted, 0)
+        before = scene_before(task, ctx.scene)
         after = scene_after(task, before)
         slot = ("tl", task.tl, task.part)
         steps = ctx.dip(

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from process_models.collision import Allowance, Scene
+from process_models.collision import Allowance
 from process_models.contract import TaskTransformer
-from process_models.planning import scene_after
+from process_models.planning import scene_after, scene_before
 from sbc.contracts import GripperCommand, MotionPlan
 from sbc.tasks import Place, Task
 
@@ -30,7 +30,7 @@ class PlaceTransformer(TaskTransformer):
         above = taught.station_above(task.part)
         via = taught.station_descent(task.part)
         grip = GripperCommand(False, task.part)
-        before = Scene(ctx.scene.belt, ctx.scene.mounted - {task.part}, task.part)
+        before = scene_before(task, ctx.scene)
         after = scene_after(task, before)
         support = ctx.layout.supports(task.part)
         steps = ctx.dip(

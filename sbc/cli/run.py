@@ -127,6 +127,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
                 )
             extra["deviations"] = len(result.deviations)
             extra.update(_accuracy(iface, cell, cm.product.n_parts))
+            extra.update(_collisions(iface, cell))
             if recorder is not None:
                 extra.update(recorder.finish(stage))
         if log_to_stdout:
@@ -172,6 +173,22 @@ def _accuracy(iface: Any, cell: Any, n_parts: int) -> dict[str, Any]:
         "max_mount_error_mm": round(1000 * max(e[0] for e in errors), 3),
         "max_mount_error_deg": round(math.degrees(max(e[1] for e in errors)), 3),
     }
+
+
+def _collisions(iface: Any, cell: Any) -> dict[str, Any]:
+    """Robot contacts and the clearance kept, if the backend measures them."""
+    from sbc.contracts import ReportsCollisions
+
+    if not isinstance(iface, ReportsCollisions):
+        return {}
+    report = iface.collision_report()
+    out: dict[str, Any] = {"collisions": report.collisions}
+    if report.pairs:
+        out["collision_pairs"] = "; ".join(f"{a} - {b}" for a, b in report.pairs)
+    measured = report.min_clearance_m
+    out["min_clearance_mm"] = round(1000 * measured, 2) if math.isfinite(measured) else "n/a"
+    out["layout_clearance_mm"] = round(1000 * float(cell.clearance_m), 2)
+    return out
 
 
 def _load_control_model(path: str) -> Any:
