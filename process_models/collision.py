@@ -532,17 +532,6 @@ def _contact_at(
     return Contact("?", "?", fraction)  # unreachable: computeCollisions reported one
 
 
-def colliding_at_zero(
-    world: CollisionWorld, data: CollisionData, q_arm: np.ndarray, q: Query
-) -> list[int]:
-    """The active pairs that touch (distance <= 0) at ``q_arm``, from the distances
-    the last :func:`min_distance` call at ``q_arm`` computed."""
-    gd = data.contact if q.contact else data.transit
-    return [
-        int(k) for k in np.flatnonzero(q.mask) if gd.distanceResults[int(k)].min_distance <= 0.0
-    ]
-
-
 def colliding_pairs(
     world: CollisionWorld, data: CollisionData, q_arm: np.ndarray, q: Query
 ) -> list[int]:

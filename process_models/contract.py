@@ -13,10 +13,17 @@ from typing import ClassVar
 
 import numpy as np
 
-from process_models.planning import PlanningContext
-from sbc.contracts import GripperCommand, MotionPlan, TrajectorySegment
+from process_models.motion import MotionMeter
+from process_models.planning import PlanningContext, scene_after, scene_before
+from sbc.contracts import (
+    CellObservation,
+    GripperCommand,
+    MotionPlan,
+    TrajectorySegment,
+    is_contact_move,
+)
 from sbc.errors import PlanningError
-from sbc.tasks import Task
+from sbc.tasks import Pick, Place, Task
 
 
 class TransformerContractError(PlanningError):
@@ -33,6 +40,11 @@ class TaskTransformer(abc.ABC):
     - It does not check product rules (the process model's rule guard does that first)
       and does not touch the cell: it only computes.
     - It is deterministic: the same task and start configuration give the same plan.
+    - Its plan is collision-free in the cell the context's ``scene`` describes (as
+      :func:`process_models.planning.scene_before` adjusts it for the task): transit
+      moves keep the layout's clearance from every body, grasp and place moves
+      (segments marked ``contact_move``) touch nothing but the part being grasped or
+      released and what it lies on; a plan it cannot make so raises ``PlanningError``.
 
     Args:
         context: Robot, layout, taught points and trajectory generator.
@@ -84,6 +96,10 @@ def check_transformer(
     rel_tol: float = 1e-6,
 ) -> MotionPlan:
     """Check ``transformer`` against the contract on ``task``; return its plan.
+
+    The collision clause is measured independently of the planner's checks: every
+    segment is sampled in time (:class:`process_models.motion.MotionMeter`) in the
+    scene it runs in, which changes at the plan's gripper commands.
 
     Raises:
         TransformerContractError: naming the first violated clause.
@@ -144,6 +160,7 @@ def check_transformer(
                     fail(f"step {i}: jerk {jerk.tolist()} near t={t:.4f} s exceeds its limit")
             prev_acc = ddqs
         q = q1
+    _check_collisions(transformer, task, plan, fail)
     again = transformer.transform(task, start.copy())
     if len(again.steps) != len(plan.steps) or abs(again.duration_s - plan.duration_s) > 1e-12:
         fail("transform is not deterministic")
@@ -154,6 +171,29 @@ def check_transformer(
     else:
         fail("accepted a task of another type")
     return plan
+
+
+def _check_collisions(transformer: TaskTransformer, task: Task, plan: MotionPlan, fail) -> None:
+    """The plan's collision clause, measured segment by segment."""
+    ctx = transformer.context
+    meter = MotionMeter(ctx.world)
+    scene = scene_before(task, ctx.scene)
+    clearance = ctx.layout.clearance_m
+    for i, step in enumerate(plan.steps):
+        if isinstance(step, GripperCommand):
+            if isinstance(task, Pick | Place):
+                scene = scene_after(task, scene)
+            continue
+        obs = CellObservation(scene.belt, tuple(sorted(scene.mounted)), scene.held)
+        report = meter(step, obs)
+        if report.contacts:
+            pairs = ", ".join(f"{a} - {b}" for a, b in report.contacts)
+            fail(f"step {i}: touches {pairs}")
+        if not is_contact_move(step) and report.min_clearance_m < clearance - 1e-9:
+            fail(
+                f"step {i}: clearance {report.min_clearance_m * 1000:.2f} mm is below the "
+                f"layout's {clearance * 1000:.2f} mm"
+            )
 
 
 class _OtherTask(Task):

@@ -23,6 +23,7 @@ import zlib
 from collections.abc import Sequence
 
 import numpy as np
+import pinocchio as pin
 
 from process_models.collision import (
     CONTACT_STEP_M,
@@ -35,9 +36,7 @@ from process_models.collision import (
     Scene,
     check_configuration,
     check_line,
-    colliding_at_zero,
     create_data,
-    min_distance,
     pair_names,
     query,
 )
@@ -49,6 +48,8 @@ MAX_SAMPLES = 3000
 RRT_STEP_RAD = 0.25
 #: Random shortcut attempts after a path is found.
 SHORTCUTS = 60
+#: Distances [m] beyond this are not measured as clearance (reported as this value).
+CLEARANCE_RANGE_M = 0.1
 
 
 class PathChecker:
@@ -267,9 +268,11 @@ class MotionMeter:
 
     It measures what a segment does in the cell's state while it runs: which body pairs
     touch (other than grasp contacts, on grasp and place moves) and, on transit moves,
-    the smallest distance of the robot and its held part from every other body. The
-    segment is sampled in time at the checks' resolution (its chord bound, doubled), so
-    any motion a backend was given is measured, not only the planner's lines.
+    the smallest distance of the robot and its held part from every other body, up to
+    :data:`CLEARANCE_RANGE_M`. The segment is sampled in time at the checks' resolution
+    (its chord bound), so any motion a backend was given is measured, not only the
+    planner's lines; distances are computed only where a sample could beat the smallest
+    one so far (a collision check with that distance as margin finds those).
 
     A backend does not know which part a grasp move is for, so on grasp and place moves
     the gripper may touch any part and the held part the belt, the station and the
@@ -282,12 +285,18 @@ class MotionMeter:
     def __init__(self, world: CollisionWorld) -> None:
         self.world = world
         self.data = create_data(world)
+        self._probe = pin.GeometryData(world.geometry)  # margins set per measurement
+        self._probe_margin = -1.0
         self._cache: dict[tuple, tuple[tuple[tuple[str, str], ...], float]] = {}
+
+    def _set_probe(self, margin: float) -> None:
+        if margin != self._probe_margin:
+            for req in self._probe.collisionRequests:
+                req.security_margin = margin
+            self._probe_margin = margin
 
     def __call__(self, segment: TrajectorySegment, obs: CellObservation) -> MotionReport:
         """Measure ``segment`` run while the cell holds ``obs``."""
-        world = self.world
-        n_tl = len(obs.tl_parts)
         scene = Scene(
             tuple(max(0, int(p)) for p in obs.tl_parts),
             frozenset(int(p) for p in obs.mounted_parts),
@@ -305,22 +314,45 @@ class MotionMeter:
         duration = float(segment.duration_s)
         q0 = np.asarray(segment.sample(0.0)[0], float)
         q1 = np.asarray(segment.sample(duration)[0], float)
-        key = (q0.tobytes(), q1.tobytes(), duration, contact, scene, n_tl)
+        key = (q0.tobytes(), q1.tobytes(), duration, contact, scene)
         if key not in self._cache:
-            step = CONTACT_STEP_M if contact else STEP_M
-            n = 2 * world.samples(q0, q1, step)
-            q = query(world, scene, contact, allowance)
-            touching: dict[tuple[str, str], None] = {}
-            best = np.inf
-            for i in range(n + 1):
-                qi = np.asarray(segment.sample(duration * i / n)[0], float)
-                d, k = min_distance(world, self.data, qi, q)
-                if k < 0:
-                    continue
-                if d <= 0.0:
-                    for pk in colliding_at_zero(world, self.data, qi, q):
-                        touching[pair_names(world, pk)] = None
-                best = min(best, d)
-            self._cache[key] = (tuple(touching), float("inf") if contact else float(best))
+            self._cache[key] = self._measure(segment, duration, q0, q1, scene, contact, allowance)
         contacts, clearance = self._cache[key]
         return MotionReport(contacts, clearance)
+
+    def _measure(
+        self,
+        segment: TrajectorySegment,
+        duration: float,
+        q0: np.ndarray,
+        q1: np.ndarray,
+        scene: Scene,
+        contact: bool,
+        allowance: Allowance,
+    ) -> tuple[tuple[tuple[str, str], ...], float]:
+        world, kin = self.world, self.world.kin
+        q = query(world, scene, contact, allowance)
+        if not q.mask.any():
+            return (), float("inf")
+        n = world.samples(q0, q1, CONTACT_STEP_M if contact else STEP_M)
+        n_cfg = max(n, int(np.ceil(duration * 50.0)))  # a non-line segment: 50 Hz at least
+        cmap = np.zeros((len(world.names), len(world.names)), dtype=bool)
+        cmap[world.pair_first[q.mask], world.pair_second[q.mask]] = True
+        self._probe.setActiveCollisionPairs(world.geometry, cmap, True)
+        touching: dict[tuple[str, str], None] = {}
+        best = CLEARANCE_RANGE_M
+        md = self.data.model_data
+        for i in range(n_cfg + 1):
+            qi = np.asarray(segment.sample(duration * i / n_cfg)[0], float)
+            full = kin.full_configuration(qi, q.fingers)
+            # Only a sample with a pair closer than the best so far needs distances.
+            self._set_probe(0.0 if contact else best)
+            if not pin.computeCollisions(kin.model, md, world.geometry, self._probe, full, True):
+                continue
+            pin.computeDistances(kin.model, md, world.geometry, self._probe, full)
+            for k in np.flatnonzero(q.mask):
+                d = self._probe.distanceResults[int(k)].min_distance
+                if d <= 0.0:
+                    touching[pair_names(world, int(k))] = None
+                best = min(best, float(d))
+        return tuple(touching), (float("inf") if contact else float(best))
