@@ -19,8 +19,8 @@ POSITION_TOL_M = 1e-3
 ORIENTATION_TOL_RAD = np.deg2rad(0.5)
 # The iteration aims far tighter than acceptance, so accepted solutions are exact in
 # practice and the final check only fails for genuinely unreachable poses.
-_AIM_POS_M = 1e-6
-_AIM_ROT_RAD = 1e-6
+_AIM_POS_M = 1e-9
+_AIM_ROT_RAD = 1e-9
 
 
 def rotation_error(r_target: np.ndarray, r: np.ndarray) -> np.ndarray:

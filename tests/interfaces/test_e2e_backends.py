@@ -18,6 +18,7 @@ from process_models import ProcessModel
 from sbc.runtime import STOP_ACTION, run
 
 SEEDS = tuple(range(10))
+collisions: dict = {}  # (backend, seed) -> CollisionReport of the run
 
 
 @pytest.fixture(scope="module")
@@ -32,6 +33,7 @@ def _run(name, pm, seed):
         poses = iface.part_poses()
         obs = iface.observe()
         loose = iface.loose_parts()
+        collisions[(name, seed)] = iface.collision_report()
         home_err = max(
             abs(a - b)
             for a, b in zip(
@@ -70,3 +72,9 @@ def test_pybullet_assembles_like_kinematic(seed, pm, kinematic_runs):
     assert result.deviations == [] and k_result.deviations == []
     assert kinematic_runs[seed][3] == []  # nothing dropped in the dry run either
     assert result.sim_seconds >= k_result.sim_seconds > 0
+    # Robot collisions on in the simulation: no contact but the grasps, and the layout's
+    # clearance kept on every transit move, measured there and in the dry run alike.
+    for backend in ("pybullet", "kinematic"):
+        report = collisions[(backend, seed)]
+        assert report.collisions == 0, (backend, seed, report.pairs)
+        assert report.min_clearance_m >= pm.layout.clearance_m, (backend, seed)
