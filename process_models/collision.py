@@ -15,12 +15,16 @@ against the cell. The held part is checked against the cell and against the arm,
 not against the gripper (the geometries moving with the last arm joint), whose contact
 with it is the grasp itself.
 
-Resolution. A joint-space line ``qa -> qb`` is checked at ``N + 1`` configurations with
-``N = ceil(sum_j R_j |qb_j - qa_j| / step)``, where ``R_j`` bounds the distance of every
-point of every body that joint ``j`` moves (held parts and open fingers included) from
-joint ``j``'s axis (triangle inequality over the joint placements and the geometries'
-bounding boxes, so configuration-independent). Between two checked samples no point
-then travels more than ``step``, hence stays within ``step / 2`` of a checked position.
+Resolution. A joint-space line ``qa -> qb`` is checked at ``N + 1`` evenly spaced
+configurations with ``N = ceil(L / step)``, where ``L`` bounds the path length of every
+point of every moving body (held part included) along the line:
+``L = sum_j |dq_j| * (r_j + sum_{i>j} R_i |dq_i|)``. Here ``r_j`` is the largest distance
+of the bodies joint ``j`` moves from joint ``j``'s origin at the line's start (or end,
+whichever is smaller; bounding-box corners), which joints ``i <= j`` cannot change and
+joints ``i > j`` change by at most their own travel; ``R_i`` bounds that distance over
+every configuration (triangle inequality over the joint placements and the bounding
+boxes). Between two checked samples no point then travels more than ``step``, hence
+stays within ``step / 2`` of a checked position.
 A pair checked with the security margin ``clearance + step / 2`` (robot or held part
 against the cell) therefore keeps ``clearance`` over the whole line, and with margin
 ``step`` (robot against itself, both bodies moving) it never touches. Every margin also
@@ -51,8 +55,9 @@ from sbc.errors import CellError
 
 #: Largest travel [m] of any body point between two checked samples of a transit move.
 STEP_M = 0.01
-#: ... of a grasp or place move (they pass the belt and the stack within millimetres).
-CONTACT_STEP_M = 0.002
+#: ... of a grasp or place move (they pass the belt and the stack within millimetres:
+#: the Panda's finger tips end 4.5 mm above the surface at the default grasp height).
+CONTACT_STEP_M = 0.004
 #: A start within this distance [rad] per joint of a checked configuration counts as it
 #: (PyBullet settles every segment end to 1e-4 rad).
 SNAP_TOL_RAD = 1e-4
@@ -137,6 +142,10 @@ class CollisionWorld:
             ``("held", part, other)``.
         pair_scene_group: Per pair, the group a query restricted by ``groups`` counts it
             in (``"self"``, ``"cell"`` or a slot).
+        corners: Bounding-box corners (local) of every moving geometry, (k, 8, 3).
+        corner_geometry: The geometry index of each row of ``corners``.
+        subtree_of_arm: Per arm joint, which rows of ``corners`` it moves.
+        held_geometry: Part -> geometry index of the held part.
         cell_keys: Keys of the static bodies (``"table"``, ..., ``("obstacle", name)``).
         radii: ``R_j`` per arm joint (see the module docstring).
         clearance_m: The layout's clearance.
@@ -159,6 +168,10 @@ class CollisionWorld:
     snap_slack_m: float
     group_index: dict[object, np.ndarray] = field(repr=False)
     pair_scene_group: tuple[object, ...] = field(repr=False)
+    corners: np.ndarray = field(repr=False)
+    corner_geometry: np.ndarray = field(repr=False)
+    subtree_of_arm: np.ndarray = field(repr=False)
+    held_geometry: dict[int, int] = field(repr=False)
     cell_keys: tuple[object, ...]
     finger_open: np.ndarray
     finger_closed: dict[int, np.ndarray]
@@ -174,18 +187,21 @@ class CollisionWorld:
         return float(np.dot(self.radii, np.abs(np.asarray(qb) - np.asarray(qa))))
 
     def samples(self, qa: np.ndarray, qb: np.ndarray, step: float) -> int:
-        """Intervals ``N`` the line ``qa -> qb`` is split into for a travel <= ``step``."""
+        """Intervals the line ``qa -> qb`` is split into for a travel <= ``step`` by the
+        configuration-independent bound (see :func:`line_samples` for the tight one)."""
         return max(1, math.ceil(self.path_length_bound(qa, qb) / step - 1e-12))
 
 
 @dataclass(eq=False)
 class CollisionData:
-    """Workspace of :class:`CollisionWorld` queries: pinocchio data, and one geometry data
-    per margin set (``transit``, ``contact``). Create with :func:`create_data`."""
+    """Workspace of :class:`CollisionWorld` queries: pinocchio data, one geometry data
+    per margin set (``transit``, ``contact``) and one for placements only (``scratch``).
+    Create with :func:`create_data`."""
 
     model_data: pin.Data
     transit: pin.GeometryData
     contact: pin.GeometryData
+    scratch: pin.GeometryData
     active_key: dict[str, object] = field(default_factory=dict)
 
 
@@ -387,6 +403,24 @@ def build_world(
             scene_groups.append("cell")
         else:
             scene_groups.append(other)
+    # Bounding-box corners of the moving bodies, for the tight travel bound.
+    movers = [i for i, o in enumerate(geometry.geometryObjects) if o.parentJoint != 0]
+    corner_rows = []
+    for i in movers:
+        geo = geometry.geometryObjects[i].geometry
+        geo.computeLocalAABB()
+        lo, hi = np.asarray(geo.aabb_local.min_), np.asarray(geo.aabb_local.max_)
+        corner_rows.append(
+            [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+        )
+    arm_ids = [model.getJointId(n) for n in kin.joint_names]
+    subtree_rows = np.array(
+        [
+            [geometry.geometryObjects[i].parentJoint in set(model.subtrees[j]) for i in movers]
+            for j in arm_ids
+        ],
+        dtype=bool,
+    )
     return CollisionWorld(
         kin=kin,
         geometry=geometry,
@@ -401,6 +435,10 @@ def build_world(
         snap_slack_m=float(np.sum(radii)) * SNAP_TOL_RAD,
         group_index={k: np.array(v, dtype=int) for k, v in index.items()},
         pair_scene_group=tuple(scene_groups),
+        corners=np.array(corner_rows),
+        corner_geometry=np.array(movers, dtype=int),
+        subtree_of_arm=subtree_rows,
+        held_geometry=dict(held),
         cell_keys=tuple(cell),
         finger_open=opened,
         finger_closed=closes,
@@ -423,7 +461,9 @@ def create_data(world: CollisionWorld) -> CollisionData:
     for gd in (transit, contact):
         for req in gd.collisionRequests:
             req.num_max_contacts = 1
-    return CollisionData(world.kin.create_data(), transit, contact)
+    return CollisionData(
+        world.kin.create_data(), transit, contact, pin.GeometryData(world.geometry)
+    )
 
 
 def pair_mask(
@@ -490,12 +530,14 @@ class Query:
         contact: Grasp/place move margins (else transit margins).
         fingers: Finger positions.
         key: Hashable identity of the query (for caches).
+        held: The held part (0 = none).
     """
 
     mask: np.ndarray = field(repr=False)
     contact: bool
     fingers: np.ndarray = field(repr=False)
     key: tuple
+    held: int = 0
 
 
 def query(
@@ -509,7 +551,7 @@ def query(
     mask = pair_mask(world, scene, allowance, groups)
     fingers = _fingers(world, scene)
     key = (contact, scene.held, np.packbits(mask).tobytes())
-    return Query(mask, contact, fingers, key)
+    return Query(mask, contact, fingers, key, scene.held)
 
 
 def _geometry_data(data: CollisionData, world: CollisionWorld, q: Query) -> pin.GeometryData:
@@ -554,27 +596,87 @@ def check_configuration(
     return None
 
 
-def check_line(
-    world: CollisionWorld, data: CollisionData, qa: np.ndarray, qb: np.ndarray, q: Query
-) -> Contact | None:
-    """The first collision on the joint-space line ``qa -> qb`` at the resolution of
-    the module docstring (both ends included), or None."""
+def _reach(world: CollisionWorld, data: CollisionData, q: Query, q_arm: np.ndarray) -> np.ndarray:
+    """``r_j`` of the module docstring at ``q_arm``: per arm joint, the largest distance
+    of the bodies it moves from its origin (robot, fingers as in ``q``, the held part)."""
+    kin = world.kin
+    md, gd = data.model_data, data.scratch
+    full = kin.full_configuration(q_arm, q.fingers)
+    pin.forwardKinematics(kin.model, md, full)
+    pin.updateGeometryPlacements(kin.model, md, world.geometry, gd)
+    held = world.held_geometry.get(q.held, -1)
+    rows = np.array(
+        [g not in world.held_geometry.values() or g == held for g in world.corner_geometry]
+    )
+    pts = np.empty(world.corners.shape)
+    for r, g in enumerate(world.corner_geometry):
+        if rows[r]:
+            m = gd.oMg[int(g)]
+            pts[r] = world.corners[r] @ m.rotation.T + m.translation
+    out = np.zeros(kin.dof)
+    for j, jid in enumerate(kin.model.getJointId(n) for n in kin.joint_names):
+        sel = world.subtree_of_arm[j] & rows
+        origin = md.oMi[jid].translation
+        out[j] = float(np.max(np.linalg.norm(pts[sel] - origin, axis=2)))
+    return out
+
+
+def line_samples(
+    world: CollisionWorld,
+    data: CollisionData,
+    qa: np.ndarray,
+    qb: np.ndarray,
+    q: Query,
+    step: float,
+) -> int:
+    """Intervals the line ``qa -> qb`` is split into so that no point of a moving body
+    (``q``'s held part and finger positions) travels more than ``step`` between two
+    samples (the tight bound of the module docstring)."""
+    dq = np.abs(np.asarray(qb, float) - np.asarray(qa, float))
+    # sum_{i>j} R_i |dq_i|: what the distal joints add to r_j along the line.
+    distal = np.concatenate([np.cumsum((world.radii * dq)[::-1])[::-1][1:], [0.0]])
+    r = np.minimum(_reach(world, data, q, qa), _reach(world, data, q, qb))
+    bound = float(np.dot(dq, np.minimum(r + distal, world.radii)))
+    return max(1, math.ceil(bound / step - 1e-12))
+
+
+def scan_line(
+    world: CollisionWorld,
+    data: CollisionData,
+    qa: np.ndarray,
+    qb: np.ndarray,
+    q: Query,
+    start: int = 0,
+) -> tuple[int, int] | None:
+    """The first sample index ``i >= start`` (of ``n`` intervals) at which the line
+    ``qa -> qb`` collides, as ``(i, n)``; None if it is free from ``start`` on."""
     qa = np.asarray(qa, float)
     qb = np.asarray(qb, float)
-    n = world.samples(qa, qb, CONTACT_STEP_M if q.contact else STEP_M)
+    n = line_samples(world, data, qa, qb, q, CONTACT_STEP_M if q.contact else STEP_M)
     gd = _geometry_data(data, world, q)
     model, md, geom = world.kin.model, data.model_data, world.geometry
     full = world.kin.full_configuration(qa, q.fingers)
     arm = world.kin.arm_q
     delta = qb - qa
-    # Ends first (a blocked goal shows at once), then the interior.
-    order = [0, n, *range(1, n)]
-    for i in order:
+    for i in range(start, n + 1):
         full[arm] = qa + delta * (i / n)
         if pin.computeCollisions(model, md, geom, gd, full, True):
-            pin.computeCollisions(model, md, geom, gd, full, False)
-            return _contact_at(world, gd, q.mask, i / n)
+            return i, n
     return None
+
+
+def check_line(
+    world: CollisionWorld, data: CollisionData, qa: np.ndarray, qb: np.ndarray, q: Query
+) -> Contact | None:
+    """The first collision on the joint-space line ``qa -> qb`` at the resolution of
+    the module docstring (both ends included), or None."""
+    found = scan_line(world, data, qa, qb, q)
+    if found is None:
+        return None
+    i, n = found
+    qa = np.asarray(qa, float)
+    hit = check_configuration(world, data, qa + (np.asarray(qb, float) - qa) * (i / n), q)
+    return Contact(hit.first, hit.second, i / n) if hit is not None else Contact("?", "?", i / n)
 
 
 def min_distance(

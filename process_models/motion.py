@@ -39,6 +39,7 @@ from process_models.collision import (
     create_data,
     pair_names,
     query,
+    scan_line,
 )
 from sbc.contracts import CellObservation, MotionReport, TrajectorySegment, is_contact_move
 
@@ -113,16 +114,14 @@ class PathChecker:
         world = self.world
         out: dict[object, Contact | None] = dict.fromkeys(groups)
         left = list(groups)
-        n = world.samples(qa, qb, CONTACT_STEP_M if contact else STEP_M)
-        order = [0, n, *range(1, n)]
         i = 0
-        q = query(world, scene, contact, allowance, left)
-        while i < len(order) and left:
-            s = order[i] / n
-            hit = check_configuration(world, self.data, qa + (qb - qa) * s, q)
-            if hit is None:
-                i += 1
-                continue
+        while left:
+            q = query(world, scene, contact, allowance, left)
+            found = scan_line(world, self.data, qa, qb, q, start=i)
+            if found is None:
+                break
+            i, n = found
+            s = i / n
             # Which groups collide here: check each remaining group on its own.
             for g in list(left):
                 qg = query(world, scene, contact, allowance, [g])
@@ -131,7 +130,6 @@ class PathChecker:
                     if c is not None:
                         out[g] = Contact(c.first, c.second, s)
                         left.remove(g)
-            q = query(world, scene, contact, allowance, left)
         return out
 
     def configuration(

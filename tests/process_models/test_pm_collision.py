@@ -19,6 +19,7 @@ from process_models.collision import (
     check_configuration,
     check_line,
     create_data,
+    line_samples,
     min_distance,
     query,
 )
@@ -98,16 +99,16 @@ def test_held_part_moves_with_the_gripper_and_its_contacts(pm_panda: ProcessMode
     assert hit is not None and "part 6 on TL 2" in (hit.first, hit.second)
 
 
-def _points(world, data, q: np.ndarray) -> np.ndarray:
-    """World positions of every robot body's bounding-box corners (and the held parts)."""
+def _points(world, data, q: np.ndarray, held: int, fingers: np.ndarray) -> np.ndarray:
+    """World positions of every moving body's bounding-box corners (the held part's too)."""
     kin = world.kin
     gd = pin.GeometryData(world.geometry)
-    pin.updateGeometryPlacements(
-        kin.model, data.model_data, world.geometry, gd, kin.full_configuration(q)
-    )
+    full = kin.full_configuration(q, fingers)
+    pin.updateGeometryPlacements(kin.model, data.model_data, world.geometry, gd, full)
+    others = set(world.held_geometry.values()) - {world.held_geometry.get(held, -1)}
     out = []
     for i, obj in enumerate(world.geometry.geometryObjects):
-        if obj.parentJoint == 0:
+        if obj.parentJoint == 0 or i in others:
             continue
         geo = obj.geometry
         geo.computeLocalAABB()
@@ -122,20 +123,24 @@ def _points(world, data, q: np.ndarray) -> np.ndarray:
 
 @pytest.mark.parametrize("pm_name", ["pm_panda", "pm_ur5"])
 def test_resolution_bounds_the_travel_between_checked_samples(pm_name, request):
+    """Between two checked samples of a line no point of any moving body (held part
+    included) travels more than the step: measured on finely subdivided intervals."""
     pm = request.getfixturevalue(pm_name)
     world, data = pm.context.world, create_data(pm.context.world)
     rng = np.random.default_rng(1)
-    for _ in range(6):
+    for trial in range(6):
+        held = (0, 6, 1)[trial % 3]
+        q = query(world, Scene((0,) * pm.tls, frozenset(), held))
         qa = rng.uniform(pm.robot.lower_rad, pm.robot.upper_rad)
         qb = np.clip(
             qa + rng.uniform(-1.0, 1.0, pm.robot.dof), pm.robot.lower_rad, pm.robot.upper_rad
         )
         for step in (STEP_M, CONTACT_STEP_M):
-            n = world.samples(qa, qb, step)
+            n = line_samples(world, data, qa, qb, q, step)
+            assert n <= world.samples(qa, qb, step)  # never looser than the static bound
             for i in rng.choice(n, size=min(n, 3), replace=False):
-                # Travel of each point between checked samples i and i + 1, finely sampled.
                 fine = [qa + (qb - qa) * (i + f) / n for f in np.linspace(0.0, 1.0, 17)]
-                pts = np.array([_points(world, data, q) for q in fine])
+                pts = np.array([_points(world, data, c, held, q.fingers) for c in fine])
                 travel = np.linalg.norm(np.diff(pts, axis=0), axis=2).sum(axis=0)
                 assert travel.max() <= step + 1e-9
 
