@@ -16,8 +16,8 @@ simulation is for):
   contacts are counted (:meth:`PyBulletInterface.collision_report`): every contact of
   the robot or its held part other than the grasp contacts, which are the gripper
   touching parts and the held part touching the belt during gripper commands and grasp
-  and place moves (``sbc.contracts.is_contact_move``), the held part touching the
-  robot, and the robot's base standing on the table. During transit moves the
+  and place moves (``sbc.contracts.is_contact_move``) and for as long as such a contact
+  lasts, the held part touching the robot, and the robot's base standing on the table. During transit moves the
   smallest distance of the robot and its held part from every other body is measured
   every step.
 - The belt transports by teleporting parts to the next TL, then lets them settle.
@@ -308,6 +308,7 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions)
         self._collisions = 0
         self._collision_pairs: list[tuple[str, str]] = []
         self._touching: set[tuple[int, int, int]] = set()
+        self._grasp_contacts: set[tuple[int, int, int]] = set()
         self._clearance = float("inf")
         self._phase = "hold"  # "transit", "contact" (grasp/place move) or "hold"
         self._feed = PartFeed(self.product.n_parts, self.geometry.tls, seed)
@@ -490,15 +491,22 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions)
     def _count_contacts(self) -> None:
         c = self._cid
         now: set[tuple[int, int, int]] = set()
+        kept: set[tuple[int, int, int]] = set()
         sources = [self._robot]
         if self._grasp is not None:
             sources.append(self._grasp[0])
         for body in sources:
             for pt in pb.getContactPoints(bodyA=body, physicsClientId=c):
                 other, link, dist = pt[2], pt[3], pt[8]
-                if dist >= 0.0 or self._allowed(body, link, other):
+                if dist >= 0.0:
                     continue
                 key = (body, link, other)
+                # A grasp contact stays one until it ends (a part lifted off the belt
+                # touches it for the first steps of the ascent, whatever the segment says).
+                if key in self._grasp_contacts or self._allowed(body, link, other):
+                    if self._phase != "transit" or key in self._grasp_contacts:
+                        kept.add(key)
+                    continue
                 now.add(key)
                 if key not in self._touching:
                     self._collisions += 1
@@ -507,6 +515,7 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions)
                         self._collision_pairs.append(names)
                     log.warning("collision: %s - %s (%.1f mm)", *names, -1000 * dist)
         self._touching = now
+        self._grasp_contacts = kept
 
     def _measure_clearance(self) -> None:
         c = self._cid

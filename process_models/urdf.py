@@ -2,8 +2,9 @@
 
 ``example-robot-data`` ships as a cmeel wheel: its robots live under
 ``cmeel.prefix/share/example-robot-data/robots`` inside site-packages. We locate them
-through :mod:`importlib.metadata` (no pinocchio, no ROS) and resolve ``package://`` mesh
-URIs ourselves, because neither yourdfpy nor pybullet knows that layout.
+through :mod:`importlib.metadata`; pinocchio reads the URDFs with that ``share``
+directory as its package directory, and for pybullet (which knows no package
+directories) we write a copy with the ``package://`` mesh URIs resolved.
 """
 
 from __future__ import annotations
