@@ -80,6 +80,7 @@ class ProcessModel(contracts.ProcessModel):
         self.context.taught.teach_all()
         self.context.check_taught_points()
         self._meter: MotionMeter | None = None
+        self._observed: Scene | None = None
 
     @classmethod
     def create(
@@ -165,8 +166,14 @@ class ProcessModel(contracts.ProcessModel):
     # --- state mapping -------------------------------------------------------------
 
     def state_vector(self, obs: CellObservation) -> tuple[int, ...]:
-        """``[a_1..a_n, tl_1..tl_c]`` of an observation (see :mod:`process_models.state`)."""
-        return state.state_vector(self.product, self.tls, obs)
+        """``[a_1..a_n, tl_1..tl_c]`` of an observation (see :mod:`process_models.state`).
+
+        The model remembers the last state it mapped: :meth:`plan_stop`, which is given
+        no state, checks its move in that cell.
+        """
+        sv = state.state_vector(self.product, self.tls, obs)
+        self._observed = self.scene_of(sv)
+        return sv
 
     def expected_state(self, sv: Sequence[int], action: int) -> tuple[int, ...]:
         """State after ``action``; TL 1 holds ``sbc.mdp.UNKNOWN_PART`` (-1)."""
@@ -260,7 +267,10 @@ class ProcessModel(contracts.ProcessModel):
         return MotionPlan(tuple(done), tuple(steps))
 
     def plan_stop(self, joint_state: JointState | np.ndarray | Sequence[float]) -> MotionPlan:
-        """Plan the final ``stop``: back to home."""
+        """Plan the final ``stop``: back to home, checked in the cell of the last state
+        :meth:`state_vector` mapped (the parts on the belt then, everything mounted)."""
+        if self._observed is not None:
+            self.context.scene = self._observed
         return self.plan_task(Stop(), joint_state)
 
     def _start(self, joint_state: JointState | np.ndarray | Sequence[float]) -> np.ndarray:
