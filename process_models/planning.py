@@ -13,6 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from process_models import motion
 from process_models.collision import NO_ALLOWANCE, SNAP_TOL_RAD, Allowance, Scene, build_world
 from process_models.ik import solve_ik
 from process_models.layout import CellLayout
@@ -334,8 +335,8 @@ class PlanningContext:
             if detour is None:
                 raise PlanningError(
                     f"{what}: the direct move hits {hit} and no collision-free detour was "
-                    f"found within {self.layout.planning_budget_s:g} s "
-                    f"(layout {self.layout.source})"
+                    f"found within {self.layout.planning_budget_s:g} s or "
+                    f"{motion.MAX_SAMPLES} samples (layout {self.layout.source})"
                 )
             self._detours[key] = detour
         out = []

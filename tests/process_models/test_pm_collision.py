@@ -3,7 +3,6 @@ resolution guarantee, obstacles, detours and planning errors."""
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import numpy as np
@@ -187,12 +186,16 @@ def test_obstacle_over_a_tl_fails_before_anything_moves(product):
     assert "TL 2" in msg and "obstacle 'bracket'" in msg and "\n" not in msg
 
 
-def test_no_detour_in_the_budget_is_a_planning_error(product, tmp_path: Path):
+def test_no_detour_in_the_budget_is_a_planning_error(product, tmp_path: Path, monkeypatch):
+    import process_models.motion
+
+    # Few samples: the search gives up on its own seeded samples, whatever the clock.
+    monkeypatch.setattr(process_models.motion, "MAX_SAMPLES", 10)
     text = (EXAMPLES / "wall.toml").read_text()
     # A wall far higher than the robot reaches, and a short budget.
     text = text.replace("size_m = [0.40, 0.02, 0.25]", "size_m = [0.40, 0.02, 2.5]")
     text = text.replace("center_xyz_m = [0.55, 0.10, 0.125]", "center_xyz_m = [0.55, 0.10, 1.25]")
-    text = text.replace("clearance_m = 0.005", "clearance_m = 0.005\nplanning_budget_s = 0.3")
+    text = text.replace("clearance_m = 0.005", "clearance_m = 0.005\nplanning_budget_s = 30")
     path = tmp_path / "fortress.toml"
     path.write_text(text)
     pm = ProcessModel.create(product, 3, "panda", path)
@@ -200,7 +203,7 @@ def test_no_detour_in_the_budget_is_a_planning_error(product, tmp_path: Path):
         pm.plan_action(1, (0,) * 8 + (1, 0, 0), pm.home_configuration_rad)
     msg = str(err.value)
     assert "obstacle 'wall'" in msg and "detour" in msg and "\n" not in msg
-    assert re.match(r"(pick\(tl=1, part=1\)|move\(station:1\)|place\(part=1\))", msg)
+    assert msg.startswith("move(tl:1): the direct move hits ")  # home -> TL 1 is cut off
 
 
 def test_every_place_in_its_most_crowded_cell(product, pm_panda: ProcessModel):
