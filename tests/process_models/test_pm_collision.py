@@ -26,6 +26,7 @@ from process_models.contract import final_configuration
 from process_models.motion import MotionMeter
 from sbc.contracts import CellObservation, GripperCommand, is_contact_move
 from sbc.errors import PlanningError
+from sbc.product import load_product
 from sbc.tasks import Pick, Place
 
 EXAMPLES = Path(__file__).parents[2] / "examples" / "obstacles"
@@ -206,18 +207,24 @@ def test_no_detour_in_the_budget_is_a_planning_error(product, tmp_path: Path, mo
     assert msg.startswith("move(tl:1): the direct move hits ")  # home -> TL 1 is cut off
 
 
-def test_every_place_in_its_most_crowded_cell(product, pm_panda: ProcessModel):
+GEARBOX = Path(__file__).parents[2] / "examples" / "gearbox"
+
+
+@pytest.mark.parametrize("robot,example", [("panda", None), ("ur5", None), ("panda", GEARBOX)])
+def test_every_place_in_its_most_crowded_cell(robot, example, product):
     """Each part can be picked and placed with every other part that may precede it
-    already mounted and the belt full."""
-    pm = pm_panda
-    n = product.n_parts
+    already mounted and the belt full (the layouts' sibling gaps and grasp heights)."""
+    if example is None:
+        pm = ProcessModel.create(product, 3, robot)
+    else:
+        gearbox = load_product(example / "product.toml")[0]
+        pm = ProcessModel.create(gearbox, 2, robot, example / "layout.toml")
+    prod, n = pm.product, pm.product.n_parts
     for p in range(1, n + 1):
         after = {
-            q
-            for q in range(1, n + 1)
-            if q != p and product.prerequisite_masks[q - 1] >> (p - 1) & 1
+            q for q in range(1, n + 1) if q != p and prod.prerequisite_masks[q - 1] >> (p - 1) & 1
         }
         mounted = frozenset(q for q in range(1, n + 1) if q != p and q not in after)
-        pm.context.scene = Scene((p, n, n), mounted, 0)
+        pm.context.scene = Scene((p,) + (n,) * (pm.tls - 1), mounted, 0)
         plan = pm.plan_tasks([Pick(1, p), Place(p)], pm.home_configuration_rad)
         assert plan.tasks == (Pick(1, p), Place(p))
