@@ -13,7 +13,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from sbc.contracts import CellObservation, Interface, JointState, SampledSegment
+from sbc.contracts import (
+    CellObservation,
+    CollisionReport,
+    Interface,
+    JointState,
+    ReportsCollisions,
+    SampledSegment,
+)
 from sbc.errors import InterfaceError
 from sbc.feed import PartFeed
 from sbc.product import Product
@@ -66,7 +73,9 @@ def check_interface(
     its end state and advances the clock by at least its duration; a segment that does
     not start at the joint state is refused; the gripper opens and closes (on nothing)
     without inventing a part; ``advance_belt`` shifts TL k <- TL k-1 and takes TL 1 from
-    the seeded :class:`~sbc.feed.PartFeed`; the clock never decreases; a second
+    the seeded :class:`~sbc.feed.PartFeed`; the clock never decreases; a backend that
+    declares ``ReportsCollisions`` reports no collision after ``reset`` and after those
+    small moves around home; a second
     ``reset`` (another seed, without reconnecting) starts the cell afresh at clock zero;
     ``close`` twice is harmless; a reconnect and ``reset(seed)`` restart the same cell.
 
@@ -124,6 +133,7 @@ def check_interface(
         )
         _require(obs.mounted_parts == (), f"station must start empty, got {obs.mounted_parts}")
         _require(obs.held_part == 0, f"gripper must start empty, got part {obs.held_part}")
+        _check_collisions(iface, "after reset")
 
         # A small rest-to-rest segment must land at its end state.
         start = np.asarray(js.positions_rad, dtype=float)
@@ -173,6 +183,7 @@ def check_interface(
             )
             belt = obs.tl_parts
             t1 = _check_clock(iface, t1, f"after advance_belt #{cycle}")
+        _check_collisions(iface, "after the small moves around home")
     finally:
         iface.close()
     try:
@@ -194,6 +205,23 @@ def check_interface(
         )
     finally:
         iface.close()
+
+
+def _check_collisions(iface: Interface, when: str) -> None:
+    """A backend that declares :class:`~sbc.contracts.ReportsCollisions` reports a
+    :class:`~sbc.contracts.CollisionReport` with no collision (none happened yet)."""
+    if not isinstance(iface, ReportsCollisions):
+        return
+    report = iface.collision_report()
+    _require(
+        isinstance(report, CollisionReport),
+        f"collision_report() must return a CollisionReport, got {type(report).__name__}",
+    )
+    _require(
+        report.collisions == 0 and report.pairs == (),
+        f"{when}: collision_report() must show no collision, got {report.collisions} "
+        f"({report.pairs})",
+    )
 
 
 def _require(ok: bool, message: str) -> None:
