@@ -96,7 +96,8 @@ class SampledSegment:
     times_s: np.ndarray
     positions_rad: np.ndarray
     velocities_rad_s: np.ndarray
-    contact_move: bool = False
+    # Keyword-only: subclasses (the OPC UA server's) add positional fields after these.
+    contact_move: bool = field(default=False, kw_only=True)
 
     @property
     def duration_s(self) -> float:
@@ -123,7 +124,7 @@ class SampledSegment:
             times,
             np.array(qs),
             np.array(dqs),
-            is_contact_move(segment),
+            contact_move=is_contact_move(segment),
         )
 
 

@@ -12,6 +12,7 @@ from control_models.baseline import GreedyStrategy
 from interfaces.conformance import smooth_segment
 from process_models import ProcessModel
 from sbc.contracts import ReportsCollisions
+from sbc.errors import InterfaceError
 from sbc.runtime import run
 from tests.interfaces.conftest import running
 
@@ -26,7 +27,12 @@ def test_a_move_into_the_table_is_counted(name: str, pm: ProcessModel):
         home = np.array(iface.read_joint_state().positions_rad)
         down = home.copy()
         down[1] = 1.6  # shoulder pitched forward: the hand goes into the table
-        iface.execute_segment(smooth_segment(iface.joint_names, home, down, 1.5))
+        move = smooth_segment(iface.joint_names, home, down, 2.5)
+        if name == "pybullet":
+            with pytest.raises(InterfaceError, match="not reached"):  # the table stops it
+                iface.execute_segment(move)
+        else:
+            iface.execute_segment(move)
         report = iface.collision_report()
         assert report.collisions >= 1
         assert any("table" in pair or "belt" in pair for pair in report.pairs), report.pairs
