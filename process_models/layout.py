@@ -24,9 +24,9 @@ from process_models.cell import (
     mount_centers,
     mount_order,
 )
-from sbc.errors import CellError
+from sbc.errors import CellError, InputError
 from sbc.product import Product, validate_tls
-from sbc.textfile import parse_toml, read_text
+from sbc.textfile import check_keys, file_kind, missing_hint, parse_toml, read_text
 
 __all__ = [
     "Box",
@@ -72,19 +72,35 @@ def load_layout(path: str | Path | None, product: Product, tls: int) -> CellLayo
 
 
 class _Reader:
+    """One TOML table; remembers every key the parser asks for, so that :meth:`done`
+    can refuse the keys nobody asked for (a typo never silently drops a setting)."""
+
     def __init__(self, data: Any, where: str) -> None:
         if not isinstance(data, dict):
             raise CellError(f"{where} must be a table")
         self.data, self.where = data, where
+        self.asked: set[str] = set()
+
+    def allow(self, *keys: str) -> None:
+        """Keys the parser reads without the typed getters."""
+        self.asked.update(keys)
+
+    def done(self) -> None:
+        """Refuse keys the parser did not ask for, naming the closest valid one."""
+        table = self.where.replace(": field '", ": [", 1) + "]"
+        check_keys(self.data, sorted(self.asked), table, CellError)
 
     def num(self, key: str, default: float | None = None, lo: float | None = None) -> float:
+        self.asked.add(key)
         v = self.data.get(key, default)
         if type(v) not in (int, float) or (lo is not None and v < lo):
             bound = f" >= {lo}" if lo is not None else ""
-            raise CellError(f"{self.where}.{key}': expected a number{bound}, got {v!r}")
+            hint = missing_hint(self.data, key) if v is None else ""
+            raise CellError(f"{self.where}.{key}': expected a number{bound}, got {v!r}{hint}")
         return float(v)
 
     def vec(self, key: str, n: int, default: list[float] | None = None, pos: bool = False) -> Any:
+        self.asked.add(key)
         v = self.data.get(key, default)
         if (
             not isinstance(v, list)
@@ -93,7 +109,8 @@ class _Reader:
             or (pos and not all(x > 0 for x in v))
         ):
             what = "positive numbers" if pos else "numbers"
-            raise CellError(f"{self.where}.{key}': expected a list of {n} {what}, got {v!r}")
+            hint = missing_hint(self.data, key) if v is None else ""
+            raise CellError(f"{self.where}.{key}': expected a list of {n} {what}, got {v!r}{hint}")
         return tuple(float(x) for x in v)
 
     def rgba(self, key: str, default: Rgba) -> Rgba:
@@ -111,6 +128,11 @@ class _Reader:
         )
 
 
+#: Top-level tables of a layout file.
+LAYOUT_KEYS = ("cell", "robot", "table", "belt", "station", "motion", "home", "part_defaults",
+               "parts", "obstacles")  # fmt: skip
+
+
 def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) -> CellLayout:
     """Build a :class:`CellLayout` from parsed TOML (see :func:`load_layout`)."""
 
@@ -121,8 +143,13 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
             raise CellError(f"{source}: field '{name}' is missing")
         return _Reader(data[name], f"{source}: field '{name}")
 
+    kind = file_kind(data)
+    if kind not in (None, "layout"):
+        raise CellError(f"{source}: this is a {kind} file, not a layout file")
+    check_keys(data, LAYOUT_KEYS, source, CellError)
     _check_product(data, source, product)
     robot, belt, motion = table("robot"), table("belt"), table("motion")
+    table_box = table("table")
     tl1 = belt.vec("tl1_xyz_m", 3)
     direction = np.array(belt.vec("direction", 3))
     if np.linalg.norm(direction[:2]) < 1e-9 or abs(direction[2]) > 1e-9:
@@ -152,12 +179,12 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
         isinstance(v, list) and all(type(x) in (int, float) for x in v) for v in homes.values()
     ):
         raise CellError(f"{source}: field 'home': expected robot-name = [joint angles in rad]")
-    return CellLayout(
+    layout = CellLayout(
         source=source,
         tls=tls,
         robot_base_xyz_m=robot.vec("base_xyz_m", 3, [0.0, 0.0, 0.0]),
         robot_base_rpy_rad=robot.vec("base_rpy_rad", 3, [0.0, 0.0, 0.0]),
-        table=table("table").box(),
+        table=table_box.box(),
         belt=belt_box,
         belt_direction=tuple(float(x) for x in direction),
         tl_positions_m=tl_pos,
@@ -175,6 +202,9 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
         planning_budget_s=motion.num("planning_budget_s", 5.0, lo=0.01),
         sibling_gap_m=sibling_gap,
     )
+    for reader in (robot, belt, motion, station_table, table_box):
+        reader.done()  # every key of every table was asked for: none is a typo
+    return layout
 
 
 def _obstacles(data: dict[str, Any], source: str) -> tuple[Obstacle, ...]:
@@ -187,6 +217,7 @@ def _obstacles(data: dict[str, Any], source: str) -> tuple[Obstacle, ...]:
     names: set[str] = set()
     for i, entry in enumerate(raw):
         r = _Reader(entry, f"{source}: field 'obstacles[{i}]")
+        r.allow("name")
         name = entry.get("name", f"obstacle {i + 1}")
         if not isinstance(name, str) or not name.strip():
             raise CellError(f"{r.where}.name': expected a non-empty string, got {name!r}")
@@ -202,10 +233,12 @@ def _obstacles(data: dict[str, Any], source: str) -> tuple[Obstacle, ...]:
                 r.rgba("rgba", (0.80, 0.25, 0.25, 1.0)),
             )
         )
+        r.done()
     return tuple(out)
 
 
 def _count(reader: _Reader, key: str, default: int) -> int:
+    reader.asked.add(key)
     v = reader.data.get(key, default)
     if type(v) is not int or not 0 <= v <= 10:
         raise CellError(f"{reader.where}.{key}': expected an integer 0..10, got {v!r}")
@@ -213,32 +246,54 @@ def _count(reader: _Reader, key: str, default: int) -> int:
 
 
 def _check_product(data: dict[str, Any], source: str, product: Product) -> None:
-    """A layout made for one product (optional ``[cell] product = "name"``) refuses
-    another: its part geometry and station stack would not fit."""
-    cell = data.get("cell", {})
-    if not isinstance(cell, dict):
-        raise CellError(f"{source}: field 'cell' must be a table")
-    name = cell.get("product")
-    if name is None:
+    """A layout made for one product refuses another: its part geometry and station
+    stack would not fit. ``[cell] product = "name"`` pins the product's name;
+    ``product_file = "product.toml"`` (relative to the layout) pins its whole
+    definition: parts and rules."""
+    cell = _Reader(data.get("cell", {}), f"{source}: field 'cell")
+    cell.allow("product", "product_file")
+    cell.done()
+    name = cell.data.get("product")
+    if name is not None:
+        if not isinstance(name, str):
+            raise CellError(f"{source}: field 'cell.product': expected a product name")
+        if name != product.name:
+            raise CellError(
+                f"{source}: field 'cell.product': this layout is for product {name!r}, "
+                f"not {product.name!r}"
+            )
+    ref = cell.data.get("product_file")
+    if ref is None:
         return
-    if not isinstance(name, str):
-        raise CellError(f"{source}: field 'cell.product': expected a product name, got {name!r}")
-    if name != product.name:
+    if not isinstance(ref, str) or not ref:
+        raise CellError(f"{source}: field 'cell.product_file': expected a path")
+    from sbc.product import load_product
+
+    path = Path(source).parent / ref
+    try:
+        pinned = load_product(path)[0]
+    except InputError as exc:
+        raise CellError(f"{source}: field 'cell.product_file': {exc}") from None
+    if pinned != product:
         raise CellError(
-            f"{source}: field 'cell.product': this layout is for product {name!r}, "
-            f"not {product.name!r}"
+            f"{source}: field 'cell.product_file': this layout is for the product in {path} "
+            f"({pinned.n_parts} parts, rules {'; '.join(pinned.rules) or 'none'}), not "
+            f"{product.name!r} ({product.n_parts} parts, rules "
+            f"{'; '.join(product.rules) or 'none'})"
         )
 
 
 def _parts(data: dict[str, Any], source: str, product: Product) -> tuple[PartGeometry, ...]:
     defaults = _Reader(data.get("part_defaults", {}), f"{source}: field 'part_defaults")
     size = defaults.vec("size_m", 3, [0.04, 0.04, 0.02], pos=True)
+    defaults.done()
     raw = data.get("parts", [])
     if not isinstance(raw, list):
         raise CellError(f"{source}: field 'parts' must be a list of [[parts]] tables")
     given: dict[int, PartGeometry] = {}
     for i, entry in enumerate(raw):
         r = _Reader(entry, f"{source}: field 'parts[{i}]")
+        r.allow("number", "grasp_height_m")
         num = entry.get("number")
         if type(num) is not int or num < 1:
             raise CellError(f"{r.where}.number': expected a part number >= 1, got {num!r}")
@@ -261,6 +316,7 @@ def _parts(data: dict[str, Any], source: str, product: Product) -> tuple[PartGeo
                 f"{r.where}.size_m': part {num} is too wide to grasp "
                 f"(narrow side {min(geo.size_m[:2])} m > {MAX_GRASP_WIDTH_M} m)"
             )
+        r.done()
         given[num] = geo
     # Parts the file does not describe get the default size and a palette colour, so
     # one layout serves any product; descriptions of parts beyond n are ignored.

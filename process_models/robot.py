@@ -25,7 +25,7 @@ from process_models.kinematics import (
     tcp_pose,
 )
 from sbc.errors import CellError
-from sbc.textfile import load_toml
+from sbc.textfile import check_keys, file_kind, load_toml, missing_hint
 
 #: Robots shipped in ``process_models/data/robots``.
 BUILTIN_ROBOTS = ("panda", "ur5")
@@ -148,23 +148,35 @@ class _Fields:
         if not isinstance(data, dict):
             raise CellError(f"{source}: field {table!r} must be a table")
         self.data, self.table, self.source = data, table, source
+        self.asked: set[str] = set()
 
     def where(self, key: str) -> str:
+        self.asked.add(key)
         return f"{self.source}: field '{self.table}.{key}'"
 
+    def done(self) -> None:
+        """Refuse keys the parser did not ask for, naming the closest valid one."""
+        check_keys(self.data, sorted(self.asked), f"{self.source}: [{self.table}]", CellError)
+
     def text(self, key: str, default: str | None = None) -> str:
+        self.asked.add(key)
         value = self.data.get(key, default)
         if not isinstance(value, str) or not value:
-            raise CellError(f"{self.where(key)}: expected a non-empty string, got {value!r}")
+            raise CellError(
+                f"{self.where(key)}: expected a non-empty string, got {value!r}"
+                + (missing_hint(self.data, key) if value is None else "")
+            )
         return value
 
     def texts(self, key: str, default: list[str] | None = None) -> tuple[str, ...]:
+        self.asked.add(key)
         value = self.data.get(key, default)
         if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
             raise CellError(f"{self.where(key)}: expected a list of strings, got {value!r}")
         return tuple(value)
 
     def floats(self, key: str, n: int | None, default: list[float] | None = None) -> np.ndarray:
+        self.asked.add(key)
         value = self.data.get(key, default)
         if (
             not isinstance(value, list)
@@ -172,10 +184,14 @@ class _Fields:
             or (n is not None and len(value) != n)
         ):
             size = f"{n} " if n is not None else ""
-            raise CellError(f"{self.where(key)}: expected a list of {size}numbers, got {value!r}")
+            hint = missing_hint(self.data, key) if value is None else ""
+            raise CellError(
+                f"{self.where(key)}: expected a list of {size}numbers, got {value!r}{hint}"
+            )
         return np.array(value, dtype=float)
 
     def positive(self, key: str, n: int, default: np.ndarray | None = None) -> np.ndarray:
+        self.asked.add(key)
         if key not in self.data and default is not None:
             return default
         arr = self.floats(key, n)
@@ -203,6 +219,10 @@ def _find_urdf(ref: str, source: Path) -> Path:
 
 
 def _parse_robot(data: dict[str, Any], source: Path) -> RobotModel:
+    kind = file_kind(data)
+    if kind not in (None, "robot"):
+        raise CellError(f"{source}: this is a {kind} file, not a robot file")
+    check_keys(data, ("robot", "limits", "gripper"), str(source), CellError, required=("robot",))
     rob = _Fields(data.get("robot"), "robot", source)
     lim = _Fields(data.get("limits", {}), "limits", source)
     grip = _Fields(data.get("gripper", {}), "gripper", source)
@@ -263,8 +283,12 @@ def _parse_robot(data: dict[str, Any], source: Path) -> RobotModel:
     home = rob.floats("home_rad", m)
     if not (np.all(home >= lower) and np.all(home <= upper)):
         raise CellError(f"{rob.where('home_rad')}: {home.tolist()} is outside the joint limits")
+    srdf = _find_srdf(rob, urdf_path, source)
+    name = rob.text("name")
+    for fields in (rob, lim, grip):
+        fields.done()  # every key was asked for: none is a typo
     return RobotModel(
-        name=rob.text("name"),
+        name=name,
         urdf_path=urdf_path,
         config_path=source,
         joint_names=joints,
@@ -281,13 +305,14 @@ def _parse_robot(data: dict[str, Any], source: Path) -> RobotModel:
         home_rad=_frozen(home),
         base_pose=_frozen(base),
         kinematics=kinematics,
-        srdf_path=_find_srdf(rob, urdf_path, source),
+        srdf_path=srdf,
     )
 
 
 def _find_srdf(rob: _Fields, urdf_path: Path, source: Path) -> Path | None:
     """The SRDF whose disabled collision pairs apply (``robot.srdf``, else the one
     example-robot-data ships beside the URDF: ``../srdf/<urdf stem>.srdf``)."""
+    rob.asked.add("srdf")
     ref = rob.data.get("srdf")
     if ref is None:
         guess = urdf_path.parent.parent / "srdf" / f"{urdf_path.stem}.srdf"

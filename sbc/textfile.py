@@ -132,6 +132,15 @@ def json_safe(value: Any) -> Any:
     return value
 
 
+def missing_hint(table: Any, key: str) -> str:
+    """``"; did you mean to write 'key' for 'kye'?"`` when ``table`` holds a key close to
+    the missing ``key`` (a typo of a required key), else ``""``."""
+    if not isinstance(table, dict):
+        return ""
+    near = difflib.get_close_matches(key, [str(k) for k in table], n=1)
+    return f"; is {near[0]!r} a typo of {key!r}?" if near else ""
+
+
 def check_keys(
     table: Any,
     allowed: Iterable[str],

@@ -137,6 +137,45 @@ CASES = [
         2,
         "this is a layout file",
     ),
+    (
+        "a typo in a layout",
+        {"cm.json": "@cm", "l.toml": "@layout:pich_m"},
+        ["run", "{d}/cm.json", "--interface", "kinematic", "--layout", "{d}/l.toml"],
+        2,
+        "'pich_m' a typo of 'pitch_m'",
+    ),
+    (
+        "an unknown layout table",
+        {"cm.json": "@cm", "l.toml": "@layout:[stattion]"},
+        ["run", "{d}/cm.json", "--interface", "kinematic", "--layout", "{d}/l.toml"],
+        2,
+        "did you mean 'station'",
+    ),
+    (
+        "a product file as the layout",
+        {"cm.json": "@cm", "p.toml": PRODUCT},
+        ["run", "{d}/cm.json", "--interface", "kinematic", "--layout", "{d}/p.toml"],
+        2,
+        "this is a product file",
+    ),
+    (
+        "a layout pinned to other rules",
+        {
+            "cm.json": "@cm",
+            "l.toml": "@layout:pinned",
+            "other.toml": PRODUCT.replace('"3 after 1"', '"3 after 2"'),
+        },
+        ["run", "{d}/cm.json", "--interface", "kinematic", "--layout", "{d}/l.toml"],
+        2,
+        "rules 2 after 1; 3 after 2",
+    ),
+    (
+        "a typo in a robot file",
+        {"cm.json": "@cm", "r.toml": "@robot:tcp_lnk"},
+        ["run", "{d}/cm.json", "--interface", "kinematic", "--robot", "{d}/r.toml"],
+        2,
+        "'tcp_lnk' a typo of 'tcp_link'",
+    ),
     # 12. tracebacks that must be one line
     (
         "TOML nested deeply",
@@ -266,6 +305,26 @@ def _materialise(d: Path, files: dict[str, str], cm_text: str) -> None:
             os.mkfifo(path)
         elif content == "@big":
             path.write_text("# " + "x" * (5 * 1024 * 1024))
+        elif content.startswith("@layout"):
+            from importlib import resources
+
+            text = resources.files("process_models").joinpath("data/layout_default.toml")
+            text = text.read_text(encoding="utf-8")
+            variant = content.partition(":")[2]
+            if variant == "pinned":
+                text = text.replace("[robot]", '[cell]\nproduct_file = "other.toml"\n\n[robot]', 1)
+            elif variant.startswith("["):
+                text = text.replace("[station]", variant, 1)
+            else:
+                text = text.replace("pitch_m =", f"{variant} =", 1)
+            path.write_text(text)
+        elif content.startswith("@robot"):
+            from importlib import resources
+
+            src = resources.files("process_models").joinpath("data/robots/panda.toml")
+            text = src.read_text(encoding="utf-8").replace("tcp_link", "tcp_lnk", 1)
+            # the URDF reference stays valid from the copy's folder
+            path.write_text(text)
         elif content.startswith("@cm"):
             doc = json.loads(cm_text)
             variant = content.partition(":")[2]
