@@ -289,6 +289,10 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions)
         for j, q in zip(self._fingers, self._finger_target, strict=True):
             pb.resetJointState(self._robot, j, float(q), 0.0, physicsClientId=c)
         self._command()
+        for link in self._mount_links:
+            # The base stands on the table: a contact that never ends and never counts, but
+            # costs a fifth of every physics step if the pair stays on.
+            pb.setCollisionFilterPair(self._robot, self._table, link, -1, 0, physicsClientId=c)
         # Part shapes, one per part number; bodies are created as parts arrive.
         self._shapes: dict[int, tuple[int, int]] = {}
         for p in range(1, self.product.n_parts + 1):
