@@ -115,6 +115,7 @@ def test_layout_of_another_product_is_refused(capsys, tmp_path):
     assert code == 2 and "is for product 'gearbox-5'" in err
 
 
+@pytest.mark.slow
 def test_demo_writes_everything(capsys, tmp_path):
     """`sbc demo`: learn with three agents, evaluate, run in PyBullet, record."""
     out = tmp_path / "demo"

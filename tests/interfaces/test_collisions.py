@@ -41,6 +41,7 @@ def test_a_move_into_the_table_is_counted(name: str, pm: ProcessModel):
         assert iface.collision_report().collisions == 0
 
 
+@pytest.mark.slow
 def test_the_wall_is_planned_around_in_the_simulation(product):
     pm = ProcessModel.create(product, 3, "panda", WALL)
     with running("pybullet", pm, 4) as iface:

@@ -48,7 +48,9 @@ def kinematic_runs(pm):
     return {seed: _run("kinematic", pm, seed) for seed in SEEDS}
 
 
-@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize(
+    "seed", [s if s < 2 else pytest.param(s, marks=pytest.mark.slow) for s in SEEDS]
+)
 def test_pybullet_assembles_like_kinematic(seed, pm, kinematic_runs):
     result, poses, obs, loose, home_err = _run("pybullet", pm, seed)
     n = pm.product.n_parts

@@ -113,6 +113,7 @@ def test_conformance_over_opcua(seed, pm, kinematic_server):
     check_interface(iface, pm.product, tls=3, seed=seed, home_rad=pm.home_configuration_rad)
 
 
+@pytest.mark.slow
 def test_conformance_over_opcua_with_pybullet_behind(pm, tmp_path):
     server = _server("pybullet", pm, Credentials("sbc", PASSWORD), cert_dir=str(tmp_path))
     with server as endpoint:
@@ -248,6 +249,7 @@ def test_a_hanging_controller_times_out(pm, insecure_slow_server):
     iface.close()
 
 
+@pytest.mark.slow
 def test_server_stopped_during_a_call_is_connection_lost(pm):
     register_interface("test-opcua-slow", _Slow, replace=True)
     server = _server("test-opcua-slow", pm, None)
@@ -288,6 +290,7 @@ def _serve(*args, env_password=PASSWORD):
     raise AssertionError(f"sbc serve did not start: {''.join(seen)}")
 
 
+@pytest.mark.slow
 def test_server_killed_mid_run_stops_the_run_naming_the_cycle(pm):
     proc, endpoint = _serve("--interface", "kinematic")
     try:
@@ -308,6 +311,7 @@ def test_server_killed_mid_run_stops_the_run_naming_the_cycle(pm):
         proc.wait(10)
 
 
+@pytest.mark.slow
 def test_sbc_serve_stops_on_sigterm_and_reports(pm):
     proc, endpoint = _serve("--interface", "kinematic", "--seed", "4")
     try:

@@ -39,6 +39,8 @@ from sbc.errors import ConnectionLostError, InterfaceError, SegmentError  # noqa
 from sbc.runtime import run  # noqa: E402
 from tests.interfaces.opcua_serve import Serve  # noqa: E402
 
+pytestmark = pytest.mark.slow  # real servers and subprocesses: CI runs it, `-m 'not slow'` skips it
+
 PASSWORD = secrets.token_urlsafe(12)
 D, S, I32, I64 = (ua.VariantType.Double, ua.VariantType.String, ua.VariantType.Int32,
                   ua.VariantType.Int64)  # fmt: skip

@@ -20,6 +20,8 @@ from interfaces.opcua.security import TrustList, load_identity, thumbprint  # no
 from sbc.errors import ConfigError, InterfaceError  # noqa: E402
 from tests.interfaces.opcua_serve import Serve  # noqa: E402
 
+pytestmark = pytest.mark.slow  # real servers and subprocesses: CI runs it, `-m 'not slow'` skips it
+
 PASSWORD = secrets.token_urlsafe(12)
 
 

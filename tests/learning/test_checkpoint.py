@@ -55,6 +55,7 @@ def _sbc(*args: str) -> list[str]:
     return [sys.executable, "-m", "sbc.cli", *args]
 
 
+@pytest.mark.slow
 def test_sigint_then_resume_gives_the_same_file(tmp_path):
     common = ["learn", "--tls", "3", "--agents", "single", "--episodes", "400000", "--seed", "9"]
     ref = tmp_path / "ref.json"

@@ -175,6 +175,7 @@ def test_serial_study_runs_every_task(serial_results):
             assert t["steps"] == by[(fam, n, c, "multi", seed)]["steps"]
 
 
+@pytest.mark.slow
 def test_local_backend_gives_the_serial_results(serial_results):
     grid = tiny(parts={"chain": (3, 4)})
     with LocalExecutor(workers=2) as executor:
@@ -421,6 +422,7 @@ def test_paper_comparison_and_markdown_of_explored_rows(made_results):
 
 
 # -- CLI ----------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_cli_quick_on_a_tiny_grid(monkeypatch, tmp_path, capsys):
     monkeypatch.setattr(G, "quick_grid", lambda: tiny(parts={"chain": (3, 4, 5)}, tls=(1, 2)))
     out = tmp_path / "study"
@@ -485,6 +487,7 @@ def test_ray_missing_is_a_clear_config_error(monkeypatch):
 
 
 # -- Ray ----------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_ray_backend_on_a_local_instance(serial_results):
     pytest.importorskip("ray")
     grid = tiny(parts={"chain": (3,)})
