@@ -1,0 +1,231 @@
+"""Time in the cell: the belt's clock and the robot's task times, as plain data.
+
+The paper's MDP (:mod:`sbc.mdp`) counts control cycles. A production cell is judged in
+seconds per module, and there a Pick&Place from a far TL costs more than one from a near
+TL, and a belt that runs on its own clock keeps moving while the robot works. This module
+holds what the time-aware model (:mod:`sbc.smdp`) needs to know about time, computed once
+by the process model (``process_models.timing.cell_timing``) so that no layer above has
+to call into motion planning while it learns or solves:
+
+- :class:`BeltClock`: how the belt moves. ``"indexed"`` (the paper's belt): it waits for
+  the robot and indexes one TL after every task, taking ``cycle_s``; a None is one index.
+  ``"continuous"``: it advances one TL every ``cycle_s`` on its own clock; decisions are
+  taken when the parts stand at the TLs (at the belt's ticks), so a task of ``d`` robot
+  seconds lasts ``ceil(d / cycle_s)`` belt cycles, during which as many parts arrive on
+  TL 1 and as many leave after TL c.
+- :class:`TaskTimes`: robot seconds of every Pick&Place (per TL and per part, that is per
+  mount position) and of the final ``stop`` (per last part), gripper times included.
+- :class:`CellTiming`: both together, with the duration and the belt shifts of every
+  step (:meth:`CellTiming.step`) and the same as small tables for compiled code.
+
+Where the robot starts a Pick&Place: the first of a module from home (the previous
+module ended with ``stop``); a later one from above the mount pose where the robot last
+placed. The state vector does not say which part that was, so a later Pick&Place of part
+p is timed as the closed cycle that starts and ends above p's own mount pose; in the
+default cell the real start differs from it by at most 13 ms of about 3.3 s (0.4 %).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sbc.errors import CellError
+
+#: How a belt can move (see the module doc).
+BELT_MODES = ("indexed", "continuous")
+
+#: Tolerance [s] when counting belt cycles: a task that ends within a microsecond of a
+#: tick is counted as ending at it (planned durations carry rounding noise).
+TICK_TOL_S = 1e-6
+
+#: Most belt cycles one step may take (a task far longer than the belt cycle is a
+#: layout mistake; it would also make every part pass by).
+MAX_SHIFTS = 1000
+
+
+@dataclass(frozen=True)
+class BeltClock:
+    """How the belt moves.
+
+    Attributes:
+        mode: ``"indexed"`` (waits for the robot) or ``"continuous"`` (own clock).
+        cycle_s: Seconds the belt takes to move one TL pitch.
+    """
+
+    mode: str = "indexed"
+    cycle_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.mode not in BELT_MODES:
+            raise CellError(f"belt.mode: expected one of {BELT_MODES}, got {self.mode!r}")
+        c = self.cycle_s
+        if isinstance(c, bool) or not isinstance(c, int | float) or not math.isfinite(c) or c <= 0:
+            raise CellError(f"belt.cycle_s: expected a positive number of seconds, got {c!r}")
+
+    def to_dict(self) -> dict[str, object]:
+        return {"mode": self.mode, "cycle_s": float(self.cycle_s)}
+
+
+def _times(values: object, shape: tuple[int, ...], where: str) -> np.ndarray:
+    arr = np.array(values, dtype=float)
+    if arr.shape != shape or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise CellError(f"{where}: expected {shape} non-negative finite seconds")
+    arr.flags.writeable = False
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class TaskTimes:
+    """Robot seconds of the tasks of one cell.
+
+    Attributes:
+        pick_place_s: ``(2, c, n)``: ``[0, k-1, p-1]`` a later Pick&Place of part p from
+            TL k (from above p's mount pose); ``[1, k-1, p-1]`` the first of a module
+            (from home).
+        stop_s: ``(n,)``: the ``stop`` after mounting part p (from above its mount pose
+            back to home).
+    """
+
+    pick_place_s: np.ndarray
+    stop_s: np.ndarray
+
+    def __post_init__(self) -> None:
+        pp = np.asarray(self.pick_place_s, dtype=float)
+        if pp.ndim != 3 or pp.shape[0] != 2:
+            raise CellError(f"pick_place_s: expected shape (2, c, n), got {pp.shape}")
+        object.__setattr__(self, "pick_place_s", _times(pp, pp.shape, "pick_place_s"))
+        object.__setattr__(self, "stop_s", _times(self.stop_s, (pp.shape[2],), "stop_s"))
+
+    @property
+    def tls(self) -> int:
+        return int(self.pick_place_s.shape[1])
+
+    @property
+    def n_parts(self) -> int:
+        return int(self.pick_place_s.shape[2])
+
+    def to_dict(self) -> dict[str, object]:
+        return {"pick_place_s": self.pick_place_s.tolist(), "stop_s": self.stop_s.tolist()}
+
+
+@dataclass(frozen=True, eq=False)
+class StepTime:
+    """Duration of one step of the time-aware model.
+
+    Attributes:
+        seconds: Time from this decision to the next (or to the end of the module).
+        robot_s: Of which the robot works (the rest it waits for the belt).
+        shifts: Belt shifts during the step: parts that arrive on TL 1 (and leave).
+    """
+
+    seconds: float
+    robot_s: float
+    shifts: int
+
+
+@dataclass(frozen=True, eq=False)
+class CellTiming:
+    """The belt clock and the task times of one cell (see the module doc).
+
+    Attributes:
+        belt: How the belt moves.
+        tasks: Robot seconds of the tasks.
+        source: Where the figures came from (layout and robot), for messages and files.
+    """
+
+    belt: BeltClock
+    tasks: TaskTimes
+    source: str = ""
+
+    @property
+    def tls(self) -> int:
+        return self.tasks.tls
+
+    @property
+    def n_parts(self) -> int:
+        return self.tasks.n_parts
+
+    def robot_seconds(self, first: bool, action: int, part: int, completes: bool) -> float:
+        """Robot time of ``action`` (0 None: 0 s) on ``part``, ``stop`` included when
+        the action completes the module; ``first``: the module's first Pick&Place."""
+        if action == 0:
+            return 0.0
+        t = float(self.tasks.pick_place_s[1 if first else 0, action - 1, part - 1])
+        return t + float(self.tasks.stop_s[part - 1]) if completes else t
+
+    def step(self, first: bool, action: int, part: int, completes: bool) -> StepTime:
+        """Duration and belt shifts of one step.
+
+        Args:
+            first: No part is mounted yet (the robot starts at home).
+            action: 0 = None, k = Pick&Place from TL k.
+            part: The part on TL k (ignored for None).
+            completes: The action mounts the last part (``stop`` follows).
+        """
+        robot = self.robot_seconds(first, action, part, completes)
+        cycle = float(self.belt.cycle_s)
+        if self.belt.mode == "indexed":
+            # The belt waits for the task, then indexes once.
+            return StepTime(robot + cycle, robot, 1)
+        if action == 0:
+            return StepTime(cycle, 0.0, 1)
+        shifts = max(1, math.ceil(robot / cycle - TICK_TOL_S / cycle))
+        if shifts > MAX_SHIFTS:
+            raise CellError(
+                f"{self.source or 'cell timing'}: a Pick&Place of {robot:.3f} s lasts "
+                f"{shifts} belt cycles of {cycle} s (at most {MAX_SHIFTS}); is belt.cycle_s right?"
+            )
+        return StepTime(shifts * cycle, robot, shifts)
+
+    def tables(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every step's duration and shifts as arrays for compiled code.
+
+        Returns:
+            ``(seconds, shifts)``, each of shape ``(2, 2, c + 1, n + 1)`` indexed
+            ``[first, completes, action, part]``; action 0 (None) ignores the part and
+            ``completes``; part 0 (an empty TL) holds the None entry (never used: a
+            Pick&Place of an empty TL is forbidden).
+        """
+        c, n = self.tls, self.n_parts
+        seconds = np.zeros((2, 2, c + 1, n + 1))
+        shifts = np.ones((2, 2, c + 1, n + 1), dtype=np.int64)
+        for f in (0, 1):
+            for d in (0, 1):
+                for a in range(c + 1):
+                    for p in range(n + 1):
+                        st = self.step(bool(f), a if p else 0, p, bool(d))
+                        seconds[f, d, a, p] = st.seconds
+                        shifts[f, d, a, p] = st.shifts
+        return seconds, shifts
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready form (recorded with a time-objective control model)."""
+        return {"source": self.source, "belt": self.belt.to_dict(), **self.tasks.to_dict()}
+
+    @staticmethod
+    def from_dict(data: object, where: str = "timing") -> CellTiming:
+        """Rebuild from :meth:`to_dict`'s form.
+
+        Raises:
+            CellError: naming ``where`` for anything malformed.
+        """
+        if not isinstance(data, dict) or not isinstance(data.get("belt"), dict):
+            raise CellError(f"{where}: expected an object with 'belt', 'pick_place_s', 'stop_s'")
+        try:
+            belt = BeltClock(**data["belt"])
+            tasks = TaskTimes(np.array(data["pick_place_s"], dtype=float), data["stop_s"])
+        except (TypeError, ValueError, KeyError) as exc:
+            raise CellError(f"{where}: malformed timing ({exc})") from None
+        except CellError as exc:
+            raise CellError(f"{where}: {exc}") from None
+        return CellTiming(belt, tasks, str(data.get("source", "")))
+
+
+def uniform_timing(n_parts: int, tls: int, pick_place_s: float, cycle_s: float = 1.0,
+                   mode: str = "indexed", stop_s: float = 0.0) -> CellTiming:  # fmt: skip
+    """A timing where every Pick&Place takes the same time (tests and examples)."""
+    pp = np.full((2, tls, n_parts), float(pick_place_s))
+    return CellTiming(BeltClock(mode, cycle_s), TaskTimes(pp, np.full(n_parts, float(stop_s))))
