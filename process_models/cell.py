@@ -111,6 +111,9 @@ class CellLayout:
             :mod:`process_models.collision`).
         planning_budget_s: Time one sampling-based detour may take before planning fails.
         sibling_gap_m: Gap between parts laid side by side on a common support.
+        belt_mode: How the belt moves: ``"indexed"`` (it waits for the robot, the
+            paper's belt) or ``"continuous"`` (its own clock); see :mod:`sbc.timing`.
+        belt_cycle_s: Seconds the belt takes to move one TL pitch.
     """
 
     source: str
@@ -134,6 +137,8 @@ class CellLayout:
     clearance_m: float = 0.005
     planning_budget_s: float = 5.0
     sibling_gap_m: float = 0.012
+    belt_mode: str = "indexed"
+    belt_cycle_s: float = 1.0
 
     @property
     def robot_base_pose(self) -> np.ndarray:

@@ -7,6 +7,7 @@ poses with the tool pointing down (TCP z axis = -world z). See ``data/README.md`
 
 from __future__ import annotations
 
+import math
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,7 @@ from process_models.cell import (
 from sbc.errors import CellError, InputError
 from sbc.product import Product, validate_tls
 from sbc.textfile import check_keys, file_kind, missing_hint, parse_toml, read_text
+from sbc.timing import BELT_MODES
 
 __all__ = [
     "Box",
@@ -170,6 +172,7 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
         float(np.arctan2(direction[1], direction[0])),
         belt.rgba("rgba", (0.15, 0.15, 0.15, 1.0)),
     )
+    belt_mode, belt_cycle_s = _belt_clock(belt)
     parts = _parts(data, source, product)
     station_table = table("station")
     station = station_table.box()
@@ -201,6 +204,8 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
         clearance_m=motion.num("clearance_m", 0.005, lo=0.0),
         planning_budget_s=motion.num("planning_budget_s", 5.0, lo=0.01),
         sibling_gap_m=sibling_gap,
+        belt_mode=belt_mode,
+        belt_cycle_s=belt_cycle_s,
     )
     for reader in (robot, belt, motion, station_table, table_box):
         reader.done()  # every key of every table was asked for: none is a typo
@@ -235,6 +240,20 @@ def _obstacles(data: dict[str, Any], source: str) -> tuple[Obstacle, ...]:
         )
         r.done()
     return tuple(out)
+
+
+def _belt_clock(belt: _Reader) -> tuple[str, float]:
+    """``belt.mode`` and ``belt.cycle_s`` (defaults: the paper's indexed belt, 1 s)."""
+    belt.allow("mode")
+    mode = belt.data.get("mode", "indexed")
+    if mode not in BELT_MODES:
+        raise CellError(f"{belt.where}.mode': expected one of {list(BELT_MODES)}, got {mode!r}")
+    cycle = belt.num("cycle_s", 1.0)
+    if not math.isfinite(cycle) or cycle <= 0:
+        raise CellError(
+            f"{belt.where}.cycle_s': expected a positive number of seconds, got {cycle!r}"
+        )
+    return mode, cycle
 
 
 def _count(reader: _Reader, key: str, default: int) -> int:

@@ -58,6 +58,8 @@ class RobotModel:
         gripper_joint_names: Finger joints (empty for a rigid gripper).
         gripper_open_positions: Finger positions [m or rad] when open.
         gripper_closed_positions: Finger positions when fully closed.
+        gripper_actuation_s: Seconds one close or open of the gripper takes (motion plans
+            carry gripper events without a duration; the time-aware model adds this).
         home_rad: The home configuration.
         base_pose: 4x4 pose of the URDF root link in the world frame.
         kinematics: The pinocchio model (arm, fingers, collision geometry), mounted at
@@ -83,6 +85,7 @@ class RobotModel:
     base_pose: np.ndarray
     kinematics: Kinematics = field(repr=False)
     srdf_path: Path | None = None
+    gripper_actuation_s: float = 0.0
     _data: Any = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -285,6 +288,12 @@ def _parse_robot(data: dict[str, Any], source: Path) -> RobotModel:
         raise CellError(f"{rob.where('home_rad')}: {home.tolist()} is outside the joint limits")
     srdf = _find_srdf(rob, urdf_path, source)
     name = rob.text("name")
+    actuation = grip.data.get("actuation_s", 0.0)
+    if type(actuation) not in (int, float) or not 0 <= actuation < 60:
+        raise CellError(
+            f"{grip.where('actuation_s')}: expected seconds in 0..60, got {actuation!r}"
+        )
+    grip.asked.add("actuation_s")
     for fields in (rob, lim, grip):
         fields.done()  # every key was asked for: none is a typo
     return RobotModel(
@@ -306,6 +315,7 @@ def _parse_robot(data: dict[str, Any], source: Path) -> RobotModel:
         base_pose=_frozen(base),
         kinematics=kinematics,
         srdf_path=srdf,
+        gripper_actuation_s=float(actuation),
     )
 
 

@@ -1,0 +1,97 @@
+"""Task durations from the process model, and the belt clock of the layout."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from process_models import ProcessModel
+from process_models.layout import load_layout
+from process_models.robot import load_robot
+from process_models.timing import cell_timing, plan_end, plan_seconds, task_times
+from sbc.contracts import GripperCommand
+from sbc.errors import CellError
+from sbc.tasks import Move, pick_place_tasks
+
+
+@pytest.fixture(scope="module")
+def times(pm_panda):
+    return task_times(pm_panda)
+
+
+def test_every_pick_and_place_is_timed_from_its_plan(pm_panda, times, product):
+    n, c = product.n_parts, pm_panda.tls
+    assert times.pick_place_s.shape == (2, c, n) and times.stop_s.shape == (n,)
+    grip = pm_panda.robot.gripper_actuation_s
+    assert grip > 0
+    home = pm_panda.home_configuration_rad
+    for k, p in ((1, 1), (3, 6), (2, 8)):
+        plan = pm_panda.plan_tasks(pick_place_tasks(k, p), home)
+        grips = sum(isinstance(s, GripperCommand) for s in plan.steps)
+        assert grips == 2  # close at the TL, open at the station
+        assert times.pick_place_s[1, k - 1, p - 1] == pytest.approx(plan.duration_s + 2 * grip)
+        above = plan_end(pm_panda.plan_task(Move(f"station:{p}"), home), home)
+        later = pm_panda.plan_tasks(pick_place_tasks(k, p), above)
+        assert times.pick_place_s[0, k - 1, p - 1] == pytest.approx(plan_seconds(later, grip))
+        # a later Pick&Place is a closed cycle: it ends where it started
+        assert np.allclose(plan_end(later, above), above, atol=1e-6)
+
+
+def test_durations_follow_the_geometry(times):
+    later = times.pick_place_s[0]
+    # TL 1 is nearest the station (0.60 m from the base, the station at 0.54 m on the
+    # other side), each further TL adds reach: robot time grows along the belt
+    assert np.all(np.diff(later, axis=0) > 0)
+    assert np.all((later > 2.0) & (later < 6.0))
+    assert np.all((times.stop_s > 0.2) & (times.stop_s < 2.0))
+    assert not np.allclose(times.pick_place_s[0], times.pick_place_s[1])  # home differs
+
+
+def test_the_layout_gives_the_belt_clock(pm_panda):
+    t = cell_timing(pm_panda)
+    assert (t.belt.mode, t.belt.cycle_s) == ("indexed", 1.0)  # the default layout
+    assert "layout_default.toml" in t.source and "panda" in t.source
+
+
+def _layout_with(tmp_path, product, extra: str):
+    from importlib import resources
+
+    text = resources.files("process_models").joinpath("data/layout_default.toml").read_text()
+    text = text.replace('mode = "indexed"\ncycle_s = 1.0', extra)
+    path = tmp_path / "layout.toml"
+    path.write_text(text)
+    return path
+
+
+def test_a_continuous_layout(tmp_path, product):
+    path = _layout_with(tmp_path, product, 'mode = "continuous"\ncycle_s = 1.5')
+    lay = load_layout(path, product, 3)
+    assert (lay.belt_mode, lay.belt_cycle_s) == ("continuous", 1.5)
+    pm = ProcessModel(product, lay, load_robot("panda"))
+    assert cell_timing(pm).step(False, 3, 1, False).shifts == 3  # ~4.2 s on a 1.5 s belt
+
+
+@pytest.mark.parametrize(
+    ("extra", "field"),
+    [
+        ('mode = "conveyor"\ncycle_s = 1.0', "belt.mode"),
+        ('mode = "indexed"\ncycle_s = 0', "belt.cycle_s"),
+        ('mode = "indexed"\ncycle_s = "1"', "belt.cycle_s"),
+    ],  # fmt: skip
+)
+def test_a_bad_belt_clock_is_refused_naming_the_field(tmp_path, product, extra, field):
+    path = _layout_with(tmp_path, product, extra)
+    with pytest.raises(CellError, match=field.replace(".", r"\.")) as err:
+        load_layout(path, product, 3)
+    assert str(path) in str(err.value) and "\n" not in str(err.value)
+
+
+def test_gripper_time_comes_from_the_robot_file(tmp_path):
+    from importlib import resources
+
+    text = resources.files("process_models").joinpath("data/robots/ur5.toml").read_text()
+    assert load_robot("ur5").gripper_actuation_s == 0.25
+    bad = tmp_path / "ur5.toml"
+    bad.write_text(text.replace("actuation_s = 0.25", "actuation_s = -1"))
+    with pytest.raises(CellError, match=r"gripper\.actuation_s"):
+        load_robot(bad)
