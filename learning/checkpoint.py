@@ -26,14 +26,17 @@ from learning.config import LearnerConfig
 from learning.exact import ExactEvaluation
 from learning.kernel import N_STATS, get_row
 from learning.qtable import INITIAL_ROWS, QTables
-from learning.trainer import CurvePoint, Learner
+from learning.time_exact import TimedEvaluation
+from learning.trainer import CurvePoint, Learner, check_timing
 from sbc.atomic import atomic_write_with
 from sbc.errors import CheckpointError, InputError
 from sbc.product import Product, validate_tls
 from sbc.textfile import parse_json
+from sbc.timing import CellTiming
 
 FORMAT = "sbc.checkpoint/2"
-#: Columns of the saved learning curve.
+#: Columns of the saved learning curve (``mean_cycles`` holds the mean seconds of a
+#: time-objective run, whose curve is in seconds).
 _CURVE_COLUMNS = ("episodes", "steps", "train_seconds", "success_probability", "mean_cycles")
 #: Arrays of a checkpoint, in digest order.
 _ARRAYS = ("meta", "state_keys", "q", "visits", "n_rows", "rng", "stats", "curve")
@@ -60,9 +63,11 @@ def save_checkpoint(learner: Learner, path: str | Path) -> None:
         "episode": learner.episode,
         "train_seconds": learner.train_seconds,
     }
+    if learner.timing is not None:
+        meta["timing"] = learner.timing.to_dict()
     curve = np.array(
         [[p.episodes, p.steps, p.train_seconds, p.evaluation.success_probability,
-          p.evaluation.mean_cycles] for p in learner.curve],
+          _curve_mean(p.evaluation)] for p in learner.curve],
         dtype=np.float64,
     ).reshape(-1, len(_CURVE_COLUMNS))  # fmt: skip
     t = learner.tables
@@ -132,7 +137,7 @@ def load_checkpoint(path: str | Path) -> Learner:
             meta_text = str(data["meta"])
             digest = str(data["digest"])
             meta = _meta(p, meta_text)
-            product, tls, config, episode, train_seconds = meta
+            product, tls, config, episode, train_seconds, timing = meta
             _check_headers(p, headers, config, tls)
             arrays = {k: data[k] for k in _ARRAYS}
     except CheckpointError:
@@ -147,11 +152,16 @@ def load_checkpoint(path: str | Path) -> Learner:
         raise _bad(p, f"array 'stats' must hold {N_STATS} non-negative counters")
     curve = [_curve_point(p, r, config) for r in curve_raw]
     return Learner(
-        product, tls, config, tables, rng.copy(), episode, stats.copy(), train_seconds, curve
-    )
+        product, tls, config, tables, rng.copy(), episode, stats.copy(), train_seconds, curve,
+        timing,
+    )  # fmt: skip
 
 
-def _meta(p: Path, text: str) -> tuple[Product, int, LearnerConfig, int, float]:
+def _curve_mean(ev: object) -> float:
+    return float(ev.mean_seconds if isinstance(ev, TimedEvaluation) else ev.mean_cycles)
+
+
+def _meta(p: Path, text: str) -> tuple[Product, int, LearnerConfig, int, float, CellTiming | None]:
     meta = parse_json(text, f"{p}: field 'meta'", CheckpointError)
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise _bad(p, f"field 'format': expected {FORMAT!r}")
@@ -163,6 +173,10 @@ def _meta(p: Path, text: str) -> tuple[Product, int, LearnerConfig, int, float]:
         config = LearnerConfig(**meta["config"])
         episode = meta["episode"]
         train_seconds = meta.get("train_seconds", 0.0)
+        timing = None
+        if "timing" in meta:
+            timing = CellTiming.from_dict(meta["timing"], f"{p}: field 'timing'")
+        check_timing(product, tls, config, timing)
     except KeyError as exc:
         raise _bad(p, f"field {exc} is missing") from None
     except TypeError as exc:
@@ -173,7 +187,7 @@ def _meta(p: Path, text: str) -> tuple[Product, int, LearnerConfig, int, float]:
         raise _bad(p, f"field 'episode': {str(episode)[:30]} is not an episode of this run")
     if type(train_seconds) not in (int, float) or not math.isfinite(train_seconds):
         raise _bad(p, "field 'train_seconds' must be a finite number")
-    return product, tls, config, episode, float(train_seconds)
+    return product, tls, config, episode, float(train_seconds), timing
 
 
 def _check_headers(
@@ -244,7 +258,13 @@ def _curve_point(p: Path, r: np.ndarray, config: LearnerConfig) -> CurvePoint:
     )
     if not ok:
         raise _bad(p, "array 'curve' holds values that no learning curve has")
-    evaluation = ExactEvaluation(success, mean, math.nan, math.nan, math.nan, config.max_cycles, -1)
+    nan, cap = math.nan, config.max_cycles
+    if config.objective == "time":
+        evaluation: ExactEvaluation | TimedEvaluation = TimedEvaluation(
+            success, mean, nan, nan, nan, nan, nan, cap, -1
+        )
+    else:
+        evaluation = ExactEvaluation(success, mean, nan, nan, nan, cap, -1)
     return CurvePoint(int(episodes), int(steps), seconds, evaluation)
 
 

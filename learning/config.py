@@ -16,6 +16,10 @@ DEFAULT_EPISODES = {"single": {1: 100_000, 2: 300_000, 3: 1_000_000}, "multi": 6
 NONE_STEP_CODES = {"all": 0, "nobody": 1, "last": 2, "random": 3}
 NoneStep = Literal["nobody", "all", "last", "random"]
 TieBreak = Literal["pick", "none"]
+Objective = Literal["cycles", "time"]
+Arbiter = Literal["index", "value"]
+#: The management's arbitration codes of the kernel (learning.kernel.ARB_*).
+ARBITER_CODES = {"index": 0, "value": 1}
 
 #: Single agent beyond the table above: a state space (n + 1) times larger per TL.
 _SINGLE_BEYOND = 3_000_000
@@ -55,6 +59,17 @@ class LearnerConfig:
         eval_seed: Seed of the sampled evaluation episodes.
         curve_points: Learning-curve points (each an exact evaluation), spaced
             geometrically over the run.
+        objective: ``"cycles"`` (default, the paper): expected control cycles per module,
+            reward 1 on completion discounted by ``gamma`` per cycle. ``"time"``: expected
+            seconds per module on the time-aware model of a cell layout (a semi-MDP,
+            :mod:`sbc.smdp`); every step's target is discounted by ``gamma`` to the power
+            of its duration in belt cycles, so ``gamma`` keeps its meaning per belt cycle.
+        management: Multi-agent: how the management chooses among several Pick&Place
+            proposals. ``"index"``: the highest TL wins (the paper); ``"value"``: the
+            proposal with the highest Q(Pick&Place) wins (ties to the higher TL). None
+            (default) means ``"index"`` for the cycles objective and ``"value"`` for
+            the time objective (see :attr:`arbiter` and README, "Production-aware
+            control": the index rule cannot express "take the nearer copy of a part").
     """
 
     agents: Literal["single", "multi"] = "single"
@@ -75,6 +90,8 @@ class LearnerConfig:
     eval_episodes: int = 5000
     eval_seed: int = 12345
     curve_points: int = 12
+    objective: Objective = "cycles"
+    management: Arbiter | None = None
 
     def __post_init__(self) -> None:
         if self.agents not in ("single", "multi"):
@@ -108,7 +125,11 @@ class LearnerConfig:
         for name, ok in checks.items():
             if not ok:
                 raise ConfigError(f"{name}: value {getattr(self, name)!r} is out of range")
-        for name, allowed in (("none_step", NONE_STEP_CODES), ("tie_break", ("pick", "none"))):
+        if self.management is not None and self.agents != "multi":
+            raise ConfigError("management: only meaningful with agents = 'multi'")
+        for name, allowed in (("none_step", NONE_STEP_CODES), ("tie_break", ("pick", "none")),
+                              ("objective", ("cycles", "time")),
+                              ("management", (None, *ARBITER_CODES))):  # fmt: skip
             if getattr(self, name) not in allowed:
                 raise ConfigError(
                     f"{name}: expected one of {', '.join(map(repr, allowed))}, "
@@ -128,10 +149,25 @@ class LearnerConfig:
         return int(DEFAULT_EPISODES["single"].get(tls, _SINGLE_BEYOND))
 
     @property
+    def arbiter(self) -> str:
+        """The management's arbitration in effect (``management`` or its default)."""
+        if self.management is not None:
+            return self.management
+        return "value" if self.objective == "time" else "index"
+
+    @property
     def final_alpha(self) -> float:
         """The learning rate at the last episode."""
         return self.alpha / 10 if self.alpha_end is None else self.alpha_end
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready form (recorded in control-model files)."""
-        return asdict(self)
+        """JSON-ready form (recorded in control-model files).
+
+        The paper's defaults of the fields added for the time objective (``objective``
+        cycles, ``management`` None) are left out, so that a control model of the
+        paper's model is byte for byte the file it was before they existed.
+        """
+        d = asdict(self)
+        if self.objective == "cycles" and self.management is None:
+            del d["objective"], d["management"]
+        return d

@@ -9,9 +9,11 @@ from learning.exact import ExactEvaluation, evaluate_actions
 from learning.model import DEFAULT_MAX_CYCLES
 from learning.qtable import QTables
 from learning.seeding import EVAL, kernel_rng
+from learning.time_exact import TimedEvaluation, evaluate_timed
 from learning.trainer import Evaluation
 from sbc.mdp import State, dense_actions, state_space
 from sbc.product import Product
+from sbc.timing import CellTiming
 
 
 def state_key(state: State, n_parts: int) -> int:
@@ -68,3 +70,15 @@ def evaluate_strategy_exact(
     """Exact figures of a strategy table (a control model's): no sampling."""
     space = state_space(product, tls)
     return evaluate_actions(space, dense_actions(space, strategy), max_cycles)
+
+
+def evaluate_strategy_timed(
+    product: Product,
+    tls: int,
+    strategy: dict[State, int],
+    timing: CellTiming,
+    max_cycles: int = DEFAULT_MAX_CYCLES,
+) -> TimedEvaluation:
+    """Exact seconds per module of a strategy table on the time-aware model."""
+    space = state_space(product, tls)
+    return evaluate_timed(space, dense_actions(space, strategy), timing, max_cycles)

@@ -35,6 +35,9 @@ NONE_ALL, NONE_NOBODY, NONE_LAST, NONE_RANDOM = 0, 1, 2, 3
 # policy modes of evaluate()
 MODE_SINGLE, MODE_MULTI, MODE_TABLE = 0, 1, 2
 
+# how the management chooses among several Pick&Place proposals (train_multi, Policy)
+ARB_INDEX, ARB_VALUE = 0, 1
+
 
 @njit(cache=True, inline="always")
 def rand_u64(rng: np.ndarray) -> np.uint64:
@@ -211,8 +214,14 @@ class Run(NamedTuple):
     Build it with :func:`make_run` (which fixes every field's type, so numba compiles
     one specialisation). Fields: the problem (``prereq``, ``n``, ``c``, ``bits``), the
     episode range, the schedules of formula (3)'s learning rate and of epsilon-greedy
-    exploration, and (multi-agent) the management's None-step reading and whether the
-    agents share one Q-matrix.
+    exploration, and (multi-agent) the management's None-step reading, whether the
+    agents share one Q-matrix and how the management arbitrates (``arbiter``).
+
+    Time (the semi-MDP of :mod:`sbc.smdp`, ``timed``): ``disc[first, completes, action,
+    part]`` is the factor of a step's target, ``gamma`` to the power of its duration in
+    belt cycles (for a completing step: the reward 1 so discounted), and ``shifts[...]``
+    its belt shifts (``first``: no part mounted yet; ``part``: the part on the chosen
+    TL). Untimed runs (the paper's model) never read them: one shift, ``gamma`` and 1.
     """
 
     prereq: np.ndarray
@@ -233,6 +242,20 @@ class Run(NamedTuple):
     forbidden_reward: float
     none_learns: int
     shared: bool
+    timed: bool
+    disc: np.ndarray
+    shifts: np.ndarray
+    arbiter: int
+
+
+#: Run fields that hold floats (every other array holds int64).
+_FLOAT_ARRAYS = ("disc",)
+
+
+def untimed_tables(n: int, c: int) -> tuple[np.ndarray, np.ndarray]:
+    """``disc`` and ``shifts`` of a run on the paper's model (never read there)."""
+    shape = (2, 2, c + 1, n + 1)
+    return np.ones(shape), np.ones(shape, dtype=np.int64)
 
 
 def make_run(**fields: Any) -> Run:
@@ -241,10 +264,19 @@ def make_run(**fields: Any) -> Run:
     for name, kind in get_type_hints(Run).items():
         v = fields[name]
         if kind is np.ndarray:
-            out[name] = np.ascontiguousarray(v, dtype=np.int64)
+            dtype = np.float64 if name in _FLOAT_ARRAYS else np.int64
+            out[name] = np.ascontiguousarray(v, dtype=dtype)
         else:
             out[name] = kind(v)
     return Run(**out)
+
+
+@njit(cache=True, inline="always")
+def _more_parts(belt, extra, rng, n, bits, belt_mask):  # noqa: ANN001
+    """Shift a packed belt ``extra`` more times, a new random part each time."""
+    for _ in range(extra):
+        belt = ((belt << bits) & belt_mask) | rand_int(rng, n + 1)
+    return belt
 
 
 @njit(cache=True, inline="always")
@@ -289,6 +321,8 @@ def train_single(run, rng, keys, rows, n_rows, q, visits, shift, stats):  # noqa
                 a = rand_int(rng, n_actions)
             else:
                 a = _greedy(q, 0, row, n_actions, rng)
+            first = 1 if mask == 0 else 0
+            part = (belt >> ((a - 1) * bits)) & ((np.int64(1) << bits) - 1) if a > 0 else 0
             mask, belt, status = packed_step(
                 mask, belt, a, rand_int(rng, n + 1), prereq, full, bits, belt_mask
             )
@@ -298,12 +332,19 @@ def train_single(run, rng, keys, rows, n_rows, q, visits, shift, stats):  # noqa
                 stats[ST_FORBIDDEN] += 1
                 break
             if status == 1:
-                _learn(q, visits, 0, row, a, 1.0, alpha)
+                done = run.disc[first, 1, a, part] if run.timed else 1.0
+                _learn(q, visits, 0, row, a, done, alpha)
                 stats[ST_SUCCESS] += 1
                 stats[ST_CYCLES] += cycles
                 break
+            g = gamma
+            if run.timed:
+                g = run.disc[first, 0, a, part]
+                extra = run.shifts[first, 0, a, part] - 1
+                if extra > 0:
+                    belt = _more_parts(belt, extra, rng, n, bits, belt_mask)
             nrow = get_row(keys, rows, n_rows, 0, mask | (belt << n), shift)
-            _learn(q, visits, 0, row, a, gamma * _max_q(q, 0, nrow, n_actions), alpha)
+            _learn(q, visits, 0, row, a, g * _max_q(q, 0, nrow, n_actions), alpha)
             row = nrow
             if cycles >= max_cycles:
                 stats[ST_TRUNCATED] += 1
@@ -319,7 +360,9 @@ def train_multi(run, rng, keys, rows, n_rows, q, visits, shift, stats):  # noqa:
     """Q-learning with c agents coordinated by the management component (Section 4).
 
     Agent i sees ``[a_1 .. a_n, tl_i]`` and acts in {0, 1}. Management: Pick&Place wins
-    over None, the highest proposing agent wins, its Pick&Place becomes environment
+    over None, the highest proposing agent wins (``run.arbiter`` :data:`ARB_VALUE`: the
+    proposal with the highest Q(Pick&Place), and the learning agent's target is the
+    best Q-value of any agent in the next state), its Pick&Place becomes environment
     action i, and only that agent receives the reward and learns. When no agent
     proposes Pick&Place, None is forwarded and ``run.none_learns`` says who learns
     from the step (:data:`NONE_NOBODY`: nobody, the paper's "only one agent is active
@@ -351,6 +394,7 @@ def train_multi(run, rng, keys, rows, n_rows, q, visits, shift, stats):  # noqa:
         cycles = 0
         while True:
             sel = -1
+            best = 0.0
             for i in range(c):
                 t = 0 if shared else i
                 if rand_float(rng) < eps:
@@ -358,8 +402,14 @@ def train_multi(run, rng, keys, rows, n_rows, q, visits, shift, stats):  # noqa:
                 else:
                     act[i] = _greedy(q, t, arow[i], 2, rng)
                 if act[i] == 1:
-                    sel = i  # highest index wins: TL c leaves the cell first
+                    if run.arbiter == ARB_INDEX:
+                        sel = i  # highest index wins: TL c leaves the cell first
+                    elif sel < 0 or q[t, arow[i], 1] >= best:
+                        sel = i  # the highest Q(Pick&Place) wins, ties to the higher TL
+                        best = q[t, arow[i], 1]
             a = sel + 1 if sel >= 0 else 0
+            first = 1 if mask == 0 else 0
+            part = tls[a - 1] if a > 0 else 0
             mask, r, status = env_step(mask, tls, a, rand_int(rng, n + 1), prereq, full)
             cycles += 1
             stats[ST_STEPS] += 1
@@ -370,10 +420,16 @@ def train_multi(run, rng, keys, rows, n_rows, q, visits, shift, stats):  # noqa:
                 break
             if status == 1:
                 t = 0 if shared else sel
-                _learn(q, visits, t, arow[sel], 1, r, alpha)
+                done = run.disc[first, 1, a, part] if run.timed else r
+                _learn(q, visits, t, arow[sel], 1, done, alpha)
                 stats[ST_SUCCESS] += 1
                 stats[ST_CYCLES] += cycles
                 break
+            g = gamma
+            if run.timed:
+                g = run.disc[first, 0, a, part]
+                for _ in range(run.shifts[first, 0, a, part] - 1):
+                    shift_belt(tls, rand_int(rng, n + 1))
             who = sel
             if sel < 0:
                 if run.none_learns == NONE_ALL:
@@ -382,13 +438,31 @@ def train_multi(run, rng, keys, rows, n_rows, q, visits, shift, stats):  # noqa:
                     who = c - 1
                 elif run.none_learns == NONE_RANDOM:
                     who = rand_int(rng, c)
-            for i in range(c):
-                t = 0 if shared else i
-                nrow = get_row(keys, rows, n_rows, t, encode_agent(mask, tls[i], n), shift)
-                if who == -2 or i == who:
-                    target = gamma * _max_q(q, t, nrow, 2)
-                    _learn(q, visits, t, arow[i], act[i], target, alpha)
-                arow[i] = nrow
+            if run.arbiter == ARB_VALUE:
+                # The management's value of the next state: the best Q of any agent
+                # there (what it would select), so that the agents' Q-values estimate
+                # one quantity and the arbitration compares like with like.
+                best = 0.0
+                for i in range(c):
+                    t = 0 if shared else i
+                    nrow = get_row(keys, rows, n_rows, t, encode_agent(mask, tls[i], n), shift)
+                    v = _max_q(q, t, nrow, 2)
+                    if i == 0 or v > best:
+                        best = v
+                for i in range(c):
+                    t = 0 if shared else i
+                    nrow = get_row(keys, rows, n_rows, t, encode_agent(mask, tls[i], n), shift)
+                    if who == -2 or i == who:
+                        _learn(q, visits, t, arow[i], act[i], g * best, alpha)
+                    arow[i] = nrow
+            else:
+                for i in range(c):
+                    t = 0 if shared else i
+                    nrow = get_row(keys, rows, n_rows, t, encode_agent(mask, tls[i], n), shift)
+                    if who == -2 or i == who:
+                        target = g * _max_q(q, t, nrow, 2)
+                        _learn(q, visits, t, arow[i], act[i], target, alpha)
+                    arow[i] = nrow
             if cycles >= max_cycles:
                 stats[ST_TRUNCATED] += 1
                 break
@@ -416,8 +490,10 @@ class Policy(NamedTuple):
 
     Fields: ``mode`` (``MODE_SINGLE``, ``MODE_MULTI`` or ``MODE_TABLE``), the tables
     (``keys``, ``rows``, ``q``, ``visits``, ``shift``), ``shared`` (c agents share table
-    0) and ``tie_pick`` (multi: an agent whose Q-values tie proposes Pick&Place, the
-    management's preference, if it has ever tried Pick&Place there).
+    0), ``tie_pick`` (multi: an agent whose Q-values tie proposes Pick&Place, the
+    management's preference, if it has ever tried Pick&Place there) and ``arbiter``
+    (multi: :data:`ARB_INDEX` the highest proposing TL wins, :data:`ARB_VALUE` the
+    proposal with the highest Q(Pick&Place) wins, ties to the higher TL).
     """
 
     mode: int
@@ -428,6 +504,7 @@ class Policy(NamedTuple):
     shift: int
     shared: bool
     tie_pick: bool
+    arbiter: int
 
 
 @njit(cache=True, inline="always")
@@ -451,7 +528,8 @@ def policy_action(pol, mask, tls, n, bits):  # noqa: ANN001
 
     Modes: ``MODE_SINGLE`` greedy on one full-state Q-matrix (ties to the lowest action,
     None first; an unexplored state gets None); ``MODE_MULTI`` each agent greedy on its
-    reduced state, then the management rule (highest proposing agent wins);
+    reduced state, then the management rule (``pol.arbiter``: the highest proposing
+    agent wins, or the proposal with the highest Q(Pick&Place));
     ``MODE_TABLE`` lookup in a strategy table whose "Q" array holds the action in
     column 0.
     """
@@ -460,10 +538,18 @@ def policy_action(pol, mask, tls, n, bits):  # noqa: ANN001
         row = find_row(pol.keys, pol.rows, 0, encode(mask, tls, n, bits), pol.shift)
         return det_greedy(pol.q, 0, row, c + 1)
     if pol.mode == MODE_MULTI:
+        choice = 0
+        best = 0.0
         for i in range(c - 1, -1, -1):
-            if agent_proposal(pol, 0 if pol.shared else i, mask, tls[i], n) == 1:
-                return i + 1
-        return 0
+            t = 0 if pol.shared else i
+            if agent_proposal(pol, t, mask, tls[i], n) == 1:
+                if pol.arbiter == ARB_INDEX:
+                    return i + 1
+                row = find_row(pol.keys, pol.rows, t, encode_agent(mask, tls[i], n), pol.shift)
+                if choice == 0 or pol.q[t, row, 1] > best:  # from TL c down: ties stay higher
+                    choice = i + 1
+                    best = pol.q[t, row, 1]
+        return choice
     row = find_row(pol.keys, pol.rows, 0, encode(mask, tls, n, bits), pol.shift)
     if row < 0:
         return -1

@@ -74,7 +74,9 @@ def learning_curve_png(curve: list[CurvePoint], optimum: float | None, title: st
     font = ImageFont.load_default(size=13)
     small = ImageFont.load_default(size=11)
     x0, x1, y0, y1 = _LEFT, _W - _RIGHT, _TOP, _H - _BOTTOM  # plot box (y0 = top)
-    pts = [(p.episodes, p.evaluation.mean_cycles, p.evaluation.success_probability)
+    # a time-objective curve is in seconds per module, the paper's in cycles
+    unit = "seconds" if curve and hasattr(curve[0].evaluation, "mean_seconds") else "cycles"
+    pts = [(p.episodes, getattr(p.evaluation, f"mean_{unit}"), p.evaluation.success_probability)
            for p in curve if p.episodes > 0]  # fmt: skip
     draw.text((_W / 2, 14), title or "learning curve", fill=_BLACK, font=font, anchor="mt")
     draw.rectangle([x0, y0, x1, y1], outline=_BLACK)
@@ -119,7 +121,7 @@ def learning_curve_png(curve: list[CurvePoint], optimum: float | None, title: st
         draw.text((x1 + 6, y), f"{t:g}", fill=_GREEN, font=small, anchor="lm")
     draw.text(((x0 + x1) / 2, _H - 18), "training episodes (log scale)", fill=_BLACK, font=font,
               anchor="mm")  # fmt: skip
-    draw.text((x0 - 60, y0 - 8), "mean cycles", fill=_BLUE, font=font, anchor="ls")
+    draw.text((x0 - 60, y0 - 8), f"mean {unit}", fill=_BLUE, font=font, anchor="ls")
     draw.text((x1 + 60, y0 - 8), "success probability", fill=_GREEN, font=font, anchor="rs")
     if optimum is not None and c_lo <= optimum <= c_hi:
         y = y_cycles(optimum)
@@ -139,7 +141,7 @@ def learning_curve_png(curve: list[CurvePoint], optimum: float | None, title: st
         for x, y in run:
             draw.ellipse([x - 3, y - 3, x + 3, y + 3], fill=_BLUE)
         run = []
-    legend = [(_BLUE, "greedy strategy: mean cycles (exact)"),
+    legend = [(_BLUE, f"greedy strategy: mean {unit} (exact)"),
               ((150, 210, 150), "success probability (exact)")]  # fmt: skip
     if optimum is not None:
         legend.append((_BLACK, f"exact optimum {optimum:.2f} (dashed)"))

@@ -77,11 +77,13 @@ class QTables:
             )
         return out
 
-    def policy(self, mode: int, shared: bool = False, tie_pick: bool = False) -> Policy:
+    def policy(
+        self, mode: int, shared: bool = False, tie_pick: bool = False, arbiter: int = 0
+    ) -> Policy:
         """The kernel's view of a strategy derived from these tables."""
         return Policy(
             int(mode), self.keys, self.rows, self.q, self.visits, self.shift, bool(shared),
-            bool(tie_pick),
+            bool(tie_pick), int(arbiter),
         )  # fmt: skip
 
     @staticmethod

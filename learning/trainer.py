@@ -10,12 +10,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from learning import kernel as K
-from learning.config import NONE_STEP_CODES, LearnerConfig
+from learning.config import ARBITER_CODES, NONE_STEP_CODES, LearnerConfig
 from learning.exact import ExactEvaluation, evaluate_actions, policy_actions
 from learning.qtable import QTables
 from learning.seeding import EVAL, TRAIN, kernel_rng
+from learning.time_exact import TimedEvaluation, evaluate_timed
+from sbc.errors import ConfigError
 from sbc.mdp import MAX_DENSE_STATES, state_space
 from sbc.product import Product, validate_tls
+from sbc.timing import CellTiming
 
 #: Dense states the learning curve may evaluate in all (about a microsecond each).
 CURVE_WORK = 1_250_000
@@ -89,7 +92,7 @@ class CurvePoint:
     episodes: int
     steps: int
     train_seconds: float
-    evaluation: ExactEvaluation
+    evaluation: ExactEvaluation | TimedEvaluation
 
 
 @dataclass
@@ -97,7 +100,8 @@ class Learner:
     """A Q-learner (one agent or c agents with management) for one product and belt.
 
     Create with :meth:`create`; :meth:`train` runs (more) episodes; :meth:`action`
-    gives the derived overall strategy's action for a full state.
+    gives the derived overall strategy's action for a full state. With the time
+    objective, ``timing`` is the cell's belt clock and task times.
     """
 
     product: Product
@@ -109,16 +113,25 @@ class Learner:
     stats: np.ndarray = field(default_factory=lambda: np.zeros(K.N_STATS, dtype=np.int64))
     train_seconds: float = 0.0
     curve: list[CurvePoint] = field(default_factory=list)
+    timing: CellTiming | None = None
 
     @staticmethod
-    def create(product: Product, tls: int, config: LearnerConfig) -> Learner:
-        """A fresh learner with empty Q-matrices and DS, seeded from ``config.seed``."""
+    def create(
+        product: Product, tls: int, config: LearnerConfig, timing: CellTiming | None = None
+    ) -> Learner:
+        """A fresh learner with empty Q-matrices and DS, seeded from ``config.seed``.
+
+        Raises:
+            ConfigError: if the time objective has no ``timing`` (or one for another
+                cell), or the cycles objective is given one.
+        """
         validate_tls(tls)
+        check_timing(product, tls, config, timing)
         if config.agents == "single":
             tables = QTables(1, tls + 1)
         else:
             tables = QTables(1 if config.shared_q else tls, 2)
-        return Learner(product, tls, config, tables, kernel_rng(config.seed, TRAIN))
+        return Learner(product, tls, config, tables, kernel_rng(config.seed, TRAIN), timing=timing)
 
     # -- derived constants ------------------------------------------------------------
     @property
@@ -173,8 +186,17 @@ class Learner:
         return [int(x) for x in self.tables.n_rows]
 
     # -- training -----------------------------------------------------------------------
+    def _time_tables(self) -> tuple[bool, np.ndarray, np.ndarray]:
+        """``(timed, disc, shifts)`` of the kernel's :class:`~learning.kernel.Run`."""
+        if self.timing is None:
+            return (False, *K.untimed_tables(self.n_parts, self.tls))
+        seconds, shifts = self.timing.tables()
+        cycles = seconds / float(self.timing.belt.cycle_s)
+        return True, self.config.gamma**cycles, shifts
+
     def _run_batch(self, ep_end: int) -> None:
         cfg = self.config
+        timed, disc, shifts = self._time_tables()
         run = K.make_run(
             prereq=self.prereq, n=self.n_parts, c=self.tls, bits=self.bits,
             ep_start=self.episode, ep_end=ep_end, alpha_start=cfg.alpha,
@@ -184,6 +206,7 @@ class Learner:
             alpha_decay_episodes=(1.0 - cfg.alpha_decay_start) * self.total_episodes,
             max_cycles=cfg.max_cycles, forbidden_reward=cfg.forbidden_reward,
             none_learns=NONE_STEP_CODES[cfg.none_step], shared=cfg.shared_q,
+            timed=timed, disc=disc, shifts=shifts, arbiter=ARBITER_CODES[cfg.arbiter],
         )  # fmt: skip
         train = K.train_multi if self.multi else K.train_single
         while self.episode < ep_end:
@@ -250,20 +273,29 @@ class Learner:
         """The kernel's view of the derived overall strategy."""
         mode = K.MODE_MULTI if self.multi else K.MODE_SINGLE
         tie_pick = self.multi and self.config.tie_break == "pick"
-        return self.tables.policy(mode, self.config.shared_q, tie_pick)
+        arbiter = ARBITER_CODES[self.config.arbiter] if self.multi else 0
+        return self.tables.policy(mode, self.config.shared_q, tie_pick, arbiter)
 
     def dense_actions(self) -> np.ndarray:
         """The derived strategy's action in every state of :func:`sbc.mdp.state_space`."""
         return policy_actions(state_space(self.product, self.tls), self.policy())
 
-    def evaluate_exact(self, detail: bool = True) -> ExactEvaluation:
-        """Exact figures of the derived strategy (policy evaluation, no sampling)."""
+    def evaluate_exact(self, detail: bool = True) -> ExactEvaluation | TimedEvaluation:
+        """Exact figures of the derived strategy (policy evaluation, no sampling): on
+        the paper's model, or on the time-aware model with the time objective."""
         space = state_space(self.product, self.tls)
+        if self.timing is not None:
+            return evaluate_timed(
+                space, self.dense_actions(), self.timing, self.config.max_cycles, detail
+            )
         return evaluate_actions(space, self.dense_actions(), self.config.max_cycles, detail)
 
     def evaluate(self, episodes: int | None = None, seed: int | None = None) -> Evaluation:
-        """Sampled evaluation of the derived strategy on seeded episodes."""
+        """Sampled evaluation of the derived strategy on seeded episodes (the paper's
+        model only: the time objective's figures are exact, or sampled by the line)."""
         cfg = self.config
+        if self.timing is not None:
+            raise ConfigError("sampled evaluation: only for the cycles objective")
         rng = kernel_rng(cfg.eval_seed if seed is None else seed, EVAL)
         stats = K.evaluate(
             self.policy(), rng, self.prereq, self.n_parts, self.tls, self.bits,
@@ -280,3 +312,22 @@ class Learner:
         """Agent ``agent``'s (1-based) greedy action on its reduced state (multi only)."""
         table = 0 if self.config.shared_q else agent - 1
         return int(K.agent_proposal(self.policy(), table, mask, part, self.n_parts))
+
+
+def check_timing(
+    product: Product, tls: int, config: LearnerConfig, timing: CellTiming | None
+) -> None:
+    """A timing is given exactly for the time objective, and fits the cell.
+
+    Raises:
+        ConfigError: naming what does not fit.
+    """
+    if config.objective == "time" and timing is None:
+        raise ConfigError("objective 'time': needs the cell's timing (a layout and a robot)")
+    if config.objective == "cycles" and timing is not None:
+        raise ConfigError("objective 'cycles': the paper's model takes no timing")
+    if timing is not None and (timing.tls != tls or timing.n_parts != product.n_parts):
+        raise ConfigError(
+            f"timing {timing.source!r}: made for c = {timing.tls} and {timing.n_parts} "
+            f"parts, not c = {tls} and {product.n_parts}"
+        )

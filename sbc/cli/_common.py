@@ -11,6 +11,8 @@ from sbc.feed import check_seed
 
 if TYPE_CHECKING:
     from learning.exact import ExactEvaluation
+    from learning.time_exact import TimedEvaluation
+    from sbc.timing import CellTiming
 from sbc.product import Product, load_product, validate_tls
 
 
@@ -24,6 +26,71 @@ def add_product_args(p: argparse.ArgumentParser, tls_required: bool = False) -> 
         metavar="C",
         help="transfer locations c (default: the product file's [cell] tls, else 1)",
     )
+
+
+def add_time_args(p: argparse.ArgumentParser) -> None:
+    """``--objective``, and the cell whose robot time and belt clock it needs."""
+    p.add_argument(
+        "--objective",
+        choices=["cycles", "time"],
+        help="cycles per module (default, the paper's model) or seconds per module "
+        "(the time-aware model of --layout and --robot)",
+    )
+    p.add_argument("--layout", metavar="FILE", help="--objective time: cell layout TOML")
+    p.add_argument("--robot", help="--objective time: panda (default), ur5 or a robot TOML")
+
+
+def timing_from_args(args: argparse.Namespace, product: Product, tls: int) -> CellTiming | None:
+    """The cell timing the time objective asks for (None for the cycles objective):
+    the layout's belt clock and the process model's task times.
+
+    Raises:
+        ConfigError: for --layout or --robot without --objective time.
+    """
+    if getattr(args, "objective", None) != "time":
+        given = [f for f in ("layout", "robot") if getattr(args, f, None) is not None]
+        if given:
+            flags = ", ".join("--" + f for f in given)
+            raise ConfigError(
+                f"{flags}: only with --objective time (the paper's model has no time)"
+            )
+        return None
+    from process_models import ProcessModel
+    from process_models.timing import cell_timing
+
+    pm = ProcessModel.create(product, tls, robot=args.robot or "panda", layout_path=args.layout)
+    return cell_timing(pm)
+
+
+def timed_figures(ev: TimedEvaluation, optimum: float | None) -> dict[str, Any]:
+    """The figures of merit of a strategy on the time-aware model (one exact evaluation)."""
+    g = ev.gap(optimum)
+    finite = math.isfinite(ev.mean_seconds)
+    return {
+        "success_probability": ev.success_probability,
+        "mean_seconds": ev.mean_seconds if finite else "n/a",
+        "mean_cycles": ev.mean_cycles if finite else "n/a",
+        "robot_utilisation": ev.robot_utilisation if finite else "n/a",
+        "optimal_mean_seconds": "n/a" if optimum is None else optimum,
+        "gap": "n/a" if g is None else g,
+    }
+
+
+def timed_record(ev: TimedEvaluation, timing: CellTiming) -> dict[str, Any]:
+    """A time-aware exact evaluation as a control model's metadata records it."""
+    return {
+        "method": "exact",
+        "objective": "time",
+        "max_cycles": ev.max_cycles,
+        "success_probability": ev.success_probability,
+        "mean_seconds": ev.mean_seconds,
+        "mean_cycles": ev.mean_cycles,
+        "robot_utilisation": ev.robot_utilisation,
+        "forbidden_probability": ev.forbidden_probability,
+        "missing_probability": ev.missing_probability,
+        "truncated_probability": ev.truncated_probability,
+        "reachable_states": ev.reachable_states,
+    }
 
 
 def product_and_tls(args: argparse.Namespace) -> tuple[Product, int]:

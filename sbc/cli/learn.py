@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 from sbc.atomic import Outputs, check_writable, same_file
 from sbc.cli._common import (
     add_product_args,
+    add_time_args,
     announce_compilation,
     exact_figures,
     exact_record,
@@ -22,6 +23,9 @@ from sbc.cli._common import (
     positive,
     product_and_tls,
     progress_bar,
+    timed_figures,
+    timed_record,
+    timing_from_args,
 )
 from sbc.errors import CheckpointError, ConfigError, OutputError
 
@@ -34,6 +38,7 @@ HELP = "learn an assembly strategy by Q-learning and write it as a control model
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_product_args(p)
+    add_time_args(p)
     p.add_argument("--agents", choices=["single", "multi"], help="learner (default single)")
     p.add_argument("--shared-q", action="store_true", help="multi: agents share one Q-matrix")
     p.add_argument(
@@ -60,6 +65,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="multi: an agent's proposal when its Q-values tie (default pick)",
     )
     p.add_argument(
+        "--management",
+        choices=["index", "value"],
+        help="multi: among several Pick&Place proposals the highest TL wins (index, the "
+        "paper's; default for --objective cycles) or the highest Q-value (value; default "
+        "for --objective time)",
+    )
+    p.add_argument(
         "--checkpoint",
         help="checkpoint file (.npz; default: next to --out, removed after a finished run)",
     )
@@ -81,11 +93,11 @@ def config_from_args(args: argparse.Namespace) -> LearnerConfig:
     kw: dict[str, Any] = {"agents": args.agents or "single", "shared_q": args.shared_q}
     if args.shared_q and args.agents != "multi":
         raise ConfigError("--shared-q: only valid with --agents multi")
-    for opt in ("none_step", "tie_break"):
+    for opt in ("none_step", "tie_break", "management"):
         if getattr(args, opt) is not None and args.agents != "multi":
             raise ConfigError(f"--{opt.replace('_', '-')}: only valid with --agents multi")
     for name in ("episodes", "alpha", "gamma", "epsilon_end", "exploration_fraction", "max_cycles",
-                 "none_step", "tie_break"):  # fmt: skip
+                 "none_step", "tie_break", "objective", "management"):  # fmt: skip
         value = getattr(args, name)
         if value is not None:
             kw[name] = value
@@ -95,7 +107,8 @@ def config_from_args(args: argparse.Namespace) -> LearnerConfig:
 
 #: Flags that define a run; a resumed run takes them from its checkpoint.
 _RUN_FLAGS = ("product", "episodes", "seed", "alpha", "gamma", "epsilon_end",
-              "exploration_fraction", "max_cycles", "none_step", "tie_break")  # fmt: skip
+              "exploration_fraction", "max_cycles", "none_step", "tie_break", "objective",
+              "management", "layout", "robot")  # fmt: skip
 
 
 def _resume(args: argparse.Namespace) -> Learner:
@@ -118,7 +131,9 @@ def _resume(args: argparse.Namespace) -> Learner:
 
 
 def execute(args: argparse.Namespace) -> dict[str, Any]:
-    outs = Outputs([("--product", args.product), ("--resume", args.resume)])
+    robot_file = args.robot if args.robot and args.robot.endswith(".toml") else None
+    outs = Outputs([("--product", args.product), ("--resume", args.resume),
+                    ("--layout", args.layout), ("--robot", robot_file)])  # fmt: skip
     out = outs.add("--out", args.out)
     curve_path = outs.add("--curve", args.curve or out.with_suffix(".png"))
     default_ckpt = out.with_suffix(".ckpt.npz")
@@ -135,7 +150,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     else:
         product, tls = product_and_tls(args)
         config = config_from_args(args)
-        learner = Learner.create(product, tls, config)
+        learner = Learner.create(product, tls, config, timing_from_args(args, product, tls))
     every = args.checkpoint_every
     if every is not None:
         positive("--checkpoint-every", every)
@@ -173,7 +188,13 @@ def _learn(
     from learning.plots import learning_curve_png
     from learning.solver import optimum_if_feasible
 
-    optimum = optimum_if_feasible(product, tls)
+    timing = learner.timing
+    if timing is not None:
+        from learning.time_solver import time_optimum_if_feasible
+
+        optimum = time_optimum_if_feasible(product, tls, timing)
+    else:
+        optimum = optimum_if_feasible(product, tls)
     t0 = time.perf_counter()
     with (
         _sigint_flag() as interrupted,
@@ -194,10 +215,20 @@ def _learn(
         )
         raise KeyboardInterrupt
     final = learner.evaluate_exact()
-    cm = control_model_from_learner(
-        learner, metadata={"evaluation": exact_record(final), "optimal_mean_cycles": optimum}
-    )
+    if timing is not None:
+        metadata = {
+            "evaluation": timed_record(final, timing),
+            "optimal_mean_seconds": optimum,
+            "timing": timing.to_dict(),
+        }
+        figures = timed_figures(final, optimum)
+    else:
+        metadata = {"evaluation": exact_record(final), "optimal_mean_cycles": optimum}
+        figures = exact_figures(final, optimum)
+    cm = control_model_from_learner(learner, metadata=metadata)
     title = f"{product.name}, c = {tls}, {config.agents} agent(s)"
+    if timing is not None:
+        title += f", seconds ({timing.belt.mode} belt)"
     png = learning_curve_png(learner.curve, optimum, title)
     with outs.commit() as stage:  # the control model and its curve, or neither
         stage.text(out, control_model_text(cm))
@@ -216,11 +247,16 @@ def _learn(
         "wall_seconds": wall,
         "train_seconds": learner.train_seconds,
         "steps_per_second": steps / learner.train_seconds if learner.train_seconds else 0.0,
-        **exact_figures(final, optimum),
+        **figures,
         "strategy_states": len(cm.strategy),
     }
+    if timing is not None:
+        result["objective"] = "time"
+        result["belt"] = f"{timing.belt.mode}, {timing.belt.cycle_s:g} s per cycle"
     if config.agents == "multi":
         result["shared_q"] = config.shared_q
+        if config.objective == "time" or config.management is not None:
+            result["management"] = config.arbiter
         result["agent_states"] = count_agent_states(product)
         result["agent_explored_states"] = ",".join(str(x) for x in learner.explored_states)
     result["out"] = str(out)
