@@ -18,7 +18,7 @@ from sbc.contracts import GripperCommand, MotionPlan
 from sbc.tasks import Move, pick_place_tasks
 from sbc.timing import BeltClock, CellTiming, TaskTimes
 
-__all__ = ["cell_timing", "plan_end", "plan_seconds", "task_times"]
+__all__ = ["PlannedClock", "cell_timing", "plan_end", "plan_seconds", "task_times"]
 
 
 def plan_seconds(plan: MotionPlan, gripper_s: float) -> float:
@@ -64,3 +64,35 @@ def cell_timing(pm, belt: BeltClock | None = None) -> CellTiming:  # noqa: ANN00
         belt = BeltClock(lay.belt_mode, lay.belt_cycle_s)
     source = f"{lay.source}, robot {pm.robot.name}"
     return CellTiming(belt, task_times(pm), source)
+
+
+class PlannedClock:
+    """Robot seconds planned from where the robot really is (a ``sbc.timing.RobotClock``).
+
+    Every Pick&Place is planned by the process model from the joint configuration the
+    previous plan ended at, so the start point the time-aware model has to assume
+    (:mod:`sbc.timing`) is replaced by the true one; a line run with it shows how much
+    that assumption costs. A ``stop`` returns the robot home.
+
+    Args:
+        pm: The process model (its public ``plan_action``/``plan_stop``).
+    """
+
+    def __init__(self, pm) -> None:  # noqa: ANN001
+        self.pm = pm
+        self.gripper_s = float(getattr(pm.robot, "gripper_actuation_s", 0.0))
+        self.home = np.asarray(pm.home_configuration_rad, dtype=float)
+        self.q = self.home
+
+    def reset(self) -> None:
+        self.q = self.home
+
+    def pick_place_s(self, state, action: int) -> float:  # noqa: ANN001
+        plan = self.pm.plan_action(int(action), tuple(int(v) for v in state), self.q)
+        self.q = plan_end(plan, self.q)
+        return plan_seconds(plan, self.gripper_s)
+
+    def stop_s(self, part: int) -> float:
+        plan = self.pm.plan_stop(self.q)
+        self.q = self.home
+        return plan_seconds(plan, self.gripper_s)

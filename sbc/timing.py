@@ -28,7 +28,9 @@ default cell the real start differs from it by at most 13 ms of about 3.3 s (0.4
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -44,6 +46,12 @@ TICK_TOL_S = 1e-6
 #: Most belt cycles one step may take (a task far longer than the belt cycle is a
 #: layout mistake; it would also make every part pass by).
 MAX_SHIFTS = 1000
+
+
+def belt_shifts(robot_s: float, cycle_s: float) -> int:
+    """Belt cycles a task of ``robot_s`` seconds lasts on a continuous belt (at least 1):
+    the robot decides again at the first tick after it is done."""
+    return max(1, math.ceil(robot_s / cycle_s - TICK_TOL_S / cycle_s))
 
 
 @dataclass(frozen=True)
@@ -172,7 +180,7 @@ class CellTiming:
             return StepTime(robot + cycle, robot, 1)
         if action == 0:
             return StepTime(cycle, 0.0, 1)
-        shifts = max(1, math.ceil(robot / cycle - TICK_TOL_S / cycle))
+        shifts = belt_shifts(robot, cycle)
         if shifts > MAX_SHIFTS:
             raise CellError(
                 f"{self.source or 'cell timing'}: a Pick&Place of {robot:.3f} s lasts "
@@ -229,3 +237,48 @@ def uniform_timing(n_parts: int, tls: int, pick_place_s: float, cycle_s: float =
     """A timing where every Pick&Place takes the same time (tests and examples)."""
     pp = np.full((2, tls, n_parts), float(pick_place_s))
     return CellTiming(BeltClock(mode, cycle_s), TaskTimes(pp, np.full(n_parts, float(stop_s))))
+
+
+class RobotClock(Protocol):
+    """Robot seconds of the tasks a line runs (the line's robot; see ``line_models``).
+
+    :class:`TableClock` reads them from a :class:`CellTiming` (what the time-aware model
+    assumes); ``process_models.timing.PlannedClock`` plans every task from where the
+    robot really is.
+    """
+
+    def reset(self) -> None:
+        """The robot is at home (a new line, or after a module's ``stop``)."""
+        ...
+
+    def pick_place_s(self, state: Sequence[int], action: int) -> float:
+        """Robot seconds of the permitted Pick&Place ``action`` in ``state``."""
+        ...
+
+    def stop_s(self, part: int) -> float:
+        """Robot seconds of the ``stop`` after mounting the last part ``part``."""
+        ...
+
+
+class TableClock:
+    """A :class:`RobotClock` that reads a :class:`CellTiming`'s tables (exactly the
+    durations the time-aware model uses).
+
+    Args:
+        timing: The cell timing.
+    """
+
+    def __init__(self, timing: CellTiming) -> None:
+        self.timing = timing
+
+    def reset(self) -> None:
+        """Nothing to do: table durations do not depend on where the robot is."""
+
+    def pick_place_s(self, state: Sequence[int], action: int) -> float:
+        n = self.timing.n_parts
+        first = not any(int(v) for v in state[:n])
+        part = int(state[n + action - 1])
+        return float(self.timing.tasks.pick_place_s[1 if first else 0, action - 1, part - 1])
+
+    def stop_s(self, part: int) -> float:
+        return float(self.timing.tasks.stop_s[part - 1])
