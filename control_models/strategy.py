@@ -7,23 +7,42 @@ from collections.abc import Callable
 import numpy as np
 
 from sbc.errors import ControlModelError
-from sbc.mdp import State, StateSpace, state_space, strategy_table
+from sbc.mdp import (
+    FORBIDDEN,
+    MISSING,
+    TARGET,
+    CellModel,
+    State,
+    StateSpace,
+    state_space,
+    strategy_table,
+)
 from sbc.product import Product
+from sbc.smdp import reachable_timed, timed_transitions
+from sbc.timing import CellTiming
 
 #: Largest strategy table a control-model file holds (about 50 bytes of JSON a state).
 MAX_STRATEGY_STATES = 2_000_000
 
 
 def table_from_actions(
-    space: StateSpace, actions: np.ndarray, where: str = "strategy"
+    space: StateSpace,
+    actions: np.ndarray,
+    where: str = "strategy",
+    timing: CellTiming | None = None,
 ) -> dict[State, int]:
-    """The table of a strategy given as an action per dense state.
+    """The table of a strategy given as an action per dense state: every state it can
+    meet on the paper's model and, with a ``timing``, also on that time-aware model
+    (on a continuous belt a step may move the belt by several TLs, so other states
+    follow).
 
     Raises:
         ControlModelError: if the strategy picks a forbidden action in, or lacks, a
             state it can reach, or would need more than ``MAX_STRATEGY_STATES`` entries.
     """
     table = strategy_table(space, actions, where)
+    if timing is not None:
+        table.update(_timed_table(space, actions, where, timing))
     if len(table) > MAX_STRATEGY_STATES:
         raise ControlModelError(
             f"{where} would meet {len(table):,} states (c = {space.tls}, "
@@ -44,3 +63,27 @@ def table_from_policy(
     states = space.states(np.arange(full * space.belts))  # every non-target state
     actions[: len(states)] = [int(policy(s)) for s in states]
     return table_from_actions(space, actions, where)
+
+
+def _timed_table(
+    space: StateSpace, actions: np.ndarray, where: str, timing: CellTiming
+) -> dict[State, int]:
+    """``{state: action}`` over the states reachable on the time-aware model."""
+    act = np.asarray(actions, dtype=np.int64).ravel()
+    tt = timed_transitions(space, act, timing)
+    seen = reachable_timed(space, tt)
+    for bad in (FORBIDDEN, MISSING):
+        hit = np.flatnonzero(seen & (tt.kind == bad))
+        if hit.size:
+            state = space.states(hit[:1])[0]
+            if bad == MISSING:
+                raise ControlModelError(
+                    f"{where} misses state {list(state)}, which the strategy can reach"
+                )
+            reason = CellModel(space.product, space.tls).forbidden_reason(state, int(act[hit[0]]))
+            raise ControlModelError(
+                f"{where} picks forbidden action {int(act[hit[0]])} in reachable state "
+                f"{list(state)}: {reason}"
+            )
+    keep = np.flatnonzero(seen & (tt.kind != TARGET))
+    return dict(zip(space.states(keep), act[keep].tolist(), strict=True))

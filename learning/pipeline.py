@@ -52,7 +52,9 @@ def control_model_from_learner(
 ) -> ControlModel:
     """Write down the learner's overall strategy (and, for c agents, each agent's)."""
     space = state_space(learner.product, learner.tls)
-    table = table_from_actions(space, learner.dense_actions(), "the learned strategy")
+    table = table_from_actions(
+        space, learner.dense_actions(), "the learned strategy", learner.timing
+    )
     return build_control_model(
         learner.product,
         learner.tls,

@@ -27,8 +27,8 @@ import numpy as np
 from numba import njit
 
 from learning.model import DEFAULT_MAX_CYCLES
-from sbc.mdp import COMPLETES, FORBIDDEN, MISSING, NORMAL, TARGET, StateSpace, reachable
-from sbc.smdp import TimedTransitions, timed_transitions
+from sbc.mdp import COMPLETES, FORBIDDEN, MISSING, NORMAL, TARGET, StateSpace
+from sbc.smdp import TimedTransitions, reachable_timed, timed_transitions
 from sbc.timing import CellTiming
 
 #: A strategy whose success probability is below 1 by more than this has no gap.
@@ -210,36 +210,10 @@ def _evaluate(
         return float(_iterate_timed(*args, kind, n, c, max_cycles)[0][:belts].sum() / belts)
 
     fs, xs = absorbed(FORBIDDEN), absorbed(MISSING)
-    block = np.where(tt.kind == NORMAL, tt.block, -1)
-    # sbc.mdp.reachable follows level-1 blocks; with several shifts, follow every level.
-    seen = _reachable(space, tt.kind, tt.level, block)
+    seen = reachable_timed(space, tt)
     reach = int((seen & (tt.kind != TARGET)).sum())
     trunc = max(0.0, 1.0 - ps - fs - xs)
     return TimedEvaluation(ps, sec, cyc, rob, fs, xs, trunc, max_cycles, reach)
-
-
-def _reachable(
-    space: StateSpace, kind: np.ndarray, level: np.ndarray, block: np.ndarray
-) -> np.ndarray:
-    """States the strategy can meet from any start state (every block level)."""
-    if not (level[kind == NORMAL] > 1).any():
-        return reachable(space, kind, block)
-    m = space.n_parts + 1
-    seen = np.zeros(space.size, dtype=bool)
-    frontier = np.arange(space.belts, dtype=np.int64)
-    seen[frontier] = True
-    while frontier.size:
-        f = frontier[kind[frontier] == NORMAL]
-        parts = []
-        for L in np.unique(level[f]):
-            blocks = np.unique(block[f[level[f] == L]])
-            width = m ** int(L)
-            parts.append((blocks[:, None] * width + np.arange(width)).ravel())
-        nxt = np.unique(np.concatenate(parts)) if parts else np.zeros(0, dtype=np.int64)
-        nxt = nxt[~seen[nxt]]
-        seen[nxt] = True
-        frontier = nxt
-    return seen
 
 
 @dataclass(frozen=True)

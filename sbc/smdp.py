@@ -33,6 +33,7 @@ from sbc.mdp import (
     CellModel,
     State,
     StateSpace,
+    reachable,
     transitions,
 )
 from sbc.timing import CellTiming, StepTime
@@ -187,6 +188,30 @@ def timed_transitions(
     )
 
 
+def reachable_timed(space: StateSpace, tt: TimedTransitions) -> np.ndarray:
+    """Which dense states a strategy can meet from any start state on the time-aware
+    model (successor blocks of every level; boolean array)."""
+    normal = tt.kind == NORMAL
+    if not (tt.level[normal] > 1).any():
+        return reachable(space, tt.kind, np.where(normal, tt.block, -1))
+    m = space.n_parts + 1
+    seen = np.zeros(space.size, dtype=bool)
+    frontier = np.arange(space.belts, dtype=np.int64)  # empty assembly, any belt
+    seen[frontier] = True
+    while frontier.size:
+        f = frontier[tt.kind[frontier] == NORMAL]
+        parts = [np.zeros(0, dtype=np.int64)]
+        for level in np.unique(tt.level[f]):
+            blocks = np.unique(tt.block[f[tt.level[f] == level]])
+            width = m ** int(level)
+            parts.append((blocks[:, None] * width + np.arange(width)).ravel())
+        nxt = np.unique(np.concatenate(parts))
+        nxt = nxt[~seen[nxt]]
+        seen[nxt] = True
+        frontier = nxt
+    return seen
+
+
 __all__ = [
     "COMPLETES",
     "FORBIDDEN",
@@ -196,5 +221,6 @@ __all__ = [
     "TimedCellModel",
     "TimedStep",
     "TimedTransitions",
+    "reachable_timed",
     "timed_transitions",
 ]

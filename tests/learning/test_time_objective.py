@@ -221,3 +221,24 @@ def test_a_time_learner_resumes_from_its_checkpoint_exactly(tmp_path):
     assert [p.evaluation.mean_seconds for p in resumed.curve] == pytest.approx(
         [p.evaluation.mean_seconds for p in whole.curve], nan_ok=True
     )
+
+
+def test_a_continuous_belt_control_model_holds_every_state_it_can_meet(tmp_path):
+    from control_models import load_control_model, save_control_model
+    from learning.pipeline import control_model_from_learner
+    from sbc.smdp import reachable_timed, timed_transitions
+
+    product = make_product(3, ["2 after 1", "3 after 1"])
+    timing = realistic_timing(3, 3, "continuous")
+    learner = Learner.create(
+        product, 3, LearnerConfig(agents="multi", objective="time", episodes=5000), timing
+    )
+    learner.train()
+    cm = control_model_from_learner(learner, metadata={"timing": timing.to_dict()})
+    save_control_model(cm, tmp_path / "cm.json")
+    back = load_control_model(tmp_path / "cm.json")
+    space = state_space(product, 3)
+    tt = timed_transitions(space, learner.dense_actions(), timing)
+    seen = reachable_timed(space, tt) & (tt.kind != 4)
+    needed = set(space.states(np.flatnonzero(seen)))
+    assert needed <= set(back.strategy)  # several shifts per step reach more states
