@@ -75,10 +75,10 @@ class LineReport:
         note = ""
         if self.modules == 0:
             note = "no module completed (arrivals too slow for the horizon?)"
-        elif self.tl1_empty_fraction > 0.5 and self.upstream_blocked_fraction == 0:
-            note = "starved: the upstream section delivers less than the robot could mount"
         elif self.upstream_blocked_fraction > 0.5:
             note = "blocked: the upstream section delivers more than the cell takes"
+        elif self.tl1_empty_fraction > 0.5:
+            note = "starved: the upstream section delivers less than the robot could mount"
         out: dict[str, Any] = {
             "line": self.name,
             "hours": self.hours,

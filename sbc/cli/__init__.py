@@ -35,6 +35,7 @@ COMMANDS: dict[str, str] = {
     "demo": "demo",
     "study": "study",
     "serve": "serve",
+    "simulate": "simulate",
 }
 
 

@@ -81,6 +81,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="episodes between checkpoints (default 1/10 of the run)",
     )
     p.add_argument("--resume", metavar="CHECKPOINT", help="continue an interrupted run")
+    p.add_argument(
+        "--on",
+        choices=["model", "line"],
+        default="model",
+        help="learn on the cell model (default) or by running the discrete-event line "
+        "(seconds per module; see --line)",
+    )
+    p.add_argument(
+        "--line", metavar="FILE", help="--on line: line file (default: the paper's feed)"
+    )
 
 
 def config_from_args(args: argparse.Namespace) -> LearnerConfig:
@@ -131,6 +141,12 @@ def _resume(args: argparse.Namespace) -> Learner:
 
 
 def execute(args: argparse.Namespace) -> dict[str, Any]:
+    if args.on == "line":
+        from sbc.cli.learn_line import learn_on_line
+
+        return learn_on_line(args, config_from_args)
+    if args.line is not None:
+        raise ConfigError("--line: only with --on line")
     robot_file = args.robot if args.robot and args.robot.endswith(".toml") else None
     outs = Outputs([("--product", args.product), ("--resume", args.resume),
                     ("--layout", args.layout), ("--robot", robot_file)])  # fmt: skip

@@ -280,6 +280,49 @@ CASES = [
         2,
         "rollout",
     ),
+    # 17. line files and sbc simulate
+    (
+        "plot is the line file",
+        {"l.toml": "[buffer]\ncapacity = 1\n"},
+        ["simulate", "--strategy", "greedy", "--line", "{d}/l.toml", "--plot", "{d}/l.toml"],
+        2,
+        "is also the input --line",
+    ),
+    (
+        "line file is a folder",
+        {"sub/x": ""},
+        ["simulate", "--strategy", "greedy", "--line", "{d}/sub", "--plot", "none"],
+        2,
+        "a folder",
+    ),
+    (
+        "line file is a layout",
+        {"l.toml": LAYOUT_LIKE},
+        ["simulate", "--strategy", "greedy", "--line", "{d}/l.toml", "--plot", "none"],
+        2,
+        "this is a layout file, not a line file",
+    ),
+    (
+        "trace is not CSV",
+        {"l.toml": '[arrivals]\nprocess = "trace"\nfile = "t.csv"\n', "t.csv": "\x00\xff"},
+        ["simulate", "--strategy", "greedy", "--line", "{d}/l.toml", "--plot", "none"],
+        2,
+        "t.csv:1: expected the header",
+    ),
+    (
+        "a weight that is not a number",
+        {"l.toml": '[arrivals]\nprocess = "mix"\nweights = ["a"]\n'},
+        ["simulate", "--strategy", "greedy", "--line", "{d}/l.toml", "--plot", "none"],
+        2,
+        "arrivals.weights",
+    ),
+    (
+        "layout for a time objective that is missing",
+        {},
+        ["learn", "--objective", "time", "--layout", "{d}/none.toml", "--out", "{d}/cm.json"],
+        2,
+        "none.toml",
+    ),
 ]
 
 
