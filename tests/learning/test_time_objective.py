@@ -242,3 +242,25 @@ def test_a_continuous_belt_control_model_holds_every_state_it_can_meet(tmp_path)
     seen = reachable_timed(space, tt) & (tt.kind != 4)
     needed = set(space.states(np.flatnonzero(seen)))
     assert needed <= set(back.strategy)  # several shifts per step reach more states
+
+
+@pytest.mark.parametrize(
+    ("agents", "tls", "digest"),
+    [
+        ("multi", 3, "b985a6bfc8e7b2d047ad70d758c78a8f109a480fd5bbed87b440199b473083bb"),
+        ("single", 2, "73779d6a1ce909a09d56b4c237cfffd4dfd13f87f405cb4c7a046d894622e58b"),
+    ],
+)
+def test_the_paper_model_writes_the_same_bytes_as_before_time_existed(module, agents, tls, digest):
+    """SHA-256 of control models written by the code before the time objective (main at
+    dd43118) for the same seed: the paper's defaults must not change a byte."""
+    import hashlib
+
+    from control_models import control_model_text
+    from learning.pipeline import control_model_from_learner
+
+    cfg = LearnerConfig(agents=agents, episodes=3000, seed=7, curve_points=3)
+    learner = Learner.create(module, tls, cfg)
+    learner.train()
+    text = control_model_text(control_model_from_learner(learner))
+    assert hashlib.sha256(text.encode()).hexdigest() == digest

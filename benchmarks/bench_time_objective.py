@@ -1,0 +1,107 @@
+"""Benchmark: learning seconds per module, judged exactly against the time-aware optimum.
+
+Run: ``python benchmarks/bench_time_objective.py [--seeds 5] [--layout FILE]``.
+
+For every seed it runs what ``sbc learn --tls 3 --agents multi|single --objective time
+--seed S`` runs (default episodes) and prints the exact gap of the derived strategy to
+the exact time optimum, then the same with the multi-agent management of the paper
+(``--management index``) for comparison. A second table, per layout, gives the exact
+seconds per module of the greedy rule "mount what fits, highest TL first", of the
+cycle-optimal and of the time-optimal strategy, and in how many reachable states the
+time optimum differs from the greedy rule (the README's "Production-aware control").
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from control_models.baseline import GreedyStrategy
+from control_models.strategy import table_from_policy
+from learning.config import LearnerConfig
+from learning.solver import solve
+from learning.time_exact import evaluate_timed, long_run
+from learning.time_solver import solve_time
+from learning.trainer import Learner
+from process_models import ProcessModel
+from process_models.timing import cell_timing
+from sbc.mdp import dense_actions, state_space
+from sbc.product import default_product
+from sbc.smdp import reachable_timed, timed_transitions
+from sbc.timing import BeltClock, CellTiming
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "line"
+
+
+def learners(timing: CellTiming, seeds: int) -> None:
+    product, c = default_product(), 3
+    opt = solve_time(product, c, timing).optimal_mean_seconds
+    print(f"time optimum (exact): {opt:.4f} s per module  [{timing.source}]")
+    print("| learner | management | seeds <= 1 % | gaps (exact, %) | seconds per run |")
+    print("|---|---|---|---|---|")
+    for agents, management in (("multi", None), ("single", None), ("multi", "index")):
+        gaps, secs = [], []
+        for seed in range(1, seeds + 1):
+            cfg = LearnerConfig(agents=agents, objective="time", seed=seed, management=management)
+            t0 = time.perf_counter()
+            learner = Learner.create(product, c, cfg, timing)
+            learner.train()
+            secs.append(time.perf_counter() - t0)
+            g = learner.evaluate_exact().gap(opt)
+            gaps.append(np.inf if g is None else 100 * g)
+        ok = sum(g <= 1.0 for g in gaps)
+        shown = ", ".join(f"{g:.3f}" for g in gaps)
+        label = cfg.arbiter if agents == "multi" else "-"
+        print(f"| {agents} | {label} | {ok}/{seeds} | {shown} | {np.median(secs):.1f} |")
+
+
+def layouts(timings: list[CellTiming]) -> None:
+    product, c = default_product(), 3
+    space = state_space(product, c)
+    greedy = dense_actions(
+        space, table_from_policy(product, c, GreedyStrategy(product, c).action_for)
+    )
+    cycle_opt = solve(product, c).policy.ravel().astype(np.int64)
+    print()
+    print("| belt | time optimum s | greedy s (+%) | cycle-optimal s (+%) | states differing "
+          "from greedy | long run: optimum / greedy s |")  # fmt: skip
+    print("|---|---|---|---|---|---|")
+    for t in timings:
+        opt = solve_time(product, c, t)
+        best = opt.optimal_mean_seconds
+        g = evaluate_timed(space, greedy, t).mean_seconds
+        cy = evaluate_timed(space, cycle_opt, t).mean_seconds
+        tt = timed_transitions(space, opt.actions, t)
+        seen = reachable_timed(space, tt) & (tt.kind != 4)
+        differ = int((seen & (opt.actions != greedy)).sum())
+        lo, lg = (
+            long_run(space, opt.actions, t).mean_seconds,
+            long_run(space, greedy, t).mean_seconds,
+        )
+        print(f"| {t.belt.mode}, {t.belt.cycle_s:g} s | {best:.3f} | {g:.3f} (+{100 * (g / best - 1):.2f}) "
+              f"| {cy:.3f} (+{100 * (cy / best - 1):.2f}) | {differ} of {int(seen.sum())} "
+              f"| {lo:.3f} / {lg:.3f} |")  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--layout", default=None, help="layout of the learner table")
+    parser.add_argument("--skip-learners", action="store_true")
+    args = parser.parse_args()
+    product, c = default_product(), 3
+    pm = ProcessModel.create(product, c, layout_path=args.layout)
+    base = cell_timing(pm)
+    if not args.skip_learners:
+        learners(base, args.seeds)
+    tasks = base.tasks
+    belts = [("indexed", 1.0), ("indexed", 0.5), ("indexed", 2.0), ("continuous", 0.7),
+             ("continuous", 1.0), ("continuous", 1.5), ("continuous", 2.5)]  # fmt: skip
+    layouts([CellTiming(BeltClock(m, s), tasks, base.source) for m, s in belts])
+
+
+if __name__ == "__main__":
+    main()
