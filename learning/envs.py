@@ -36,6 +36,9 @@ from sbc.product import Product, load_product
 ENV_ID = "sbc/AssemblyCell-v0"
 #: Entry point of :data:`ENV_ID` (a string, so registering imports nothing).
 ENTRY_POINT = "learning.gym_env:AssemblyCellEnv"
+#: Gymnasium id and entry point of the line's environment (:mod:`learning.line_env`).
+LINE_ENV_ID = "sbc/AssemblyLine-v0"
+LINE_ENTRY_POINT = "learning.line_env:AssemblyLineEnv"
 #: Render modes of both adapters (no "human": the cell has no display).
 RENDER_MODES = ("ansi", "rgb_array")
 
@@ -50,6 +53,9 @@ def register() -> None:
 
     if ENV_ID not in gymnasium.registry:
         gymnasium.register(id=ENV_ID, entry_point=ENTRY_POINT)
+    # the line's environment, imported only when made (learning.line_env)
+    if LINE_ENV_ID not in gymnasium.registry:
+        gymnasium.register(id=LINE_ENV_ID, entry_point=LINE_ENTRY_POINT)
 
 
 # -- constructor arguments ---------------------------------------------------------------

@@ -1,6 +1,7 @@
 """The line as a ``gymnasium.Env``: learning where no closed-form T exists.
 
-``gymnasium.make("sbc/AssemblyLine-v0", tls=3)`` works after ``import learning.line_env``.
+``gymnasium.make("sbc/AssemblyLine-v0", tls=3)`` works after ``import learning`` (with
+gymnasium loaded) or ``import learning.line_env``.
 Each step runs the discrete-event model of the line (:class:`line_models.Line`) from one
 decision of the robot to the next, so the environment has whatever the line file says:
 Poisson arrivals, a finite upstream buffer, a replayed trace, a continuous belt, robot
@@ -34,15 +35,19 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from learning.envs import check_forbidden_reward, check_max_cycles, resolve_product
+from learning.envs import (
+    LINE_ENTRY_POINT,
+    LINE_ENV_ID,
+    check_forbidden_reward,
+    check_max_cycles,
+    resolve_product,
+)
 from line_models import Line, LineConfig, load_line
 from sbc.errors import ConfigError, InputError
 from sbc.mdp import CellModel
 from sbc.product import Product
 from sbc.timing import CellTiming, RobotClock
 
-#: Gymnasium id of the line environment.
-LINE_ENV_ID = "sbc/AssemblyLine-v0"
 #: Reward of a forbidden action: an hour of the line, worse than any module.
 LINE_FORBIDDEN_REWARD = -3600.0
 
@@ -50,7 +55,7 @@ LINE_FORBIDDEN_REWARD = -3600.0
 def register_line() -> None:
     """Register :data:`LINE_ENV_ID` with gymnasium (idempotent)."""
     if LINE_ENV_ID not in gym.registry:
-        gym.register(id=LINE_ENV_ID, entry_point="learning.line_env:AssemblyLineEnv")
+        gym.register(id=LINE_ENV_ID, entry_point=LINE_ENTRY_POINT)
 
 
 def default_timing(product: Product, tls: int, layout: str | Path | None = None,
