@@ -1,10 +1,10 @@
 """Robot time from the process model: the table the time-aware model runs on.
 
-Every figure here comes from the process model's public planning API: the tasks of a
-Pick&Place (``move tl:k``, ``pick``, ``move station:p``, ``place``) and the ``stop`` are
-planned with :meth:`ProcessModel.plan_tasks` / :meth:`ProcessModel.plan_stop`, and a
-plan's robot time is its :attr:`~sbc.contracts.MotionPlan.duration_s` (the ruckig
-segments) plus the robot's gripper time per gripper event of the plan. Where a plan
+Every figure here comes from the process model's public planning API: a Pick&Place
+(``move tl:k``, ``pick``, ``move station:p``, ``place``) is planned with
+:meth:`ProcessModel.plan_action` and the ``stop`` with :meth:`ProcessModel.plan_stop`,
+and a plan's robot time is its :attr:`~sbc.contracts.MotionPlan.duration_s` (the
+trajectory segments) plus the robot's gripper time per gripper event of the plan. Where a plan
 ends is read from its last segment (``sample(duration_s)``), so nothing depends on how
 the planner chooses its path (detours, collision checks): whatever it plans is what is
 timed. The start points are explained in :mod:`sbc.timing`.
@@ -14,11 +14,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from sbc.contracts import GripperCommand, MotionPlan
-from sbc.tasks import Move, pick_place_tasks
+from sbc.contracts import CellObservation, GripperCommand, MotionPlan
 from sbc.timing import BeltClock, CellTiming, TaskTimes
 
-__all__ = ["PlannedClock", "cell_timing", "plan_end", "plan_seconds", "task_times"]
+__all__ = [
+    "PlannedClock",
+    "cell_timing",
+    "last_parts",
+    "pick_place_state",
+    "plan_end",
+    "plan_seconds",
+    "task_times",
+]
 
 
 def plan_seconds(plan: MotionPlan, gripper_s: float) -> float:
@@ -36,25 +43,53 @@ def plan_end(plan: MotionPlan, start: np.ndarray) -> np.ndarray:
     return q
 
 
+def pick_place_state(product, tls: int, tl: int, part: int) -> tuple[int, ...]:  # noqa: ANN001
+    """The cell in which a Pick&Place of ``part`` from TL ``tl`` is timed: exactly the
+    parts it needs mounted (its prerequisites), nothing else on the belt."""
+    need = product.prerequisite_masks[part - 1]
+    head = tuple(p if need >> (p - 1) & 1 else 0 for p in range(1, product.n_parts + 1))
+    belt = tuple(part if k == tl else 0 for k in range(1, tls + 1))
+    return head + belt
+
+
 def task_times(pm) -> TaskTimes:  # noqa: ANN001  (a process_models.ProcessModel)
     """Plan every Pick&Place and stop of ``pm``'s cell and time them.
 
-    Costs ``3 c n`` Pick&Place plans (about 1 ms each), e.g. 0.07 s for the module on
-    three TLs.
+    Only the public API is used: ``plan_action`` (which checks the rules and plans in the
+    scene of the state it is given), ``state_vector`` and ``plan_stop``. A Pick&Place of
+    part p from TL k is planned in the cell of :func:`pick_place_state`; with a
+    collision-aware planner another assembly or belt could need another path, which a
+    line run with planned durations (``robot.durations = "planned"``) measures. Costs
+    ``3 c n`` Pick&Place plans.
     """
     n, c = pm.product.n_parts, pm.tls
     grip = float(getattr(pm.robot, "gripper_actuation_s", 0.0))
     home = np.asarray(pm.home_configuration_rad, dtype=float)
     # Above each mount pose: where a Pick&Place of that part ends.
-    above = [plan_end(pm.plan_task(Move(f"station:{p}"), home), home) for p in range(1, n + 1)]
+    above = [
+        plan_end(pm.plan_action(1, pick_place_state(pm.product, c, 1, p), home), home)
+        for p in range(1, n + 1)
+    ]
     pp = np.zeros((2, c, n))
     for k in range(1, c + 1):
         for p in range(1, n + 1):
-            tasks = pick_place_tasks(k, p)
-            pp[0, k - 1, p - 1] = plan_seconds(pm.plan_tasks(tasks, above[p - 1]), grip)
-            pp[1, k - 1, p - 1] = plan_seconds(pm.plan_tasks(tasks, home), grip)
-    stop = np.array([plan_seconds(pm.plan_stop(above[p]), grip) for p in range(n)])
+            state = pick_place_state(pm.product, c, k, p)
+            pp[0, k - 1, p - 1] = plan_seconds(pm.plan_action(k, state, above[p - 1]), grip)
+            pp[1, k - 1, p - 1] = plan_seconds(pm.plan_action(k, state, home), grip)
+    stop = np.zeros(n)  # 0 for a part that is never the last (the entry is never read)
+    done = CellObservation(tl_parts=(0,) * c, mounted_parts=tuple(range(1, n + 1)))
+    pm.state_vector(done)  # the stop is checked in the cell of the finished module
+    for p in last_parts(pm.product):
+        stop[p - 1] = plan_seconds(pm.plan_stop(above[p - 1]), grip)
     return TaskTimes(pp, stop)
+
+
+def last_parts(product) -> list[int]:  # noqa: ANN001
+    """The parts that can complete a module: none of the others needs them."""
+    needed = 0
+    for mask in product.prerequisite_masks:
+        needed |= mask
+    return [p for p in range(1, product.n_parts + 1) if not needed >> (p - 1) & 1]
 
 
 def cell_timing(pm, belt: BeltClock | None = None) -> CellTiming:  # noqa: ANN001
@@ -93,6 +128,9 @@ class PlannedClock:
         return plan_seconds(plan, self.gripper_s)
 
     def stop_s(self, part: int) -> float:
+        n, c = self.pm.product.n_parts, self.pm.tls
+        # the stop is checked in the cell of the finished module (belt not known here)
+        self.pm.state_vector(CellObservation((0,) * c, tuple(range(1, n + 1))))
         plan = self.pm.plan_stop(self.q)
         self.q = self.home
         return plan_seconds(plan, self.gripper_s)

@@ -22,7 +22,7 @@ Where the robot starts a Pick&Place: the first of a module from home (the previo
 module ended with ``stop``); a later one from above the mount pose where the robot last
 placed. The state vector does not say which part that was, so a later Pick&Place of part
 p is timed as the closed cycle that starts and ends above p's own mount pose; in the
-default cell the real start differs from it by at most 13 ms of about 3.3 s (0.4 %).
+default cell the real start differs from it by at most 17 ms of about 3.7 s (0.5 %).
 """
 
 from __future__ import annotations
@@ -94,7 +94,7 @@ class TaskTimes:
             TL k (from above p's mount pose); ``[1, k-1, p-1]`` the first of a module
             (from home).
         stop_s: ``(n,)``: the ``stop`` after mounting part p (from above its mount pose
-            back to home).
+            back to home); 0 for a part that is never the last one.
     """
 
     pick_place_s: np.ndarray

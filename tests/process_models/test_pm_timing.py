@@ -8,10 +8,16 @@ import pytest
 from process_models import ProcessModel
 from process_models.layout import load_layout
 from process_models.robot import load_robot
-from process_models.timing import cell_timing, plan_end, plan_seconds, task_times
+from process_models.timing import (
+    PlannedClock,
+    cell_timing,
+    pick_place_state,
+    plan_end,
+    plan_seconds,
+    task_times,
+)
 from sbc.contracts import GripperCommand
 from sbc.errors import CellError
-from sbc.tasks import Move, pick_place_tasks
 
 
 @pytest.fixture(scope="module")
@@ -26,12 +32,14 @@ def test_every_pick_and_place_is_timed_from_its_plan(pm_panda, times, product):
     assert grip > 0
     home = pm_panda.home_configuration_rad
     for k, p in ((1, 1), (3, 6), (2, 8)):
-        plan = pm_panda.plan_tasks(pick_place_tasks(k, p), home)
+        state = pick_place_state(product, c, k, p)
+        assert pm_panda.check_action(k, state) is None  # a permitted Pick&Place
+        plan = pm_panda.plan_action(k, state, home)
         grips = sum(isinstance(s, GripperCommand) for s in plan.steps)
         assert grips == 2  # close at the TL, open at the station
         assert times.pick_place_s[1, k - 1, p - 1] == pytest.approx(plan.duration_s + 2 * grip)
-        above = plan_end(pm_panda.plan_task(Move(f"station:{p}"), home), home)
-        later = pm_panda.plan_tasks(pick_place_tasks(k, p), above)
+        above = plan_end(pm_panda.plan_action(1, pick_place_state(product, c, 1, p), home), home)
+        later = pm_panda.plan_action(k, state, above)
         assert times.pick_place_s[0, k - 1, p - 1] == pytest.approx(plan_seconds(later, grip))
         # a later Pick&Place is a closed cycle: it ends where it started
         assert np.allclose(plan_end(later, above), above, atol=1e-6)
@@ -43,7 +51,8 @@ def test_durations_follow_the_geometry(times):
     # other side), each further TL adds reach: robot time grows along the belt
     assert np.all(np.diff(later, axis=0) > 0)
     assert np.all((later > 2.0) & (later < 6.0))
-    assert np.all((times.stop_s > 0.2) & (times.stop_s < 2.0))
+    assert times.stop_s[7] > 0.2 and times.stop_s[7] < 2.0  # part 8 comes last ("after all")
+    assert np.all(times.stop_s[:7] == 0)  # no other part can be the last
     assert not np.allclose(times.pick_place_s[0], times.pick_place_s[1])  # home differs
 
 
@@ -95,3 +104,14 @@ def test_gripper_time_comes_from_the_robot_file(tmp_path):
     bad.write_text(text.replace("actuation_s = 0.25", "actuation_s = -1"))
     with pytest.raises(CellError, match=r"gripper\.actuation_s"):
         load_robot(bad)
+
+
+def test_a_planned_clock_times_the_real_start(pm_panda, times, product):
+    clock = PlannedClock(pm_panda)
+    c = pm_panda.tls
+    first = pick_place_state(product, c, 2, 1)
+    assert clock.pick_place_s(first, 2) == pytest.approx(times.pick_place_s[1, 1, 0])
+    later = (1,) + (0,) * 7 + (0, 0, 2)  # from above part 1's mount pose, not part 2's
+    t = clock.pick_place_s(later, 3)
+    assert t == pytest.approx(times.pick_place_s[0, 2, 1], rel=0.02) and t > 0
+    assert clock.stop_s(2) > 0 and np.allclose(clock.q, clock.home)  # from above part 2
