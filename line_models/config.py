@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sbc.errors import InputError
+from sbc.errors import LineError
 from sbc.textfile import check_keys, file_kind, parse_toml, read_text
 
 #: Arrival processes (see the module doc).
@@ -59,16 +59,14 @@ _KEYS = {
     "report": ("gantt_minutes",),
 }
 #: Arrival keys each process accepts (besides ``process``).
+__all__ = ["Arrivals", "LineConfig", "LineError", "load_line", "load_trace", "parse_line"]
+
 _PROCESS_KEYS = {
     "uniform": (),
     "mix": ("weights",),
     "poisson": ("rate_per_s", "weights"),
     "trace": ("file",),
 }
-
-
-class LineError(InputError):
-    """A line file (or its arrival trace) is invalid."""
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,11 @@ class ControlModelError(InputError):
     """A control-model file is malformed or inconsistent with the product and cell."""
 
 
+class LineError(InputError):
+    """A line file (``line.toml``) or its arrival trace is invalid, or a line run asked
+    for something the line cannot do (a forbidden action)."""
+
+
 class CheckpointError(InputError):
     """A learner checkpoint is malformed or does not match the run it should resume."""
 
