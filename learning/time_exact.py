@@ -26,13 +26,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from learning.exact import SUCCESS_TOLERANCE
 from learning.model import DEFAULT_MAX_CYCLES
 from sbc.mdp import COMPLETES, FORBIDDEN, MISSING, NORMAL, TARGET, StateSpace
 from sbc.smdp import TimedTransitions, reachable_timed, timed_transitions
 from sbc.timing import CellTiming
-
-#: A strategy whose success probability is below 1 by more than this has no gap.
-SUCCESS_TOLERANCE = 1e-9
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from process_models.kinematics import tcp_pose, tcp_pose_jacobian
 from process_models.robot import RobotModel
 from sbc.errors import UnreachablePoseError
 
-#: Acceptance tolerances (the issue's bounds: 1 mm, 0.5 degrees).
+#: Acceptance tolerances of an IK solution: 1 mm, 0.5 degrees.
 POSITION_TOL_M = 1e-3
 ORIENTATION_TOL_RAD = np.deg2rad(0.5)
 # The iteration aims far tighter than acceptance, so accepted solutions are exact in

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-from pathlib import Path
 from typing import Any
 
+from sbc.atomic import make_folder
 from sbc.errors import ConfigError
 
 HELP = (
@@ -74,17 +74,6 @@ def _grid(args: argparse.Namespace):  # noqa: ANN202
     return dataclasses.replace(grid, **changes) if changes else grid
 
 
-def _out_dir(path: str) -> Path:
-    out = Path(path)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out: {out} is a file; expected a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"--out: cannot create folder {out} ({exc.strerror})") from None
-    return out
-
-
 def _load_results(path: str) -> dict[str, Any]:
     """A results file, checked field by field (see :mod:`learning.study.schema`)."""
     from learning.study.schema import check_results
@@ -107,9 +96,9 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         raise ConfigError("--connect-timeout: only valid with --backend ray --address")
     if args.replot:
         results = _load_results(args.replot)
-        return _summary(results, write_report(results, _out_dir(args.out)))
+        return _summary(results, write_report(results, make_folder("--out", args.out)))
     grid = _grid(args)
-    out = _out_dir(args.out)
+    out = make_folder("--out", args.out)
     bar = tqdm(desc=f"study {grid.name}", unit="task", disable=None, leave=False)
 
     def progress(result: dict[str, Any]) -> None:

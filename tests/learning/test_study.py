@@ -472,7 +472,7 @@ def test_cli_out_must_be_a_folder(tmp_path, capsys):
     f = tmp_path / "file"
     f.write_text("x")
     assert main(["study", "complexity", "--quick", "--out", str(f)]) == 2
-    assert "is a file" in capsys.readouterr().err
+    assert "exists and is not a folder" in capsys.readouterr().err
 
 
 def test_unknown_backend():
