@@ -3,9 +3,12 @@
 Runs the greedy strategy (highest-index permitted TL) for several seeds and prints, per
 seed and in total, simulated seconds, wall seconds of the runtime loop, and the realtime
 factor (simulated / wall); also the factor including ``connect`` and ``reset`` (URDF
-loading). Target: >= 80x on an idle machine. Usage::
+loading). Target: >= 80x on an idle machine. The realtime factor alone would reward a
+simulation that settles slowly (more simulated seconds), so compare ``wall_seconds``
+too when changing ``--rate-hz`` or ``--solver-iterations``. Usage::
 
     python benchmarks/bench_runtime.py [--seeds 5] [--robot panda] [--interface pybullet]
+        [--rate-hz 120] [--solver-iterations 20]
 """
 
 from __future__ import annotations
@@ -25,7 +28,14 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--robot", default="panda")
     ap.add_argument("--interface", default="pybullet")
+    ap.add_argument("--rate-hz", type=float, help="pybullet: simulation rate (default 120)")
+    ap.add_argument("--solver-iterations", type=int, help="pybullet: default 20")
     args = ap.parse_args()
+    options = {}
+    if args.rate_hz is not None:
+        options["rate_hz"] = args.rate_hz
+    if args.solver_iterations is not None:
+        options["solver_iterations"] = args.solver_iterations
     product = default_product()
     pm = ProcessModel.create(product, 3, robot=args.robot)
     cm = Greedy(product, 3)
@@ -33,7 +43,11 @@ def main() -> None:
     for seed in range(args.seeds):
         t0 = time.perf_counter()
         iface = create_interface(
-            args.interface, product=product, cell=pm.cell_spec(), robot=pm.robot_spec()
+            args.interface,
+            product=product,
+            cell=pm.cell_spec(),
+            robot=pm.robot_spec(),
+            **options,
         )
         with iface:
             res = run(cm, pm, iface, seed=seed)
@@ -47,6 +61,8 @@ def main() -> None:
             f"realtime_factor={res.realtime_factor:.1f} (with connect {res.sim_seconds / total:.1f})"
         )
     print(f"interface: {args.interface}")
+    for key, value in options.items():
+        print(f"{key}: {value}")
     print(f"robot: {args.robot}")
     print(f"sim_seconds: {sim:.1f}")
     print(f"wall_seconds: {wall:.3f}")

@@ -5,7 +5,7 @@ assembly station) and the robot from the URDF of its :class:`~sbc.contracts.Robo
 with their layout geometry; the seeded :class:`~sbc.feed.PartFeed` puts a new random
 part on TL 1 every belt cycle, parts move TL 1 -> ... -> TL c and are removed when they
 leave. The robot follows each trajectory under ``POSITION_CONTROL``, sampled at every
-fixed simulation step (240 Hz by default). Observations are measured from body poses.
+fixed simulation step (120 Hz by default, 20 solver iterations). Observations are measured from body poses.
 
 Decisions that keep it fast and reliable (the belt and contact dynamics are not what the
 simulation is for):
@@ -111,7 +111,12 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions)
         cell: The cell description.
         robot: The robot, mounted in the cell.
         gui: Open the PyBullet GUI instead of DIRECT mode (needs a display).
-        rate_hz: Simulation rate; trajectories are sampled at every step.
+        rate_hz: Simulation rate; trajectories are sampled at every step. 120 Hz with
+            20 solver iterations settles the arm as fast (in simulated time) as 240 Hz
+            with 10 and costs 40 % less wall time per simulated second
+            (``benchmarks/bench_runtime.py --rate-hz``); the physics step is most of it.
+        solver_iterations: Constraint-solver iterations per step (fewer: the joints
+            settle more slowly on a segment's end point).
         belt_cycle_s: Simulated duration of one belt advance (parts settle meanwhile).
         gripper_s: Simulated duration of one gripper command.
         position_gain: POSITION_CONTROL gain of the arm joints.
@@ -127,7 +132,8 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions)
         cell: CellSpec,
         robot: RobotSpec,
         gui: bool = False,
-        rate_hz: float = 240.0,
+        rate_hz: float = 120.0,
+        solver_iterations: int = 20,
         belt_cycle_s: float = 0.5,
         gripper_s: float = 0.2,
         position_gain: float = 1.0,
@@ -135,6 +141,10 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions)
     ) -> None:
         if not 30.0 <= rate_hz <= 10000.0:
             raise ConfigError(f"pybullet interface: rate_hz must lie in 30..10000, got {rate_hz}")
+        if not 1 <= solver_iterations <= 1000:
+            raise ConfigError(
+                f"pybullet interface: solver_iterations must lie in 1..1000, got {solver_iterations}"
+            )
         if not belt_cycle_s > 0 or not gripper_s >= 0:
             raise ConfigError("pybullet interface: belt_cycle_s must be > 0 and gripper_s >= 0")
         self.product = product
@@ -144,6 +154,7 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions)
         self.home_rad = np.array(robot.home_rad, dtype=float)
         self.gui = bool(gui)
         self.dt = 1.0 / float(rate_hz)
+        self.solver_iterations = int(solver_iterations)
         self.belt_cycle_s = float(belt_cycle_s)
         self.gripper_s = float(gripper_s)
         self.position_gain = float(position_gain)
@@ -212,7 +223,7 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions)
         pb.setPhysicsEngineParameter(
             fixedTimeStep=self.dt,
             numSubSteps=0,
-            numSolverIterations=10,
+            numSolverIterations=self.solver_iterations,
             deterministicOverlappingPairs=1,
             physicsClientId=c,
         )

@@ -595,7 +595,7 @@ class WireSegment(SampledSegment):
 
     Same samples, same values: :meth:`sample` interpolates all joints at once with
     exactly ``numpy.interp``'s arithmetic, instead of one ``interp`` per joint -- a
-    backend samples at every simulation step (240 Hz in PyBullet), so this is the hot
+    backend samples at every simulation step (120 Hz in PyBullet), so this is the hot
     loop of a served trajectory.
     """
 
