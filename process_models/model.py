@@ -40,6 +40,9 @@ class ProcessModel(contracts.ProcessModel):
         layout: The cell layout for this product and number of TLs.
         robot: The robot; it is re-mounted at the layout's robot base pose.
         speed_scale: Fraction (0, 1] of the velocity limits to plan with.
+        teach: Solve and check every taught point now (False only to inspect a layout
+            that may not work, as :mod:`process_models.layout_check` does: taught points
+            are then solved when first used, and an unreachable one fails there).
 
     Attributes:
         product: The product.
@@ -55,7 +58,13 @@ class ProcessModel(contracts.ProcessModel):
     """
 
     def __init__(
-        self, product: Product, layout: CellLayout, robot: RobotModel, speed_scale: float = 1.0
+        self,
+        product: Product,
+        layout: CellLayout,
+        robot: RobotModel,
+        speed_scale: float = 1.0,
+        *,
+        teach: bool = True,
     ) -> None:
         if len(layout.parts) != product.n_parts:
             raise CellError(
@@ -77,8 +86,9 @@ class ProcessModel(contracts.ProcessModel):
         self.joint_names: tuple[str, ...] = self.robot.joint_names
         self.context = PlanningContext(self.robot, layout, home, speed_scale)
         self.transformers: dict[str, TaskTransformer] = build_transformers(self.context)
-        self.context.taught.teach_all()
-        self.context.check_taught_points()
+        if teach:
+            self.context.taught.teach_all()
+            self.context.check_taught_points()
         self._meter: MotionMeter | None = None
         self._observed: Scene | None = None
 

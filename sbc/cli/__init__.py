@@ -36,6 +36,8 @@ COMMANDS: dict[str, str] = {
     "study": "study",
     "serve": "serve",
     "simulate": "simulate",
+    "view": "view",
+    "layout": "layout",
 }
 
 

@@ -5,10 +5,12 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from pathlib import Path
 from typing import Any
 
 from sbc.atomic import Outputs
 from sbc.cli._common import MAX_RUN_CYCLES, CommandResult, bounded
+from sbc.cli._view import add_view_arguments, check_view_arguments
 from sbc.errors import ConfigError
 from sbc.feed import check_seed
 
@@ -36,6 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--log", metavar="FILE", help="also write the task log (JSON lines; - for stdout)"
     )
+    add_view_arguments(parser)
     # Backend options of --interface opcua (docs/opcua.md); the password is never a flag.
     opcua = parser.add_argument_group("OPC UA controller (--interface opcua)")
     opcua.add_argument("--endpoint", help="opc.tcp://HOST:PORT (default opc.tcp://127.0.0.1:4840)")
@@ -84,6 +87,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     bounded("--max-cycles", max_cycles, MAX_RUN_CYCLES)
     if args.gui and args.interface != "pybullet":
         raise ConfigError("--gui: only the pybullet interface has a GUI")
+    check_view_arguments(args)
     robot_file = args.robot if args.robot.endswith(".toml") else None
     outs = Outputs(
         [("FILE", args.file), ("--layout", args.layout), ("--robot", robot_file),
@@ -112,6 +116,59 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     )
     if recorder is not None:
         recorder.check(iface)  # before anything runs
+    scene = viewer = None
+    try:
+        observers: list[Any] = []
+        if getattr(args, "view", False):
+            scene, viewer = _start_view(args, cm, pm, iface)
+            observers.append(viewer)
+        result, extra = _run_and_write(
+            args, cm, pm, iface, cell, outs, recorder, run, max_cycles, observers, log_to_stdout
+        )
+        if scene is not None:
+            from sbc.cli._view import hold
+
+            done = "assembled" if result.assembled else "not assembled"
+            hold(args, scene, f"run over ({done} after {result.cycles} cycles)")
+    finally:
+        if viewer is not None:
+            viewer.close()
+        if scene is not None:
+            scene.close()
+    return CommandResult(
+        {**result.summary(), **extra}, exit_code=0 if result.assembled else EXIT_NOT_ASSEMBLED
+    )
+
+
+def _start_view(args: argparse.Namespace, cm: Any, pm: Any, iface: Any) -> tuple[Any, Any]:
+    """The viewer of ``sbc run --view``: serve the scene, wait for a browser."""
+    from interfaces.viewer.observer import ViewObserver
+    from sbc.cli._view import interruptible, say, start_scene
+
+    n = cm.product.n_parts
+    title = f"{cm.product.name}: {Path(args.file).name}"
+    scene = start_scene(args, pm.cell_spec(), pm.robot_spec(), n, title)
+    viewer = ViewObserver(scene, n, args.view_speed, title=title)
+    say(args, f"waiting for a browser on {scene.url} to start the run (Ctrl-C stops)")
+    with interruptible():
+        scene.wait_for_client()
+    return scene, viewer
+
+
+def _run_and_write(
+    args: argparse.Namespace,
+    cm: Any,
+    pm: Any,
+    iface: Any,
+    cell: Any,
+    outs: Outputs,
+    recorder: Any,
+    run: Any,
+    max_cycles: int,
+    observers: list[Any],
+    log_to_stdout: bool,
+) -> tuple[Any, dict[str, Any]]:
+    """Run, then write the log and the recording (all or none)."""
     extra: dict[str, Any] = {}
     with outs.commit() as stage:  # the log and the recording, all or none
         with iface:
@@ -123,7 +180,13 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
                     bar.update(1)
 
                 result = run(
-                    cm, pm, iface, seed=args.seed, max_cycles=max_cycles, on_cycle=on_cycle
+                    cm,
+                    pm,
+                    iface,
+                    seed=args.seed,
+                    max_cycles=max_cycles,
+                    on_cycle=on_cycle,
+                    observers=observers,
                 )
             extra["deviations"] = len(result.deviations)
             extra.update(_accuracy(iface, cell, cm.product.n_parts))
@@ -135,9 +198,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         elif args.log:
             stage.text(args.log, _log_text(result.log))
             extra["log"] = args.log
-    return CommandResult(
-        {**result.summary(), **extra}, exit_code=0 if result.assembled else EXIT_NOT_ASSEMBLED
-    )
+    return result, extra
 
 
 def _opcua_options(args: argparse.Namespace) -> dict[str, Any]:
