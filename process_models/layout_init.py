@@ -70,7 +70,7 @@ PALETTE = (
 #: of the TLs), the x of the TLs' middle, the station's centre, the gap between siblings.
 BELT_Y_M = (0.40, 0.35, 0.45, 0.30, 0.50)
 BELT_MID_X_M = (0.25, 0.20, 0.30, 0.15, 0.35, 0.10)
-STATIONS_XY_M = ((0.50, -0.20), (0.45, -0.25), (0.40, -0.30), (0.55, -0.15), (0.35, -0.35))
+STATIONS_XY_M = ((0.50, 0.08), (0.50, -0.20), (0.45, -0.25), (0.40, -0.30), (0.55, -0.15))
 SIBLING_GAPS_M = (0.012, 0.03, 0.05)
 
 

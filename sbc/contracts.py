@@ -518,13 +518,38 @@ class Interface(abc.ABC):
         self.close()
 
 
+#: The camera views every :class:`Renders` backend offers by name.
+CAMERA_VIEWS = ("cell", "station", "belt", "work", "top")
+
+
+@dataclass(frozen=True)
+class Camera:
+    """An explicit camera: where it is, what it looks at, its vertical field of view.
+
+    Attributes:
+        eye_m: Camera position in the world [m].
+        target_m: The point it looks at [m] (world z is up in the picture).
+        fov_deg: Vertical field of view [degrees].
+    """
+
+    eye_m: tuple[float, float, float]
+    target_m: tuple[float, float, float]
+    fov_deg: float = 50.0
+
+
 class Renders(abc.ABC):
     """Capability of an :class:`Interface`: images of the cell (for recordings)."""
 
     @abc.abstractmethod
-    def render_rgb(self, width: int, height: int, view: str = "cell") -> np.ndarray:
-        """An RGB image ``(height, width, 3)`` uint8 from the camera ``view``
-        (``"cell"``: belt, robot and station; ``"station"``: the assembly)."""
+    def render_rgb(self, width: int, height: int, view: str | Camera = "cell") -> np.ndarray:
+        """An RGB image ``(height, width, 3)`` uint8 from the camera ``view``: a name of
+        :data:`CAMERA_VIEWS` (``"cell"``: belt, robot and station; ``"station"``: the
+        assembly; ``"belt"``: the TLs; ``"work"``: belt and station close, the parts
+        large; ``"top"``: from above) or a :class:`Camera`.
+
+        Raises:
+            ConfigError: for an unknown view name.
+        """
 
     @abc.abstractmethod
     def add_step_listener(self, fn: Callable[[float], None]) -> None:

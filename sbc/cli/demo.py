@@ -18,6 +18,11 @@ from sbc.product import validate_tls
 
 HELP = "learn the 3-TL module with multiple agents, run it in PyBullet, record a GIF"
 
+#: The demo's film: the belt and the station close up ("work" camera), large enough that
+#: every part of the layout 'sbc layout init' writes (25 mm and more) spans 20 px.
+DEMO_SIZE = "720x540"
+DEMO_CAMERA = "work"
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="sbc-demo", help="output folder (default ./sbc-demo)")
@@ -25,6 +30,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tls", type=int, default=3, help="transfer locations (default 3)")
     p.add_argument("--interface", default="pybullet", help="backend for the run (default pybullet)")
     p.add_argument("--no-record", action="store_true", help="skip the GIF")
+    p.add_argument(
+        "--size", default=DEMO_SIZE, metavar="WxH", help=f"GIF frame size (default {DEMO_SIZE})"
+    )
 
 
 def _args(command: Any, *argv: str) -> argparse.Namespace:
@@ -35,10 +43,13 @@ def _args(command: Any, *argv: str) -> argparse.Namespace:
 
 
 def execute(args: argparse.Namespace) -> dict[str, Any]:
-    from sbc.cli import evaluate, learn, run
+    from sbc.cli import evaluate, layout, learn, run
 
     seed = non_negative("--seed", args.seed)
     validate_tls(args.tls, "--tls")  # every option before the folder is made
+    from sbc.recording import parse_size
+
+    parse_size(args.size)
     from interfaces import available_interfaces
 
     if args.interface not in available_interfaces():
@@ -66,8 +77,12 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         )  # fmt: skip
     )
     ev = evaluate.execute(_args(evaluate, str(cm_path)))
+    # The cell from the product, no hand-placed coordinates (its parts are larger than the
+    # built-in layout's 12 mm pins, so the film shows them).
+    layout_path = out / "layout.toml"
+    layout.execute(_args(layout, "init", "--tls", str(args.tls), "--out", str(layout_path)))
     gif = None if args.no_record else out / "assembly.gif"
-    record = ["--record", str(gif)] if gif else []
+    record = ["--record", str(gif), "--camera", DEMO_CAMERA, "--size", args.size] if gif else []
     ran = run.execute(
         _args(
             run,
@@ -78,6 +93,8 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
             str(seed),
             "--log",
             str(out / "task_log.jsonl"),
+            "--layout",
+            str(layout_path),
             *record,
         )  # fmt: skip
     )
@@ -95,6 +112,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         "sim_seconds": ran["sim_seconds"],
         "realtime_factor": ran["realtime_factor"],
         "control_model": str(cm_path),
+        "layout": str(layout_path),
         "learning_curve": str(curve),
         "task_log": str(out / "task_log.jsonl"),
     }

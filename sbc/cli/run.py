@@ -31,7 +31,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--gui", action="store_true", help="open the PyBullet GUI (needs a display)"
     )
-    parser.add_argument("--record", metavar="OUT.gif", help="write a GIF of the run and a PNG")
+    rec = parser.add_argument_group("recording (--record)")
+    rec.add_argument(
+        "--record",
+        metavar="OUT.gif",
+        help="write a film of the run (.gif, .webp, or .mp4 with the extra 'video') and a PNG",
+    )
+    rec.add_argument("--size", metavar="WxH", help="frame size (default 640x480)")
+    rec.add_argument("--fps", type=float, help="frames per second of the film (default 10)")
+    rec.add_argument(
+        "--record-speed",
+        type=float,
+        metavar="X",
+        help="playback speed, a multiple of simulated time (default 4)",
+    )
+    rec.add_argument(
+        "--camera",
+        help="camera view: cell (default), station, belt, work (belt and station close), top",
+    )
+    rec.add_argument("--camera-eye", metavar="X,Y,Z", help="explicit camera position [m]")
+    rec.add_argument("--camera-target", metavar="X,Y,Z", help="the point it looks at [m]")
+    rec.add_argument(
+        "--no-overlay", action="store_true", help="no cycle/action/task text on the frames"
+    )
     parser.add_argument("--max-cycles", type=int, default=None, help="cap on belt cycles")
     parser.add_argument("--robot", default="panda", help="robot: panda, ur5 or a robot TOML file")
     parser.add_argument("--layout", default=None, help="cell layout TOML (default: built-in)")
@@ -96,11 +118,8 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     log_to_stdout = args.log == "-"
     if args.log and not log_to_stdout:
         outs.add("--log", args.log)
-    recorder = None
-    if args.record:
-        from sbc.recording import Recorder
-
-        recorder = Recorder(args.record)
+    recorder = _recorder(args)
+    if recorder is not None:
         outs.add("--record", recorder.path)
         outs.add("--record (final picture)", recorder.summary_path)
     options: dict[str, Any] = {"gui": True} if args.gui else {}
@@ -116,6 +135,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     )
     if recorder is not None:
         recorder.check(iface)  # before anything runs
+        recorder.set_parts(cm.product.n_parts)
     scene = viewer = None
     try:
         observers: list[Any] = []
@@ -137,6 +157,38 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
             scene.close()
     return CommandResult(
         {**result.summary(), **extra}, exit_code=0 if result.assembled else EXIT_NOT_ASSEMBLED
+    )
+
+
+def _recorder(args: argparse.Namespace) -> Any:
+    """The recorder the flags ask for (None without --record); every flag checked."""
+    flags = {
+        "--size": getattr(args, "size", None),
+        "--fps": getattr(args, "fps", None),
+        "--record-speed": getattr(args, "record_speed", None),
+        "--camera": getattr(args, "camera", None),
+        "--camera-eye": getattr(args, "camera_eye", None),
+        "--camera-target": getattr(args, "camera_target", None),
+    }
+    if getattr(args, "no_overlay", False):
+        flags["--no-overlay"] = True
+    if not args.record:
+        given = [k for k, v in flags.items() if v is not None]
+        if given:
+            raise ConfigError(f"{', '.join(given)}: only with --record")
+        return None
+    from sbc import recording as r
+
+    width, height = r.parse_size(args.size) if args.size else r.DEFAULT_SIZE
+    camera = r.camera_of(args.camera, args.camera_eye, args.camera_target)
+    return r.Recorder(
+        args.record,
+        width=width,
+        height=height,
+        fps=r.DEFAULT_FPS if args.fps is None else args.fps,
+        speed=r.DEFAULT_SPEEDUP if args.record_speed is None else args.record_speed,
+        camera=camera,
+        overlay=not args.no_overlay,
     )
 
 
@@ -175,10 +227,11 @@ def _run_and_write(
             with _progress() as bar:
 
                 def on_cycle(cycle: int, state: tuple[int, ...], action: int) -> None:
-                    if cycle == 1 and recorder is not None and not recorder.attached:
-                        recorder.attach(iface)  # after reset: the recording starts with the run
                     bar.update(1)
 
+                # The recorder first: it attaches when the run starts, after the reset.
+                if recorder is not None:
+                    observers = [recorder, *observers]
                 result = run(
                     cm,
                     pm,

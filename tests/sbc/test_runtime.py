@@ -315,7 +315,7 @@ def test_cli_record_writes_small_gif_and_png(cm_file, capsys, tmp_path):
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["record"] == str(gif) and 2 <= out["frames"] <= 150
     with Image.open(gif) as im:
-        assert im.size == (320, 240) and 2 <= im.n_frames <= 150
+        assert im.size == (640, 480) and 2 <= im.n_frames <= 150
     with Image.open(tmp_path / "run_final.png") as im:
         assert im.size == (960, 360)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp files left
