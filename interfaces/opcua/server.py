@@ -202,6 +202,8 @@ class CellServer:
             an ephemeral certificate.
         trust_dir: Folder of trusted client certificates; given, only signed and
             encrypted channels with a trusted client certificate are accepted.
+        wrap_backend: Called with the new backend (not yet connected); what it returns
+            is served instead (``sbc serve --view`` shows the cell with it).
 
     Raises:
         ConfigError: for a bad seed, endpoint or folder -- before anything starts.
@@ -220,6 +222,7 @@ class CellServer:
         backend_options: dict[str, Any] | None = None,
         cert_dir: str | None = None,
         trust_dir: str | None = None,
+        wrap_backend: Callable[[Interface], Interface] | None = None,
     ) -> None:
         if interface == "opcua":
             raise ConfigError("--interface: the server cannot serve the opcua client itself")
@@ -237,6 +240,7 @@ class CellServer:
         self.robot = robot
         self.credentials = credentials
         self.backend_options = dict(backend_options or {})
+        self.wrap_backend = wrap_backend
         self.joint_names = tuple(robot.joint_names)
         self.robot_name = str(getattr(robot, "name", "robot")) or "robot"
         #: Number of method calls served (successful or not).
@@ -397,6 +401,8 @@ class CellServer:
             self.interface, product=self.product, cell=self.cell, robot=self.robot,
             **self.backend_options,
         )  # fmt: skip
+        if self.wrap_backend is not None:
+            backend = self.wrap_backend(backend)
         if tuple(backend.joint_names) != self.joint_names:
             raise InterfaceError(
                 f"backend joints {tuple(backend.joint_names)} differ from the robot's "

@@ -25,6 +25,7 @@ import sys
 import threading
 from typing import Any
 
+from sbc.cli._view import add_view_arguments, check_view_arguments
 from sbc.errors import ConfigError
 
 HELP = "serve a cell backend as an OPC UA robot controller (virtual controller)"
@@ -87,6 +88,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "with one of them are accepted",
     )
     p.add_argument("--gui", action="store_true", help="open the PyBullet GUI (needs a display)")
+    add_view_arguments(p)
 
 
 def execute(args: argparse.Namespace) -> dict[str, Any]:
@@ -100,7 +102,6 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
 
     m.require_asyncua()
     from interfaces.opcua.security import server_credentials
-    from interfaces.opcua.server import STOP_GRACE_S, CellServer, serve
     from process_models import ProcessModel
     from sbc.feed import check_seed
     from sbc.product import load_product, validate_tls
@@ -112,6 +113,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         raise ConfigError("--interface: serve a cell backend (pybullet, kinematic), not opcua")
     if args.gui and args.interface != "pybullet":
         raise ConfigError("--gui: only the pybullet interface has a GUI")
+    check_view_arguments(args)
     host, _ = m.parse_endpoint(args.endpoint)
     if args.insecure and (args.user or args.password_file):
         raise ConfigError("--insecure accepts anyone; drop --user/--password-file")
@@ -125,6 +127,43 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         # 'sbc learn --tls 3'; a product file's own [cell] wins.
         tls = cell.tls if cell is not None and args.product is not None else 3
     pm = ProcessModel.create(product, tls, robot=args.robot, layout_path=args.layout)
+    scene, wrap = _view(args, pm) if args.view else (None, None)
+    try:
+        return _serve(args, m, pm, tls, seed, host, credentials, scene, wrap)
+    finally:
+        if scene is not None:
+            scene.close()
+
+
+def _view(args: argparse.Namespace, pm: Any) -> tuple[Any, Any]:
+    """The 3D view of the served cell: a scene, and the wrapper that feeds it."""
+    from interfaces.viewer.observer import ViewedInterface
+    from sbc.cli._view import start_scene
+
+    n = pm.product.n_parts
+    cell, robot = pm.cell_spec(), pm.robot_spec()
+    title = f"{pm.product.name}: served {args.interface} cell"
+    scene = start_scene(args, cell, robot, n, title)
+
+    def wrap(backend: Any) -> Any:
+        return ViewedInterface(backend, scene, n, args.view_speed, state_of=pm.state_vector)
+
+    return scene, wrap
+
+
+def _serve(
+    args: argparse.Namespace,
+    m: Any,
+    pm: Any,
+    tls: int,
+    seed: int,
+    host: str,
+    credentials: Any,
+    scene: Any,
+    wrap: Any,
+) -> dict[str, Any]:
+    from interfaces.opcua.server import STOP_GRACE_S, CellServer, serve
+
     server = CellServer(
         args.interface,
         product=pm.product,
@@ -136,6 +175,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         backend_options={"gui": True} if args.gui else {},
         cert_dir=args.cert_dir,
         trust_dir=args.trust_dir,
+        wrap_backend=wrap,
     )
 
     def on_ready() -> None:

@@ -162,3 +162,45 @@ def test_viser_stays_off_the_other_commands():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert "states: 144" in out.stdout
+
+
+def test_a_served_backend_shows_what_its_client_commands(pm):
+    """``sbc serve --view``: the served kinematic cell, wrapped, follows an OPC UA run."""
+    pytest.importorskip("asyncua")
+    pytest.importorskip("viser")
+    from control_models.baseline import GreedyStrategy
+    from interfaces import create_interface
+    from interfaces.opcua.server import ServerThread
+    from interfaces.viewer.observer import ViewedInterface
+    from interfaces.viewer.scene import CellScene
+    from sbc.runtime import run
+    from tests.browser import free_port
+
+    scene = CellScene(pm.cell_spec(), pm.robot_spec(), 8, port=free_port())
+    wrapped: list[ViewedInterface] = []
+
+    def wrap(backend):
+        wrapped.append(ViewedInterface(backend, scene, 8, speed=0.0, state_of=pm.state_vector))
+        return wrapped[-1]
+
+    server = ServerThread(
+        "kinematic", product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(), seed=0,
+        endpoint="opc.tcp://127.0.0.1:0", credentials=None, wrap_backend=wrap,
+    )  # fmt: skip
+    try:
+        endpoint = server.start()
+        client = create_interface(
+            "opcua", product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(),
+            endpoint=endpoint,
+        )  # fmt: skip
+        with client:
+            result = run(GreedyStrategy(pm.product, 3), pm, client, seed=2)
+        assert result.assembled
+        view = wrapped[0]
+        assert view.player.wait(0.0, timeout_s=10.0)
+        assert view.picture.mounted == tuple(range(1, 9)) and view.picture.held == 0
+        assert view.player.panel["cycle"] == result.cycles
+        assert view.player.panel["state"][:8] == tuple(range(1, 9))
+    finally:
+        server.stop()
+        scene.close()
