@@ -30,6 +30,8 @@ from sbc.contracts import CellObservation, TrajectorySegment
 FRAME_HZ = 30.0
 #: Fastest playback the viewer offers (a multiple of real time).
 MAX_SPEED = 100.0
+#: Simulated time a belt advance is shown taking [s] (the backends take 0.5 s).
+BELT_SLIDE_S = 0.5
 
 Draw = Callable[[CellPicture, dict[str, Any]], None]
 
@@ -207,6 +209,7 @@ class Player:
         if isinstance(item, _Reset):
             pic.reset()
         elif isinstance(item, _Observed):
+            self._slide_belt(item.obs)
             pic.observe(item.obs, item.q)
         elif isinstance(item, _Grip):
             pic.grip(item.close, item.part)
@@ -216,6 +219,26 @@ class Player:
             self._play_segment(item)
             return
         self.draw(pic, self.panel)
+
+    def _slide_belt(self, obs: CellObservation) -> None:
+        """If ``obs`` shows the belt one step on from the picture, show it moving."""
+        old = self.picture.belt
+        new = tuple(max(0, int(p)) for p in obs.tl_parts)
+        if len(new) != len(old) or new[1:] != old[:-1] or not any((*old, new[0])):
+            return
+        t = 0.0
+        last = time.monotonic()
+        while t < BELT_SLIDE_S:
+            with self._cond:
+                if self._closed or self.speed <= 0:
+                    return
+                speed = self.speed
+            self.picture.slide(new[0], t / BELT_SLIDE_S)
+            self.draw(self.picture, self.panel)
+            time.sleep(1.0 / FRAME_HZ)
+            now = time.monotonic()
+            t += (now - last) * speed
+            last = now
 
     def _play_segment(self, item: _Segment) -> None:
         seg = item.segment

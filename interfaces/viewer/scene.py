@@ -106,7 +106,10 @@ def camera_view(cell: CellSpec, robot: RobotSpec) -> tuple[np.ndarray, np.ndarra
     pts = [np.asarray(robot.base_pose)[:3, 3], np.asarray(cell.station.center_xyz_m)]
     pts += [np.asarray(p) for p in cell.tl_positions_m]
     target = np.mean(pts, axis=0) + np.array([0.0, 0.0, 0.25])
-    return target + np.array([1.6, -0.6, 0.75]), target
+    # As far away as the table is large (the default table: 1.9 m), front right, above.
+    table = np.asarray(cell.table.size_m[:2], dtype=float)
+    direction = np.array([1.6, -0.6, 0.75]) / np.linalg.norm([1.6, -0.6, 0.75])
+    return target + direction * max(1.2, float(np.linalg.norm(table))), target
 
 
 class CellScene:
@@ -304,21 +307,27 @@ class CellScene:
             old = self._parts.get(shown.key)
             position = tuple(float(x) for x in shown.pose[:3, 3])
             wxyz = _wxyz(shown.pose)
-            if old is not None and old[0] == shown.part:
+            rgba = self.cell.part_rgba[shown.part - 1]
+            colour = tuple(float(c) for c in rgba[:3])
+            size = tuple(float(s) for s in self.cell.part_sizes_m[shown.part - 1])
+            opacity = None if rgba[3] >= 1.0 else float(rgba[3])
+            if old is not None:
                 handle = old[1]
+                if old[0] != shown.part:
+                    # Another part in this place (the belt moved on): the same box, new
+                    # looks; a box removed and added again flickers.
+                    handle.color, handle.dimensions, handle.opacity = colour, size, opacity
+                    self._parts[shown.key] = (shown.part, handle)
                 handle.position = position
                 handle.wxyz = wxyz
                 continue
-            if old is not None:
-                old[1].remove()
-            rgba = self.cell.part_rgba[shown.part - 1]
             handle = scene.add_box(
                 f"/parts/{shown.key}",
-                color=tuple(float(c) for c in rgba[:3]),
-                dimensions=tuple(float(s) for s in self.cell.part_sizes_m[shown.part - 1]),
+                color=colour,
+                dimensions=size,
                 position=position,
                 wxyz=wxyz,
-                opacity=None if rgba[3] >= 1.0 else float(rgba[3]),
+                opacity=opacity,
             )
             self._parts[shown.key] = (shown.part, handle)
         for key in [k for k in self._parts if k not in seen]:
