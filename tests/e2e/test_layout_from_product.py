@@ -28,6 +28,7 @@ def _cli(capsys, *argv: str) -> tuple[int, dict[str, str], str]:
     return code, values, out.out + out.err
 
 
+@pytest.mark.slow  # 15 PyBullet assemblies
 @pytest.mark.parametrize(
     ("product", "tls", "episodes"),
     [(None, 3, 3000), (GEARBOX, 3, 5000), (VALVE, 2, 5000)],

@@ -20,6 +20,9 @@ import pytest
 from tests.browser import Command, chromium, free_port, grey_pixels, robot_box, screenshot_when
 
 pytest.importorskip("viser")
+pytestmark = (
+    pytest.mark.slow
+)  # a real browser and subprocesses: CI runs it, `-m 'not slow'` skips it
 
 ROOT = Path(__file__).resolve().parents[2]
 #: Robot-coloured pixels the robot's region must show (the Panda at home covers about
