@@ -30,8 +30,13 @@ def main() -> None:
     ap.add_argument("--interface", default="pybullet")
     ap.add_argument("--rate-hz", type=float, help="pybullet: simulation rate (default 120)")
     ap.add_argument("--solver-iterations", type=int, help="pybullet: default 20")
+    ap.add_argument(
+        "--no-skip-rest", action="store_true", help="pybullet: step through a cell at rest too"
+    )
     args = ap.parse_args()
     options = {}
+    if args.no_skip_rest:
+        options["skip_rest"] = False
     if args.rate_hz is not None:
         options["rate_hz"] = args.rate_hz
     if args.solver_iterations is not None:
@@ -40,6 +45,7 @@ def main() -> None:
     pm = ProcessModel.create(product, 3, robot=args.robot)
     cm = Greedy(product, 3)
     sim = wall = wall_all = 0.0
+    steps = 0
     for seed in range(args.seeds):
         t0 = time.perf_counter()
         iface = create_interface(
@@ -51,6 +57,7 @@ def main() -> None:
         )
         with iface:
             res = run(cm, pm, iface, seed=seed)
+            steps += getattr(iface, "physics_steps", 0)
         total = time.perf_counter() - t0
         sim += res.sim_seconds
         wall += res.wall_seconds
@@ -65,6 +72,8 @@ def main() -> None:
         print(f"{key}: {value}")
     print(f"robot: {args.robot}")
     print(f"sim_seconds: {sim:.1f}")
+    if steps:
+        print(f"physics_steps: {steps} (a cell at rest passes its time without them)")
     print(f"wall_seconds: {wall:.3f}")
     print(f"realtime_factor: {sim / wall:.1f}")
     print(f"realtime_factor_with_connect: {sim / wall_all:.1f}")

@@ -77,6 +77,16 @@ SETTLE_MAX_S = 0.25
 #: reached (a blocked joint, too little force): an error, never success. Settled joints
 #: end within ~3e-4 rad.
 REACH_TOL_RAD = 5e-3
+#: While the robot holds still (a None cycle, a gripper command's end), the cell is at
+#: rest once every joint moves slower than this [rad/s] and every part's centre slower
+#: than ``_REST_SPEED_M_S`` [m/s] and its turn than ``_REST_PART_RAD_S`` (a freshly
+#: spawned part rocks at a few mrad/s for a second: < 0.5 mm/s at its edge) ...
+_REST_JOINT_RAD_S = 1e-3
+_REST_SPEED_M_S = 1e-3
+_REST_PART_RAD_S = 2e-2
+#: ... checked every this many steps of a hold; the rest of the hold then advances the
+#: clock without stepping (nothing would move: a step of a cell at rest returns it).
+_REST_CHECK_STEPS = 6
 
 # Collision groups: environment (belt, table, obstacles), parts, the robot, the station
 # (the robot's only: placed parts are held by the fixture, not by contacts).
@@ -172,6 +182,11 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions)
         gripper_s: Simulated duration of one gripper command.
         position_gain: POSITION_CONTROL gain of the arm joints.
         force_scale: Motor force limit as a multiple of the URDF effort limits.
+        skip_rest: While the robot holds still and the whole cell is at rest (joints
+            slower than 1 mrad/s, parts than 1 mm/s and 20 mrad/s), let the rest of the hold pass
+            without physics steps (step listeners still see every step's time). A None
+            cycle is mostly rest; ``False`` steps through it (``bench_runtime.py
+            --no-skip-rest`` compares). Never in GUI mode, which paces real time.
     """
 
     name = "pybullet"
@@ -189,6 +204,7 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions)
         gripper_s: float = 0.2,
         position_gain: float = 1.0,
         force_scale: float = 2.0,
+        skip_rest: bool = True,
     ) -> None:
         if not 30.0 <= rate_hz <= 10000.0:
             raise ConfigError(f"pybullet interface: rate_hz must lie in 30..10000, got {rate_hz}")
@@ -210,6 +226,7 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions)
         self.gripper_s = float(gripper_s)
         self.position_gain = float(position_gain)
         self.force_scale = float(force_scale)
+        self.skip_rest = bool(skip_rest) and not self.gui
         self._names = tuple(robot.joint_names)
         self._cid: int | None = None
         self._listeners: list[Callable[[float], None]] = []
@@ -371,6 +388,7 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions)
         self._grasp: tuple[int, int] | None = None  # (body, constraint) while holding
         self._fixed: dict[int, int] = {}  # body -> fixture constraint at the station
         self._steps = 0
+        self._physics_steps = 0
         self._collisions = 0
         self._collision_pairs: list[tuple[str, str]] = []
         self._touching: set[tuple[int, int, int]] = set()
@@ -451,6 +469,7 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions)
     def _step(self) -> None:
         pb.stepSimulation(physicsClientId=self._cid)
         self._steps += 1
+        self._physics_steps += 1
         self._count_contacts()
         if self._phase == "transit":
             self._measure_clearance()
@@ -467,8 +486,33 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions)
         """Step for ``duration_s`` holding the current targets."""
         self._target_vel = [0.0] * len(self._arm)
         self._command()
-        for _ in range(max(0, int(round(duration_s / self.dt)))):
+        n = max(0, int(round(duration_s / self.dt)))
+        for i in range(1, n + 1):
             self._step()
+            if self.skip_rest and i % _REST_CHECK_STEPS == 0 and i < n and self._at_rest():
+                self._pass_time(n - i)
+                return
+
+    def _at_rest(self) -> bool:
+        """Whether every joint of the robot and every part is (nearly) still."""
+        c = self._cid
+        joints = [*self._arm, *self._fingers]
+        for state in pb.getJointStates(self._robot, joints, physicsClientId=c):
+            if abs(state[1]) > _REST_JOINT_RAD_S:
+                return False
+        for body in self._parts:
+            lin, ang = pb.getBaseVelocity(body, physicsClientId=c)
+            if max(map(abs, lin)) > _REST_SPEED_M_S or max(map(abs, ang)) > _REST_PART_RAD_S:
+                return False
+        return True
+
+    def _pass_time(self, steps: int) -> None:
+        """Advance the clock by ``steps`` physics steps of a cell at rest."""
+        for _ in range(steps):
+            self._steps += 1
+            t = self._steps * self.dt
+            for fn in tuple(self._listeners):
+                fn(t)
 
     def add_step_listener(self, fn: Callable[[float], None]) -> None:
         """Call ``fn(sim_time_s)`` after every simulation step (recordings)."""
@@ -593,7 +637,10 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions)
             if body is None:
                 continue
             for other in set(others):
-                for pt in pb.getClosestPoints(body, other, _CLEARANCE_RANGE_M, physicsClientId=c):
+                # Only what is closer than the closest so far can change the minimum:
+                # a shorter range lets the broad phase drop the pairs farther away.
+                reach = min(best, _CLEARANCE_RANGE_M)
+                for pt in pb.getClosestPoints(body, other, reach, physicsClientId=c):
                     if body == self._robot and other == self._table and pt[3] in self._mount_links:
                         continue
                     best = min(best, float(pt[8]))
@@ -785,6 +832,13 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions)
             self._hold(self.belt_cycle_s)
         except pb.error as exc:
             raise InterfaceError(f"pybullet: advance_belt: {exc}") from None
+
+    @property
+    def physics_steps(self) -> int:
+        """Physics steps taken since ``reset`` (fewer than ``sim_time_s`` / step when
+        ``skip_rest`` let a cell at rest pass its time)."""
+        self._c()
+        return self._physics_steps
 
     @property
     def sim_time_s(self) -> float:

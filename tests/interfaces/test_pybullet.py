@@ -113,6 +113,34 @@ def test_same_seed_is_deterministic_and_renders(pm):
     assert img.shape == (48, 64, 3) and img.dtype == np.uint8 and img.std() > 5
 
 
+def test_a_cell_at_rest_passes_its_time_without_physics_steps(pm):
+    # The same run with and without skip_rest: the same clock, the same cell, the robot
+    # where it was to a hair, but the holds of a cell at rest cost no physics steps.
+    runs = []
+    for skip in (True, False):
+        with running("pybullet", pm, 3, skip_rest=skip) as iface:
+            q = np.asarray(iface.read_joint_state().positions_rad)
+            iface.execute_segment(smooth_segment(pm.joint_names, q, q + 0.2, 1.0))
+            for _ in range(3):
+                iface.advance_belt()
+            runs.append(
+                (
+                    iface.sim_time_s,
+                    iface.physics_steps,
+                    iface.observe(),
+                    np.asarray(iface.read_joint_state().positions_rad),
+                    # every part's body, in spawn order (belt parts included)
+                    [iface._body_pose(b)[:3, 3] for b in sorted(iface._parts)],
+                )
+            )
+    (t_skip, n_skip, obs_skip, q_skip, parts_skip), (t_all, n_all, obs_all, q_all, parts_all) = runs
+    assert t_skip == t_all and obs_skip == obs_all
+    assert n_all == round(t_all * 120) and n_skip < 0.8 * n_all
+    assert np.max(np.abs(q_skip - q_all)) < 1e-4
+    assert len(parts_skip) == len(parts_all) > 0
+    assert max(np.linalg.norm(a - b) for a, b in zip(parts_skip, parts_all, strict=True)) < 1e-3
+
+
 def test_gui_without_display_fails_cleanly(pm, monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     iface = create_interface(
