@@ -49,9 +49,12 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def _available() -> dict[str, Any]:
+def _available(only: str | None = None) -> dict[str, Any]:
+    """The command modules (``only``: just that one, if it is a command)."""
+    names = [only] if only in COMMANDS else list(COMMANDS)
     mods = {}
-    for name, mod in COMMANDS.items():
+    for name in names:
+        mod = COMMANDS[name]
         try:
             mods[name] = importlib.import_module(f"sbc.cli.{mod}")
         except ModuleNotFoundError as exc:
@@ -61,13 +64,27 @@ def _available() -> dict[str, Any]:
     return mods
 
 
-def build_parser() -> tuple[argparse.ArgumentParser, dict[str, Any]]:
-    """The argument parser and the command modules it dispatches to."""
+def _command_in(argv: Sequence[str] | None) -> str | None:
+    """The command ``argv`` names (its first word that is not an option), if any."""
+    words = sys.argv[1:] if argv is None else list(argv)
+    return next((w for w in words if not w.startswith("-")), None)
+
+
+def build_parser(
+    argv: Sequence[str] | None = (),
+) -> tuple[argparse.ArgumentParser, dict[str, Any]]:
+    """The argument parser and the command modules it dispatches to.
+
+    Args:
+        argv: The arguments to be parsed (None: ``sys.argv[1:]``). When they name a
+            command, only its module is imported (each command pays only for what it
+            uses); otherwise (``sbc -h``, a typo) every command is.
+    """
     parser = _Parser(prog="sbc", description="Simulation-Based Control of robot assembly cells.")
     parser.add_argument("--json", action="store_true", help="print the results as one JSON object")
     parser.add_argument("--debug", action="store_true", help="show tracebacks for errors")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    mods = _available()
+    mods = _available(_command_in(argv))
     for name, mod in mods.items():
         p = sub.add_parser(name, help=mod.HELP, description=mod.HELP)
         p.add_argument(
@@ -91,7 +108,7 @@ def format_value(value: Any) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the process exit code."""
-    parser, mods = build_parser()
+    parser, mods = build_parser(argv)
     args = parser.parse_args(argv)
     try:
         result = mods[args.command].execute(args)

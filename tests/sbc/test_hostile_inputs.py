@@ -450,7 +450,7 @@ def test_json_output_never_holds_non_finite_numbers(capsys, monkeypatch):
         def execute(args: argparse.Namespace) -> dict:
             return {"mean_cycles": float("nan"), "nested": [float("inf")]}
 
-    monkeypatch.setattr(cli, "_available", lambda: {"fake": Fake})
+    monkeypatch.setattr(cli, "_available", lambda *only: {"fake": Fake})
     assert main(["--json", "fake"]) == 0
     assert json.loads(capsys.readouterr().out) == {"mean_cycles": None, "nested": [None]}
     assert main(["fake"]) == 0
