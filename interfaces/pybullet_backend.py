@@ -637,10 +637,7 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions)
             if body is None:
                 continue
             for other in set(others):
-                # Only what is closer than the closest so far can change the minimum:
-                # a shorter range lets the broad phase drop the pairs farther away.
-                reach = min(best, _CLEARANCE_RANGE_M)
-                for pt in pb.getClosestPoints(body, other, reach, physicsClientId=c):
+                for pt in pb.getClosestPoints(body, other, _CLEARANCE_RANGE_M, physicsClientId=c):
                     if body == self._robot and other == self._table and pt[3] in self._mount_links:
                         continue
                     best = min(best, float(pt[8]))

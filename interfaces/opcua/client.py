@@ -53,6 +53,7 @@ from sbc.contracts import (
     JointState,
     TrajectorySegment,
     check_segment_limits,
+    is_contact_move,
 )
 from sbc.errors import ConfigError, ConnectionLostError, InterfaceError, SBCError
 from sbc.feed import check_seed
@@ -682,6 +683,8 @@ class OpcUaInterface(Interface):
             ua.Variant(times, dbl),
             ua.Variant(positions, dbl),
             ua.Variant(velocities, dbl),
+            # Grasp and place moves may touch (the served backend's collision count).
+            ua.Variant(is_contact_move(segment), ua.VariantType.Boolean),
         ]
         self.call_method(
             "trajectory", args, m.trajectory_timeout_s(self.timeout_s, wire.duration_s)

@@ -13,7 +13,7 @@ without the optional extra::
     │  │  ├─ ParameterSet/{JointNames, LowerLimits, UpperLimits, MaxVelocities, State}
     │  │  ├─ Axes/<joint>/ParameterSet/{ActualPosition, ActualSpeed}
     │  │  ├─ Gripper/{ParameterSet/HeldPart, Open(), Close(Part)}
-    │  │  ├─ ExecuteTrajectory(JointNames, Times, Positions, Velocities)
+    │  │  ├─ ExecuteTrajectory(JointNames, Times, Positions, Velocities[, ContactMove])
     │  │  └─ Abort()
     │  └─ Controllers/Controller
     │     ├─ ParameterSet/{Backend, Seed, LastError, ControlOwner}
@@ -143,6 +143,7 @@ ACCEPTED_TYPES: dict[str, tuple[str, ...]] = {
     "Double": ("Double", "Float"),
     "Int32": INTEGER_TYPES,
     "Int64": INTEGER_TYPES,
+    "Boolean": ("Boolean",),
 }
 
 
@@ -155,17 +156,21 @@ class Arg:
         vtype: Its OPC UA type (a key of :data:`ACCEPTED_TYPES`).
         array: One-dimensional array (True) or scalar.
         doc: Its description (the method's InputArguments property carries it).
+        optional: May be left out by a caller that sends only the arguments before it
+            (trailing arguments only; an omitted one arrives as ``None``).
     """
 
     name: str
     vtype: str
     array: bool
     doc: str
+    optional: bool = False
 
     @property
     def signature(self) -> str:
-        """``Name: Type`` or ``Name: Type[]``."""
-        return f"{self.name}: {self.vtype}{'[]' if self.array else ''}"
+        """``Name: Type`` or ``Name: Type[]`` (in brackets if optional)."""
+        text = f"{self.name}: {self.vtype}{'[]' if self.array else ''}"
+        return f"[{text}]" if self.optional else text
 
 
 @dataclass(frozen=True)
@@ -303,6 +308,14 @@ NODES: tuple[Node, ...] = (
             Arg("Times", "Double", True, "sample times [s], 0 first, strictly increasing"),
             Arg("Positions", "Double", True, "positions [rad], sample-major"),
             Arg("Velocities", "Double", True, "velocities [rad/s], sample-major"),
+            Arg(
+                "ContactMove",
+                "Boolean",
+                False,
+                "a grasp or place move: the gripper may touch its part, the part its "
+                "support (default false: a transit move, no contact)",
+                optional=True,
+            ),
         ),
         commands=True,
         doc="follow a rest-to-rest segment from the current joint state; returns at its end",
@@ -454,14 +467,20 @@ def parse_arguments(method: Node, variants: Sequence[Any]) -> list[Any]:
         ArgumentError: for a wrong argument count, type or array rank, naming it.
     """
     want = method.args
-    if len(variants) != len(want):
+    required = sum(1 for a in want if not a.optional)
+    if not required <= len(variants) <= len(want):
+        count = f"{required} to {len(want)}" if required < len(want) else str(required)
         raise ArgumentError(
-            f"expected {len(want)} argument{'s' if len(want) != 1 else ''} "
+            f"expected {count} argument{'s' if len(want) != 1 else ''} "
             f"({', '.join(a.signature for a in want) or 'none'}), got {len(variants)}",
             index=None,
-            code="BadArgumentsMissing" if len(variants) < len(want) else "BadTooManyArguments",
+            code="BadArgumentsMissing" if len(variants) < required else "BadTooManyArguments",
         )
-    return [_argument(i, arg, v) for i, (arg, v) in enumerate(zip(want, variants, strict=True))]
+    given = [
+        _argument(i, arg, v)
+        for i, (arg, v) in enumerate(zip(want[: len(variants)], variants, strict=True))
+    ]
+    return given + [None] * (len(want) - len(given))
 
 
 def _argument(index: int, arg: Arg, variant: Any) -> Any:
@@ -504,6 +523,12 @@ def _argument(index: int, arg: Arg, variant: Any) -> Any:
                 f"{arg.name}: expected {arg.vtype}, got {got}", index=index, code="BadTypeMismatch"
             )
         return int(value)
+    if arg.vtype == "Boolean":
+        if not isinstance(value, bool):
+            raise ArgumentError(
+                f"{arg.name}: expected Boolean, got {got}", index=index, code="BadTypeMismatch"
+            )
+        return value
     if not isinstance(value, str):
         raise ArgumentError(
             f"{arg.name}: expected {arg.vtype}, got {got}", index=index, code="BadTypeMismatch"

@@ -45,6 +45,7 @@ import contextvars
 import logging
 import queue
 import threading
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -136,6 +137,11 @@ class AbortableSegment(m.WireSegment):
     A backend samples its segment as it follows it (PyBullet at every simulation step),
     so this stops any such backend at its next step without the backend knowing about
     aborts; the robot holds the last sample it was given.
+
+    Each sample also yields the interpreter lock: a backend that follows a segment as
+    fast as it can (PyBullet: thousands of steps a second) would otherwise let the
+    server's event loop run only once per switch interval (5 ms), and a client's connect
+    (dozens of round trips) took ~5 s while a segment ran.
     """
 
     stop: _StopFlag | None = None
@@ -143,6 +149,7 @@ class AbortableSegment(m.WireSegment):
     def sample(self, time_s: float) -> Any:
         if self.stop is not None and self.stop.is_set():
             raise MotionAborted(f"motion aborted at t={time_s:.3f} s: {self.stop.reason}")
+        time.sleep(0)  # let the event loop's thread have the GIL if it waits for it
         return super().sample(time_s)
 
 
@@ -642,7 +649,7 @@ class CellServer:
                 raise
             except Exception as exc:
                 self._end_motion()
-                return await self._failed(row, exc)
+                return await self._failed(row, exc, len(raw))
             await self._write("error", "")
             await self._write("state", m.STATE_IDLE)
             return []
@@ -676,8 +683,9 @@ class CellServer:
             except Exception as again:  # the server is stopping
                 log.debug("after a cancelled call: %r", again)
 
-    async def _failed(self, row: m.Node, exc: BaseException) -> Any:
-        """Map ``exc`` to a status; set LastError and State; log one line."""
+    async def _failed(self, row: m.Node, exc: BaseException, sent: int | None = None) -> Any:
+        """Map ``exc`` to a status; set LastError and State; log one line (``sent``: how
+        many arguments the call had: one result each, an optional one left out)."""
         from asyncua import ua
 
         code, message, index, arg_code = _status_of(exc, self._stop.shutdown)
@@ -693,7 +701,9 @@ class CellServer:
         result = ua.CallMethodResult()
         result.StatusCode = ua.StatusCode(code)
         if row.args:
-            results = [ua.StatusCode(ua.StatusCodes.Good) for _ in row.args]
+            required = sum(1 for a in row.args if not a.optional)
+            n = sent if sent is not None and required <= sent <= len(row.args) else len(row.args)
+            results = [ua.StatusCode(ua.StatusCodes.Good) for _ in range(n)]
             if index is not None and index < len(results):
                 results[index] = ua.StatusCode(getattr(ua.StatusCodes, arg_code))
             result.InputArgumentResults = results
@@ -707,7 +717,8 @@ class CellServer:
         """
         key = row.key
         if key == "trajectory":
-            seg = m.decode_segment(*args)
+            seg = m.decode_segment(*args[:4])
+            contact_move = bool(args[4])  # None (left out): a transit move
             stop = self._stop
 
             def execute() -> None:
@@ -716,7 +727,12 @@ class CellServer:
                 check_segment(seg, self.robot, backend.read_joint_state().positions_rad)
                 backend.execute_segment(
                     AbortableSegment(
-                        seg.joint_names, seg.times_s, seg.positions_rad, seg.velocities_rad_s, stop
+                        seg.joint_names,
+                        seg.times_s,
+                        seg.positions_rad,
+                        seg.velocities_rad_s,
+                        stop,
+                        contact_move=contact_move,  # as the client said
                     )
                 )
 

@@ -269,10 +269,13 @@ def test_a_second_commanding_client_is_refused_while_the_first_assembles(pyb, pm
                     b.call_method(method, args)
                 refusals.append(str(info.value))
 
+    logged = len(pyb.lines)
     with _client(pm, pyb.endpoint) as a:
         result = run(GreedyStrategy(pm.product, 3), pm, a, seed=2, on_cycle=intrude)
         assert result.assembled and result.deviations == []
         assert a.observe().mounted_parts == tuple(range(1, pm.product.n_parts + 1))
+    # Grasp and place moves travel as such (ContactMove): the served cell saw no collision.
+    assert not [line for line in pyb.lines[logged:] if "collision:" in line]
     assert len(refusals) == 3
     for message in refusals:
         assert "refused: the controller is commanded by user 'sbc' at 127.0.0.1:" in message
@@ -301,7 +304,7 @@ MALFORMED = [
     ("open", lambda pm: [ua.Variant(1, I32)], r"expected 0 arguments \(none\), got 1"),
     ("advance", lambda pm: [ua.Variant("x", S)], r"expected 0 arguments \(none\), got 1"),
     ("trajectory", lambda pm: _trajectory_args(_names(pm), [0.0, 1.0], [0.0] * 14)[:3],
-     r"expected 4 arguments \(JointNames: String\[\], Times: Double\[\], .*\), got 3"),
+     r"expected 4 to 5 arguments \(JointNames: String\[\], Times: Double\[\], .*\), got 3"),
     ("trajectory", lambda pm: [ua.Variant(_names(pm), S), ua.Variant(["0", "1"], S),
                                ua.Variant([0.0] * 14, D), ua.Variant([0.0] * 14, D)],
      r"Times: expected Double\[\], got String\[2\]"),

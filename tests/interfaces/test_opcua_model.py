@@ -271,7 +271,11 @@ class _Variant:
         ("open", [], []),
         ("trajectory", [_Variant(["a"], "String"), _Variant([0, 1.0], "Double"),
                         _Variant([0.0, 1.0], "Float"), _Variant(None, "Double", True)],
-         [["a"], [0.0, 1.0], [0.0, 1.0], []]),
+         [["a"], [0.0, 1.0], [0.0, 1.0], [], None]),
+        ("trajectory", [_Variant(["a"], "String"), _Variant([0, 1.0], "Double"),
+                        _Variant([0.0, 1.0], "Double"), _Variant([0.0, 0.0], "Double"),
+                        _Variant(True, "Boolean")],
+         [["a"], [0.0, 1.0], [0.0, 1.0], [0.0, 0.0], True]),
     ],
 )  # fmt: skip
 def test_well_formed_arguments_become_python_values(key, args, expected):
@@ -292,6 +296,12 @@ def test_well_formed_arguments_become_python_values(key, args, expected):
         ("trajectory", [_Variant(["a"], "String"), _Variant([[0.0], [1.0]], "Double", True, [2, 1]),
                         _Variant([], "Double"), _Variant([], "Double")],
          1, "BadTypeMismatch", r"Times: expected Double\[\]"),
+        ("trajectory", [_Variant(["a"], "String"), _Variant([0.0, 1.0], "Double"),
+                        _Variant([], "Double"), _Variant([], "Double"), _Variant(1, "Int32")],
+         4, "BadTypeMismatch", r"ContactMove: expected Boolean, got Int32 1"),
+        ("trajectory", [_Variant(["a"], "String"), _Variant([0.0, 1.0], "Double"),
+                        _Variant([], "Double")],
+         None, "BadArgumentsMissing", r"expected 4 to 5 arguments .*\[ContactMove: Boolean\]\), got 3"),
     ],
 )  # fmt: skip
 def test_malformed_arguments_name_the_argument(key, args, index, code, needle):
