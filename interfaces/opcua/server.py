@@ -129,6 +129,11 @@ class _StopFlag:
         return self._event.is_set()
 
 
+#: A segment being followed yields the GIL this often [s] (:class:`AbortableSegment`).
+YIELD_EVERY_S = 0.002
+_last_yield = 0.0  # one worker thread follows segments: no lock needed
+
+
 @dataclass(frozen=True)
 class AbortableSegment(m.WireSegment):
     """A :class:`~interfaces.opcua.model.WireSegment` that raises :class:`MotionAborted`
@@ -138,10 +143,12 @@ class AbortableSegment(m.WireSegment):
     so this stops any such backend at its next step without the backend knowing about
     aborts; the robot holds the last sample it was given.
 
-    Each sample also yields the interpreter lock: a backend that follows a segment as
-    fast as it can (PyBullet: thousands of steps a second) would otherwise let the
-    server's event loop run only once per switch interval (5 ms), and a client's connect
-    (dozens of round trips) took ~5 s while a segment ran.
+    Sampling also yields the interpreter lock, at most every :data:`YIELD_EVERY_S`: a
+    backend that follows a segment as fast as it can (PyBullet: thousands of steps a
+    second) would otherwise let the server's event loop run only once per switch
+    interval (5 ms), and a client's connect (dozens of round trips) took ~5 s while a
+    segment ran. (Yielding at every sample cost the kinematic backend, which samples
+    densely, 20 ms per cycle.)
     """
 
     stop: _StopFlag | None = None
@@ -149,7 +156,11 @@ class AbortableSegment(m.WireSegment):
     def sample(self, time_s: float) -> Any:
         if self.stop is not None and self.stop.is_set():
             raise MotionAborted(f"motion aborted at t={time_s:.3f} s: {self.stop.reason}")
-        time.sleep(0)  # let the event loop's thread have the GIL if it waits for it
+        global _last_yield
+        now = time.perf_counter()
+        if now - _last_yield >= YIELD_EVERY_S:
+            _last_yield = now
+            time.sleep(0)  # let the event loop's thread have the GIL if it waits for it
         return super().sample(time_s)
 
 
