@@ -325,21 +325,7 @@ class Recorder(RunObserver):
             self._write_gif(stage, hold)
         elif self.format == ".webp":
             images = [Image.fromarray(f) for f in self.frames]
-            durations = [self._frame_ms()] * len(images)
-            durations[-1] = 2000
-            stage.write(
-                self.path,
-                lambda fh: images[0].save(
-                    fh,
-                    format="WEBP",
-                    save_all=True,
-                    append_images=images[1:],
-                    duration=durations,
-                    loop=0,
-                    quality=80,
-                    method=4,
-                ),
-            )
+            self._write_animation(stage, images, "WEBP", quality=80, method=4)
         else:
             self._write_mp4(stage, hold)
         wide = np.asarray(self._backend.render_rgb(480, 360, "cell"))[:, :, :3]
@@ -370,18 +356,25 @@ class Recorder(RunObserver):
         # last frame (every part in view) picks it.
         palette = images[-1].quantize(colors=192, method=Image.Quantize.MEDIANCUT)
         frames = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in images]
+        self._write_animation(stage, frames, "GIF", optimize=True)
+
+    def _write_animation(
+        self, stage: Stage, frames: list[Any], image_format: str, **options: Any
+    ) -> None:
+        """An animated GIF or WebP of Pillow ``frames``; the finished module stays on
+        screen for two seconds."""
         durations = [self._frame_ms()] * len(frames)
         durations[-1] = 2000
         stage.write(
             self.path,
             lambda fh: frames[0].save(
                 fh,
-                format="GIF",
+                format=image_format,
                 save_all=True,
                 append_images=frames[1:],
                 duration=durations,
                 loop=0,
-                optimize=True,
+                **options,
             ),
         )
 

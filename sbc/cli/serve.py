@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import ipaddress
 import os
 import signal
 import sys
@@ -187,7 +186,9 @@ def _serve(
             )
         if credentials is None:
             _say("warning: --insecure: any client can drive this cell, anonymous included")
-            if not _loopback(host):
+            from interfaces.viewer.scene import is_loopback
+
+            if not is_loopback(host):
                 _say(f"warning: --insecure on {host}, reachable beyond this machine")
         assert server.identity is not None
         _say(f"server certificate {server.identity.describe()}")
@@ -279,12 +280,3 @@ def _force_exit(message: str) -> None:
 def _say(message: str) -> None:
     sys.stderr.write(f"sbc serve: {message}\n")
     sys.stderr.flush()
-
-
-def _loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
