@@ -15,10 +15,14 @@ INITIAL_ROWS = 2048
 def _rehash(old_keys, old_rows, keys, rows, n_rows, shift):  # noqa: ANN001
     counter = np.zeros(keys.shape[0], dtype=np.int64)
     for t in range(old_keys.shape[0]):
-        # Re-insert in row order so rows keep their numbers.
-        order = np.argsort(np.where(old_keys[t] == -1, np.int64(1) << 62, old_rows[t]))
-        for j in order[: n_rows[t]]:
-            get_row(keys, rows, counter, t, old_keys[t, j], shift)
+        # Re-insert in row order so rows keep their numbers. (Row numbers are 0..n-1, so
+        # inverting the slot table orders them; an argsort here took 3 s to compile.)
+        key_of_row = np.empty(n_rows[t], dtype=np.int64)
+        for j in range(old_keys.shape[1]):
+            if old_keys[t, j] != -1:
+                key_of_row[old_rows[t, j]] = old_keys[t, j]
+        for r in range(n_rows[t]):
+            get_row(keys, rows, counter, t, key_of_row[r], shift)
 
 
 class QTables:
