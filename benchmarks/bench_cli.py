@@ -4,7 +4,8 @@ What a user waits for is the whole command (start-up, imports, loading or compil
 kernels, the work, the files), not the kernel's seconds. Each command runs in a fresh
 process: *warm* is the median of ``--repeat`` runs with numba's cache filled, *cold* one
 run with an empty cache (``NUMBA_CACHE_DIR`` pointed at a new folder, the first run
-after installing). ``python -c "import numba, numpy"`` is the reference a command can
+after installing), with the time its first stderr line appeared (``line s``: what a
+first-time user sees before the compilation). ``python -c "import numba, numpy"`` is the reference a command can
 hardly beat.
 
     python benchmarks/bench_cli.py [--repeat 3] [--no-cold] [--only learn,states]
@@ -73,14 +74,20 @@ def commands(work: Path) -> list[tuple[str, list[str]]]:
     ]
 
 
-def timed(argv: list[str], env: dict[str, str]) -> tuple[float, str]:
-    t0 = time.perf_counter()
-    out = subprocess.run(argv, env=env, capture_output=True, text=True, check=False)
-    wall = time.perf_counter() - t0
-    if out.returncode != 0:
-        raise SystemExit(f"{' '.join(argv)} failed ({out.returncode}): {out.stderr.strip()}")
-    first_line = out.stderr.strip().splitlines()[0] if out.stderr.strip() else ""
-    return wall, first_line
+def timed(argv: list[str], env: dict[str, str]) -> tuple[float, str, float]:
+    """Wall time, first stderr line and when it appeared [s] (nan: none)."""
+    with tempfile.TemporaryFile("w+") as stdout:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(argv, env=env, stdout=stdout, stderr=subprocess.PIPE, text=True)
+        assert proc.stderr is not None
+        first_line = proc.stderr.readline()
+        first_s = time.perf_counter() - t0 if first_line else float("nan")
+        rest = proc.stderr.read()
+        code = proc.wait()
+        wall = time.perf_counter() - t0
+    if code != 0:
+        raise SystemExit(f"{' '.join(argv)} failed ({code}): {(first_line + rest).strip()}")
+    return wall, first_line.strip(), first_s
 
 
 def main() -> None:
@@ -103,17 +110,17 @@ def main() -> None:
         timed(argv, env)
     print(f"machine: {platform.machine()}, {os.cpu_count()} CPUs, Python "
           f"{platform.python_version()}, load average {os.getloadavg()[0]:.2f}")  # fmt: skip
-    print(f"{'command':<46}{'warm s':>8}{'cold s':>8}  first stderr line (cold)")
+    print(f"{'command':<46}{'warm s':>8}{'cold s':>8}{'line s':>8}  first stderr line (cold)")
     for name, argv in todo:
         warm = statistics.median(timed(argv, env)[0] for _ in range(args.repeat))
-        cold, line = (float("nan"), "")
+        cold, line, first_s = (float("nan"), "", float("nan"))
         if not args.no_cold:
             cache = tempfile.mkdtemp(prefix="sbc-numba-cold-")
             try:
-                cold, line = timed(argv, dict(env, NUMBA_CACHE_DIR=cache))
+                cold, line, first_s = timed(argv, dict(env, NUMBA_CACHE_DIR=cache))
             finally:
                 shutil.rmtree(cache, ignore_errors=True)
-        print(f"{name:<46}{warm:>8.2f}{cold:>8.2f}  {line[:60]}", flush=True)
+        print(f"{name:<46}{warm:>8.2f}{cold:>8.2f}{first_s:>8.2f}  {line[:60]}", flush=True)
     shutil.rmtree(work, ignore_errors=True)
 
 
