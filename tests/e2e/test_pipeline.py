@@ -119,17 +119,18 @@ def test_layout_of_another_product_is_refused(capsys, tmp_path):
 def test_demo_writes_everything(capsys, tmp_path):
     """`sbc demo`: learn with three agents, evaluate, run in PyBullet, record."""
     out = tmp_path / "demo"
-    code, res, err = cli(capsys, "demo", "--out", str(out))
+    # The whole demo, at a small picture size: the software renderer's frames are most
+    # of its time (the default 720x540 GIF's part sizes are tested without rendering).
+    code, res, err = cli(capsys, "demo", "--out", str(out), "--size", "240x180")
     assert code == 0, err
     assert res["assembled"] == "true" and float(res["success_probability"]) == 1.0
     assert 0 <= float(res["gap"]) <= 0.01
-    assert abs(float(res["gap"])) < 0.10
     for name in ("control_model.json", "learning_curve.png", "assembly.gif", "task_log.jsonl"):
         assert (out / name).stat().st_size > 0, name
     from PIL import Image
 
     with Image.open(out / "assembly.gif") as gif:
-        assert gif.n_frames > 20
+        assert gif.n_frames > 20 and gif.size == (240, 180)
 
 
 def test_unwritable_log_is_refused_before_the_run(capsys, learned, monkeypatch):
