@@ -16,15 +16,17 @@ if TYPE_CHECKING:
 from sbc.product import Product, load_product, validate_tls
 
 
-def add_product_args(p: argparse.ArgumentParser, tls_required: bool = False) -> None:
-    """``--product FILE`` and ``--tls C``."""
+def add_product_args(
+    p: argparse.ArgumentParser, tls_required: bool = False, default_tls: int = 1
+) -> None:
+    """``--product FILE`` and ``--tls C`` (``default_tls``: c without either)."""
     p.add_argument("--product", metavar="FILE", help="product TOML (default: the paper's module)")
     p.add_argument(
         "--tls",
         type=int,
         required=tls_required,
         metavar="C",
-        help="transfer locations c (default: the product file's [cell] tls, else 1)",
+        help=f"transfer locations c (default: the product file's [cell] tls, else {default_tls})",
     )
 
 
@@ -93,13 +95,14 @@ def timed_record(ev: TimedEvaluation, timing: CellTiming) -> dict[str, Any]:
     }
 
 
-def product_and_tls(args: argparse.Namespace) -> tuple[Product, int]:
-    """The product and c the arguments ask for."""
+def product_and_tls(args: argparse.Namespace, default_tls: int = 1) -> tuple[Product, int]:
+    """The product and c the arguments ask for (a product file's own [cell] tls before
+    ``default_tls``)."""
     product, cell = load_product(args.product)
     if args.tls is not None:
         tls = validate_tls(args.tls, "--tls")
     else:
-        tls = cell.tls if cell is not None and args.product is not None else 1
+        tls = cell.tls if cell is not None and args.product is not None else default_tls
     return product, tls
 
 

@@ -18,7 +18,7 @@ import argparse
 import sys
 from typing import Any
 
-from sbc.cli._common import CommandResult
+from sbc.cli._common import CommandResult, add_product_args, product_and_tls
 
 HELP = "write a layout for a product (init) or check a layout's taught points (check)"
 
@@ -35,23 +35,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     check.add_argument("layout", help="layout TOML")
     check.add_argument("--table", action="store_true", help="print every taught point")
     for q in (init, check):
-        q.add_argument("--product", metavar="FILE", help="product TOML (default: the module)")
-        q.add_argument(
-            "--tls",
-            type=int,
-            metavar="C",
-            help="transfer locations c (default: the product file's [cell] tls, else 3)",
-        )
+        add_product_args(q, default_tls=3)
         q.add_argument("--robot", default="panda", help="robot: panda, ur5 or a robot TOML file")
-
-
-def _product_tls(args: argparse.Namespace) -> tuple[Any, int]:
-    from sbc.product import load_product, validate_tls
-
-    product, cell = load_product(args.product)
-    if args.tls is not None:
-        return product, validate_tls(args.tls, "--tls")
-    return product, (cell.tls if cell is not None and args.product is not None else 3)
 
 
 def execute(args: argparse.Namespace) -> dict[str, Any]:
@@ -69,7 +54,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
 
         outs = Outputs([("--product", args.product), ("--robot", robot_file)])
         out = outs.add("--out", args.out)
-        product, tls = _product_tls(args)
+        product, tls = product_and_tls(args, default_tls=3)
         design = design_layout(product, tls, load_robot(args.robot))
         with outs.commit() as stage:
             stage.text(out, layout_toml(design))
@@ -78,7 +63,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     from process_models.layout_check import check_layout
     from process_models.layout_init import table_rows
 
-    product, tls = _product_tls(args)
+    product, tls = product_and_tls(args, default_tls=3)
     report = check_layout(product, load_layout(args.layout, product, tls), load_robot(args.robot))
     rows = table_rows(report)
     if args.table:

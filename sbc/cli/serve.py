@@ -24,6 +24,7 @@ import sys
 import threading
 from typing import Any
 
+from sbc.cli._common import add_product_args, product_and_tls
 from sbc.cli._view import add_view_arguments, check_view_arguments
 from sbc.errors import ConfigError
 
@@ -48,13 +49,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=DEFAULT_ENDPOINT,
         help=f"opc.tcp://HOST:PORT to listen on (default {DEFAULT_ENDPOINT}; port 0: any free)",
     )
-    p.add_argument("--product", metavar="FILE", help="product TOML (default: the paper's module)")
-    p.add_argument(
-        "--tls",
-        type=int,
-        metavar="C",
-        help="transfer locations c (default: the product file's [cell] tls, else 3)",
-    )
+    # c = 3 by default: the paper's cell, like 'sbc demo' and 'sbc learn --tls 3'.
+    add_product_args(p, default_tls=3)
     p.add_argument("--robot", default="panda", help="robot: panda, ur5 or a URDF path")
     p.add_argument("--layout", default=None, help="cell layout TOML (default: built-in)")
     p.add_argument(
@@ -103,7 +99,6 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     from interfaces.opcua.security import server_credentials
     from process_models import ProcessModel
     from sbc.feed import check_seed
-    from sbc.product import load_product, validate_tls
 
     # Every flag is checked before anything starts (a seed that does not fit the model's
     # Int64 would otherwise surface as an internal error in every client).
@@ -118,13 +113,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         raise ConfigError("--insecure accepts anyone; drop --user/--password-file")
     credentials = None if args.insecure else server_credentials(args.user, args.password_file)
 
-    product, cell = load_product(args.product)
-    if args.tls is not None:
-        tls = validate_tls(args.tls, "--tls")
-    else:
-        # The paper's three-TL cell, like 'sbc demo' and a control model from
-        # 'sbc learn --tls 3'; a product file's own [cell] wins.
-        tls = cell.tls if cell is not None and args.product is not None else 3
+    product, tls = product_and_tls(args, default_tls=3)
     pm = ProcessModel.create(product, tls, robot=args.robot, layout_path=args.layout)
     scene, wrap = _view(args, pm) if args.view else (None, None)
     try:

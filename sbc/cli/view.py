@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from sbc.cli._common import add_product_args, product_and_tls
 from sbc.cli._view import add_view_arguments, check_view_arguments
 
 HELP = "show a layout and its taught points in a 3D view in the browser"
@@ -21,13 +22,7 @@ HELP = "show a layout and its taught points in a 3D view in the browser"
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Flags of ``sbc view``."""
     p.add_argument("layout", nargs="?", help="layout TOML (default: the built-in layout)")
-    p.add_argument("--product", metavar="FILE", help="product TOML (default: the paper's module)")
-    p.add_argument(
-        "--tls",
-        type=int,
-        metavar="C",
-        help="transfer locations c (default: the product file's [cell] tls, else 3)",
-    )
+    add_product_args(p, default_tls=3)
     p.add_argument("--robot", default="panda", help="robot: panda, ur5 or a robot TOML file")
     add_view_arguments(p, optional=False)
 
@@ -44,13 +39,8 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     from process_models import ProcessModel, load_layout, load_robot
     from process_models.layout_check import check_process_model
     from sbc.cli._view import hold, say, start_scene
-    from sbc.product import load_product, validate_tls
 
-    product, cell_file = load_product(args.product)
-    if args.tls is not None:
-        tls = validate_tls(args.tls, "--tls")
-    else:
-        tls = cell_file.tls if cell_file is not None and args.product is not None else 3
+    product, tls = product_and_tls(args, default_tls=3)
     layout = load_layout(args.layout, product, tls)
     pm = ProcessModel(product, layout, load_robot(args.robot), teach=False)
     report = check_process_model(pm)
