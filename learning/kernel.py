@@ -377,9 +377,11 @@ def train_multi(run, rng, keys, rows, n_rows, q, visits, shift, stats):  # noqa:
     arow = np.zeros(c, dtype=np.int64)
     act = np.zeros(c, dtype=np.int64)
     cap = q.shape[1]
+    # New rows one episode can add to a table: one per step and agent that uses it.
+    margin = (c if shared else 1) * (max_cycles + 2)
     for ep in range(run.ep_start, run.ep_end):
         for t in range(n_rows.shape[0]):
-            if n_rows[t] + c * (max_cycles + 2) > cap:
+            if n_rows[t] + margin > cap:
                 return ep
         eps = _epsilon(ep, run.eps_start, run.eps_end, run.decay_episodes)
         alpha = _epsilon(
