@@ -630,13 +630,13 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions)
     def _measure_clearance(self) -> None:
         c = self._cid
         held = self._grasp[0] if self._grasp is not None else None
-        others = [self._table, self._belt_body, self._station, *self._names_of]
-        others += [b for b in self._parts if b != held]
+        # The cell's static bodies (table, belt, station, obstacles) and every other part.
+        others = [*self._names_of, *(b for b in self._parts if b != held)]
         best = self._clearance
         for body in (self._robot, held):
             if body is None:
                 continue
-            for other in set(others):
+            for other in others:
                 for pt in pb.getClosestPoints(body, other, _CLEARANCE_RANGE_M, physicsClientId=c):
                     if body == self._robot and other == self._table and pt[3] in self._mount_links:
                         continue
