@@ -54,7 +54,7 @@ def main() -> None:
     # warm-up: compile (or load the cache) outside the timings
     for agents in ("single", "multi"):
         Learner.create(
-            product, 2, LearnerConfig(agents=agents, episodes=100, curve_points=1)
+            product, 2, LearnerConfig(preset="paper", agents=agents, episodes=100, curve_points=1)
         ).train()
     rows = []
     for name, tls, agents, shared, episodes in CASES:
@@ -62,6 +62,7 @@ def main() -> None:
         r10, r1, sps = [], [], []
         for seed in range(1, args.seeds + 1):
             cfg = LearnerConfig(
+                preset="paper",
                 agents=agents,
                 shared_q=shared,
                 episodes=episodes,
@@ -83,7 +84,9 @@ def main() -> None:
         ratio = statistics.median(single3) / statistics.median(multi3)
         print(f"ratio_3tl_single_over_multi_time_to_10pct: {ratio:.1f}  (paper: about 10)")
     t0 = time.perf_counter()
-    long = Learner.create(product, 3, LearnerConfig(episodes=1_000_000, curve_points=1))
+    long = Learner.create(
+        product, 3, LearnerConfig(preset="paper", episodes=1_000_000, curve_points=1)
+    )
     long.train()
     print(f"steps_per_second_3tl_single: {long.stats[ST_STEPS] / long.train_seconds:.3g}")
     print(f"wall_seconds: {time.perf_counter() - t0:.2f}")

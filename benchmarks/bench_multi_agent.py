@@ -75,7 +75,7 @@ def main() -> None:
             gaps, zeros = [], []
             for seed in range(1, seeds + 1):
                 cfg = LearnerConfig(
-                    agents="multi", shared_q=shared, seed=seed, none_step=none_step,
+                    preset="paper", agents="multi", shared_q=shared, seed=seed, none_step=none_step,
                     tie_break=tie, curve_points=1,
                 )  # fmt: skip
                 learner = Learner.create(product, c, cfg)

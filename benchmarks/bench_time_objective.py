@@ -3,9 +3,10 @@
 Run: ``python benchmarks/bench_time_objective.py [--seeds 5] [--layout FILE]``.
 
 For every seed it runs what ``sbc learn --tls 3 --agents multi|single --objective time
---seed S`` runs (default episodes) and prints the exact gap of the derived strategy to
-the exact time optimum, then the same with the multi-agent management of the paper
-(``--management index``) for comparison. A second table, per layout, gives the exact
+--seed S`` runs (the default learners, their default budgets) and prints the exact gap
+of the derived strategy to the exact time optimum, then the same for the paper's
+learners (``--preset paper``: value management; and ``--management paper``, the index
+rule) for comparison. A second table, per layout, gives the exact
 seconds per module of the greedy rule "mount what fits, highest TL first", of the
 cycle-optimal and of the time-optimal strategy, and in how many reachable states the
 time optimum differs from the greedy rule (the README's "Production-aware control").
@@ -40,21 +41,26 @@ def learners(timing: CellTiming, seeds: int) -> None:
     product, c = default_product(), 3
     opt = solve_time(product, c, timing).optimal_mean_seconds
     print(f"time optimum (exact): {opt:.4f} s per module  [{timing.source}]")
-    print("| learner | management | seeds <= 1 % | gaps (exact, %) | seconds per run |")
+    print("| learner | preset, management | seeds <= 0.1 % | gaps (exact, %) | seconds per run |")
     print("|---|---|---|---|---|")
-    for agents, management in (("multi", None), ("single", None), ("multi", "index")):
+    for agents, preset, management in (
+        ("multi", "sbc", None), ("single", "sbc", None), ("multi", "paper", None),
+        ("single", "paper", None), ("multi", "paper", "index"),
+    ):  # fmt: skip
         gaps, secs = [], []
         for seed in range(1, seeds + 1):
-            cfg = LearnerConfig(agents=agents, objective="time", seed=seed, management=management)
+            cfg = LearnerConfig(
+                agents=agents, objective="time", seed=seed, management=management, preset=preset
+            )
             t0 = time.perf_counter()
             learner = Learner.create(product, c, cfg, timing)
             learner.train()
             secs.append(time.perf_counter() - t0)
             g = learner.evaluate_exact().gap(opt)
             gaps.append(np.inf if g is None else 100 * g)
-        ok = sum(g <= 1.0 for g in gaps)
+        ok = sum(g <= 0.1 for g in gaps)
         shown = ", ".join(f"{g:.3f}" for g in gaps)
-        label = cfg.arbiter if agents == "multi" else "-"
+        label = preset + (f", {cfg.arbiter}" if agents == "multi" else "")
         print(f"| {agents} | {label} | {ok}/{seeds} | {shown} | {np.median(secs):.1f} |")
 
 

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
+
+from sbc.mdp import StateSpace
 from sbc.product import Product
 
 
@@ -31,3 +34,19 @@ class GreedyStrategy:
             if self.product.can_mount(int(state[n + k - 1]), mask):
                 return k
         return 0
+
+
+def greedy_actions(product: Product, space: StateSpace) -> np.ndarray:
+    """:class:`GreedyStrategy` in every dense state of ``space`` at once (the reference
+    every learner is compared with), vectorised: large cells cost nothing."""
+    idx = np.arange(space.size)
+    masks = space.masks[idx // space.belts]
+    tl = space.digits(idx)
+    pre = np.array(product.prerequisite_masks, dtype=np.int64)
+    act = np.zeros(space.size, dtype=np.int64)
+    for k in range(space.tls):  # low to high: the highest fitting TL is written last
+        part = tl[:, k]
+        p0 = np.maximum(part - 1, 0)
+        fits = (part > 0) & ((masks >> p0) & 1 == 0) & ((masks & pre[p0]) == pre[p0])
+        act[fits] = k + 1
+    return act

@@ -1,11 +1,12 @@
-"""Learner checkpoints as ``.npz`` (no pickle): Q-matrices, DS, RNG state, counters.
+"""Learner checkpoints as ``.npz`` (no pickle): the engine's tables, RNG state, counters.
 
 Resuming from a checkpoint continues with exactly the draws the uninterrupted run would
-have made, so both end with the same Q-matrices and the same control model.
+have made, so both end with the same tables and the same control model.
 
-A checkpoint holds only what was explored: per Q-matrix the explored states' keys in row
-order and their Q-values and update counts (the hash table is rebuilt on load, so a
-checkpoint does not grow with the table's spare capacity). It carries a SHA-256 digest
+A checkpoint holds only what was explored: per table the explored states' keys in row
+order and their rows (the hash tables are rebuilt on load, so a checkpoint does not
+grow with the tables' spare capacity). Which arrays an engine keeps, and how they are
+checked, is :mod:`learning.engine_state`. It carries a SHA-256 digest
 of its metadata and arrays; a file whose digest does not match (edited, truncated,
 corrupted) is refused. Every array's header is read and checked (name, dtype, shape
 against the recorded learner) before any array data is loaded, so a foreign or huge
@@ -23,9 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from learning.config import LearnerConfig
+from learning.engine_state import engine_arrays, engine_from_arrays, engine_spec
 from learning.exact import ExactEvaluation
-from learning.kernel import N_STATS, get_row
-from learning.qtable import INITIAL_ROWS, QTables
+from learning.kernel import N_STATS
 from learning.time_exact import TimedEvaluation
 from learning.trainer import CurvePoint, Learner, check_timing
 from sbc.atomic import atomic_write_with
@@ -34,19 +35,19 @@ from sbc.product import Product, validate_tls
 from sbc.textfile import parse_json
 from sbc.timing import CellTiming
 
-FORMAT = "sbc.checkpoint/2"
+FORMAT = "sbc.checkpoint/3"
 #: Columns of the saved learning curve (``mean_cycles`` holds the mean seconds of a
 #: time-objective run, whose curve is in seconds).
 _CURVE_COLUMNS = ("episodes", "steps", "train_seconds", "success_probability", "mean_cycles")
-#: Arrays of a checkpoint, in digest order.
-_ARRAYS = ("meta", "state_keys", "q", "visits", "n_rows", "rng", "stats", "curve")
+#: Arrays of every checkpoint besides the engine's.
+_COMMON = ("meta", "rng", "stats", "curve")
 #: Largest meta document read (it holds the product and the config: a few kB).
 _MAX_META_CHARS = 1_000_000
 
 
 def _digest(arrays: dict[str, np.ndarray]) -> str:
     h = hashlib.sha256()
-    for name in _ARRAYS:
+    for name in sorted(k for k in arrays if k != "digest"):
         a = np.ascontiguousarray(arrays[name])
         h.update(f"{name}:{a.dtype.str}:{a.shape};".encode())
         h.update(a.tobytes())
@@ -55,11 +56,13 @@ def _digest(arrays: dict[str, np.ndarray]) -> str:
 
 def save_checkpoint(learner: Learner, path: str | Path) -> None:
     """Write the learner's whole state to ``path`` atomically."""
+    config = learner.config.to_dict()
+    config["preset"] = learner.config.preset
     meta = {
         "format": FORMAT,
         "product": learner.product.to_dict(),
         "tls": learner.tls,
-        "config": learner.config.to_dict(),
+        "config": config,
         "episode": learner.episode,
         "train_seconds": learner.train_seconds,
     }
@@ -70,18 +73,9 @@ def save_checkpoint(learner: Learner, path: str | Path) -> None:
           _curve_mean(p.evaluation)] for p in learner.curve],
         dtype=np.float64,
     ).reshape(-1, len(_CURVE_COLUMNS))  # fmt: skip
-    t = learner.tables
-    rows = int(t.n_rows.max()) if t.n_rows.size else 0
-    state_keys = np.full((t.tables, rows), -1, dtype=np.int64)
-    for table in range(t.tables):
-        used = t.keys[table] != -1
-        state_keys[table, t.rows[table][used]] = t.keys[table][used]
     arrays = {
         "meta": np.array(json.dumps(meta, allow_nan=False)),
-        "state_keys": state_keys,
-        "q": t.q[:, :rows],
-        "visits": t.visits[:, :rows],
-        "n_rows": t.n_rows,
+        **engine_arrays(learner.engine),
         "rng": learner.rng,
         "stats": learner.stats,
         "curve": curve,
@@ -125,34 +119,39 @@ def load_checkpoint(path: str | Path) -> Learner:
     if not p.is_file():
         raise _bad(p, "checkpoint not found (or not a regular file)")
     headers = _headers(p)
-    need = {*_ARRAYS, "digest"}
-    if set(headers) != need:
-        missing, extra = sorted(need - set(headers)), sorted(set(headers) - need)
-        raise _bad(p, f"not an SBC checkpoint (missing arrays {missing}, unknown {extra})")
+    if "meta" not in headers:
+        raise _bad(
+            p, f"not an SBC checkpoint (missing arrays ['meta'], unknown {sorted(headers)[:5]})"
+        )
     shape, dtype = headers["meta"]
     if shape != () or dtype.kind != "U" or dtype.itemsize // 4 > _MAX_META_CHARS:
         raise _bad(p, "array 'meta' must hold one JSON text")
     try:
         with np.load(p, allow_pickle=False) as data:
             meta_text = str(data["meta"])
-            digest = str(data["digest"])
             meta = _meta(p, meta_text)
             product, tls, config, episode, train_seconds, timing = meta
-            _check_headers(p, headers, config, tls)
-            arrays = {k: data[k] for k in _ARRAYS}
+            spec = engine_spec(config, tls)
+            need = {*_COMMON, *spec, "digest"}
+            if set(headers) != need:
+                missing, extra = sorted(need - set(headers)), sorted(set(headers) - need)
+                raise _bad(p, f"not an SBC checkpoint (missing arrays {missing}, unknown {extra})")
+            _check_headers(p, headers, spec, config)
+            digest = str(data["digest"])
+            arrays = {k: data[k] for k in (*_COMMON, *spec)}
     except CheckpointError:
         raise
     except Exception as exc:  # noqa: BLE001  (zip, npy and OS errors alike: a bad file)
         raise _bad(p, f"not a readable .npz checkpoint ({type(exc).__name__}: {exc})") from None
     if _digest(arrays) != digest:
         raise _bad(p, "its contents do not match its digest (the file was changed or is corrupt)")
-    tables = _tables(p, arrays, config, tls)
+    engine = engine_from_arrays(config, tls, {k: arrays[k] for k in spec}, lambda w: _bad(p, w))
     rng, stats, curve_raw = arrays["rng"], arrays["stats"], arrays["curve"]
     if (stats < 0).any():
         raise _bad(p, f"array 'stats' must hold {N_STATS} non-negative counters")
     curve = [_curve_point(p, r, config) for r in curve_raw]
     return Learner(
-        product, tls, config, tables, rng.copy(), episode, stats.copy(), train_seconds, curve,
+        product, tls, config, engine, rng.copy(), episode, stats.copy(), train_seconds, curve,
         timing,
     )  # fmt: skip
 
@@ -170,7 +169,7 @@ def _meta(p: Path, text: str) -> tuple[Product, int, LearnerConfig, int, float, 
         tls = validate_tls(meta["tls"], f"{p}: field 'tls'")
         if not isinstance(meta["config"], dict):
             raise _bad(p, "field 'config' must be an object")
-        config = LearnerConfig(**meta["config"])
+        config = LearnerConfig.from_dict(meta["config"])
         episode = meta["episode"]
         train_seconds = meta.get("train_seconds", 0.0)
         timing = None
@@ -182,8 +181,9 @@ def _meta(p: Path, text: str) -> tuple[Product, int, LearnerConfig, int, float, 
     except TypeError as exc:
         raise _bad(p, f"bad metadata ({exc})") from None
     except InputError as exc:
-        raise CheckpointError(str(exc)) from None
-    if type(episode) is not int or not 0 <= episode <= config.resolved_episodes(tls):
+        raise CheckpointError(f"{p}: {exc}") from None
+    limit = config.budget(tls) if config.budget_unit == "episodes" else 1 << 62
+    if type(episode) is not int or not 0 <= episode <= limit:
         raise _bad(p, f"field 'episode': {str(episode)[:30]} is not an episode of this run")
     if type(train_seconds) not in (int, float) or not math.isfinite(train_seconds):
         raise _bad(p, "field 'train_seconds' must be a finite number")
@@ -191,26 +191,32 @@ def _meta(p: Path, text: str) -> tuple[Product, int, LearnerConfig, int, float, 
 
 
 def _check_headers(
-    p: Path, headers: dict[str, tuple[tuple[int, ...], np.dtype]], config: LearnerConfig, tls: int
+    p: Path,
+    headers: dict[str, tuple[tuple[int, ...], np.dtype]],
+    spec: dict[str, tuple[np.dtype, tuple[int | str, ...]]],
+    config: LearnerConfig,
 ) -> None:
-    """Every array's shape and dtype fit the recorded learner (before reading data)."""
-    tables = 1 if config.agents == "single" or config.shared_q else tls
-    actions = tls + 1 if config.agents == "single" else 2
-    k_shape = headers["state_keys"][0]
-    rows = k_shape[1] if len(k_shape) == 2 else -1
-    expected = {
-        "state_keys": ((tables, rows), np.dtype(np.int64)),
-        "q": ((tables, rows, actions), np.dtype(np.float64)),
-        "visits": ((tables, rows, actions), np.dtype(np.int64)),
-        "n_rows": ((tables,), np.dtype(np.int64)),
-        "rng": ((1,), np.dtype(np.uint64)),
-        "stats": ((N_STATS,), np.dtype(np.int64)),
+    """Every array's shape and dtype fit the recorded learner (before reading data):
+    fixed sizes as the engine declares them, and every named size (rows, blocks) the
+    same wherever it appears, and small enough to allocate."""
+    fixed = {
+        "rng": (np.dtype(np.uint64), (1,)),
+        "stats": (np.dtype(np.int64), (N_STATS,)),
     }
-    if rows < 0 or k_shape[0] != tables or rows * tables > 1 << 31:
-        raise _bad(p, f"array 'state_keys' of shape {k_shape} does not fit the recorded learner")
-    for name, (shape, dtype) in expected.items():
+    sizes: dict[str, int] = {}
+    for name, (dtype, dims) in {**spec, **fixed}.items():
         got_shape, got_dtype = headers[name]
-        if got_shape != shape or got_dtype != dtype:
+        ok = got_dtype == dtype and len(got_shape) == len(dims)
+        for want, got in zip(dims, got_shape, strict=False):
+            if not ok:
+                break
+            if isinstance(want, str):
+                ok = sizes.setdefault(want, got) == got and got < 1 << 31
+            else:
+                ok = want == got
+        if ok and int(np.prod(got_shape, dtype=np.int64)) > 1 << 31:
+            ok = False
+        if not ok:
             what = "Q-matrices" if name == "q" else f"array {name!r}"
             raise _bad(p, f"{what} of shape {got_shape} do not fit the recorded learner")
     c_shape, c_dtype = headers["curve"]
@@ -218,33 +224,6 @@ def _check_headers(
         raise _bad(p, "array 'curve' has the wrong shape")
     if c_shape[0] > config.curve_points + 1:
         raise _bad(p, f"array 'curve' has more points than the run records ({c_shape[0]})")
-
-
-def _tables(p: Path, arrays: dict[str, np.ndarray], config: LearnerConfig, tls: int) -> QTables:
-    """Rebuild the Q-matrices and their DS, checked so that the kernels can trust them."""
-    keys, q, visits, n_rows = arrays["state_keys"], arrays["q"], arrays["visits"], arrays["n_rows"]
-    rows = keys.shape[1]
-    if not np.isfinite(q).all() or (visits < 0).any():
-        raise _bad(p, "Q-matrices must have finite values and non-negative update counts")
-    if (n_rows < 0).any() or (n_rows > rows).any() or (rows and n_rows.max() != rows):
-        raise _bad(p, "the DS (state keys) and the explored-state counts disagree")
-    cap = INITIAL_ROWS
-    while cap < rows + 1:
-        cap *= 2
-    actions = q.shape[2]
-    tables = QTables(keys.shape[0], actions, row_capacity=cap)
-    for t in range(keys.shape[0]):
-        n = int(n_rows[t])
-        used = keys[t, :n]
-        if (used < 0).any() or (keys[t, n:] != -1).any() or len(np.unique(used)) != n:
-            raise _bad(p, f"the DS of Q-matrix {t} holds invalid or duplicate state keys")
-        if q[t, n:].any() or visits[t, n:].any():
-            raise _bad(p, f"Q-matrix {t} has values beyond its explored states")
-        for key in used:
-            get_row(tables.keys, tables.rows, tables.n_rows, t, np.int64(key), tables.shift)
-    tables.q[:, :rows] = q
-    tables.visits[:, :rows] = visits
-    return tables
 
 
 def _curve_point(p: Path, r: np.ndarray, config: LearnerConfig) -> CurvePoint:

@@ -9,17 +9,29 @@ from typing import Any, Literal
 from learning.model import DEFAULT_MAX_CYCLES, FORBIDDEN_REWARD
 from sbc.errors import ConfigError
 
-#: Default episodes per learner, chosen so that the defaults meet the acceptance bars
-#: (measured by benchmarks/bench_learning.py; see README).
+#: Default episodes of the paper's learners (preset "paper"; benchmarks/bench_learning.py).
 DEFAULT_EPISODES = {"single": {1: 100_000, 2: 300_000, 3: 1_000_000}, "multi": 60_000}
+#: Default budgets of the default learners (preset "sbc"), in environment steps: the
+#: one agent plans on its model after every step, so it needs far fewer; c agents pass
+#: a step down the belt one decision at a time, so the budget falls with c beyond 3.
+#: Chosen on seeds 101-103 of the problem suite (benchmarks/suite.py), never on 1-10.
+DEFAULT_STEPS = {"single": 10_000_000, "multi": 300_000_000}
 #: Who learns from a step where no agent proposed Pick&Place (the kernel's codes).
 NONE_STEP_CODES = {"all": 0, "nobody": 1, "last": 2, "random": 3}
 NoneStep = Literal["nobody", "all", "last", "random"]
 TieBreak = Literal["pick", "none"]
 Objective = Literal["cycles", "time"]
 Arbiter = Literal["index", "value"]
-#: The management's arbitration codes of the kernel (learning.kernel.ARB_*).
+Management = Literal["defer", "index", "value"]
+Preset = Literal["sbc", "paper"]
+#: The management's arbitration codes of the paper's kernel (learning.kernel.ARB_*).
 ARBITER_CODES = {"index": 0, "value": 1}
+#: Fields only the paper's learners use (preset "paper"), with their defaults.
+PAPER_ONLY = {"shared_q": False, "alpha": 0.5, "alpha_end": None, "alpha_decay_start": 0.5,
+              "gamma": 0.95, "none_step": "nobody", "tie_break": "pick"}  # fmt: skip
+#: Fields only the default learners use (preset "sbc"), with their defaults.
+SBC_ONLY = {"steps": None, "bonus": 10.0, "evidence_z": None, "rate_exponent": 0.7,
+            "min_tries": 8}  # fmt: skip
 
 #: Single agent beyond the table above: a state space (n + 1) times larger per TL.
 _SINGLE_BEYOND = 3_000_000
@@ -27,23 +39,36 @@ _SINGLE_BEYOND = 3_000_000
 
 @dataclass(frozen=True)
 class LearnerConfig:
-    """Hyper-parameters of Q-learning (formula (3)) and its exploration schedule.
+    """Every hyper-parameter of a learning run, of both presets.
+
+    ``preset="sbc"`` (default): the learners that reach the optimum -- one agent that
+    plans on the model it learns (:mod:`learning.dyna`), or c agents that learn when to
+    let a part pass (:mod:`learning.deferral`); both minimise the expected cycles (or
+    seconds) themselves. ``preset="paper"``: the paper's Q-learning (formula (3), reward
+    1 on completion discounted by ``gamma``) with its management (``management`` index
+    or value), kept to reproduce the paper's figures; its hyper-parameters are the
+    fields marked *paper* below (:data:`PAPER_ONLY`), those marked *sbc* belong to the
+    default learners (:data:`SBC_ONLY`); setting one for the other preset is refused.
 
     Attributes:
         agents: ``"single"`` (one agent, full state) or ``"multi"`` (c agents + management).
-        shared_q: Multi-agent only: the identical agents share one Q-matrix.
-        episodes: Training episodes; None picks ``DEFAULT_EPISODES[agents]`` scaled by c.
-        alpha: Learning rate of formula (3), constant until ``alpha_decay_start``.
+        shared_q: *paper*, multi-agent: the identical agents share one Q-matrix.
+        episodes: Training episodes; None: the preset's default (*paper*:
+            ``DEFAULT_EPISODES``; *sbc*: the budget is ``steps``). An explicit number
+            also sets the budget of the default learners.
+        alpha: *paper*: learning rate of formula (3), constant until ``alpha_decay_start``.
         alpha_end: Learning rate at the last episode, reached by a linear decay from
             ``alpha_decay_start`` on; None means ``alpha / 10``. Averaging the noisy
             targets at the end stops a constant rate from leaving the greedy strategy on a
             coin toss between near-equal actions (README, "Learning rate").
         alpha_decay_start: Fraction of the episodes after which the learning rate decays
             (1 keeps ``alpha`` constant).
-        gamma: Discount factor.
-        epsilon_start: Exploration rate at episode 0 (epsilon-greedy).
-        epsilon_end: Exploration rate after the decay.
-        exploration_fraction: Fraction of the episodes over which epsilon decays linearly.
+        gamma: *paper*: discount factor.
+        epsilon_start: Exploration rate at the start (epsilon-greedy; the paper's
+            learners and the c agents of preset sbc).
+        epsilon_end: Exploration rate after the decay; None: 0.02 (paper), 0.05 (sbc).
+        exploration_fraction: Fraction of the run over which epsilon decays linearly;
+            None: 0.1 (paper), 0.3 (sbc).
         max_cycles: Cycle cap that truncates an episode.
         forbidden_reward: Finite stand-in for the paper's -inf (explicit terminal update).
         seed: The one seed every random draw of training derives from.
@@ -64,12 +89,23 @@ class LearnerConfig:
             seconds per module on the time-aware model of a cell layout (a semi-MDP,
             :mod:`sbc.smdp`); every step's target is discounted by ``gamma`` to the power
             of its duration in belt cycles, so ``gamma`` keeps its meaning per belt cycle.
-        management: Multi-agent: how the management chooses among several Pick&Place
-            proposals. ``"index"``: the highest TL wins (the paper); ``"value"``: the
-            proposal with the highest Q(Pick&Place) wins (ties to the higher TL). None
-            (default) means ``"index"`` for the cycles objective and ``"value"`` for
-            the time objective (see :attr:`arbiter` and README, "Production-aware
-            control": the index rule cannot express "take the nearer copy of a part").
+        management: Multi-agent: ``"defer"`` (*sbc*, its default): the highest TL is
+            asked first and an agent may let its part pass to the lower TLs.
+            ``"index"`` (*paper*): the highest proposing TL wins (the paper);
+            ``"value"`` (*paper*): the proposal with the highest Q(Pick&Place) wins.
+            None: ``"defer"`` for preset sbc; for preset paper ``"index"`` with the
+            cycles objective and ``"value"`` with the time objective (:attr:`arbiter`).
+        preset: ``"sbc"`` (default) or ``"paper"`` (see above).
+        steps: *sbc*: training budget in environment steps; None:
+            ``DEFAULT_STEPS`` (for c agents divided by c / 3 beyond three TLs).
+        bonus: *sbc*, one agent: exploration bonus ``bonus / sqrt(tries)`` in units of
+            a None's cost (one cycle, or one belt cycle of seconds).
+        evidence_z: *sbc*: how many standard errors an action must be better by to
+            replace the management's preferred one (:mod:`learning.costs`); None: 2
+            (one agent, cycles), 1 (one agent, time), 0.5 (c agents).
+        rate_exponent: *sbc*, c agents: each estimate is a running mean with step size
+            ``tries ** -rate_exponent``.
+        min_tries: *sbc*, one agent: an estimate from fewer tries is no evidence.
     """
 
     agents: Literal["single", "multi"] = "single"
@@ -80,8 +116,8 @@ class LearnerConfig:
     alpha_decay_start: float = 0.5
     gamma: float = 0.95
     epsilon_start: float = 1.0
-    epsilon_end: float = 0.02
-    exploration_fraction: float = 0.1
+    epsilon_end: float | None = None
+    exploration_fraction: float | None = None
     max_cycles: int = DEFAULT_MAX_CYCLES
     forbidden_reward: float = FORBIDDEN_REWARD
     seed: int = 1
@@ -91,11 +127,46 @@ class LearnerConfig:
     eval_seed: int = 12345
     curve_points: int = 12
     objective: Objective = "cycles"
-    management: Arbiter | None = None
+    management: Management | None = None
+    preset: Preset = "sbc"
+    steps: int | None = None
+    bonus: float = 10.0
+    evidence_z: float | None = None
+    rate_exponent: float = 0.7
+    min_tries: int = 8
 
     def __post_init__(self) -> None:
         if self.agents not in ("single", "multi"):
             raise ConfigError(f"agents: expected 'single' or 'multi', got {self.agents!r}")
+        if self.preset not in ("sbc", "paper"):
+            raise ConfigError(f"preset: expected 'sbc' or 'paper', got {self.preset!r}")
+        own, other = (SBC_ONLY, PAPER_ONLY) if self.preset == "sbc" else (PAPER_ONLY, SBC_ONLY)
+        for name, default in other.items():
+            if getattr(self, name) != default:
+                raise ConfigError(
+                    f"{name}: only for preset {'paper' if self.preset == 'sbc' else 'sbc'!r} "
+                    f"(this run uses preset {self.preset!r})"
+                )
+        if self.preset == "sbc" and self.management in ("index", "value"):
+            raise ConfigError(
+                f"management {self.management!r}: the paper's scheme; it needs preset 'paper'"
+            )
+        if self.preset == "paper" and self.management == "defer":
+            raise ConfigError("management 'defer': only for preset 'sbc'")
+        if self.steps is not None and (type(self.steps) is not int or self.steps < 1):
+            raise ConfigError(f"steps: expected a positive integer, got {self.steps!r}")
+        if self.steps is not None and self.episodes is not None:
+            raise ConfigError("steps and episodes: give one budget, not both")
+        for name in ("bonus", "rate_exponent") + (
+            ("evidence_z",) if self.evidence_z is not None else ()
+        ):
+            v = getattr(self, name)
+            if type(v) not in (int, float) or not math.isfinite(v) or v < 0:
+                raise ConfigError(f"{name}: expected a finite number >= 0, got {v!r}")
+        if not 0 < self.rate_exponent <= 1:
+            raise ConfigError(f"rate_exponent: expected 0 < value <= 1, got {self.rate_exponent!r}")
+        if type(self.min_tries) is not int or self.min_tries < 1:
+            raise ConfigError(f"min_tries: expected a positive integer, got {self.min_tries!r}")
         if self.shared_q and self.agents != "multi":
             raise ConfigError("shared_q: only meaningful with agents = 'multi'")
         if self.episodes is not None and (type(self.episodes) is not int or self.episodes < 1):
@@ -104,7 +175,7 @@ class LearnerConfig:
             v = getattr(self, name)
             if type(v) is not int or v < 0:
                 raise ConfigError(f"{name}: expected a non-negative integer, got {v!r}")
-        for name in ("alpha", "gamma", "epsilon_start", "epsilon_end", "exploration_fraction",
+        for name in ("alpha", "gamma", "epsilon_start", "epsilon_final", "decay_fraction",
                      "forbidden_reward", "alpha_decay_start"):  # fmt: skip
             v = getattr(self, name)
             if type(v) not in (int, float) or not math.isfinite(v):
@@ -117,19 +188,21 @@ class LearnerConfig:
             "alpha": 0 < self.alpha <= 1,
             "gamma": 0 < self.gamma <= 1,
             "epsilon_start": 0 <= self.epsilon_start <= 1,
-            "epsilon_end": 0 <= self.epsilon_end <= self.epsilon_start,
-            "exploration_fraction": 0 <= self.exploration_fraction <= 1,
+            "epsilon_end": 0 <= self.epsilon_final <= self.epsilon_start,
+            "exploration_fraction": 0 <= self.decay_fraction <= 1,
             "alpha_decay_start": 0 <= self.alpha_decay_start <= 1,
             "forbidden_reward": self.forbidden_reward < 0,
         }
         for name, ok in checks.items():
             if not ok:
-                raise ConfigError(f"{name}: value {getattr(self, name)!r} is out of range")
+                value = {"epsilon_end": self.epsilon_final,
+                         "exploration_fraction": self.decay_fraction}.get(name, getattr(self, name))  # fmt: skip
+                raise ConfigError(f"{name}: value {value!r} is out of range")
         if self.management is not None and self.agents != "multi":
             raise ConfigError("management: only meaningful with agents = 'multi'")
         for name, allowed in (("none_step", NONE_STEP_CODES), ("tie_break", ("pick", "none")),
                               ("objective", ("cycles", "time")),
-                              ("management", (None, *ARBITER_CODES))):  # fmt: skip
+                              ("management", (None, "defer", *ARBITER_CODES))):  # fmt: skip
             if getattr(self, name) not in allowed:
                 raise ConfigError(
                     f"{name}: expected one of {', '.join(map(repr, allowed))}, "
@@ -141,7 +214,7 @@ class LearnerConfig:
                 raise ConfigError(f"{name}: expected a positive integer, got {v!r}")
 
     def resolved_episodes(self, tls: int) -> int:
-        """The episodes to train: explicit, or the default for this learner and c."""
+        """The episodes to train: explicit, or the paper's default for this learner and c."""
         if self.episodes is not None:
             return self.episodes
         if self.agents == "multi":
@@ -149,10 +222,51 @@ class LearnerConfig:
         return int(DEFAULT_EPISODES["single"].get(tls, _SINGLE_BEYOND))
 
     @property
+    def budget_unit(self) -> Literal["episodes", "steps"]:
+        """What the budget counts: the paper's learners and an explicit ``episodes``
+        count episodes, the default learners environment steps."""
+        return "episodes" if self.preset == "paper" or self.episodes is not None else "steps"
+
+    def budget(self, tls: int) -> int:
+        """The run's budget in :attr:`budget_unit`."""
+        if self.budget_unit == "episodes":
+            return self.resolved_episodes(tls)
+        if self.steps is not None:
+            return self.steps
+        if self.agents == "multi":
+            return int(DEFAULT_STEPS["multi"] // max(3, tls))
+        return int(DEFAULT_STEPS["single"])
+
+    @property
+    def epsilon_final(self) -> float:
+        """``epsilon_end`` or the preset's default."""
+        if self.epsilon_end is not None:
+            return self.epsilon_end
+        return 0.02 if self.preset == "paper" else 0.05
+
+    @property
+    def decay_fraction(self) -> float:
+        """``exploration_fraction`` or the preset's default."""
+        if self.exploration_fraction is not None:
+            return self.exploration_fraction
+        return 0.1 if self.preset == "paper" else 0.3
+
+    @property
+    def z(self) -> float:
+        """``evidence_z`` or the default learner's (see the attribute)."""
+        if self.evidence_z is not None:
+            return float(self.evidence_z)
+        if self.agents == "multi":
+            return 0.5
+        return 1.0 if self.objective == "time" else 2.0
+
+    @property
     def arbiter(self) -> str:
-        """The management's arbitration in effect (``management`` or its default)."""
+        """The management in effect (``management`` or its default)."""
         if self.management is not None:
             return self.management
+        if self.preset == "sbc":
+            return "defer"
         return "value" if self.objective == "time" else "index"
 
     @property
@@ -161,13 +275,36 @@ class LearnerConfig:
         return self.alpha / 10 if self.alpha_end is None else self.alpha_end
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready form (recorded in control-model files).
+        """JSON-ready form (recorded in control-model files and checkpoints).
 
-        The paper's defaults of the fields added for the time objective (``objective``
-        cycles, ``management`` None) are left out, so that a control model of the
-        paper's model is byte for byte the file it was before they existed.
+        Preset paper: the paper's fields with every default resolved, and without the
+        fields added since (``objective`` cycles and ``management`` None left out too),
+        so that a control model of the paper's learner is byte for byte the file it was
+        before they existed. Preset sbc: the fields its learners use.
         """
         d = asdict(self)
-        if self.objective == "cycles" and self.management is None:
-            del d["objective"], d["management"]
+        d["epsilon_end"], d["exploration_fraction"] = self.epsilon_final, self.decay_fraction
+        if self.preset == "paper":
+            for name in (*SBC_ONLY, "preset"):
+                del d[name]
+            if self.objective == "cycles" and self.management is None:
+                del d["objective"], d["management"]
+            return d
+        for name in PAPER_ONLY:
+            del d[name]
         return d
+
+    @staticmethod
+    def from_dict(data: dict[str, Any]) -> LearnerConfig:
+        """Inverse of :meth:`to_dict` (a record without ``preset`` is the paper's).
+
+        Raises:
+            ConfigError: for unknown fields or invalid values.
+        """
+        fields = dict(data)
+        fields.setdefault("preset", "paper")
+        known = set(LearnerConfig.__dataclass_fields__)
+        unknown = sorted(set(fields) - known)
+        if unknown:
+            raise ConfigError(f"learner config: unknown field {unknown[0]!r}")
+        return LearnerConfig(**fields)

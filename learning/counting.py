@@ -36,3 +36,13 @@ def count_states(product: Product, tls: int, rules: bool = True) -> int:
 def count_agent_states(product: Product, rules: bool = True) -> int:
     """States one agent of the multi-agent learner can see (one TL), whatever c is."""
     return count_states(product, 1, rules)
+
+
+def deferral_agent_states(product: Product, tls: int) -> list[int]:
+    """States each of c deferral agents can see (``[a, tl_i, U_i]``; agent 1 sees the
+    paper's ``F (n+1)``), from :func:`learning.deferral.per_agent_states`."""
+    from learning.deferral import per_agent_states
+    from sbc.mdp import feasible_masks
+
+    masks = list(feasible_masks(product))
+    return [per_agent_states(masks, product.n_parts, i) for i in range(1, tls + 1)]

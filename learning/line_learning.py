@@ -99,6 +99,8 @@ def train_on_line(
     """
     if config.objective != "time":
         raise ConfigError("learning on the line: the objective is seconds (objective 'time')")
+    if config.preset != "paper":
+        raise ConfigError("learning on the line: the paper's Q-learning (preset 'paper')")
     episodes = config.episodes
     if episodes is None:
         raise ConfigError("learning on the line: give the episodes (modules) to train")
@@ -107,7 +109,7 @@ def train_on_line(
     tab = _Tables(env, multi, config.shared_q)
     rng = np.random.default_rng(np.random.SeedSequence(config.seed).spawn(2)[1])
     cycle = float(env.timing.belt.cycle_s)
-    eps_episodes = config.exploration_fraction * episodes
+    eps_episodes = config.decay_fraction * episodes
     a_start = config.alpha_decay_start * episodes
     a_len = (1.0 - config.alpha_decay_start) * episodes
     steps, simulated = 0, 0.0
@@ -116,7 +118,7 @@ def train_on_line(
     for ep in range(episodes):
         if ep:
             obs, _ = env.reset()
-        eps = _schedule(ep, config.epsilon_start, config.epsilon_end, eps_episodes)
+        eps = _schedule(ep, config.epsilon_start, config.epsilon_final, eps_episodes)
         alpha = (
             config.alpha
             if ep < a_start

@@ -34,6 +34,12 @@ def agent_policies(learner: Learner):  # noqa: ANN201
     return [make(i + 1) for i in range(learner.tls)]
 
 
+def _defers(learner: Learner) -> bool:
+    """c agents of the default learner: their states are not the paper's ``[a, tl_i]``,
+    so the file keeps the overall strategy only (and their state counts)."""
+    return learner.config.arbiter == "defer"
+
+
 def learner_record(learner: Learner) -> dict[str, Any]:
     """What a control model records about how it was learned."""
     cfg = learner.config.to_dict()
@@ -44,6 +50,8 @@ def learner_record(learner: Learner) -> dict[str, Any]:
         "steps": int(learner.stats[ST_STEPS]),
         "explored_states": learner.explored_states,
     }  # no wall-clock figures: the same seed must give the same file
+    if learner.config.preset != "paper":
+        rec["budget"] = {"unit": learner.unit, "total": learner.budget}
     return rec
 
 
@@ -62,6 +70,6 @@ def control_model_from_learner(
         table=table,
         seed=learner.config.seed if seed is None else seed,
         learner=learner_record(learner),
-        agent_policies=agent_policies(learner) if learner.multi else None,
+        agent_policies=agent_policies(learner) if learner.multi and not _defers(learner) else None,
         metadata=metadata,
     )

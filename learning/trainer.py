@@ -1,4 +1,4 @@
-"""Single- and multi-agent Q-learning: one visible training loop over compiled batches."""
+"""The learner: one visible training loop over compiled batches, for every engine."""
 
 from __future__ import annotations
 
@@ -10,8 +10,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from learning import kernel as K
-from learning.config import ARBITER_CODES, NONE_STEP_CODES, LearnerConfig
-from learning.exact import ExactEvaluation, evaluate_actions, policy_actions
+from learning.config import LearnerConfig
+from learning.engines import Engine, PaperEngine, create_engine
+from learning.exact import ExactEvaluation, evaluate_actions
 from learning.qtable import QTables
 from learning.seeding import EVAL, TRAIN, kernel_rng
 from learning.time_exact import TimedEvaluation, evaluate_timed
@@ -97,17 +98,19 @@ class CurvePoint:
 
 @dataclass
 class Learner:
-    """A Q-learner (one agent or c agents with management) for one product and belt.
+    """A learner (one agent, or c agents with management) for one product and belt.
 
-    Create with :meth:`create`; :meth:`train` runs (more) episodes; :meth:`action`
-    gives the derived overall strategy's action for a full state. With the time
-    objective, ``timing`` is the cell's belt clock and task times.
+    Create with :meth:`create`; :meth:`train` runs (more) of its budget; :meth:`action`
+    gives the derived overall strategy's action for a full state. Which learner runs is
+    the config's (:class:`learning.config.LearnerConfig`: preset, agents, management;
+    :mod:`learning.engines`). With the time objective, ``timing`` is the cell's belt
+    clock and task times.
     """
 
     product: Product
     tls: int
     config: LearnerConfig
-    tables: QTables
+    engine: Engine
     rng: np.ndarray
     episode: int = 0
     stats: np.ndarray = field(default_factory=lambda: np.zeros(K.N_STATS, dtype=np.int64))
@@ -119,7 +122,7 @@ class Learner:
     def create(
         product: Product, tls: int, config: LearnerConfig, timing: CellTiming | None = None
     ) -> Learner:
-        """A fresh learner with empty Q-matrices and DS, seeded from ``config.seed``.
+        """A fresh learner with empty tables, seeded from ``config.seed``.
 
         Raises:
             ConfigError: if the time objective has no ``timing`` (or one for another
@@ -127,11 +130,8 @@ class Learner:
         """
         validate_tls(tls)
         check_timing(product, tls, config, timing)
-        if config.agents == "single":
-            tables = QTables(1, tls + 1)
-        else:
-            tables = QTables(1 if config.shared_q else tls, 2)
-        return Learner(product, tls, config, tables, kernel_rng(config.seed, TRAIN), timing=timing)
+        engine = create_engine(config, tls)
+        return Learner(product, tls, config, engine, kernel_rng(config.seed, TRAIN), timing=timing)
 
     # -- derived constants ------------------------------------------------------------
     @property
@@ -152,8 +152,31 @@ class Learner:
         return self.config.agents == "multi"
 
     @property
+    def tables(self) -> QTables:
+        """The Q-matrices and DS of the paper's learners (preset paper)."""
+        if not isinstance(self.engine, PaperEngine):
+            raise ConfigError("tables: only the paper's learners (preset 'paper') have Q-matrices")
+        return self.engine.tables
+
+    @property
+    def budget(self) -> int:
+        """The run's budget in :attr:`unit` (``LearnerConfig.budget``)."""
+        return self.config.budget(self.tls)
+
+    @property
+    def unit(self) -> str:
+        """``"episodes"`` or ``"steps"``: what the budget counts."""
+        return self.config.budget_unit
+
+    @property
+    def done(self) -> int:
+        """How much of the budget has run, in :attr:`unit`."""
+        return self.episode if self.unit == "episodes" else int(self.stats[K.ST_STEPS])
+
+    @property
     def total_episodes(self) -> int:
-        return self.config.resolved_episodes(self.tls)
+        """The budget, in its unit (the name predates step budgets)."""
+        return self.budget
 
     @property
     def curve_points(self) -> int:
@@ -165,11 +188,11 @@ class Learner:
             return 0
         return min(self.config.curve_points, max(2, CURVE_WORK // size))
 
-    def curve_episodes(self) -> frozenset[int]:
-        """Where the learning curve is evaluated: :attr:`curve_points` episodes spaced
-        geometrically from 1/200 of the run to its end (early learning is fast, so a
-        linear spacing would show nothing of it)."""
-        total, points = self.total_episodes, self.curve_points
+    def curve_marks(self) -> frozenset[int]:
+        """Where the learning curve is evaluated (in :attr:`unit`): :attr:`curve_points`
+        marks spaced geometrically from 1/200 of the run to its end (early learning is
+        fast, so a linear spacing would show nothing of it)."""
+        total, points = self.budget, self.curve_points
         if points < 1:
             return frozenset()
         if points == 1:
@@ -180,81 +203,65 @@ class Learner:
             {max(1, min(total, round(first * ratio**k))) for k in range(points)} | {total}
         )
 
+    curve_episodes = curve_marks
+
     @property
     def explored_states(self) -> list[int]:
-        """Explored states per Q-matrix (one entry for a single agent or a shared Q)."""
-        return [int(x) for x in self.tables.n_rows]
+        """Explored states per table (one entry for a single agent or a shared Q)."""
+        return self.engine.explored_states()
 
     # -- training -----------------------------------------------------------------------
-    def _time_tables(self) -> tuple[bool, np.ndarray, np.ndarray]:
-        """``(timed, disc, shifts)`` of the kernel's :class:`~learning.kernel.Run`."""
+    def discount_tables(self) -> tuple[bool, np.ndarray, np.ndarray]:
+        """``(timed, disc, shifts)`` of the paper's kernel (:class:`learning.kernel.Run`)."""
         if self.timing is None:
             return (False, *K.untimed_tables(self.n_parts, self.tls))
         seconds, shifts = self.timing.tables()
         cycles = seconds / float(self.timing.belt.cycle_s)
         return True, self.config.gamma**cycles, shifts
 
-    def _run_batch(self, ep_end: int) -> None:
-        cfg = self.config
-        timed, disc, shifts = self._time_tables()
-        run = K.make_run(
-            prereq=self.prereq, n=self.n_parts, c=self.tls, bits=self.bits,
-            ep_start=self.episode, ep_end=ep_end, alpha_start=cfg.alpha,
-            alpha_end=cfg.final_alpha, gamma=cfg.gamma, eps_start=cfg.epsilon_start,
-            eps_end=cfg.epsilon_end, decay_episodes=cfg.exploration_fraction * self.total_episodes,
-            alpha_decay_start=cfg.alpha_decay_start * self.total_episodes,
-            alpha_decay_episodes=(1.0 - cfg.alpha_decay_start) * self.total_episodes,
-            max_cycles=cfg.max_cycles, forbidden_reward=cfg.forbidden_reward,
-            none_learns=NONE_STEP_CODES[cfg.none_step], shared=cfg.shared_q,
-            timed=timed, disc=disc, shifts=shifts, arbiter=ARBITER_CODES[cfg.arbiter],
-        )  # fmt: skip
-        train = K.train_multi if self.multi else K.train_single
-        while self.episode < ep_end:
-            t = self.tables
-            done = train(
-                run._replace(ep_start=self.episode), self.rng, t.keys, t.rows, t.n_rows, t.q,
-                t.visits, t.shift, self.stats,
-            )  # fmt: skip
-            self.episode = int(done)
-            if self.episode < ep_end:
-                self.tables.grow()
-
     def train(
         self,
-        episodes: int | None = None,
+        until: int | None = None,
         progress: Callable[[int], None] | None = None,
         stop: Callable[[Learner], bool] | None = None,
         checkpoint_every: int | None = None,
         on_checkpoint: Callable[[Learner], None] | None = None,
+        episodes: int | None = None,
     ) -> None:
-        """Train until ``episodes`` (default: the config's total) have been run.
+        """Train until ``until`` (default: the whole budget) of the budget has run.
 
-        The learning curve is recorded at :meth:`curve_episodes`. Batches end there and
-        at multiples of ``checkpoint_every``; the draws do not depend on where batches
-        end, so a run checkpointed and resumed makes exactly the same draws as an
-        uninterrupted one.
+        The learning curve is recorded at :meth:`curve_marks`. Batches end there and at
+        multiples of ``checkpoint_every``; the draws do not depend on where batches end
+        (a batch ends at the first episode boundary at or after its mark), so a run
+        checkpointed and resumed makes exactly the same draws as an uninterrupted one.
 
         Args:
-            episodes: Episode count to reach (absolute, so that a resumed run continues).
-            progress: Called with the number of episodes just completed.
+            until: Budget count to reach, in :attr:`unit` (absolute, so that a resumed
+                run continues).
+            progress: Called with the budget just used (in :attr:`unit`).
             stop: Called after every batch; training ends early when it returns True.
-            checkpoint_every: Call ``on_checkpoint`` every this many episodes.
+            checkpoint_every: Call ``on_checkpoint`` every this much of the budget.
             on_checkpoint: Receives the learner at each checkpoint boundary.
+            episodes: The former name of ``until`` (episode budgets only).
         """
-        target = self.total_episodes if episodes is None else episodes
-        marks = self.curve_episodes()
+        if episodes is not None:
+            if self.unit != "episodes":
+                raise ConfigError("train(episodes=...): this learner's budget counts steps")
+            until = episodes
+        target = self.budget if until is None else until
+        marks = self.curve_marks()
         every = checkpoint_every or 0
-        while self.episode < target:
-            nxt = min([target, *(e for e in marks if e > self.episode)])
+        while self.done < target:
+            nxt = min([target, *(e for e in marks if e > self.done)])
             if every:
-                nxt = min(nxt, (self.episode // every + 1) * every)
-            before = self.episode
+                nxt = min(nxt, (self.done // every + 1) * every)
+            before = self.done
             t0 = time.perf_counter()
-            self._run_batch(nxt)
+            self.engine.run(self, nxt)
             self.train_seconds += time.perf_counter() - t0
             if progress is not None:
-                progress(self.episode - before)
-            if self.episode in marks:
+                progress(self.done - before)
+            if any(before < e <= self.done for e in marks):
                 self.curve.append(
                     CurvePoint(
                         self.episode,
@@ -263,22 +270,29 @@ class Learner:
                         self.evaluate_exact(detail=False),
                     )  # fmt: skip
                 )
-            if on_checkpoint is not None and every and self.episode % every == 0:
+            if on_checkpoint is not None and every and self.done // every > before // every:
                 on_checkpoint(self)
             if stop is not None and stop(self):
                 break
 
     # -- the derived strategy -----------------------------------------------------------
     def policy(self) -> K.Policy:
-        """The kernel's view of the derived overall strategy."""
-        mode = K.MODE_MULTI if self.multi else K.MODE_SINGLE
-        tie_pick = self.multi and self.config.tie_break == "pick"
-        arbiter = ARBITER_CODES[self.config.arbiter] if self.multi else 0
-        return self.tables.policy(mode, self.config.shared_q, tie_pick, arbiter)
+        """The kernel's view of the derived strategy: the paper's learners read their
+        Q-matrices; the default learners' strategy is tabulated over every state."""
+        if isinstance(self.engine, PaperEngine):
+            return self.engine.policy(self)
+        from learning.evaluation import table_arrays
+
+        space = state_space(self.product, self.tls)
+        actions = self.dense_actions()
+        keep = space.masks[np.arange(space.size) // space.belts] != self.product.full_mask
+        idx = np.flatnonzero(keep)
+        table = dict(zip(space.states(idx), actions[idx].tolist(), strict=True))
+        return table_arrays(table, self.n_parts).policy(K.MODE_TABLE)
 
     def dense_actions(self) -> np.ndarray:
         """The derived strategy's action in every state of :func:`sbc.mdp.state_space`."""
-        return policy_actions(state_space(self.product, self.tls), self.policy())
+        return self.engine.dense_actions(self, state_space(self.product, self.tls))
 
     def evaluate_exact(self, detail: bool = True) -> ExactEvaluation | TimedEvaluation:
         """Exact figures of the derived strategy (policy evaluation, no sampling): on
@@ -304,14 +318,16 @@ class Learner:
         return Evaluation.from_stats(stats)
 
     def action(self, mask: int, tl_parts: tuple[int, ...] | list[int]) -> int:
-        """The derived overall strategy's action (the management rule for c agents)."""
+        """The derived overall strategy's action in a full state."""
         tls = np.asarray(tl_parts, dtype=np.int64)
-        return int(K.policy_action(self.policy(), mask, tls, self.n_parts, self.bits))
+        return self.engine.action(self, mask, tls)
 
     def agent_action(self, agent: int, mask: int, part: int) -> int:
-        """Agent ``agent``'s (1-based) greedy action on its reduced state (multi only)."""
+        """Agent ``agent``'s (1-based) greedy action on its reduced state (the paper's
+        c agents only)."""
+        pol = self.policy()
         table = 0 if self.config.shared_q else agent - 1
-        return int(K.agent_proposal(self.policy(), table, mask, part, self.n_parts))
+        return int(K.agent_proposal(pol, table, mask, part, self.n_parts))
 
 
 def check_timing(

@@ -203,6 +203,7 @@ def budget(grid: StudyGrid, learner: str, feasible: int, n: int, c: int) -> int:
 def learner_config(grid: StudyGrid, learner: str, seed: int, episodes: int) -> dict[str, Any]:
     """Keyword arguments of :class:`learning.config.LearnerConfig` for one trial."""
     return {
+        "preset": "paper",
         "agents": "single" if learner == "single" else "multi",
         "shared_q": learner == "multi-shared",
         "episodes": episodes,

@@ -163,14 +163,20 @@ def exact_record(ev: ExactEvaluation) -> dict[str, Any]:
     }
 
 
-def progress_bar(total: int, desc: str):  # noqa: ANN201
+def progress_bar(total: int, desc: str, unit: str = "ep"):  # noqa: ANN201
     """A tqdm bar on stderr (hidden when stderr is not a terminal)."""
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, unit="ep", unit_scale=True, disable=None, leave=False)
+    return tqdm(total=total, desc=desc, unit=unit, unit_scale=True, disable=None, leave=False)
 
 
 _announced = False
+
+
+def _default_kernels() -> tuple[Any, ...]:
+    from learning import deferral, dyna
+
+    return (dyna.train_dyna, deferral.train_deferral)
 
 
 def announce_compilation(use: str = "learning") -> None:
@@ -184,7 +190,7 @@ def announce_compilation(use: str = "learning") -> None:
     from learning import kernel as K
 
     kernels = {
-        "learning": (K.train_single, K.train_multi),
+        "learning": (K.train_single, K.train_multi, *_default_kernels()),
         "exact": (exact.dense_policy, exact._iterate),
         "sampled": (K.evaluate,),
     }[use]

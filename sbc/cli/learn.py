@@ -40,15 +40,27 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_product_args(p)
     add_time_args(p)
     p.add_argument("--agents", choices=["single", "multi"], help="learner (default single)")
-    p.add_argument("--shared-q", action="store_true", help="multi: agents share one Q-matrix")
     p.add_argument(
-        "--episodes", type=int, help="training episodes (default depends on learner and c)"
+        "--preset",
+        choices=["sbc", "paper"],
+        help="sbc (default): the learners that reach the optimum (one agent planning on "
+        "its learned model; c agents that learn when to let a part pass); paper: the "
+        "paper's Q-learning, management and hyper-parameters",
+    )
+    p.add_argument(
+        "--shared-q", action="store_true", help="paper, multi: agents share one Q-matrix"
+    )
+    p.add_argument(
+        "--episodes", type=int, help="training budget in episodes (default: the preset's)"
+    )
+    p.add_argument(
+        "--steps", type=int, help="sbc: training budget in environment steps (default depends on c)"
     )
     p.add_argument("--seed", type=int, help="the one seed of the run (default 1)")
     p.add_argument("--out", default="cm.json", help="control-model file to write (default cm.json)")
     p.add_argument("--curve", help="learning-curve PNG (default: next to --out, .png)")
-    p.add_argument("--alpha", type=float, help="learning rate")
-    p.add_argument("--gamma", type=float, help="discount factor")
+    p.add_argument("--alpha", type=float, help="paper: learning rate")
+    p.add_argument("--gamma", type=float, help="paper: discount factor")
     p.add_argument("--epsilon-end", type=float, help="final exploration rate")
     p.add_argument(
         "--exploration-fraction", type=float, help="fraction of episodes of epsilon decay"
@@ -57,19 +69,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--none-step",
         choices=["nobody", "all", "last", "random"],
-        help="multi: who learns when no agent proposed Pick&Place (default nobody, the paper's)",
+        help="paper, multi: who learns when no agent proposed Pick&Place (default nobody)",
     )
     p.add_argument(
         "--tie-break",
         choices=["pick", "none"],
-        help="multi: an agent's proposal when its Q-values tie (default pick)",
+        help="paper, multi: an agent's proposal when its Q-values tie (default pick)",
     )
     p.add_argument(
         "--management",
-        choices=["index", "value"],
-        help="multi: among several Pick&Place proposals the highest TL wins (index, the "
-        "paper's; default for --objective cycles) or the highest Q-value (value; default "
-        "for --objective time)",
+        choices=["defer", "paper", "index", "value"],
+        help="multi: defer (default): agents may let a part pass to the lower TLs; paper "
+        "(or index): the paper's scheme, the highest proposing TL wins (implies --preset "
+        "paper); value: the highest Q-value wins (the paper's learner)",
     )
     p.add_argument(
         "--checkpoint",
@@ -93,32 +105,59 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-def config_from_args(args: argparse.Namespace) -> LearnerConfig:
-    """The learner config the arguments describe."""
+def config_from_args(args: argparse.Namespace, default_preset: str = "sbc") -> LearnerConfig:
+    """The learner config the arguments describe.
+
+    The paper's scheme (``--management paper`` or ``value``) and the paper's own
+    hyper-parameters (``--shared-q``, ``--alpha``, ...) select the paper's learner
+    unless ``--preset`` says otherwise (then they are refused).
+    """
     from learning.config import LearnerConfig
 
-    if args.episodes is not None:
-        positive("--episodes", args.episodes)
+    for flag in ("episodes", "steps"):
+        if getattr(args, flag, None) is not None:
+            positive(f"--{flag}", getattr(args, flag))
     seed = 1 if args.seed is None else non_negative("--seed", args.seed)
-    kw: dict[str, Any] = {"agents": args.agents or "single", "shared_q": args.shared_q}
+    management = {"paper": "index"}.get(args.management, args.management)
+    paper_flags = [
+        n for n in ("alpha", "gamma", "none_step", "tie_break", "shared_q")
+        if getattr(args, n) not in (None, False)
+    ]  # fmt: skip
+    implied = "paper" if management in ("index", "value") or paper_flags else default_preset
+    preset = getattr(args, "preset", None) or implied
+    if preset == "sbc" and management in ("index", "value"):
+        raise ConfigError(
+            f"--management {args.management}: the paper's scheme; not with --preset sbc"
+        )
     if args.shared_q and args.agents != "multi":
         raise ConfigError("--shared-q: only valid with --agents multi")
     for opt in ("none_step", "tie_break", "management"):
         if getattr(args, opt) is not None and args.agents != "multi":
             raise ConfigError(f"--{opt.replace('_', '-')}: only valid with --agents multi")
-    for name in ("episodes", "alpha", "gamma", "epsilon_end", "exploration_fraction", "max_cycles",
-                 "none_step", "tie_break", "objective", "management"):  # fmt: skip
-        value = getattr(args, name)
+    for name in paper_flags:
+        if preset != "paper":
+            flag = "--" + name.replace("_", "-")
+            raise ConfigError(f"{flag}: a hyper-parameter of the paper's learner (--preset paper)")
+    if getattr(args, "steps", None) is not None and preset == "paper":
+        raise ConfigError("--steps: the paper's learners count episodes (--episodes)")
+    kw: dict[str, Any] = {"agents": args.agents or "single", "preset": preset}
+    if args.shared_q:
+        kw["shared_q"] = True
+    for name in ("episodes", "steps", "alpha", "gamma", "epsilon_end", "exploration_fraction",
+                 "max_cycles", "none_step", "tie_break", "objective"):  # fmt: skip
+        value = getattr(args, name, None)
         if value is not None:
             kw[name] = value
+    if management is not None:
+        kw["management"] = management
     kw["seed"] = seed
     return LearnerConfig(**kw)
 
 
 #: Flags that define a run; a resumed run takes them from its checkpoint.
-_RUN_FLAGS = ("product", "episodes", "seed", "alpha", "gamma", "epsilon_end",
+_RUN_FLAGS = ("product", "episodes", "steps", "seed", "alpha", "gamma", "epsilon_end",
               "exploration_fraction", "max_cycles", "none_step", "tie_break", "objective",
-              "management", "layout", "robot")  # fmt: skip
+              "management", "layout", "robot", "preset")  # fmt: skip
 
 
 def _resume(args: argparse.Namespace) -> Learner:
@@ -171,7 +210,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     if every is not None:
         positive("--checkpoint-every", every)
     else:
-        every = max(1, learner.total_episodes // 10)
+        every = max(1, learner.budget // 10)
     made_default = not ckpt.exists() and ckpt == default_ckpt and not args.checkpoint
     announce_compilation()  # every option has been checked: the work starts
     try:
@@ -198,7 +237,7 @@ def _learn(
 ) -> dict[str, Any]:
     from control_models import control_model_text
     from learning.checkpoint import save_checkpoint
-    from learning.counting import count_agent_states, count_states
+    from learning.counting import count_agent_states, count_states, deferral_agent_states
     from learning.kernel import ST_STEPS
     from learning.pipeline import control_model_from_learner
     from learning.plots import learning_curve_png
@@ -214,9 +253,13 @@ def _learn(
     t0 = time.perf_counter()
     with (
         _sigint_flag() as interrupted,
-        progress_bar(learner.total_episodes, f"learn {config.agents} c={tls}") as bar,
+        progress_bar(
+            learner.budget,
+            f"learn {config.agents} c={tls}",
+            "ep" if learner.unit == "episodes" else "step",
+        ) as bar,
     ):
-        bar.update(learner.episode)
+        bar.update(learner.done)
         learner.train(
             progress=bar.update,
             stop=lambda _: interrupted[0],
@@ -226,7 +269,7 @@ def _learn(
     if interrupted[0]:
         save_checkpoint(learner, ckpt)
         sys.stderr.write(
-            f"sbc learn: interrupted at episode {learner.episode}; checkpoint {ckpt}; "
+            f"sbc learn: interrupted at {learner.unit[:-1]} {learner.done}; checkpoint {ckpt}; "
             f"continue with: sbc learn --resume {ckpt} --out {out}\n"
         )
         raise KeyboardInterrupt
@@ -255,6 +298,7 @@ def _learn(
     steps = int(learner.stats[ST_STEPS])
     result: dict[str, Any] = {
         "agents": config.agents,
+        "preset": config.preset,
         "tls": tls,
         "episodes": learner.episode,
         "steps": steps,
@@ -270,10 +314,15 @@ def _learn(
         result["objective"] = "time"
         result["belt"] = f"{timing.belt.mode}, {timing.belt.cycle_s:g} s per cycle"
     if config.agents == "multi":
-        result["shared_q"] = config.shared_q
-        if config.objective == "time" or config.management is not None:
+        if config.preset == "paper":
+            result["shared_q"] = config.shared_q
+        if config.objective == "time" or config.management is not None or config.preset == "sbc":
             result["management"] = config.arbiter
-        result["agent_states"] = count_agent_states(product)
+        result["agent_states"] = (
+            count_agent_states(product)
+            if config.arbiter != "defer"
+            else ",".join(str(x) for x in deferral_agent_states(product, tls))
+        )
         result["agent_explored_states"] = ",".join(str(x) for x in learner.explored_states)
     result["out"] = str(out)
     result["curve"] = str(curve_path)

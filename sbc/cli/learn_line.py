@@ -40,7 +40,8 @@ def learn_on_line(args: argparse.Namespace, config_from_args: Any) -> dict[str, 
     args.objective = "time"
     if args.episodes is None:
         args.episodes = DEFAULT_LINE_EPISODES
-    config = config_from_args(args)
+    # The line is learned by the paper's Q-learning through the Gymnasium environment.
+    config = config_from_args(args, default_preset="paper")
     from control_models import build_control_model, control_model_text
     from control_models.strategy import table_from_actions
     from learning.line_env import AssemblyLineEnv, default_timing

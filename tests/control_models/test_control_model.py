@@ -18,7 +18,7 @@ from tests.oracle import bfs_closure
 @pytest.fixture(scope="module")
 def cm(module):
     learner = Learner.create(
-        module, 2, LearnerConfig(agents="multi", episodes=8000, curve_points=1)
+        module, 2, LearnerConfig(preset="paper", agents="multi", episodes=8000, curve_points=1)
     )
     learner.train()
     return control_model_from_learner(learner, metadata={"note": "test"})

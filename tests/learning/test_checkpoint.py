@@ -21,7 +21,9 @@ from sbc.errors import CheckpointError
     ("agents", "shared"), [("single", False), ("multi", False), ("multi", True)]
 )
 def test_resume_equals_uninterrupted(module, tmp_path, agents, shared):
-    cfg = LearnerConfig(agents=agents, shared_q=shared, episodes=6000, curve_points=6, seed=4)
+    cfg = LearnerConfig(
+        preset="paper", agents=agents, shared_q=shared, episodes=6000, curve_points=6, seed=4
+    )
     whole = Learner.create(module, 3, cfg)
     whole.train()
     part = Learner.create(module, 3, cfg)
@@ -90,7 +92,9 @@ def test_sigint_then_resume_gives_the_same_file(tmp_path):
 
 @pytest.fixture(scope="module")
 def good_checkpoint(tmp_path_factory, module):
-    learner = Learner.create(module, 2, LearnerConfig(episodes=2000, curve_points=2))
+    learner = Learner.create(
+        module, 2, LearnerConfig(preset="paper", episodes=2000, curve_points=2)
+    )
     learner.train(episodes=1000)
     path = tmp_path_factory.mktemp("ck") / "good.npz"
     save_checkpoint(learner, path)

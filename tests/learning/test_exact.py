@@ -113,7 +113,7 @@ def test_missing_states_count_as_failure(module):
 def test_a_learner_and_its_file_give_the_same_figures(chain3, agents):
     from learning.pipeline import control_model_from_learner
 
-    learner = Learner.create(chain3, 2, LearnerConfig(agents=agents, episodes=5000))
+    learner = Learner.create(chain3, 2, LearnerConfig(preset="paper", agents=agents, episodes=5000))
     learner.train()
     cm = control_model_from_learner(learner)
     assert learner.evaluate_exact() == evaluate_strategy_exact(chain3, 2, cm.strategy)
@@ -126,7 +126,9 @@ def test_learned_gaps_are_never_below_zero(seed):
     opt = solve(product, 2).optimal_mean_cycles
     for episodes in (50, 500, 5000):
         for agents in ("single", "multi"):
-            cfg = LearnerConfig(agents=agents, episodes=episodes, seed=seed, curve_points=3)
+            cfg = LearnerConfig(
+                preset="paper", agents=agents, episodes=episodes, seed=seed, curve_points=3
+            )
             learner = Learner.create(product, 2, cfg)
             learner.train()
             for point in learner.curve:

@@ -87,7 +87,7 @@ def test_a_strategy_learned_on_the_line_is_near_the_time_optimum(mode):
     t = timing(mode, c=2)
     env = AssemblyLineEnv(2, PRODUCT, t)
     learned = train_on_line(
-        env, LearnerConfig(agents="multi", objective="time", episodes=2500, seed=1)
+        env, LearnerConfig(preset="paper", agents="multi", objective="time", episodes=2500, seed=1)
     )
     space = state_space(PRODUCT, 2)
     ev = evaluate_timed(space, learned.actions, t)

@@ -47,7 +47,7 @@ def test_kernel_strategy_is_management_over_agents(module):
     """The compiled derived strategy equals Management.select over the agents' actions."""
     c = 3
     learner = Learner.create(
-        module, c, LearnerConfig(agents="multi", episodes=5000, curve_points=1)
+        module, c, LearnerConfig(preset="paper", agents="multi", episodes=5000, curve_points=1)
     )
     learner.train()
     mgmt = Management(module.n_parts, c)

@@ -171,7 +171,7 @@ def test_learners_reach_the_time_optimum(agents, mode, episodes):
     c = 3
     timing = realistic_timing(3, c, mode)
     opt = solve_time(product, c, timing).optimal_mean_seconds
-    cfg = LearnerConfig(agents=agents, objective="time", episodes=episodes, seed=1)
+    cfg = LearnerConfig(preset="paper", agents=agents, objective="time", episodes=episodes, seed=1)
     learner = Learner.create(product, c, cfg, timing)
     learner.train()
     ev = learner.evaluate_exact()
@@ -179,7 +179,10 @@ def test_learners_reach_the_time_optimum(agents, mode, episodes):
     if agents == "multi" and mode == "continuous":
         # the index rule cannot take the nearer copy; the value rule finds the optimum
         index = Learner.create(
-            product, c, LearnerConfig(**{**cfg.to_dict(), "management": "index"}), timing
+            product,
+            c,
+            LearnerConfig(**{"preset": "paper", **cfg.to_dict(), "management": "index"}),
+            timing,
         )
         index.train()
         assert index.evaluate_exact().gap(opt) > 0.005 and ev.gap(opt) < 1e-9
@@ -187,19 +190,21 @@ def test_learners_reach_the_time_optimum(agents, mode, episodes):
 
 def test_time_objective_needs_a_timing_and_cycles_refuses_one(chain3):
     with pytest.raises(ConfigError, match="needs the cell's timing"):
-        Learner.create(chain3, 2, LearnerConfig(objective="time"))
+        Learner.create(chain3, 2, LearnerConfig(preset="paper", objective="time"))
     with pytest.raises(ConfigError, match="takes no timing"):
-        Learner.create(chain3, 2, LearnerConfig(), uniform_timing(3, 2, 1.0))
+        Learner.create(chain3, 2, LearnerConfig(preset="paper"), uniform_timing(3, 2, 1.0))
     with pytest.raises(ConfigError, match="c = 3"):
-        Learner.create(chain3, 2, LearnerConfig(objective="time"), uniform_timing(3, 3, 1.0))
+        Learner.create(
+            chain3, 2, LearnerConfig(preset="paper", objective="time"), uniform_timing(3, 3, 1.0)
+        )
     with pytest.raises(ConfigError, match="management"):
-        LearnerConfig(agents="single", management="value")
+        LearnerConfig(preset="paper", agents="single", management="value")
 
 
 def test_defaults_keep_the_paper_reading_and_its_record():
-    cfg = LearnerConfig(agents="multi")
+    cfg = LearnerConfig(preset="paper", agents="multi")
     assert cfg.arbiter == "index" and "objective" not in cfg.to_dict()
-    timed = LearnerConfig(agents="multi", objective="time")
+    timed = LearnerConfig(preset="paper", agents="multi", objective="time")
     assert timed.arbiter == "value" and timed.to_dict()["objective"] == "time"
 
 
@@ -208,7 +213,7 @@ def test_a_time_learner_resumes_from_its_checkpoint_exactly(tmp_path):
 
     product = make_product(3, ["2 after 1", "3 after 1"])
     timing = realistic_timing(3, 3, "continuous")
-    cfg = LearnerConfig(agents="multi", objective="time", episodes=6000, seed=4)
+    cfg = LearnerConfig(preset="paper", agents="multi", objective="time", episodes=6000, seed=4)
     whole = Learner.create(product, 3, cfg, timing)
     whole.train()
     half = Learner.create(product, 3, cfg, timing)
@@ -231,7 +236,10 @@ def test_a_continuous_belt_control_model_holds_every_state_it_can_meet(tmp_path)
     product = make_product(3, ["2 after 1", "3 after 1"])
     timing = realistic_timing(3, 3, "continuous")
     learner = Learner.create(
-        product, 3, LearnerConfig(agents="multi", objective="time", episodes=5000), timing
+        product,
+        3,
+        LearnerConfig(preset="paper", agents="multi", objective="time", episodes=5000),
+        timing,
     )
     learner.train()
     cm = control_model_from_learner(learner, metadata={"timing": timing.to_dict()})
@@ -259,7 +267,7 @@ def test_the_paper_model_writes_the_same_bytes_as_before_time_existed(module, ag
     from control_models import control_model_text
     from learning.pipeline import control_model_from_learner
 
-    cfg = LearnerConfig(agents=agents, episodes=3000, seed=7, curve_points=3)
+    cfg = LearnerConfig(preset="paper", agents=agents, episodes=3000, seed=7, curve_points=3)
     learner = Learner.create(module, tls, cfg)
     learner.train()
     text = control_model_text(control_model_from_learner(learner))

@@ -14,6 +14,7 @@ from tests.conftest import make_product
 def train(product, tls, **kw) -> Learner:
     cfg = LearnerConfig(
         **{
+            "preset": "paper",
             "episodes": 20_000,
             "eval_episodes": 2000,
             "curve_points": 5,
@@ -69,10 +70,11 @@ def test_growing_tables_does_not_change_the_run(chain3, monkeypatch):
 
 
 def _create_small(product, tls, config):
+    from learning.engines import PaperEngine
     from learning.seeding import TRAIN, kernel_rng
 
     tables = qtable.QTables(1, tls + 1, row_capacity=qtable.INITIAL_ROWS)
-    return Learner(product, tls, config, tables, kernel_rng(config.seed, TRAIN))
+    return Learner(product, tls, config, PaperEngine(tables), kernel_rng(config.seed, TRAIN))
 
 
 def test_one_agent_that_learns_from_every_step_is_the_single_agent(chain3):
@@ -115,8 +117,8 @@ def test_curve_is_recorded_by_exact_evaluation(chain3):
 
 
 def test_curve_points_shrink_where_exact_evaluation_is_costly(module):
-    small = Learner.create(module, 1, LearnerConfig(episodes=100, curve_points=20))
-    big = Learner.create(module, 4, LearnerConfig(episodes=100, curve_points=20))
+    small = Learner.create(module, 1, LearnerConfig(preset="paper", episodes=100, curve_points=20))
+    big = Learner.create(module, 4, LearnerConfig(preset="paper", episodes=100, curve_points=20))
     assert small.curve_points == 20
     assert 2 <= big.curve_points < 20
 
@@ -136,7 +138,7 @@ def test_curve_points_shrink_where_exact_evaluation_is_costly(module):
 )
 def test_bad_config_is_refused(kw):
     with pytest.raises(ConfigError):
-        LearnerConfig(**kw)
+        LearnerConfig(preset="paper", **kw)
 
 
 @pytest.mark.parametrize("shared", [False, True])
@@ -172,21 +174,21 @@ def test_too_large_a_table_is_refused_clearly(monkeypatch, module):
 
 
 def test_alpha_end_defaults_to_a_tenth_of_alpha():
-    assert LearnerConfig(alpha=0.3).final_alpha == pytest.approx(0.03)
-    assert LearnerConfig(alpha=0.3, alpha_end=0.1).final_alpha == 0.1
+    assert LearnerConfig(preset="paper", alpha=0.3).final_alpha == pytest.approx(0.03)
+    assert LearnerConfig(preset="paper", alpha=0.3, alpha_end=0.1).final_alpha == 0.1
     with pytest.raises(ConfigError, match="alpha_end"):
-        LearnerConfig(alpha=0.3, alpha_end=0.4)
+        LearnerConfig(preset="paper", alpha=0.3, alpha_end=0.4)
     with pytest.raises(ConfigError, match="alpha_decay_start"):
-        LearnerConfig(alpha_decay_start=1.5)
+        LearnerConfig(preset="paper", alpha_decay_start=1.5)
 
 
 @pytest.mark.parametrize("kw", [{"none_step": "everyone"}, {"tie_break": "coin"}])
 def test_unknown_readings_are_refused(kw):
     with pytest.raises(ConfigError, match="expected one of"):
-        LearnerConfig(agents="multi", **kw)
+        LearnerConfig(preset="paper", agents="multi", **kw)
 
 
 @pytest.mark.parametrize("value", [float("-inf"), float("nan")])
 def test_non_finite_forbidden_reward_is_refused(value):
     with pytest.raises(ConfigError, match="finite"):
-        LearnerConfig(forbidden_reward=value)
+        LearnerConfig(preset="paper", forbidden_reward=value)

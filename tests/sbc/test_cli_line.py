@@ -52,7 +52,7 @@ def test_learn_in_seconds_then_evaluate_either_way(capsys, tmp_path, product):
         capsys, "learn", "--product", product, "--tls", "2", "--agents", "multi",
         "--objective", "time", "--episodes", "4000", "--out", str(out),
     )  # fmt: skip
-    assert code == 0 and lines["objective"] == "time" and lines["management"] == "value"
+    assert code == 0 and lines["objective"] == "time" and lines["management"] == "defer"
     assert float(lines["gap"]) <= 0.01
     code, ev, _ = run(capsys, "evaluate", str(out))  # the recorded timing
     assert code == 0 and ev["objective"] == "time"
