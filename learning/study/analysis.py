@@ -83,6 +83,8 @@ LEARNER_LABEL = {
     "single": "one agent",
     "multi": "c agents",
     "multi-shared": "c agents, shared Q",
+    "sbc-single": "one agent (SBC default)",
+    "sbc-multi": "c agents (SBC default)",
 }
 
 
@@ -185,9 +187,9 @@ def aggregate(results: dict[str, Any]) -> list[dict[str, Any]]:
             "env_states": ts[0]["env_states"],
             "env_states_without_rules": ts[0]["env_states_without_rules"],
             "agent_states": ts[0]["agent_states"],
-            "tables": c if learner == "multi" else 1,
-            "table_states": table_states(learner, feasible, n, c),
-            "learner_states": learner_states(learner, feasible, n, c),
+            "tables": c if learner in ("multi", "sbc-multi") else 1,
+            "table_states": table_states(learner, feasible, n, c, family),
+            "learner_states": learner_states(learner, feasible, n, c, family),
             "budget_episodes": ts[0]["budget_episodes"],
             "optimum": optimum.get(key[:3]),
         }

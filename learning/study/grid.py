@@ -18,14 +18,25 @@ Caps (why they exist):
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 from typing import Any
 
-from learning.counting import count_agent_states, count_states, feasible_masks
+from learning.counting import (
+    count_agent_states,
+    count_states,
+    deferral_agent_states,
+    feasible_masks,
+)
 from learning.families import FAMILIES, make_family
 from sbc.errors import ConfigError
 
-#: Learner names of the study: one agent; c agents with management; the same sharing Q.
-LEARNERS = ("single", "multi", "multi-shared")
+#: Learner names of the study: the paper's one agent, its c agents with management and
+#: the same sharing Q; then SBC's default learners (preset ``"sbc"``): one agent planning
+#: on the model it learns, and c agents that learn when to let a part pass.
+LEARNERS = ("single", "multi", "multi-shared", "sbc-single", "sbc-multi")
+
+#: The learners whose table is over full states ``F (n+1)^c`` (capped like the paper's).
+FULL_STATE = ("single", "sbc-single")
 
 #: The paper's module size, where its figures apply.
 PAPER_N = 8
@@ -173,35 +184,68 @@ def checkpoints(first: int, ratio: float, budget: int) -> list[int]:
     return out
 
 
-def learner_states(learner: str, feasible: int, n: int, c: int) -> int:
+@lru_cache(maxsize=256)
+def deferral_states(family: str, n: int, c: int) -> tuple[int, ...]:
+    """States each of the c agents of ``sbc-multi`` can see (``[a, tl_i, U_i]``)."""
+    return tuple(deferral_agent_states(make_family(family, n), c))
+
+
+def learner_states(learner: str, feasible: int, n: int, c: int, family: str = "module") -> int:
     """Rows of all the learner's Q-matrices together if it explores everything.
 
-    One agent: ``F (n+1)^c``; c agents: c tables of ``F (n+1)``; shared Q: one table.
+    One agent: ``F (n+1)^c``; c agents: c tables of ``F (n+1)``; shared Q: one table;
+    ``sbc-multi``: the sum of its agents' :func:`deferral_states` (``family`` needed).
     """
-    if learner == "single":
+    if learner in FULL_STATE:
         return feasible * (n + 1) ** c
     if learner == "multi":
         return c * feasible * (n + 1)
+    if learner == "sbc-multi":
+        return sum(deferral_states(family, n, c))
     return feasible * (n + 1)
 
 
-def table_states(learner: str, feasible: int, n: int, c: int) -> int:
+def table_states(learner: str, feasible: int, n: int, c: int, family: str = "module") -> int:
     """Rows of one of the learner's Q-matrices if it explores everything.
 
     One agent: its only table, ``F (n+1)^c``; c agents (separate or shared): one table of
-    ``F (n+1)`` rows whatever c is.
+    ``F (n+1)`` rows whatever c is; ``sbc-multi``: its largest table (agent c's).
     """
-    return feasible * (n + 1) ** c if learner == "single" else feasible * (n + 1)
+    if learner in FULL_STATE:
+        return feasible * (n + 1) ** c
+    if learner == "sbc-multi":
+        return max(deferral_states(family, n, c))
+    return feasible * (n + 1)
 
 
-def budget(grid: StudyGrid, learner: str, feasible: int, n: int, c: int) -> int:
+def budget(
+    grid: StudyGrid, learner: str, feasible: int, n: int, c: int, family: str = "module"
+) -> int:
     """Episode budget: grows with the learner's state space, within the grid's bounds."""
-    want = grid.episodes_per_state * learner_states(learner, feasible, n, c)
+    want = grid.episodes_per_state * learner_states(learner, feasible, n, c, family)
     return int(min(grid.max_episodes, max(grid.min_episodes, want)))
 
 
 def learner_config(grid: StudyGrid, learner: str, seed: int, episodes: int) -> dict[str, Any]:
-    """Keyword arguments of :class:`learning.config.LearnerConfig` for one trial."""
+    """Keyword arguments of :class:`learning.config.LearnerConfig` for one trial.
+
+    SBC's learners keep their own defaults except the budget (episodes, like the paper's,
+    so that every learner is checked at the same checkpoints) and a constant exploration
+    rate (the multi-agent learner's; the single agent explores by optimism, not epsilon).
+    """
+    if learner.startswith("sbc-"):
+        return {
+            "preset": "sbc",
+            "agents": learner.removeprefix("sbc-"),
+            "episodes": episodes,
+            "epsilon_start": grid.epsilon,
+            "epsilon_end": grid.epsilon,
+            "exploration_fraction": 0.0,
+            "max_cycles": grid.max_cycles,
+            "seed": seed,
+            "eval_seed": seed,
+            "curve_points": 1,
+        }
     return {
         "preset": "paper",
         "agents": "single" if learner == "single" else "multi",
@@ -279,14 +323,14 @@ def plan(grid: StudyGrid) -> Plan:
                             f"exact optimum infeasible: F*(n+1)^c = {states:,} states "
                             f"> cap {grid.max_solver_states:,}"
                         )
-                    elif learner == "single" and c > grid.max_single_tls:
+                    elif learner in FULL_STATE and c > grid.max_single_tls:
                         reason = f"single agent: c = {c} > cap {grid.max_single_tls}"
-                    elif learner == "single" and states > grid.max_single_states:
+                    elif learner in FULL_STATE and states > grid.max_single_states:
                         reason = f"single agent: {states:,} states > cap {grid.max_single_states:,}"
                     if reason is not None:
                         skipped.append({**info, "learner": learner, "reason": reason})
                         continue
-                    eps = budget(grid, learner, info["feasible"], n, c)
+                    eps = budget(grid, learner, info["feasible"], n, c, family)
                     for seed in grid.seeds:
                         cell_trials.append(
                             {

@@ -165,6 +165,8 @@ def _explored_vs_c_panel(ax: Any, rows: list[dict[str, Any]], family: str, n: in
         "single": ("tab:red", "-", "o"),
         "multi": ("tab:green", "-", "s"),
         "multi-shared": ("tab:blue", "-", "^"),
+        "sbc-single": ("tab:orange", ":", "D"),
+        "sbc-multi": ("tab:purple", ":", "v"),
     }
     for learner, (color, ls, marker) in styles.items():
         mine = sorted((r for r in fr if r["learner"] == learner), key=lambda r: r["tls"])
@@ -414,6 +416,8 @@ def plot_summary(rows: list[dict[str, Any]], path: Path, family: str = "module")
         ("single", 3): ("one agent, c = 3", "tab:red", "-"),
         ("multi", 3): ("3 agents", "tab:green", "-"),
         ("multi-shared", 3): ("3 agents, shared Q", "tab:green", "--"),
+        ("sbc-single", 3): ("SBC one agent, c = 3", "tab:orange", ":"),
+        ("sbc-multi", 3): ("SBC 3 agents", "tab:purple", ":"),
     }
     fit_rows = {(f["learner"], f["tls"]): f for f in fits(rows) if f["family"] == family}
 

@@ -196,6 +196,13 @@ def _paper_table(rows: list[dict[str, Any]], cmp_: dict[str, Any]) -> list[str]:
         f"{rat('ratio_single_c3_over_multi_c3')} |",
         f"| time ratio three agents c = 3 / one agent c = 1 | ≈ 1 | "
         f"{rat('ratio_multi_c3_over_single_c1')} |",
+        f"| states explored, c = 3, SBC's one agent (planning on its model) | – | "
+        f"{ex('sbc-single', 3)} |",
+        f"| states explored, c = 3, SBC's three agents (largest table) | – | "
+        f"{ex('sbc-multi', 3)} |",
+        f"| learning time, c = 1, SBC's one agent | – | {t('sbc-single', 1)} |",
+        f"| learning time, c = 3, SBC's one agent | – | {t('sbc-single', 3)} |",
+        f"| learning time, c = 3, SBC's three agents | – | {t('sbc-multi', 3)} |",
     ]
     for c in (1, 2, 3):
         lines.append(

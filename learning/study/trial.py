@@ -43,7 +43,8 @@ def warm_up() -> None:
         cfg = LearnerConfig(**learner_config(grid, name, 0, 50))
         learner = Learner.create(product, 2, cfg)
         learner.train()
-        learner.tables.grow()  # the first growth of a table runs a kernel of its own
+        if not name.startswith("sbc-"):
+            learner.tables.grow()  # the first growth of a table runs a kernel of its own
         learner.train(episodes=60)
         learner.evaluate()
         learner.evaluate_exact(detail=False)

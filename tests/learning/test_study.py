@@ -83,6 +83,10 @@ def test_budget_grows_with_the_state_space_within_bounds():
     # c agents learn c tables of F (n+1) rows; shared, one table whatever c is
     assert G.budget(grid, "multi", 16, 8, 3) == 3 * 14_400
     assert G.budget(grid, "multi-shared", 16, 8, 3) == G.budget(grid, "multi", 16, 8, 1)
+    # SBC's c agents see [a, tl_i, U_i]: agent 1 the paper's 144 states, then 693, 1800
+    assert G.deferral_states("module", 8, 3) == (144, 693, 1800)
+    assert G.table_states("sbc-multi", 16, 8, 3) == 1800
+    assert G.budget(grid, "sbc-multi", 16, 8, 3) == 50_000  # capped
 
 
 def test_plan_skips_cells_with_reasons():
@@ -91,7 +95,8 @@ def test_plan_skips_cells_with_reasons():
     reasons = {(s["tls"], s["learner"]): s["reason"] for s in p.skipped}
     # c = 4 (104,976 states) is solved, but one agent is capped at c = 3
     assert "c = 4 > cap 3" in reasons[(4, "single")]
-    assert (4, "multi") not in reasons
+    assert "c = 4 > cap 3" in reasons[(4, "sbc-single")]
+    assert (4, "multi") not in reasons and (4, "sbc-multi") not in reasons
     # c = 5 (944,784 states): no exact optimum, so no learner runs in the cell
     for learner in G.LEARNERS:
         assert "exact optimum infeasible" in reasons[(5, learner)]
@@ -99,12 +104,13 @@ def test_plan_skips_cells_with_reasons():
     assert {s["kind"] for s in p.solves} == {"solve"}
     assert [s["tls"] for s in p.solves] == [1, 4]  # cheapest first
     assert len(p.cells) == 3  # state counts of every cell, run or not
-    assert p.n_tasks == 2 + (3 + 2) * len(grid.seeds)
+    # c = 1: all five learners; c = 4: the three multi-agent ones
+    assert p.n_tasks == 2 + (5 + 3) * len(grid.seeds)
 
 
 def test_single_agent_state_cap():
     p = G.plan(tiny(parts={"module": (8,)}, tls=(3,), max_single_states=10_000))
-    assert [s["learner"] for s in p.skipped] == ["single"]
+    assert [s["learner"] for s in p.skipped] == ["single", "sbc-single"]
     assert "11,664 states > cap 10,000" in p.skipped[0]["reason"]
 
 
@@ -145,6 +151,16 @@ def test_a_trial_is_a_pure_function_of_its_task():
     assert strip(other)["curve"] != strip(a)["curve"]
 
 
+@pytest.mark.parametrize("learner", ["sbc-single", "sbc-multi"])
+def test_sbc_learners_are_trials_like_the_papers(learner):
+    task = _trial_task(parts={"chain": (4,)}, tls=(2,), learners=(learner,))
+    assert task["config"]["preset"] == "sbc"
+    a, b = run_task(task), run_task(task)
+    assert a["status"] == "ok" and a["reached"]
+    assert strip(a) == strip(b)
+    assert a["final_gap"] is not None and a["final_gap"] <= 0.10 + 1e-12
+
+
 def test_a_trial_that_runs_out_of_budget_reports_no_number():
     task = _trial_task(
         parts={"module": (8,)}, tls=(3,), learners=("single",), min_episodes=20, max_episodes=20
@@ -165,7 +181,7 @@ def test_serial_study_runs_every_task(serial_results):
     r = serial_results
     assert r["format"] == FORMAT
     assert len(r["solves"]) == 6 and all(s["status"] == "ok" for s in r["solves"])
-    assert len(r["trials"]) == 6 * 3 * 2
+    assert len(r["trials"]) == 6 * len(G.LEARNERS) * 2
     assert all(t["status"] == "ok" and t["reached"] for t in r["trials"])
     json.dumps(r, allow_nan=False)
     # c = 1: one agent with its own Q-matrix is one agent sharing it; same draws
@@ -199,7 +215,7 @@ def test_local_backend_stops_running_tasks_on_an_error():
 
 def test_aggregate_fits_and_markdown(serial_results):
     rows = aggregate(serial_results)
-    assert len(rows) == 6 * 3
+    assert len(rows) == 6 * len(G.LEARNERS)
     row = next(r for r in rows if (r["family"], r["n"], r["tls"]) == ("module", 8, 3))
     assert row["env_states"] == 11664 and row["agent_states"] == 144
     assert row["reached"] == row["seeds"] == 2
@@ -430,7 +446,7 @@ def test_cli_quick_on_a_tiny_grid(monkeypatch, tmp_path, capsys):
     lines = dict(x.split(": ", 1) for x in capsys.readouterr().out.splitlines())
     assert code == 0
     assert lines["grid"] == "tiny" and lines["errors"] == "0"
-    assert int(lines["trials"]) == 3 * 2 * 3 * 2
+    assert int(lines["trials"]) == 3 * 2 * len(G.LEARNERS) * 2
     assert float(lines["task_cpu_seconds"]) > 0
     assert (out / "table.md").exists() and (out / "explored_vs_n.png").exists()
     # Rebuild the report from the JSON alone. The plots are the same code as above
@@ -443,7 +459,7 @@ def test_cli_quick_on_a_tiny_grid(monkeypatch, tmp_path, capsys):
         if name.startswith("plot_"):
             monkeypatch.setattr(report, name, lambda *a, **k: None)
     code = main(["study", "complexity", "--replot", str(out / "results.json"), "--out", str(out)])
-    assert code == 0 and "trials: 36" in capsys.readouterr().out
+    assert code == 0 and f"trials: {3 * 2 * len(G.LEARNERS) * 2}" in capsys.readouterr().out
     assert (out / "table.md").read_text() == table
 
 
