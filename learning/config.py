@@ -66,7 +66,7 @@ class LearnerConfig:
         gamma: *paper*: discount factor.
         epsilon_start: Exploration rate at the start (epsilon-greedy; the paper's
             learners and the c agents of preset sbc).
-        epsilon_end: Exploration rate after the decay; None: 0.02 (paper), 0.05 (sbc).
+        epsilon_end: Exploration rate after the decay; None: 0.02 (paper), 0.1 (sbc).
         exploration_fraction: Fraction of the run over which epsilon decays linearly;
             None: 0.1 (paper), 0.3 (sbc).
         max_cycles: Cycle cap that truncates an episode.
@@ -102,7 +102,8 @@ class LearnerConfig:
             a None's cost (one cycle, or one belt cycle of seconds).
         evidence_z: *sbc*: how many standard errors an action must be better by to
             replace the management's preferred one (:mod:`learning.costs`); None: 2
-            (one agent, cycles), 1 (one agent, time), 0.5 (c agents).
+            (one agent, cycles), 1 (one agent, time), 1.5 (c agents, cycles), 0.5 (c
+            agents, time).
         rate_exponent: *sbc*, c agents: each estimate is a running mean with step size
             ``tries ** -rate_exponent``.
         min_tries: *sbc*, one agent: an estimate from fewer tries is no evidence.
@@ -242,7 +243,7 @@ class LearnerConfig:
         """``epsilon_end`` or the preset's default."""
         if self.epsilon_end is not None:
             return self.epsilon_end
-        return 0.02 if self.preset == "paper" else 0.05
+        return 0.02 if self.preset == "paper" else 0.1
 
     @property
     def decay_fraction(self) -> float:
@@ -257,7 +258,7 @@ class LearnerConfig:
         if self.evidence_z is not None:
             return float(self.evidence_z)
         if self.agents == "multi":
-            return 0.5
+            return 0.5 if self.objective == "time" else 1.5
         return 1.0 if self.objective == "time" else 2.0
 
     @property

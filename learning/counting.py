@@ -39,10 +39,10 @@ def count_agent_states(product: Product, rules: bool = True) -> int:
 
 
 def deferral_agent_states(product: Product, tls: int) -> list[int]:
-    """States each of c deferral agents can see (``[a, tl_i, U_i]``; agent 1 sees the
-    paper's ``F (n+1)``), from :func:`learning.deferral.per_agent_states`."""
+    """States each of c deferral agents can see (``[a, tl_i, U_i, W_i]``), from
+    :func:`learning.deferral.per_agent_states`."""
     from learning.deferral import per_agent_states
     from sbc.mdp import feasible_masks
 
     masks = list(feasible_masks(product))
-    return [per_agent_states(masks, product.n_parts, i) for i in range(1, tls + 1)]
+    return [per_agent_states(masks, product.n_parts, i, tls) for i in range(1, tls + 1)]

@@ -7,11 +7,13 @@ greedy rule), which is off by up to 1.7 % on cells where taking a lower part fir
 would let a part further along the belt be mounted before it leaves.
 
 Here the management is the same, but an agent may *pass* a part that fits, so that the
-lower TLs are asked. To decide that it needs to know what it would pass to, so agent i
-sees ``[a_1..a_n, tl_i, U_i]`` with ``U_i`` the set of part types not yet mounted that
-lie on the TLs below it (1..i-1). That is at most ``F (n+1) 2^n`` states per agent and
-never depends on ``(n+1)^c`` (see :func:`per_agent_states`); agent 1 sees the paper's
-``F (n+1)``. Agent i also keeps the paper's ``[a_1..a_n, tl_i]`` table of what it has
+lower TLs are asked. To decide that it needs to know what it would pass to, and what
+will still be on the belt after this cycle, so agent i sees ``[a_1..a_n, tl_i, U_i,
+W_i]``: ``U_i`` the set of part types not yet mounted that lie on the TLs below it
+(1..i-1), ``W_i`` the same set for the TLs above it that stay on the belt (i+1..c-1;
+TL c leaves). Sets, not positions: at most ``F (n+1) 4^n`` states per agent, never
+growing with ``(n+1)^c`` (see :func:`per_agent_states`); with c <= 2, agent 1 sees the
+paper's ``F (n+1)``. Agent i also keeps the paper's ``[a_1..a_n, tl_i]`` table of what it has
 learned about the rules (this part cannot be mounted now: the paper's -inf), shared by
 all its contexts, so a rule is learned once per agent, not once per context.
 
@@ -62,7 +64,17 @@ def context_key(mask, tls, i, n, bits):  # noqa: ANN001
         p = tls[j]
         if p > 0 and not (mask >> (p - 1)) & 1:
             below |= np.int64(1) << np.int64(p - 1)
-    return np.int64(mask) | (np.int64(tls[i]) << np.int64(n)) | (below << np.int64(n + bits))
+    above = np.int64(0)
+    for j in range(i + 1, tls.shape[0] - 1):  # TL c leaves now: not part of any future
+        p = tls[j]
+        if p > 0 and not (mask >> (p - 1)) & 1:
+            above |= np.int64(1) << np.int64(p - 1)
+    return (
+        np.int64(mask)
+        | (np.int64(tls[i]) << np.int64(n))
+        | (below << np.int64(n + bits))
+        | (above << np.int64(2 * n + bits))
+    )
 
 
 @njit(cache=True, inline="always")
@@ -259,15 +271,20 @@ def deferral_actions(
     return out
 
 
-def per_agent_states(feasible: list[int], n_parts: int, agent: int) -> int:
-    """States agent ``agent`` (1-based) can see: ``[a, tl_i, U_i]`` over the feasible
-    assemblies, ``U_i`` a set of at most ``agent - 1`` of the parts not yet mounted.
+def per_agent_states(feasible: list[int], n_parts: int, agent: int, tls: int) -> int:
+    """States agent ``agent`` (1-based) of ``tls`` can see: ``[a, tl_i, U_i, W_i]`` over
+    the feasible assemblies, ``U_i`` a set of at most ``agent - 1`` and ``W_i`` one of at
+    most ``tls - 1 - agent`` of the parts not yet mounted.
 
-    For agent 1 this is the paper's ``F (n+1)``; it grows with the agent's index up to
-    ``F (n+1) 2^n`` and never with ``(n+1)^c``.
+    With c = 1 or 2, agent 1 sees the paper's ``F (n+1)``. It is at most ``F (n+1) 4^n``
+    whatever c is, and never grows with ``(n+1)^c``.
     """
+
+    def sets(free: int, most: int) -> int:
+        return sum(comb(free, j) for j in range(min(max(most, 0), free) + 1))
+
     total = 0
     for mask in feasible:
         free = n_parts - bin(mask).count("1")
-        total += (n_parts + 1) * sum(comb(free, j) for j in range(min(agent - 1, free) + 1))
+        total += (n_parts + 1) * sets(free, agent - 1) * sets(free, tls - 1 - agent)
     return total

@@ -15,8 +15,9 @@ keeps what it has seen instead:
   V(s')`` with ``V(s') = min_a Q(s', a)``, the objective itself (expected cycles or
   seconds to the finished module, undiscounted: every episode ends). A backup uses the
   successors' current values, so no stale target lingers in an average. Each real step
-  is backed up when it happens and again, in reverse order, when its episode ends, so a
-  module's completion reaches the episode's first decision at once.
+  is backed up when it happens; before the strategy is read, value-ordered sweeps over
+  the whole learned model (:func:`sweep`) carry every completion back to the first
+  decision.
 - **Directed exploration** (MBIE-EB, Strehl and Littman 2008): the agent acts greedily
   on a second, optimistic table whose backups subtract ``bonus / sqrt(n(s,a))`` and
   whose untried actions cost 0, so it goes where its model is least certain rather

@@ -135,7 +135,7 @@ def test_per_agent_states_counts_what_an_agent_can_see():
             for i in range(c):
                 seen[i].add(int(deferral.context_key(mask, tls, i, 4, 3)))
     assert deferral_agent_states(product, c) == [len(s) for s in seen]
-    assert deferral_agent_states(product, c)[0] == len(masks) * 5  # the paper's F (n+1)
+    assert deferral_agent_states(product, 2)[0] == len(masks) * 5  # the paper's F (n+1)
 
 
 def test_the_management_preference_holds_without_evidence():

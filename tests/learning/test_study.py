@@ -83,8 +83,9 @@ def test_budget_grows_with_the_state_space_within_bounds():
     # c agents learn c tables of F (n+1) rows; shared, one table whatever c is
     assert G.budget(grid, "multi", 16, 8, 3) == 3 * 14_400
     assert G.budget(grid, "multi-shared", 16, 8, 3) == G.budget(grid, "multi", 16, 8, 1)
-    # SBC's c agents see [a, tl_i, U_i]: agent 1 the paper's 144 states, then 693, 1800
-    assert G.deferral_states("module", 8, 3) == (144, 693, 1800)
+    # SBC's c agents see [a, tl_i, U_i, W_i]: sets of parts below and above (not TL c)
+    assert G.deferral_states("module", 8, 2) == (144, 693)
+    assert G.deferral_states("module", 8, 3) == (693, 693, 1800)
     assert G.table_states("sbc-multi", 16, 8, 3) == 1800
     assert G.budget(grid, "sbc-multi", 16, 8, 3) == 50_000  # capped
 
