@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from control_models.strategy import table_from_policy
@@ -50,6 +51,19 @@ class ControlModel:
     learner: dict[str, Any] = field(default_factory=dict)
     agent_strategies: list[dict[State, int]] | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
+
+    def save(self, path: str | Path) -> None:
+        """Write the control model atomically as strict JSON (``sbc learn --out``'s bytes)."""
+        from control_models.io import save_control_model
+
+        save_control_model(self, path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> ControlModel:
+        """Load and validate a control-model file."""
+        from control_models.io import load_control_model
+
+        return load_control_model(path)
 
     @property
     def model(self) -> CellModel:

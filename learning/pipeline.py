@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 from control_models.model import ControlModel, build_control_model
 from control_models.strategy import table_from_actions
 from learning.kernel import ST_STEPS
+from learning.report import exact_figures, exact_record, timed_figures, timed_record
 from learning.trainer import Learner
 from sbc.mdp import state_space
+
+if TYPE_CHECKING:
+    from learning.exact import ExactEvaluation
+    from learning.time_exact import TimedEvaluation
 
 
 def full_state_policy(learner: Learner):  # noqa: ANN201
@@ -73,3 +79,51 @@ def control_model_from_learner(
         agent_policies=agent_policies(learner) if learner.multi and not _defers(learner) else None,
         metadata=metadata,
     )
+
+
+@dataclass(frozen=True)
+class Learned:
+    """A finished run: its control model and the figures every front end prints.
+
+    Attributes:
+        control_model: The strategy written down (``metadata`` holds the evaluation).
+        evaluation: The exact evaluation of the strategy (cycles or time objective).
+        optimum: The exact optimum of the cell (None beyond the solver's reach).
+        figures: ``success_probability``, ``mean_cycles`` (``mean_seconds``),
+            optimum and ``gap`` as ``sbc learn`` prints them.
+    """
+
+    control_model: ControlModel
+    evaluation: ExactEvaluation | TimedEvaluation
+    optimum: float | None
+    figures: dict[str, Any]
+
+
+def cell_optimum(learner: Learner) -> float | None:
+    """The exact optimum of the learner's cell and objective (None if out of reach)."""
+    if learner.timing is not None:
+        from learning.time_solver import time_optimum_if_feasible
+
+        return time_optimum_if_feasible(learner.product, learner.tls, learner.timing)
+    from learning.solver import optimum_if_feasible
+
+    return optimum_if_feasible(learner.product, learner.tls)
+
+
+def finish(learner: Learner, optimum: float | None) -> Learned:
+    """Evaluate a trained learner exactly and write its control model, with the
+    evaluation and the optimum in its metadata (what ``sbc learn`` writes)."""
+    final = learner.evaluate_exact()
+    timing = learner.timing
+    if timing is not None:
+        metadata = {
+            "evaluation": timed_record(final, timing),
+            "optimal_mean_seconds": optimum,
+            "timing": timing.to_dict(),
+        }
+        figures = timed_figures(final, optimum)
+    else:
+        metadata = {"evaluation": exact_record(final), "optimal_mean_cycles": optimum}
+        figures = exact_figures(final, optimum)
+    cm = control_model_from_learner(learner, metadata=metadata)
+    return Learned(cm, final, optimum, figures)

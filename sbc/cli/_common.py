@@ -3,17 +3,17 @@
 from __future__ import annotations
 
 import argparse
-import math
 from typing import TYPE_CHECKING, Any
 
 from sbc.errors import ConfigError
 from sbc.feed import check_seed
 
 if TYPE_CHECKING:
-    from learning.exact import ExactEvaluation
-    from learning.time_exact import TimedEvaluation
     from sbc.timing import CellTiming
+from learning.report import exact_figures, exact_record, timed_figures, timed_record
 from sbc.product import Product, load_product, validate_tls
+
+__all__ = ["exact_figures", "exact_record", "timed_figures", "timed_record"]
 
 
 def add_product_args(
@@ -43,56 +43,14 @@ def add_time_args(p: argparse.ArgumentParser) -> None:
 
 
 def timing_from_args(args: argparse.Namespace, product: Product, tls: int) -> CellTiming | None:
-    """The cell timing the time objective asks for (None for the cycles objective):
-    the layout's belt clock and the process model's task times.
+    """The cell timing ``--objective``, ``--layout`` and ``--robot`` ask for
+    (:func:`sbc.api.cell_timing`)."""
+    from sbc.api import cell_timing
 
-    Raises:
-        ConfigError: for --layout or --robot without --objective time.
-    """
-    if getattr(args, "objective", None) != "time":
-        given = [f for f in ("layout", "robot") if getattr(args, f, None) is not None]
-        if given:
-            flags = ", ".join("--" + f for f in given)
-            raise ConfigError(
-                f"{flags}: only with --objective time (the paper's model has no time)"
-            )
-        return None
-    from process_models import ProcessModel
-    from process_models.timing import cell_timing
-
-    pm = ProcessModel.create(product, tls, robot=args.robot or "panda", layout_path=args.layout)
-    return cell_timing(pm)
-
-
-def timed_figures(ev: TimedEvaluation, optimum: float | None) -> dict[str, Any]:
-    """The figures of merit of a strategy on the time-aware model (one exact evaluation)."""
-    g = ev.gap(optimum)
-    finite = math.isfinite(ev.mean_seconds)
-    return {
-        "success_probability": ev.success_probability,
-        "mean_seconds": ev.mean_seconds if finite else "n/a",
-        "mean_cycles": ev.mean_cycles if finite else "n/a",
-        "robot_utilisation": ev.robot_utilisation if finite else "n/a",
-        "optimal_mean_seconds": "n/a" if optimum is None else optimum,
-        "gap": "n/a" if g is None else g,
-    }
-
-
-def timed_record(ev: TimedEvaluation, timing: CellTiming) -> dict[str, Any]:
-    """A time-aware exact evaluation as a control model's metadata records it."""
-    return {
-        "method": "exact",
-        "objective": "time",
-        "max_cycles": ev.max_cycles,
-        "success_probability": ev.success_probability,
-        "mean_seconds": ev.mean_seconds,
-        "mean_cycles": ev.mean_cycles,
-        "robot_utilisation": ev.robot_utilisation,
-        "forbidden_probability": ev.forbidden_probability,
-        "missing_probability": ev.missing_probability,
-        "truncated_probability": ev.truncated_probability,
-        "reachable_states": ev.reachable_states,
-    }
+    return cell_timing(
+        product, tls, getattr(args, "objective", None), getattr(args, "layout", None),
+        getattr(args, "robot", None),
+    )  # fmt: skip
 
 
 def product_and_tls(args: argparse.Namespace, default_tls: int = 1) -> tuple[Product, int]:
@@ -134,33 +92,6 @@ def positive(name: str, value: Any) -> int:
 def non_negative(name: str, value: Any) -> int:
     """Check a seed argument: an integer 0..2^63-1."""
     return check_seed(value, name)
-
-
-def exact_figures(ev: ExactEvaluation, optimum: float | None) -> dict[str, Any]:
-    """The figures of merit every command prints for a strategy, from one exact
-    evaluation, so that the same strategy shows the same numbers everywhere."""
-    g = ev.gap(optimum)
-    return {
-        "success_probability": ev.success_probability,
-        "mean_cycles": ev.mean_cycles if math.isfinite(ev.mean_cycles) else "n/a",
-        "optimal_mean_cycles": "n/a" if optimum is None else optimum,
-        # No gap for a strategy that can fail: its conditional mean says nothing.
-        "gap": "n/a" if g is None else g,
-    }
-
-
-def exact_record(ev: ExactEvaluation) -> dict[str, Any]:
-    """An exact evaluation as a control model's metadata records it."""
-    return {
-        "method": "exact",
-        "max_cycles": ev.max_cycles,
-        "success_probability": ev.success_probability,
-        "mean_cycles": ev.mean_cycles,
-        "forbidden_probability": ev.forbidden_probability,
-        "missing_probability": ev.missing_probability,
-        "truncated_probability": ev.truncated_probability,
-        "reachable_states": ev.reachable_states,
-    }
 
 
 def progress_bar(total: int, desc: str, unit: str = "ep"):  # noqa: ANN201

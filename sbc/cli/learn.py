@@ -17,14 +17,10 @@ from sbc.cli._common import (
     add_product_args,
     add_time_args,
     announce_compilation,
-    exact_figures,
-    exact_record,
     non_negative,
     positive,
     product_and_tls,
     progress_bar,
-    timed_figures,
-    timed_record,
     timing_from_args,
 )
 from sbc.errors import CheckpointError, ConfigError, OutputError
@@ -112,7 +108,6 @@ def config_from_args(args: argparse.Namespace, default_preset: str = "sbc") -> L
     hyper-parameters (``--shared-q``, ``--alpha``, ...) select the paper's learner
     unless ``--preset`` says otherwise (then they are refused).
     """
-    from learning.config import LearnerConfig
 
     for flag in ("episodes", "steps"):
         if getattr(args, flag, None) is not None:
@@ -140,18 +135,14 @@ def config_from_args(args: argparse.Namespace, default_preset: str = "sbc") -> L
             raise ConfigError(f"{flag}: a hyper-parameter of the paper's learner (--preset paper)")
     if getattr(args, "steps", None) is not None and preset == "paper":
         raise ConfigError("--steps: the paper's learners count episodes (--episodes)")
-    kw: dict[str, Any] = {"agents": args.agents or "single", "preset": preset}
-    if args.shared_q:
-        kw["shared_q"] = True
-    for name in ("episodes", "steps", "alpha", "gamma", "epsilon_end", "exploration_fraction",
-                 "max_cycles", "none_step", "tie_break", "objective"):  # fmt: skip
-        value = getattr(args, name, None)
-        if value is not None:
-            kw[name] = value
-    if management is not None:
-        kw["management"] = management
-    kw["seed"] = seed
-    return LearnerConfig(**kw)
+    from sbc.api import learner_config
+
+    fields = {name: getattr(args, name, None) for name in ("episodes", "steps", "alpha", "gamma",
+              "epsilon_end", "exploration_fraction", "max_cycles", "none_step", "tie_break",
+              "objective")}  # fmt: skip
+    return learner_config(
+        args.agents or "single", preset, management, seed, shared_q=args.shared_q or None, **fields
+    )
 
 
 #: Flags that define a run; a resumed run takes them from its checkpoint.
@@ -239,17 +230,11 @@ def _learn(
     from learning.checkpoint import save_checkpoint
     from learning.counting import count_agent_states, count_states, deferral_agent_states
     from learning.kernel import ST_STEPS
-    from learning.pipeline import control_model_from_learner
+    from learning.pipeline import cell_optimum, finish
     from learning.plots import learning_curve_png
-    from learning.solver import optimum_if_feasible
 
     timing = learner.timing
-    if timing is not None:
-        from learning.time_solver import time_optimum_if_feasible
-
-        optimum = time_optimum_if_feasible(product, tls, timing)
-    else:
-        optimum = optimum_if_feasible(product, tls)
+    optimum = cell_optimum(learner)
     t0 = time.perf_counter()
     with (
         _sigint_flag() as interrupted,
@@ -273,18 +258,8 @@ def _learn(
             f"continue with: sbc learn --resume {ckpt} --out {out}\n"
         )
         raise KeyboardInterrupt
-    final = learner.evaluate_exact()
-    if timing is not None:
-        metadata = {
-            "evaluation": timed_record(final, timing),
-            "optimal_mean_seconds": optimum,
-            "timing": timing.to_dict(),
-        }
-        figures = timed_figures(final, optimum)
-    else:
-        metadata = {"evaluation": exact_record(final), "optimal_mean_cycles": optimum}
-        figures = exact_figures(final, optimum)
-    cm = control_model_from_learner(learner, metadata=metadata)
+    learned = finish(learner, optimum)
+    cm, figures = learned.control_model, learned.figures
     title = f"{product.name}, c = {tls}, {config.agents} agent(s)"
     if timing is not None:
         title += f", seconds ({timing.belt.mode} belt)"

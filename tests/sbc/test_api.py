@@ -1,0 +1,82 @@
+"""The Python front door: ``import sbc`` and the same files and figures as the CLI."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+import sbc
+from sbc.cli import main
+from sbc.errors import ConfigError, ControlModelError
+
+
+def test_import_sbc_is_light_and_names_its_api():
+    code = (
+        "import sys, sbc; "
+        "heavy = [m for m in ('numpy', 'numba', 'learning', 'sbc.api') if m in sys.modules]; "
+        "print(heavy, sbc.__version__, callable(sbc.learn))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    heavy, version, learn = out.stdout.rsplit(" ", 2)
+    assert heavy == "[]"  # nothing heavy until a function is used
+    assert version == "0.1.0" and learn.strip() == "True"
+    assert {"learn", "evaluate", "solve", "load", "save"} <= set(dir(sbc))
+    with pytest.raises(AttributeError, match="no attribute 'lern'"):
+        sbc.lern  # noqa: B018
+
+
+@pytest.mark.parametrize(
+    "argv, kwargs",
+    [
+        (["--agents", "multi", "--steps", "200000"], {"agents": "multi", "steps": 200_000}),
+        (["--steps", "100000"], {"steps": 100_000}),
+        (
+            ["--agents", "multi", "--management", "paper", "--episodes", "3000"],
+            {"agents": "multi", "management": "paper", "episodes": 3000},
+        ),
+    ],
+)
+def test_api_and_cli_write_the_same_bytes(tmp_path, capsys, argv, kwargs):
+    out = tmp_path / "cli.json"
+    assert main(["learn", "--tls", "2", "--seed", "3", "--out", str(out), *argv]) == 0
+    printed = dict(x.split(": ", 1) for x in capsys.readouterr().out.splitlines())
+    cm = sbc.learn(tls=2, seed=3, **kwargs)
+    cm.save(tmp_path / "api.json")
+    assert (tmp_path / "api.json").read_bytes() == out.read_bytes()
+    ev = sbc.evaluate(cm)
+    assert f"{ev.gap:.6g}" == printed["gap"]  # the CLI prints 6 significant digits
+    assert sbc.load(out).strategy == cm.strategy
+
+
+def test_evaluate_matches_sbc_evaluate(tmp_path, capsys):
+    cm = sbc.learn(tls=2, agents="multi", steps=200_000, seed=1)
+    sbc.save(cm, tmp_path / "cm.json")
+    assert main(["--json", "evaluate", str(tmp_path / "cm.json")]) == 0
+    import json
+
+    printed = json.loads(capsys.readouterr().out)
+    ev = sbc.evaluate(tmp_path / "cm.json")
+    assert printed == ev.as_dict()
+    assert ev.optimum == pytest.approx(sbc.solve(tls=2))
+    assert ev.success_probability == pytest.approx(1.0)
+    assert ev.gap is not None and 0 <= ev.gap < 0.01
+
+
+def test_defaults_are_the_command_lines():
+    # the built-in module without a c: one TL, as `sbc learn` and `sbc solve`
+    assert sbc.DEFAULT_TLS == 1
+    assert sbc.solve() == pytest.approx(sbc.solve(tls=1))
+    assert sbc.solve(tls=3) == pytest.approx(52.5228196, abs=1e-6)
+
+
+def test_bad_calls_raise_our_errors():
+    with pytest.raises(ConfigError, match="objective"):
+        sbc.solve(tls=2, objective="speed")
+    with pytest.raises(ConfigError, match="--layout: only with --objective time"):
+        sbc.solve(tls=2, layout="L.toml")
+    with pytest.raises(ControlModelError, match="expected a ControlModel"):
+        sbc.evaluate(42)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="agents"):
+        sbc.learn(tls=2, agents="many", steps=1000)
