@@ -21,10 +21,12 @@ __all__ = [
     "DEFAULT_MAX_CYCLES",
     "DEFAULT_TLS",
     "Evaluation",
+    "Run",
     "__version__",
     "evaluate",
     "learn",
     "load",
+    "run",
     "save",
     "solve",
 ]

@@ -17,6 +17,9 @@ command line parses its flags and calls these functions, so the two cannot drift
 
 from __future__ import annotations
 
+import json
+import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -340,3 +343,150 @@ def _as_model(model: ControlModel | str | Path) -> tuple[ControlModel, str]:
             f"expected a ControlModel or a control-model file, got {type(model).__name__}"
         )
     return model, "control model"
+
+
+@dataclass(frozen=True)
+class Run:
+    """A finished run of a control model on a robot interface.
+
+    Attributes:
+        result: The runtime's :class:`sbc.runtime.RunResult` (assembled, cycles, task
+            log, deviations, simulated and wall seconds).
+        figures: What ``sbc run`` prints: the result's summary, the deviations and,
+            where the backend measures them, mount accuracy and collisions.
+    """
+
+    result: Any
+    figures: dict[str, Any]
+
+    @property
+    def assembled(self) -> bool:
+        return bool(self.result.assembled)
+
+    def log_text(self) -> str:
+        """The task log as JSON lines (``sbc run --log``)."""
+        return task_log_text(self.result.log)
+
+
+def run(
+    model: ControlModel | str | Path,
+    *,
+    interface: str = "pybullet",
+    layout: str | Path | None = None,
+    robot: str = DEFAULT_ROBOT,
+    seed: int = 1,
+    max_cycles: int | None = None,
+    observers: Sequence[Any] = (),
+    on_cycle: Callable[[int, tuple[int, ...], int], None] | None = None,
+    **options: Any,
+) -> Run:
+    """Run a control model on a robot interface: its tasks become the process model's
+    collision-checked trajectories, executed by the backend.
+
+    Args:
+        model: A control model or its file.
+        interface: A registered backend: ``"pybullet"`` (default), ``"kinematic"``,
+            ``"opcua"`` or a plugin.
+        layout: The cell layout TOML (None: the built-in layout).
+        robot: ``"panda"``, ``"ur5"`` or a robot TOML.
+        seed: Seed of the belt's part feed.
+        max_cycles: Cap on belt cycles (None: the runtime's).
+        observers: Run observers (a recorder, a viewer), called as the run goes.
+        on_cycle: Called after every cycle with ``(cycle, state, action)``.
+        **options: Backend options (``gui=True``; OPC UA ``endpoint``, ``user``, ...).
+    """
+    from interfaces import create_interface
+    from process_models import ProcessModel
+    from sbc.feed import check_seed
+    from sbc.runtime import DEFAULT_MAX_CYCLES as RUN_CYCLES
+
+    check_seed(seed, "seed")
+    cm, _ = _as_model(model)
+    pm = ProcessModel.create(cm.product, cm.tls, robot=robot, layout_path=layout)
+    cell = pm.cell_spec()
+    iface = create_interface(
+        interface, product=pm.product, cell=cell, robot=pm.robot_spec(), **options
+    )
+    return run_on(cm, pm, iface, seed=seed, max_cycles=max_cycles or RUN_CYCLES,
+                  observers=observers, on_cycle=on_cycle)  # fmt: skip
+
+
+def run_on(
+    cm: ControlModel,
+    pm: Any,
+    iface: Any,
+    *,
+    seed: int,
+    max_cycles: int,
+    observers: Sequence[Any] = (),
+    on_cycle: Callable[[int, tuple[int, ...], int], None] | None = None,
+    inside: Callable[[], Any] | None = None,
+) -> Run:
+    """:func:`run` on a built process model and interface (connected and closed here).
+
+    ``inside`` is called with the interface still open after the run (a recorder
+    finishing its film); its mapping joins the figures.
+    """
+    from sbc.runtime import run as run_model
+
+    figures: dict[str, Any] = {}
+    with iface:
+        result = run_model(cm, pm, iface, seed=seed, max_cycles=max_cycles,
+                           on_cycle=on_cycle, observers=observers)  # fmt: skip
+        figures.update(result.summary())
+        figures["deviations"] = len(result.deviations)
+        cell = pm.cell_spec()
+        figures.update(accuracy_report(iface, cell, cm.product.n_parts))
+        figures.update(collision_report(iface, cell))
+        if inside is not None:
+            figures.update(inside())
+    return Run(result, figures)
+
+
+def accuracy_report(iface: Any, cell: Any, n_parts: int) -> dict[str, Any]:
+    """Worst mount error of the placed parts, if the backend measures part poses."""
+    from interfaces._cell import CellGeometry
+    from sbc.contracts import ReportsPartPoses
+
+    poses = iface.part_poses() if isinstance(iface, ReportsPartPoses) else None
+    if not poses:
+        return {}
+    geometry = CellGeometry(cell, n_parts)
+    errors = [geometry.mount_error(p, t) for p, t in poses.items()]
+    return {
+        "max_mount_error_mm": round(1000 * max(e[0] for e in errors), 3),
+        "max_mount_error_deg": round(math.degrees(max(e[1] for e in errors)), 3),
+    }
+
+
+def collision_report(iface: Any, cell: Any) -> dict[str, Any]:
+    """Robot contacts and the clearance kept, if the backend measures them."""
+    from sbc.contracts import ReportsCollisions
+
+    if not isinstance(iface, ReportsCollisions):
+        return {}
+    report = iface.collision_report()
+    out: dict[str, Any] = {"collisions": report.collisions}
+    if report.pairs:
+        out["collision_pairs"] = "; ".join(f"{a} - {b}" for a, b in report.pairs)
+    measured = report.min_clearance_m
+    out["min_clearance_mm"] = round(1000 * measured, 2) if math.isfinite(measured) else "n/a"
+    out["layout_clearance_mm"] = round(1000 * float(cell.clearance_m), 2)
+    return out
+
+
+def task_log_text(records: Sequence[Any]) -> str:
+    """A run's task log as JSON lines: cycle, state, action, task, simulated time."""
+    lines = [
+        json.dumps(
+            {
+                "cycle": r.cycle,
+                "state": list(r.state),
+                "action": r.action,
+                "task": r.task.to_dict(),
+                "sim_time_s": round(r.sim_time_s, 6),
+            }
+        )
+        for r in records
+    ]
+    return "\n".join(lines) + "\n"

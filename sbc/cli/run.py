@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -101,7 +100,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         SBCError subclasses for bad input (file, flags) and failures (interface, planning).
     """
     from interfaces import create_interface
-    from sbc.runtime import DEFAULT_MAX_CYCLES, run
+    from sbc.runtime import DEFAULT_MAX_CYCLES
 
     # Every option is checked before anything is built, connected or reset.
     check_seed(args.seed, "--seed")
@@ -142,8 +141,8 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         if getattr(args, "view", False):
             scene, viewer = _start_view(args, cm, pm, iface)
             observers.append(viewer)
-        result, extra = _run_and_write(
-            args, cm, pm, iface, cell, outs, recorder, run, max_cycles, observers, log_to_stdout
+        result, figures = _run_and_write(
+            args, cm, pm, iface, outs, recorder, max_cycles, observers, log_to_stdout
         )
         if scene is not None:
             from sbc.cli._view import hold
@@ -155,9 +154,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
             viewer.close()
         if scene is not None:
             scene.close()
-    return CommandResult(
-        {**result.summary(), **extra}, exit_code=0 if result.assembled else EXIT_NOT_ASSEMBLED
-    )
+    return CommandResult(figures, exit_code=0 if result.assembled else EXIT_NOT_ASSEMBLED)
 
 
 def _recorder(args: argparse.Namespace) -> Any:
@@ -212,46 +209,35 @@ def _run_and_write(
     cm: Any,
     pm: Any,
     iface: Any,
-    cell: Any,
     outs: Outputs,
     recorder: Any,
-    run: Any,
     max_cycles: int,
     observers: list[Any],
     log_to_stdout: bool,
 ) -> tuple[Any, dict[str, Any]]:
     """Run, then write the log and the recording (all or none)."""
-    extra: dict[str, Any] = {}
+    from sbc.api import run_on
+
     with outs.commit() as stage:  # the log and the recording, all or none
-        with iface:
-            with _progress() as bar:
-
-                def on_cycle(cycle: int, state: tuple[int, ...], action: int) -> None:
-                    bar.update(1)
-
-                # The recorder first: it attaches when the run starts, after the reset.
-                if recorder is not None:
-                    observers = [recorder, *observers]
-                result = run(
-                    cm,
-                    pm,
-                    iface,
-                    seed=args.seed,
-                    max_cycles=max_cycles,
-                    on_cycle=on_cycle,
-                    observers=observers,
-                )
-            extra["deviations"] = len(result.deviations)
-            extra.update(_accuracy(iface, cell, cm.product.n_parts))
-            extra.update(_collisions(iface, cell))
-            if recorder is not None:
-                extra.update(recorder.finish(stage))
+        with _progress() as bar:
+            # The recorder first: it attaches when the run starts, after the reset.
+            ran = run_on(
+                cm,
+                pm,
+                iface,
+                seed=args.seed,
+                max_cycles=max_cycles,
+                on_cycle=lambda cycle, state, action: bar.update(1),
+                observers=[recorder, *observers] if recorder is not None else observers,
+                inside=(lambda: recorder.finish(stage)) if recorder is not None else None,
+            )
+        figures = dict(ran.figures)
         if log_to_stdout:
-            sys.stdout.write(_log_text(result.log))  # before the key: value lines
+            sys.stdout.write(ran.log_text())  # before the key: value lines
         elif args.log:
-            stage.text(args.log, _log_text(result.log))
-            extra["log"] = args.log
-    return result, extra
+            stage.text(args.log, ran.log_text())
+            figures["log"] = args.log
+    return ran.result, figures
 
 
 def _opcua_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -273,38 +259,6 @@ def _opcua_options(args: argparse.Namespace) -> dict[str, Any]:
     return given
 
 
-def _accuracy(iface: Any, cell: Any, n_parts: int) -> dict[str, Any]:
-    """Worst mount error of the placed parts, if the backend measures part poses."""
-    from interfaces._cell import CellGeometry
-    from sbc.contracts import ReportsPartPoses
-
-    poses = iface.part_poses() if isinstance(iface, ReportsPartPoses) else None
-    if not poses:
-        return {}
-    geometry = CellGeometry(cell, n_parts)
-    errors = [geometry.mount_error(p, t) for p, t in poses.items()]
-    return {
-        "max_mount_error_mm": round(1000 * max(e[0] for e in errors), 3),
-        "max_mount_error_deg": round(math.degrees(max(e[1] for e in errors)), 3),
-    }
-
-
-def _collisions(iface: Any, cell: Any) -> dict[str, Any]:
-    """Robot contacts and the clearance kept, if the backend measures them."""
-    from sbc.contracts import ReportsCollisions
-
-    if not isinstance(iface, ReportsCollisions):
-        return {}
-    report = iface.collision_report()
-    out: dict[str, Any] = {"collisions": report.collisions}
-    if report.pairs:
-        out["collision_pairs"] = "; ".join(f"{a} - {b}" for a, b in report.pairs)
-    measured = report.min_clearance_m
-    out["min_clearance_mm"] = round(1000 * measured, 2) if math.isfinite(measured) else "n/a"
-    out["layout_clearance_mm"] = round(1000 * float(cell.clearance_m), 2)
-    return out
-
-
 def _load_control_model(path: str) -> Any:
     from control_models import load_control_model
 
@@ -316,22 +270,3 @@ def _progress() -> Any:
 
     # Only on a terminal: piped output stays clean key: value lines.
     return tqdm(unit="cycle", desc="run", leave=False, disable=not sys.stderr.isatty())
-
-
-def _log_text(records: list[Any]) -> str:
-    """The task log as JSON lines."""
-    import json
-
-    lines = [
-        json.dumps(
-            {
-                "cycle": r.cycle,
-                "state": list(r.state),
-                "action": r.action,
-                "task": r.task.to_dict(),
-                "sim_time_s": round(r.sim_time_s, 6),
-            }
-        )
-        for r in records
-    ]
-    return "\n".join(lines) + "\n"

@@ -80,3 +80,16 @@ def test_bad_calls_raise_our_errors():
         sbc.evaluate(42)  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="agents"):
         sbc.learn(tls=2, agents="many", steps=1000)
+
+
+def test_run_from_python_logs_what_sbc_run_logs(tmp_path, capsys):
+    cm = sbc.learn(tls=2, agents="multi", steps=200_000, seed=1)
+    cm.save(tmp_path / "cm.json")
+    log = tmp_path / "cli.jsonl"
+    argv = ["run", str(tmp_path / "cm.json"), "--interface", "kinematic", "--seed", "4"]
+    assert main([*argv, "--log", str(log)]) == 0
+    printed = dict(x.split(": ", 1) for x in capsys.readouterr().out.splitlines())
+    ran = sbc.run(cm, interface="kinematic", seed=4)
+    assert ran.assembled and printed["assembled"] == "true"
+    assert ran.log_text() == log.read_text()
+    assert str(ran.figures["cycles"]) == printed["cycles"]
