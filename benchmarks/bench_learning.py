@@ -19,7 +19,7 @@ from learning.config import LearnerConfig
 from learning.kernel import ST_STEPS
 from learning.solver import solve
 from learning.trainer import Learner
-from sbc.product import default_product
+from sbc.kernel.product import default_product
 
 CASES = [
     ("1 TL, single", 1, "single", False, 200_000),

@@ -22,8 +22,8 @@ from learning import kernel as K
 from learning.config import LearnerConfig
 from learning.solver import solve
 from learning.trainer import Learner
-from sbc.mdp import feasible_masks
-from sbc.product import Product, default_product
+from sbc.kernel.mdp import feasible_masks
+from sbc.kernel.product import Product, default_product
 
 READINGS = [
     (none_step, tie, shared)
@@ -35,7 +35,7 @@ READINGS = [
 
 def three_parts() -> Product:
     """Parts 1, 2, 3 with "2 after 1", "3 after 1" (the chain family would be 1-2-3)."""
-    from sbc.product import parse_product
+    from sbc.kernel.product import parse_product
 
     doc = {
         "product": {"name": "three-part", "rules": ["2 after 1", "3 after 1"]},

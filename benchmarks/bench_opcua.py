@@ -28,8 +28,8 @@ from pathlib import Path
 from control_models.baseline import GreedyStrategy as Greedy
 from interfaces import create_interface
 from process_models import ProcessModel
-from sbc.product import default_product
-from sbc.runtime import run
+from sbc.kernel.product import default_product
+from sbc.kernel.runtime import run
 
 
 def start_server(backend: str, password: str, cert_dir: str) -> tuple[subprocess.Popen, str]:

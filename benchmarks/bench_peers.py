@@ -90,7 +90,7 @@ def tabular(product, tls: int, steps: int, seed: int) -> tuple[np.ndarray, float
     """The Gymnasium tabular learner, run until ``steps`` environment steps."""
     import gym_qlearning as G
 
-    from sbc.mdp import state_space
+    from sbc.kernel.mdp import state_space
 
     episodes, t0 = 1000, time.perf_counter()
     while True:  # the example counts episodes: grow them until the step budget is used
@@ -126,7 +126,7 @@ def main() -> None:
     args = ap.parse_args()
     cell = next(c for c in CELLS if c.name == args.cell)
     from learning.solver import solve
-    from sbc.mdp import state_space
+    from sbc.kernel.mdp import state_space
 
     product, tls = product_of(cell), cell.tls
     space = state_space(product, tls)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from process_models import ProcessModel
 from process_models.collision import Scene, check_configuration, create_data, query
-from sbc.product import default_product
+from sbc.kernel.product import default_product
 
 WALL = Path(__file__).parents[1] / "examples" / "obstacles" / "wall.toml"
 

@@ -19,8 +19,8 @@ import time
 from control_models.baseline import GreedyStrategy as Greedy
 from interfaces import create_interface
 from process_models import ProcessModel
-from sbc.product import default_product
-from sbc.runtime import run
+from sbc.kernel.product import default_product
+from sbc.kernel.runtime import run
 
 
 def main() -> None:

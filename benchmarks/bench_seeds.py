@@ -17,7 +17,7 @@ import statistics
 from learning.config import LearnerConfig
 from learning.solver import solve
 from learning.trainer import Learner
-from sbc.product import default_product
+from sbc.kernel.product import default_product
 
 CASES = [
     ("multi, c = 3", 3, {"agents": "multi"}),

@@ -18,8 +18,8 @@ from learning.pipeline import control_model_from_learner
 from learning.trainer import Learner
 from process_models import ProcessModel
 from sbc.cli.run import _accuracy as mount_accuracy
-from sbc.product import default_product
-from sbc.runtime import run
+from sbc.kernel.product import default_product
+from sbc.kernel.runtime import run
 
 
 def rss_mib() -> float:

@@ -29,10 +29,10 @@ from learning.time_solver import solve_time
 from learning.trainer import Learner
 from process_models import ProcessModel
 from process_models.timing import cell_timing
-from sbc.mdp import dense_actions, state_space
-from sbc.product import default_product
-from sbc.smdp import reachable_timed, timed_transitions
-from sbc.timing import BeltClock, CellTiming
+from sbc.kernel.mdp import dense_actions, state_space
+from sbc.kernel.product import default_product
+from sbc.kernel.smdp import reachable_timed, timed_transitions
+from sbc.kernel.timing import BeltClock, CellTiming
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "line"
 

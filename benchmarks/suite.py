@@ -84,7 +84,7 @@ LEARNERS = {
 
 
 def product_of(cell: Cell):  # noqa: ANN201
-    from sbc.product import default_product, load_product, parse_product
+    from sbc.kernel.product import default_product, load_product, parse_product
 
     if cell.file:
         return load_product(ROOT / cell.file)[0]
@@ -111,7 +111,7 @@ def exact_mean(product, tls: int, actions, timing) -> float | None:  # noqa: ANN
     """Exact expected cycles (seconds) of a dense strategy; None if it can fail."""
     from learning.exact import evaluate_actions
     from learning.time_exact import evaluate_timed
-    from sbc.mdp import state_space
+    from sbc.kernel.mdp import state_space
 
     space = state_space(product, tls)
     if timing is None:
@@ -125,7 +125,7 @@ def optimum_and_greedy(cell: Cell) -> tuple[float, float, int]:
     """``(optimum, greedy's mean, states)`` of a cell."""
     from learning.solver import solve
     from learning.time_solver import solve_time
-    from sbc.mdp import state_space
+    from sbc.kernel.mdp import state_space
 
     product, timing = product_of(cell), timing_of(cell)
     space = state_space(product, cell.tls)

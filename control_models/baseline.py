@@ -10,8 +10,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from sbc.mdp import StateSpace
-from sbc.product import Product
+from sbc.kernel.mdp import StateSpace
+from sbc.kernel.product import Product
 
 
 class GreedyStrategy:

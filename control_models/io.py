@@ -9,12 +9,12 @@ from typing import Any
 
 from control_models.model import CANCEL, FORMAT, ControlModel, action_names, sequence_from_trace
 from control_models.strategy import table_from_actions
-from sbc.atomic import atomic_write_text
-from sbc.errors import ControlModelError, InputError
-from sbc.mdp import CellModel, State, dense_actions, feasible_masks, state_space
-from sbc.product import Product, validate_tls
-from sbc.tasks import task_from_dict
-from sbc.textfile import check_keys, json_safe, parse_json, read_text
+from sbc.kernel.atomic import atomic_write_text
+from sbc.kernel.errors import ControlModelError, InputError
+from sbc.kernel.mdp import CellModel, State, dense_actions, feasible_masks, state_space
+from sbc.kernel.product import Product, validate_tls
+from sbc.kernel.tasks import task_from_dict
+from sbc.kernel.textfile import check_keys, json_safe, parse_json, read_text
 
 #: Largest control-model file read (a 5-TL module's table is about 30 MB).
 MAX_FILE_BYTES = 512 * 1024 * 1024

@@ -13,11 +13,11 @@ from pathlib import Path
 from typing import Any
 
 from control_models.strategy import table_from_policy
-from sbc.errors import ControlModelError
-from sbc.feed import PartFeed
-from sbc.mdp import DEFAULT_MAX_CYCLES, CellModel, State, feasible_masks
-from sbc.product import Product
-from sbc.tasks import Stop, Task, action_tasks
+from sbc.kernel.errors import ControlModelError
+from sbc.kernel.feed import PartFeed
+from sbc.kernel.mdp import DEFAULT_MAX_CYCLES, CellModel, State, feasible_masks
+from sbc.kernel.product import Product
+from sbc.kernel.tasks import Stop, Task, action_tasks
 
 FORMAT = "sbc.control-model/1"
 CANCEL = "cancel"

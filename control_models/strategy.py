@@ -6,8 +6,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from sbc.errors import ControlModelError
-from sbc.mdp import (
+from sbc.kernel.errors import ControlModelError
+from sbc.kernel.mdp import (
     FORBIDDEN,
     MISSING,
     TARGET,
@@ -17,9 +17,9 @@ from sbc.mdp import (
     state_space,
     strategy_table,
 )
-from sbc.product import Product
-from sbc.smdp import reachable_timed, timed_transitions
-from sbc.timing import CellTiming
+from sbc.kernel.product import Product
+from sbc.kernel.smdp import reachable_timed, timed_transitions
+from sbc.kernel.timing import CellTiming
 
 #: Largest strategy table a control-model file holds (about 50 bytes of JSON a state).
 MAX_STRATEGY_STATES = 2_000_000

@@ -37,7 +37,7 @@ from control_models.strategy import table_from_policy  # noqa: E402
 from learning.evaluation import evaluate_strategy_exact  # noqa: E402
 from learning.model import CellModel  # noqa: E402
 from learning.solver import solve  # noqa: E402
-from sbc.product import Product, parse_product  # noqa: E402
+from sbc.kernel.product import Product, parse_product  # noqa: E402
 
 State = tuple[int, ...]
 

@@ -1,4 +1,4 @@
-"""The interface-model (IM) layer: robot-cell backends behind :class:`sbc.contracts.Interface`.
+"""The interface-model (IM) layer: robot-cell backends behind :class:`sbc.kernel.contracts.Interface`.
 
 Backends are picked by name (``sbc run --interface NAME``) through a small registry, so a
 new backend (a real robot driver, an OPC UA client) plugs in without touching the control
@@ -10,9 +10,9 @@ model, the process model or the runtime::
     iface = create_interface("myrobot", product=p, cell=cell, robot=robot, host="10.0.0.2")
 
 A factory is called as ``factory(product=..., cell=..., robot=..., **options)`` with the
-plain-data :class:`~sbc.contracts.CellSpec` and :class:`~sbc.contracts.RobotSpec` (from
+plain-data :class:`~sbc.kernel.contracts.CellSpec` and :class:`~sbc.kernel.contracts.RobotSpec` (from
 ``ProcessModel.cell_spec()`` / ``robot_spec()``) and must return an
-:class:`~sbc.contracts.Interface`; the run's seed reaches it through ``reset(seed)``. Third-party packages can also
+:class:`~sbc.kernel.contracts.Interface`; the run's seed reaches it through ``reset(seed)``. Third-party packages can also
 register a backend without any import here, through the entry-point group
 ``sbc.interfaces`` (``name = "package.module:Factory"``).
 
@@ -34,9 +34,9 @@ from collections.abc import Callable
 from typing import Any
 
 from interfaces.conformance import ConformanceError, check_interface
-from sbc.contracts import CellSpec, Interface, RobotSpec
-from sbc.errors import ConfigError, InterfaceError
-from sbc.product import Product
+from sbc.kernel.contracts import CellSpec, Interface, RobotSpec
+from sbc.kernel.errors import ConfigError, InterfaceError
+from sbc.kernel.product import Product
 
 __all__ = [
     "ConformanceError",
@@ -69,7 +69,7 @@ def register_interface(
 
     Args:
         name: The name used by ``create_interface`` and ``--interface``.
-        factory: A callable returning an :class:`~sbc.contracts.Interface`, or a
+        factory: A callable returning an :class:`~sbc.kernel.contracts.Interface`, or a
             ``"module:attribute"`` string imported on first use.
         replace: Allow replacing an existing registration.
 

@@ -1,7 +1,7 @@
 """Cell geometry shared by the built-in backends: where parts lie, when they count as
 grasped or mounted.
 
-The :class:`~sbc.contracts.CellSpec` gives the positions; this module fixes the
+The :class:`~sbc.kernel.contracts.CellSpec` gives the positions; this module fixes the
 *measurement* rules, so the kinematic and the PyBullet backends report the same
 observation for the same physical situation.
 """
@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from sbc.contracts import CellSpec
-from sbc.errors import CellError
+from sbc.kernel.contracts import CellSpec
+from sbc.kernel.errors import CellError
 
 #: A mounted part must lie within this distance of its mount position (acceptance).
 MOUNT_TOL_M = 0.005

@@ -1,4 +1,4 @@
-"""Conformance check of an :class:`sbc.contracts.Interface` backend.
+"""Conformance check of an :class:`sbc.kernel.contracts.Interface` backend.
 
 In the spirit of gymnasium's ``env_checker``: :func:`check_interface` drives a backend
 through its contract and raises :class:`ConformanceError` with a message that names the
@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from sbc.contracts import (
+from sbc.kernel.contracts import (
     CellObservation,
     CollisionReport,
     Interface,
@@ -21,13 +21,13 @@ from sbc.contracts import (
     ReportsCollisions,
     SampledSegment,
 )
-from sbc.errors import InterfaceError
-from sbc.feed import PartFeed
-from sbc.product import Product
+from sbc.kernel.errors import InterfaceError
+from sbc.kernel.feed import PartFeed
+from sbc.kernel.product import Product
 
 
 class ConformanceError(InterfaceError):
-    """A backend violates the :class:`~sbc.contracts.Interface` contract."""
+    """A backend violates the :class:`~sbc.kernel.contracts.Interface` contract."""
 
 
 def smooth_segment(
@@ -73,7 +73,7 @@ def check_interface(
     its end state and advances the clock by at least its duration; a segment that does
     not start at the joint state is refused; the gripper opens and closes (on nothing)
     without inventing a part; ``advance_belt`` shifts TL k <- TL k-1 and takes TL 1 from
-    the seeded :class:`~sbc.feed.PartFeed`; the clock never decreases; a backend that
+    the seeded :class:`~sbc.kernel.feed.PartFeed`; the clock never decreases; a backend that
     declares ``ReportsCollisions`` reports no collision after ``reset`` and after those
     small moves around home; a second
     ``reset`` (another seed, without reconnecting) starts the cell afresh at clock zero;
@@ -208,8 +208,8 @@ def check_interface(
 
 
 def _check_collisions(iface: Interface, when: str) -> None:
-    """A backend that declares :class:`~sbc.contracts.ReportsCollisions` reports a
-    :class:`~sbc.contracts.CollisionReport` with no collision (none happened yet)."""
+    """A backend that declares :class:`~sbc.kernel.contracts.ReportsCollisions` reports a
+    :class:`~sbc.kernel.contracts.CollisionReport` with no collision (none happened yet)."""
     if not isinstance(iface, ReportsCollisions):
         return
     report = iface.collision_report()

@@ -17,7 +17,7 @@ import logging
 import numpy as np
 
 from interfaces._cell import CellGeometry
-from sbc.contracts import (
+from sbc.kernel.contracts import (
     CellObservation,
     CellSpec,
     CollisionReport,
@@ -29,9 +29,9 @@ from sbc.contracts import (
     TrajectorySegment,
     check_segment,
 )
-from sbc.errors import ConfigError, InterfaceError
-from sbc.feed import PartFeed, shift_belt
-from sbc.product import Product
+from sbc.kernel.errors import ConfigError, InterfaceError
+from sbc.kernel.feed import PartFeed, shift_belt
+from sbc.kernel.product import Product
 
 log = logging.getLogger("sbc.interfaces.kinematic")
 

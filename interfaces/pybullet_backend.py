@@ -1,8 +1,8 @@
 """The PyBullet backend: the stand-in for the RCV middleware.
 
-The cell is built from its :class:`~sbc.contracts.CellSpec` (table, belt, TL markers,
-assembly station) and the robot from the URDF of its :class:`~sbc.contracts.RobotSpec`. Parts are box bodies
-with their layout geometry; the seeded :class:`~sbc.feed.PartFeed` puts a new random
+The cell is built from its :class:`~sbc.kernel.contracts.CellSpec` (table, belt, TL markers,
+assembly station) and the robot from the URDF of its :class:`~sbc.kernel.contracts.RobotSpec`. Parts are box bodies
+with their layout geometry; the seeded :class:`~sbc.kernel.feed.PartFeed` puts a new random
 part on TL 1 every belt cycle, parts move TL 1 -> ... -> TL c and are removed when they
 leave. The robot follows each trajectory under ``POSITION_CONTROL``, sampled at every
 fixed simulation step (120 Hz by default, 20 solver iterations). Observations are measured from body poses.
@@ -16,7 +16,7 @@ simulation is for):
   contacts are counted (:meth:`PyBulletInterface.collision_report`): every contact of
   the robot or its held part other than the grasp contacts, which are the gripper
   touching parts and the held part touching the belt during gripper commands and grasp
-  and place moves (``sbc.contracts.is_contact_move``) and for as long as such a contact
+  and place moves (``sbc.kernel.contracts.is_contact_move``) and for as long as such a contact
   lasts, the held part touching the robot, and the robot's base standing on the table. During transit moves the
   smallest distance of the robot and its held part from every other body is measured
   every step.
@@ -46,7 +46,7 @@ from trimesh import transformations
 from interfaces._cell import CellGeometry
 from interfaces._quiet_pybullet import connect as quiet_connect
 from interfaces._quiet_pybullet import pb
-from sbc.contracts import (
+from sbc.kernel.contracts import (
     CAMERA_VIEWS,
     BoxSpec,
     Camera,
@@ -63,9 +63,9 @@ from sbc.contracts import (
     check_segment,
     is_contact_move,
 )
-from sbc.errors import ConfigError, ConnectionLostError, InterfaceError
-from sbc.feed import PartFeed
-from sbc.product import Product
+from sbc.kernel.errors import ConfigError, ConnectionLostError, InterfaceError
+from sbc.kernel.feed import PartFeed
+from sbc.kernel.product import Product
 
 log = logging.getLogger("sbc.interfaces.pybullet")
 
@@ -847,9 +847,9 @@ class PyBulletInterface(Interface, Renders, ReportsPartPoses, ReportsCollisions)
         self, view: str | Camera = "cell", aspect: float = 4 / 3
     ) -> tuple[list[float], list[float], float]:
         """Eye, target and vertical field of view [deg] of a camera: one of
-        :data:`~sbc.contracts.CAMERA_VIEWS`, placed from the cell's geometry (``work``
+        :data:`~sbc.kernel.contracts.CAMERA_VIEWS`, placed from the cell's geometry (``work``
         fits the belt and the station into a picture of width/height ``aspect``), or an
-        explicit :class:`~sbc.contracts.Camera`.
+        explicit :class:`~sbc.kernel.contracts.Camera`.
 
         Raises:
             ConfigError: for an unknown view name.

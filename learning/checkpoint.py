@@ -29,11 +29,11 @@ from learning.exact import ExactEvaluation
 from learning.kernel import N_STATS
 from learning.time_exact import TimedEvaluation
 from learning.trainer import CurvePoint, Learner, check_timing
-from sbc.atomic import atomic_write_with
-from sbc.errors import CheckpointError, InputError
-from sbc.product import Product, validate_tls
-from sbc.textfile import parse_json
-from sbc.timing import CellTiming
+from sbc.kernel.atomic import atomic_write_with
+from sbc.kernel.errors import CheckpointError, InputError
+from sbc.kernel.product import Product, validate_tls
+from sbc.kernel.textfile import parse_json
+from sbc.kernel.timing import CellTiming
 
 FORMAT = "sbc.checkpoint/3"
 #: Columns of the saved learning curve (``mean_cycles`` holds the mean seconds of a

@@ -7,7 +7,7 @@ from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
 from learning.model import DEFAULT_MAX_CYCLES, FORBIDDEN_REWARD
-from sbc.errors import ConfigError
+from sbc.kernel.errors import ConfigError
 
 #: Default episodes of the paper's learners (preset "paper"; benchmarks/bench_learning.py).
 DEFAULT_EPISODES = {"single": {1: 100_000, 2: 300_000, 3: 1_000_000}, "multi": 60_000}
@@ -87,7 +87,7 @@ class LearnerConfig:
         objective: ``"cycles"`` (default, the paper): expected control cycles per module,
             reward 1 on completion discounted by ``gamma`` per cycle. ``"time"``: expected
             seconds per module on the time-aware model of a cell layout (a semi-MDP,
-            :mod:`sbc.smdp`); every step's target is discounted by ``gamma`` to the power
+            :mod:`sbc.kernel.smdp`); every step's target is discounted by ``gamma`` to the power
             of its duration in belt cycles, so ``gamma`` keeps its meaning per belt cycle.
         management: Multi-agent: ``"defer"`` (*sbc*, its default): the highest TL is
             asked first and an agent may let its part pass to the lower TLs.

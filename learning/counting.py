@@ -19,8 +19,8 @@ One agent of the multi-agent learner sees ``[a_1 .. a_n, tl_i]``: F * (n + 1) st
 
 from __future__ import annotations
 
-from sbc.mdp import count_feasible, feasible_masks, state_count
-from sbc.product import Product
+from sbc.kernel.mdp import count_feasible, feasible_masks, state_count
+from sbc.kernel.product import Product
 
 __all__ = ["count_agent_states", "count_feasible", "count_states", "feasible_masks"]
 
@@ -42,7 +42,7 @@ def deferral_agent_states(product: Product, tls: int) -> list[int]:
     """States each of c deferral agents can see (``[a, tl_i, U_i, W_i]``), from
     :func:`learning.deferral.per_agent_states`."""
     from learning.deferral import per_agent_states
-    from sbc.mdp import feasible_masks
+    from sbc.kernel.mdp import feasible_masks
 
     masks = list(feasible_masks(product))
     return [per_agent_states(masks, product.n_parts, i, tls) for i in range(1, tls + 1)]

@@ -253,7 +253,7 @@ def deferral_action(
 def deferral_actions(
     keys, rows, q, n, s2, rkeys, rrows, rule, shift, rshift, masks, nn, c, bits, omega, z
 ):  # noqa: ANN001
-    """The derived strategy in every dense state (:func:`sbc.mdp.state_space` order)."""
+    """The derived strategy in every dense state (:func:`sbc.kernel.mdp.state_space` order)."""
     m = nn + 1
     belts = m**c
     out = np.zeros(masks.shape[0] * belts, dtype=np.int64)

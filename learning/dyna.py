@@ -390,7 +390,7 @@ def dyna_action(keys, rows, q, n, margin, rkeys, rrows, rule, shift, rshift, mas
 
 @njit(cache=True)
 def dyna_actions(keys, rows, q, n, margin, rkeys, rrows, rule, shift, rshift, masks, nn, c, bits):  # noqa: ANN001
-    """:func:`dyna_action` in every dense state (:func:`sbc.mdp.state_space` order)."""
+    """:func:`dyna_action` in every dense state (:func:`sbc.kernel.mdp.state_space` order)."""
     m = nn + 1
     belts = m**c
     out = np.zeros(masks.shape[0] * belts, dtype=np.int64)

@@ -19,7 +19,7 @@ from learning.dyna import SLOTS
 from learning.engines import DeferralEngine, DynaEngine, Engine, PaperEngine
 from learning.kernel import get_row
 from learning.qtable import INITIAL_ROWS, QTables
-from sbc.errors import CheckpointError
+from sbc.kernel.errors import CheckpointError
 
 Spec = dict[str, tuple[np.dtype, tuple[int | str, ...]]]
 I8, I32, I64, F64 = (np.dtype(t) for t in (np.int8, np.int32, np.int64, np.float64))

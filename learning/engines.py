@@ -25,7 +25,7 @@ from learning.config import ARBITER_CODES, NONE_STEP_CODES, LearnerConfig
 from learning.costs import CostRun, make_cost_run
 from learning.ds import DS, grown
 from learning.qtable import QTables
-from sbc.mdp import StateSpace
+from sbc.kernel.mdp import StateSpace
 
 if TYPE_CHECKING:
     from learning.trainer import Learner

@@ -4,9 +4,9 @@ Both adapters (:mod:`learning.gym_env`, :mod:`learning.pettingzoo_env`) are thin
 one environment model, :class:`learning.model.CellModel` — the same T and R the compiled
 kernel implements. What they share lives here, so the two views cannot drift apart:
 
-- :func:`cell_settings` validates the constructor arguments (one-line ``sbc.errors``);
+- :func:`cell_settings` validates the constructor arguments (one-line ``sbc.kernel.errors``);
 - :class:`CellEpisode` runs one episode: start state, new-part draws, cycle count,
-  truncation at the cycle cap — the episode rules of :mod:`sbc.mdp`;
+  truncation at the cycle cap — the episode rules of :mod:`sbc.kernel.mdp`;
 - :func:`render_ansi` and :func:`render_rgb` draw a state as text or as a small image.
 
 This module does not import gymnasium or pettingzoo at module level: ``learning``'s
@@ -29,8 +29,8 @@ from typing import Any
 import numpy as np
 
 from learning.model import CellModel, StepResult, reward
-from sbc.errors import ConfigError, InputError
-from sbc.product import Product, load_product
+from sbc.kernel.errors import ConfigError, InputError
+from sbc.kernel.product import Product, load_product
 
 #: Gymnasium id of the single-agent environment.
 ENV_ID = "sbc/AssemblyCell-v0"

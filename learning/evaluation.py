@@ -11,9 +11,9 @@ from learning.qtable import QTables
 from learning.seeding import EVAL, kernel_rng
 from learning.time_exact import TimedEvaluation, evaluate_timed
 from learning.trainer import Evaluation
-from sbc.mdp import State, dense_actions, state_space
-from sbc.product import Product
-from sbc.timing import CellTiming
+from sbc.kernel.mdp import State, dense_actions, state_space
+from sbc.kernel.product import Product
+from sbc.kernel.timing import CellTiming
 
 
 def state_key(state: State, n_parts: int) -> int:

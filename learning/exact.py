@@ -38,7 +38,7 @@ from numba import njit
 
 from learning import kernel as K
 from learning.model import DEFAULT_MAX_CYCLES
-from sbc.mdp import (
+from sbc.kernel.mdp import (
     COMPLETES,
     FORBIDDEN,
     MISSING,
@@ -167,7 +167,7 @@ def evaluate_actions(
     """Exact figures of a strategy given by its action in every dense state.
 
     Args:
-        space: The state space (:func:`sbc.mdp.state_space`).
+        space: The state space (:func:`sbc.kernel.mdp.state_space`).
         actions: Action per dense state; -1 marks a state the strategy does not define.
         max_cycles: The cycle cap (an episode still running then is truncated).
         detail: Also compute the forbidden, missing and truncated probabilities and

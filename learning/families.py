@@ -31,8 +31,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from sbc.errors import ConfigError
-from sbc.product import MAX_PARTS, Product, parse_product
+from sbc.kernel.errors import ConfigError
+from sbc.kernel.product import MAX_PARTS, Product, parse_product
 
 #: Smallest n of every family (base, one middle part, lid).
 MIN_PARTS = 3
@@ -71,7 +71,7 @@ def _module_rules(n: int) -> tuple[list[str], list[str]]:
     chain_parts = list(range(2, 2 + chain))
     pin_parts = list(range(2 + chain, 2 + chain + pins))
     free_parts = list(range(2 + chain + pins, 2 + chain + pins + free))
-    # Same rule order as sbc/data/module8.toml, so that n = 8 gives the identical product.
+    # Same rule order as sbc/kernel/data/module8.toml, so that n = 8 gives the identical product.
     rules = ["1 first"]
     prev = 1
     for p in chain_parts:

@@ -27,8 +27,8 @@ from gymnasium import spaces
 
 from learning.envs import RENDER_MODES, CellEpisode, cell_settings, register, render
 from learning.model import DEFAULT_MAX_CYCLES, FORBIDDEN_REWARD
-from sbc.errors import InputError
-from sbc.product import Product
+from sbc.kernel.errors import InputError
+from sbc.kernel.product import Product
 
 
 class AssemblyCellEnv(gym.Env[np.ndarray, np.int64]):
@@ -36,8 +36,8 @@ class AssemblyCellEnv(gym.Env[np.ndarray, np.int64]):
 
     Args:
         tls: Number of transfer locations c (1..8).
-        product: A :class:`~sbc.product.Product`, a product TOML path, or None for the
-            paper's 8-part module (:func:`sbc.product.default_product`).
+        product: A :class:`~sbc.kernel.product.Product`, a product TOML path, or None for the
+            paper's 8-part module (:func:`sbc.kernel.product.default_product`).
         max_cycles: Cycle cap after which a running episode is truncated.
         forbidden_reward: Reward of a forbidden action; finite and negative.
         render_mode: None, ``"ansi"`` (text) or ``"rgb_array"`` (uint8 image).

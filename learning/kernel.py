@@ -217,7 +217,7 @@ class Run(NamedTuple):
     exploration, and (multi-agent) the management's None-step reading, whether the
     agents share one Q-matrix and how the management arbitrates (``arbiter``).
 
-    Time (the semi-MDP of :mod:`sbc.smdp`, ``timed``): ``disc[first, completes, action,
+    Time (the semi-MDP of :mod:`sbc.kernel.smdp`, ``timed``): ``disc[first, completes, action,
     part]`` is the factor of a step's target, ``gamma`` to the power of its duration in
     belt cycles (for a completing step: the reward 1 so discounted), and ``shifts[...]``
     its belt shifts (``first``: no part mounted yet; ``part``: the part on the chosen

@@ -43,10 +43,10 @@ from learning.envs import (
     resolve_product,
 )
 from line_models import Line, LineConfig, load_line
-from sbc.errors import ConfigError, InputError
-from sbc.mdp import CellModel
-from sbc.product import Product
-from sbc.timing import CellTiming, RobotClock
+from sbc.kernel.errors import ConfigError, InputError
+from sbc.kernel.mdp import CellModel
+from sbc.kernel.product import Product
+from sbc.kernel.timing import CellTiming, RobotClock
 
 #: Reward of a forbidden action: an hour of the line, worse than any module.
 LINE_FORBIDDEN_REWARD = -3600.0

@@ -29,8 +29,8 @@ import numpy as np
 
 from learning.config import LearnerConfig
 from learning.line_env import AssemblyLineEnv
-from sbc.errors import ConfigError
-from sbc.mdp import state_space
+from sbc.kernel.errors import ConfigError
+from sbc.kernel.mdp import state_space
 
 
 def _schedule(ep: float, start: float, end: float, episodes: float) -> float:

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sbc.errors import ConfigError
+from sbc.kernel.errors import ConfigError
 
 
 @dataclass(frozen=True)

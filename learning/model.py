@@ -1,16 +1,16 @@
 """T and R of the paper (Listings 1 and 2) as the learners see them.
 
-T is the kernel's one cell MDP (:mod:`sbc.mdp`); this module adds what is the learners'
+T is the kernel's one cell MDP (:mod:`sbc.kernel.mdp`); this module adds what is the learners'
 own: the reward of a forbidden action (the paper's -inf, replaced by a finite sentinel
 in an explicit terminal update so that no Q-value ever becomes NaN) and the cycle cap
 that truncates an episode. The compiled learning kernel (:mod:`learning.kernel`)
 implements the same T and R on integer-coded states and is tested state by state
-against :class:`sbc.mdp.CellModel`.
+against :class:`sbc.kernel.mdp.CellModel`.
 """
 
 from __future__ import annotations
 
-from sbc.mdp import DEFAULT_MAX_CYCLES, CellModel, StepResult
+from sbc.kernel.mdp import DEFAULT_MAX_CYCLES, CellModel, StepResult
 
 __all__ = ["DEFAULT_MAX_CYCLES", "FORBIDDEN_REWARD", "CellModel", "StepResult", "reward"]
 

@@ -36,8 +36,8 @@ from pettingzoo.utils import parallel_to_aec
 from learning.envs import RENDER_MODES, CellEpisode, cell_settings, render
 from learning.management import Management
 from learning.model import DEFAULT_MAX_CYCLES, FORBIDDEN_REWARD
-from sbc.errors import InputError
-from sbc.product import Product
+from sbc.kernel.errors import InputError
+from sbc.kernel.product import Product
 
 
 class AssemblyCellParallelEnv(ParallelEnv[str, np.ndarray, int]):
@@ -45,8 +45,8 @@ class AssemblyCellParallelEnv(ParallelEnv[str, np.ndarray, int]):
 
     Args:
         tls: Number of transfer locations c (1..8) = number of agents.
-        product: A :class:`~sbc.product.Product`, a product TOML path, or None for the
-            paper's 8-part module (:func:`sbc.product.default_product`).
+        product: A :class:`~sbc.kernel.product.Product`, a product TOML path, or None for the
+            paper's 8-part module (:func:`sbc.kernel.product.default_product`).
         max_cycles: Cycle cap after which a running episode is truncated (read at every
             step, so assigning the attribute later takes effect, as PettingZoo's API
             test does).

@@ -10,7 +10,7 @@ from control_models.strategy import table_from_actions
 from learning.kernel import ST_STEPS
 from learning.report import exact_figures, exact_record, timed_figures, timed_record
 from learning.trainer import Learner
-from sbc.mdp import state_space
+from sbc.kernel.mdp import state_space
 
 if TYPE_CHECKING:
     from learning.exact import ExactEvaluation
@@ -117,7 +117,7 @@ def finish(learner: Learner, optimum: float | None) -> Learned:
     timing = learner.timing
     if timing is not None:
         metadata = {
-            "evaluation": timed_record(final, timing),
+            "evaluation": timed_record(final),
             "optimal_mean_seconds": optimum,
             "timing": timing.to_dict(),
         }

@@ -13,22 +13,12 @@ from __future__ import annotations
 
 import io
 import math
-from pathlib import Path
 
 from learning.trainer import CurvePoint
-from sbc.atomic import atomic_write_with
 
 _W, _H = 760, 420
 _LEFT, _RIGHT, _TOP, _BOTTOM = 70, 70, 52, 56
 _BLUE, _GREEN, _GREY, _BLACK = (31, 119, 180), (44, 160, 44), (150, 150, 150), (0, 0, 0)
-
-
-def plot_learning_curve(
-    curve: list[CurvePoint], optimum: float | None, path: str | Path, title: str = ""
-) -> None:
-    """Write :func:`learning_curve_png` to ``path`` atomically."""
-    png = learning_curve_png(curve, optimum, title)
-    atomic_write_with(path, lambda fh: fh.write(png))
 
 
 def _nice_ticks(lo: float, hi: float, count: int = 6) -> list[float]:

@@ -89,14 +89,3 @@ class QTables:
             int(mode), self.keys, self.rows, self.q, self.visits, self.shift, bool(shared),
             bool(tie_pick), int(arbiter),
         )  # fmt: skip
-
-    @staticmethod
-    def from_arrays(
-        keys: np.ndarray, rows: np.ndarray, n_rows: np.ndarray, q: np.ndarray,
-        visits: np.ndarray,
-    ) -> QTables:  # fmt: skip
-        """Rebuild from saved arrays (checkpoints)."""
-        obj = QTables.__new__(QTables)
-        obj.n_actions = int(q.shape[2])
-        obj.keys, obj.rows, obj.n_rows, obj.q, obj.visits = keys, rows, n_rows, q, visits
-        return obj

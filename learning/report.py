@@ -13,7 +13,6 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from learning.exact import ExactEvaluation
     from learning.time_exact import TimedEvaluation
-    from sbc.timing import CellTiming
 
 
 def timed_figures(ev: TimedEvaluation, optimum: float | None) -> dict[str, Any]:
@@ -30,7 +29,7 @@ def timed_figures(ev: TimedEvaluation, optimum: float | None) -> dict[str, Any]:
     }
 
 
-def timed_record(ev: TimedEvaluation, timing: CellTiming) -> dict[str, Any]:
+def timed_record(ev: TimedEvaluation) -> dict[str, Any]:
     """A time-aware exact evaluation as a control model's metadata records it."""
     return {
         "method": "exact",

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sbc.errors import ConfigError
-from sbc.mdp import StateSpace, state_count, state_space
-from sbc.product import Product
+from sbc.kernel.errors import ConfigError
+from sbc.kernel.mdp import StateSpace, state_count, state_space
+from sbc.kernel.product import Product
 
 #: Up to this many states the vectorised solver is used (no compiled code to load:
 #: `sbc solve` on the 3-TL module starts and finishes in a fraction of a second).
@@ -127,7 +127,7 @@ def solve(product: Product, tls: int, tol: float = 1e-13, max_iter: int = 100_00
         v, pol = _solve_numpy(space, tol, max_iter)
     else:
         from learning.solver_kernel import solve_compiled
-        from sbc.mdp import feasible_masks
+        from sbc.kernel.mdp import feasible_masks
 
         masks = np.array(feasible_masks(product), dtype=np.int64)
         prereq = np.array(product.prerequisite_masks, dtype=np.int64)

@@ -7,7 +7,7 @@ Two figures, both exact:
   most ``max_cycles`` decisions of the success probability ``P``, and of
   ``E[seconds * 1{success}]``, ``E[cycles * 1{success}]`` and ``E[robot seconds *
   1{success}]``. The successors of a step of ``L`` belt shifts are one block of
-  ``(n+1)^L`` dense states (:mod:`sbc.smdp`), so one block sum per level and iteration
+  ``(n+1)^L`` dense states (:mod:`sbc.kernel.smdp`), so one block sum per level and iteration
   serves every state leading into a block. With unit durations it is exactly
   :func:`learning.exact.evaluate_actions` (a test checks it).
 - **Long run** (:func:`long_run`): in a line, module i + 1 starts with the belt module
@@ -28,9 +28,9 @@ from numba import njit
 
 from learning.exact import SUCCESS_TOLERANCE
 from learning.model import DEFAULT_MAX_CYCLES
-from sbc.mdp import COMPLETES, FORBIDDEN, MISSING, NORMAL, TARGET, StateSpace
-from sbc.smdp import TimedTransitions, reachable_timed, timed_transitions
-from sbc.timing import CellTiming
+from sbc.kernel.mdp import COMPLETES, FORBIDDEN, MISSING, NORMAL, TARGET, StateSpace
+from sbc.kernel.smdp import TimedTransitions, reachable_timed, timed_transitions
+from sbc.kernel.timing import CellTiming
 
 
 @dataclass(frozen=True)

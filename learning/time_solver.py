@@ -1,7 +1,7 @@
 """The exact solver of the time-aware model: minimal expected seconds per module.
 
-Value iteration on the semi-MDP of :mod:`sbc.smdp`: ``V(s) = min_a [tau(s, a) + E V(s')]``
-with ``tau`` the step's duration (:class:`sbc.timing.CellTiming`) and the expectation
+Value iteration on the semi-MDP of :mod:`sbc.kernel.smdp`: ``V(s) = min_a [tau(s, a) + E V(s')]``
+with ``tau`` the step's duration (:class:`sbc.kernel.timing.CellTiming`) and the expectation
 over the ``(n+1)^L`` equally likely successors of a step of ``L`` belt shifts. As in the
 cycle solver (:mod:`learning.solver`) the assembly mask only grows, so masks are solved
 from the complete assembly down; a Pick&Place's value is one block sum of an already
@@ -19,10 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sbc.errors import ConfigError
-from sbc.mdp import StateSpace, count_feasible, state_space
-from sbc.product import Product, validate_tls
-from sbc.timing import CellTiming
+from sbc.kernel.errors import ConfigError
+from sbc.kernel.mdp import StateSpace, count_feasible, state_space
+from sbc.kernel.product import Product, validate_tls
+from sbc.kernel.timing import CellTiming
 
 #: Largest state space the (vectorised) time solver takes on.
 MAX_TIME_SOLVER_STATES = 20_000_000

@@ -16,10 +16,10 @@ from learning.exact import ExactEvaluation, evaluate_actions
 from learning.qtable import QTables
 from learning.seeding import EVAL, TRAIN, kernel_rng
 from learning.time_exact import TimedEvaluation, evaluate_timed
-from sbc.errors import ConfigError
-from sbc.mdp import MAX_DENSE_STATES, state_space
-from sbc.product import Product, validate_tls
-from sbc.timing import CellTiming
+from sbc.kernel.errors import ConfigError
+from sbc.kernel.mdp import MAX_DENSE_STATES, state_space
+from sbc.kernel.product import Product, validate_tls
+from sbc.kernel.timing import CellTiming
 
 #: Dense states the learning curve may evaluate in all (about a microsecond each).
 CURVE_WORK = 1_250_000
@@ -291,7 +291,7 @@ class Learner:
         return table_arrays(table, self.n_parts).policy(K.MODE_TABLE)
 
     def dense_actions(self) -> np.ndarray:
-        """The derived strategy's action in every state of :func:`sbc.mdp.state_space`."""
+        """The derived strategy's action in every state of :func:`sbc.kernel.mdp.state_space`."""
         return self.engine.dense_actions(self, state_space(self.product, self.tls))
 
     def evaluate_exact(self, detail: bool = True) -> ExactEvaluation | TimedEvaluation:

@@ -38,8 +38,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sbc.errors import LineError
-from sbc.textfile import check_keys, file_kind, parse_toml, read_text
+from sbc.kernel.errors import LineError
+from sbc.kernel.textfile import check_keys, file_kind, parse_toml, read_text
 
 #: Arrival processes (see the module doc).
 PROCESSES = ("uniform", "mix", "poisson", "trace")

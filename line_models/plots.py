@@ -4,7 +4,7 @@ One PNG holds one row per run (strategy): the upstream buffer's level over the w
 run, the robot's busy share per ten-minute window over the whole run, and the robot's
 tasks over the first ``gantt_minutes`` (a bar per Pick&Place coloured by its TL, the
 ``stop`` grey, module completions as ticks). Drawn with matplotlib's Agg backend (no
-display); returned as bytes so the caller writes them with ``sbc.atomic``.
+display); returned as bytes so the caller writes them with ``sbc.kernel.atomic``.
 """
 
 from __future__ import annotations

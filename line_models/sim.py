@@ -14,13 +14,13 @@ Processes (one SimPy process each):
 - **robot**: decides at every decision epoch (indexed: after each advance; continuous:
   at the belt's ticks) from the state vector ``[a_1..a_n, tl_1..tl_c]``. A Pick&Place
   takes its part off its TL at once, lasts the robot time of its
-  :class:`~sbc.timing.RobotClock`, mounts the part at its end and, after the last part,
+  :class:`~sbc.kernel.timing.RobotClock`, mounts the part at its end and, after the last part,
   removes the finished module and runs the ``stop``; on a continuous belt the next
-  decision is at the first tick after the robot is done (``sbc.timing.belt_shifts``).
+  decision is at the first tick after the robot is done (``sbc.kernel.timing.belt_shifts``).
   None waits one belt cycle.
 
 With the paper's feed, empty buffer and table durations this is exactly the time-aware
-model of :mod:`sbc.smdp`, run module after module (the belt carried over), so its long
+model of :mod:`sbc.kernel.smdp`, run module after module (the belt carried over), so its long
 run converges to ``learning.time_exact.long_run`` (a test checks it).
 
 Random draws: ``numpy.random.SeedSequence(seed)`` spawns the streams of the arrivals
@@ -39,10 +39,10 @@ import simpy
 
 from line_models.buffer import UpstreamBuffer
 from line_models.config import Arrivals, LineConfig, LineError
-from sbc.feed import check_seed
-from sbc.mdp import State, forbidden_reason
-from sbc.product import Product
-from sbc.timing import CellTiming, RobotClock, TableClock, belt_shifts
+from sbc.kernel.feed import check_seed
+from sbc.kernel.mdp import State, forbidden_reason
+from sbc.kernel.product import Product
+from sbc.kernel.timing import CellTiming, RobotClock, TableClock, belt_shifts
 
 #: Draws taken from a stream at once (the order of draws is the same as one by one).
 _CHUNK = 4096

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from process_models.kinematics import pose_from_xyz_rpy
-from sbc.errors import CellError
-from sbc.product import Product
+from sbc.kernel.errors import CellError
+from sbc.kernel.product import Product
 
 Vec3 = tuple[float, float, float]
 Rgba = tuple[float, float, float, float]
@@ -112,7 +112,7 @@ class CellLayout:
         planning_budget_s: Time one sampling-based detour may take before planning fails.
         sibling_gap_m: Gap between parts laid side by side on a common support.
         belt_mode: How the belt moves: ``"indexed"`` (it waits for the robot, the
-            paper's belt) or ``"continuous"`` (its own clock); see :mod:`sbc.timing`.
+            paper's belt) or ``"continuous"`` (its own clock); see :mod:`sbc.kernel.timing`.
         belt_cycle_s: Seconds the belt takes to move one TL pitch.
     """
 

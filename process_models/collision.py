@@ -51,7 +51,7 @@ import pinocchio as pin
 
 from process_models.cell import Box, CellLayout
 from process_models.kinematics import Kinematics, pose_from_xyz_rpy
-from sbc.errors import CellError
+from sbc.kernel.errors import CellError
 
 #: Largest travel [m] of any body point between two checked samples of a transit move.
 STEP_M = 0.01
@@ -572,16 +572,6 @@ def _contact_at(
                 world.names[world.pair_first[k]], world.names[world.pair_second[k]], fraction
             )
     return Contact("?", "?", fraction)  # unreachable: computeCollisions reported one
-
-
-def colliding_pairs(
-    world: CollisionWorld, data: CollisionData, q_arm: np.ndarray, q: Query
-) -> list[int]:
-    """Every active pair in collision (within its margin) at ``q_arm``."""
-    gd = _geometry_data(data, world, q)
-    full = world.kin.full_configuration(np.asarray(q_arm, float), q.fingers)
-    pin.computeCollisions(world.kin.model, data.model_data, world.geometry, gd, full, False)
-    return [int(k) for k in np.flatnonzero(q.mask) if gd.collisionResults[int(k)].isCollision()]
 
 
 def check_configuration(

@@ -1,7 +1,7 @@
 """The task-transformer contract and its conformance check.
 
-A transformer turns one basic task (:mod:`sbc.tasks`) and the robot's joint
-configuration into a :class:`sbc.contracts.MotionPlan`. The docstrings of
+A transformer turns one basic task (:mod:`sbc.kernel.tasks`) and the robot's joint
+configuration into a :class:`sbc.kernel.contracts.MotionPlan`. The docstrings of
 :class:`TaskTransformer` are the contract; :func:`check_transformer` verifies an
 implementation against it, in the style of gymnasium's ``env_checker``.
 """
@@ -15,15 +15,15 @@ import numpy as np
 
 from process_models.motion import MotionMeter
 from process_models.planning import PlanningContext, scene_after, scene_before
-from sbc.contracts import (
+from sbc.kernel.contracts import (
     CellObservation,
     GripperCommand,
     MotionPlan,
     TrajectorySegment,
     is_contact_move,
 )
-from sbc.errors import PlanningError
-from sbc.tasks import Pick, Place, Task
+from sbc.kernel.errors import PlanningError
+from sbc.kernel.tasks import Pick, Place, Task
 
 
 class TransformerContractError(PlanningError):
@@ -35,8 +35,8 @@ class TaskTransformer(abc.ABC):
 
     Contract of every implementation:
 
-    - ``task_type`` is the :class:`sbc.tasks.Task` subclass it handles;
-      :meth:`transform` raises :class:`sbc.errors.PlanningError` for any other task.
+    - ``task_type`` is the :class:`sbc.kernel.tasks.Task` subclass it handles;
+      :meth:`transform` raises :class:`sbc.kernel.errors.PlanningError` for any other task.
     - It does not check product rules (the process model's rule guard does that first)
       and does not touch the cell: it only computes.
     - It is deterministic: the same task and start configuration give the same plan.
@@ -112,7 +112,7 @@ def check_transformer(
         fail("is not a TaskTransformer")
     tt = getattr(type(transformer), "task_type", None)
     if not (isinstance(tt, type) and issubclass(tt, Task)):
-        fail("task_type must be a sbc.tasks.Task subclass")
+        fail("task_type must be a sbc.kernel.tasks.Task subclass")
     if not isinstance(task, tt):
         fail(f"check called with {task!r}, not a {tt.__name__}")
     robot = transformer.context.robot

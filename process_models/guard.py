@@ -2,17 +2,17 @@
 
 A forbidden task never reaches an interface: the process model calls these checks
 before it transforms anything. The rules themselves are the kernel's
-(:func:`sbc.mdp.forbidden_reason`); this module words them for actions and tasks.
+(:func:`sbc.kernel.mdp.forbidden_reason`); this module words them for actions and tasks.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
-from sbc.errors import ForbiddenTaskError
-from sbc.mdp import forbidden_reason, is_action, mount_violation, split_state
-from sbc.product import Product
-from sbc.tasks import Pick, Place, Task
+from sbc.kernel.errors import ForbiddenTaskError
+from sbc.kernel.mdp import forbidden_reason, is_action, mount_violation, split_state
+from sbc.kernel.product import Product
+from sbc.kernel.tasks import Pick, Place, Task
 
 
 def check_action(product: Product, tls: int, action: int, state: Sequence[int]) -> None:

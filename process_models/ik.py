@@ -12,7 +12,7 @@ import numpy as np
 
 from process_models.kinematics import tcp_pose, tcp_pose_jacobian
 from process_models.robot import RobotModel
-from sbc.errors import UnreachablePoseError
+from sbc.kernel.errors import UnreachablePoseError
 
 #: Acceptance tolerances of an IK solution: 1 mm, 0.5 degrees.
 POSITION_TOL_M = 1e-3

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from sbc.errors import CellError
+from sbc.kernel.errors import CellError
 
 #: Name of the frame pinocchio computes as the tool centre point.
 TCP_FRAME = "sbc_tcp"

@@ -25,10 +25,10 @@ from process_models.cell import (
     mount_centers,
     mount_order,
 )
-from sbc.errors import CellError, InputError
-from sbc.product import Product, validate_tls
-from sbc.textfile import check_keys, file_kind, missing_hint, parse_toml, read_text
-from sbc.timing import BELT_MODES
+from sbc.kernel.errors import CellError, InputError
+from sbc.kernel.product import Product, validate_tls
+from sbc.kernel.textfile import check_keys, file_kind, missing_hint, parse_toml, read_text
+from sbc.kernel.timing import BELT_MODES
 
 __all__ = [
     "Box",
@@ -286,7 +286,7 @@ def _check_product(data: dict[str, Any], source: str, product: Product) -> None:
         return
     if not isinstance(ref, str) or not ref:
         raise CellError(f"{source}: field 'cell.product_file': expected a path")
-    from sbc.product import load_product
+    from sbc.kernel.product import load_product
 
     path = Path(source).parent / ref
     try:

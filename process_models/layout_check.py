@@ -25,8 +25,8 @@ from process_models.collision import Scene, min_distance, pair_names, query
 from process_models.layout import CellLayout
 from process_models.model import ProcessModel
 from process_models.robot import RobotModel
-from sbc.errors import PlanningError
-from sbc.product import Product
+from sbc.kernel.errors import PlanningError
+from sbc.kernel.product import Product
 
 
 @dataclass(frozen=True)

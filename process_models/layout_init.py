@@ -38,9 +38,9 @@ from process_models.layout import CellLayout, parse_layout
 from process_models.layout_check import LayoutReport, check_process_model
 from process_models.model import ProcessModel
 from process_models.robot import RobotModel
-from sbc.errors import CellError, PlanningError
-from sbc.product import Product
-from sbc.textfile import parse_toml
+from sbc.kernel.errors import CellError, PlanningError
+from sbc.kernel.product import Product
+from sbc.kernel.textfile import parse_toml
 
 #: Smallest part footprint [m]: wider than the Panda's finger pads (22 mm).
 LEAF_M = 0.025

@@ -16,11 +16,18 @@ from process_models.motion import MotionMeter
 from process_models.planning import PlanningContext, scene_after
 from process_models.robot import RobotModel, load_robot
 from process_models.tasks import build_transformers
-from sbc import contracts
-from sbc.contracts import BoxSpec, CellObservation, CellSpec, JointState, MotionPlan, RobotSpec
-from sbc.errors import CellError, PlanningError
-from sbc.product import Product
-from sbc.tasks import Stop, Task, action_tasks
+from sbc.kernel import contracts
+from sbc.kernel.contracts import (
+    BoxSpec,
+    CellObservation,
+    CellSpec,
+    JointState,
+    MotionPlan,
+    RobotSpec,
+)
+from sbc.kernel.errors import CellError, PlanningError
+from sbc.kernel.product import Product
+from sbc.kernel.tasks import Stop, Task, action_tasks
 
 
 class ProcessModel(contracts.ProcessModel):
@@ -28,8 +35,8 @@ class ProcessModel(contracts.ProcessModel):
 
     Every taught point (home, above and at each TL, above and at each mount pose) is
     solved by IK when the model is built, and checked against the static cell, so an
-    unreachable layout fails at once with :class:`sbc.errors.UnreachablePoseError` (or
-    :class:`sbc.errors.PlanningError` naming the taught point and the obstacle). Every
+    unreachable layout fails at once with :class:`sbc.kernel.errors.UnreachablePoseError` (or
+    :class:`sbc.kernel.errors.PlanningError` naming the taught point and the obstacle). Every
     planned move is then checked against the collision world of the cell in the state
     the plan starts in (:mod:`process_models.collision`) and planned around obstacles
     where the direct move collides; those checks are cached per move and per body, so
@@ -116,7 +123,7 @@ class ProcessModel(contracts.ProcessModel):
     # --- what a backend builds -------------------------------------------------------
 
     def cell_spec(self) -> CellSpec:
-        """The cell as plain data for a backend (see :class:`sbc.contracts.CellSpec`)."""
+        """The cell as plain data for a backend (see :class:`sbc.kernel.contracts.CellSpec`)."""
         lay = self.layout
         n = self.product.n_parts
         return CellSpec(
@@ -186,7 +193,7 @@ class ProcessModel(contracts.ProcessModel):
         return sv
 
     def expected_state(self, sv: Sequence[int], action: int) -> tuple[int, ...]:
-        """State after ``action``; TL 1 holds ``sbc.mdp.UNKNOWN_PART`` (-1)."""
+        """State after ``action``; TL 1 holds ``sbc.kernel.mdp.UNKNOWN_PART`` (-1)."""
         return state.expected_state(self.product, self.tls, sv, action)
 
     # --- rule guard ----------------------------------------------------------------

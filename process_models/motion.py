@@ -41,7 +41,7 @@ from process_models.collision import (
     query,
     scan_line,
 )
-from sbc.contracts import CellObservation, MotionReport, TrajectorySegment, is_contact_move
+from sbc.kernel.contracts import CellObservation, MotionReport, TrajectorySegment, is_contact_move
 
 #: Samples after which RRT-Connect gives up (keeps failures deterministic).
 MAX_SAMPLES = 3000

@@ -20,9 +20,9 @@ from process_models.layout import CellLayout
 from process_models.motion import PathChecker, plan_detour
 from process_models.robot import RobotModel
 from process_models.trajectory import STILL_RAD, TrajectoryGenerator
-from sbc.contracts import GripperCommand, TrajectorySegment
-from sbc.errors import CellError, PlanningError
-from sbc.tasks import Pick, Place, Task
+from sbc.kernel.contracts import GripperCommand, TrajectorySegment
+from sbc.kernel.errors import CellError, PlanningError
+from sbc.kernel.tasks import Pick, Place, Task
 
 Step = TrajectorySegment | GripperCommand
 

@@ -24,8 +24,8 @@ from process_models.kinematics import (
     pose_from_xyz_rpy,
     tcp_pose,
 )
-from sbc.errors import CellError
-from sbc.textfile import check_keys, file_kind, load_toml, missing_hint
+from sbc.kernel.errors import CellError
+from sbc.kernel.textfile import check_keys, file_kind, load_toml, missing_hint
 
 #: Robots shipped in ``process_models/data/robots``.
 BUILTIN_ROBOTS = ("panda", "ur5")

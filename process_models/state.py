@@ -1,8 +1,8 @@
 """Mapping between cell observations and the state vector ``SV = [a_1..a_n, tl_1..tl_c]``.
 
 ``a_p`` is ``p`` when part p is mounted, else 0; ``tl_k`` is the part on TL k, 0 when
-empty (see :mod:`sbc.mdp`). After an action the part arriving on TL 1 is not known in
-advance; expected states and observations mark it with :data:`sbc.mdp.UNKNOWN_PART`.
+empty (see :mod:`sbc.kernel.mdp`). After an action the part arriving on TL 1 is not known in
+advance; expected states and observations mark it with :data:`sbc.kernel.mdp.UNKNOWN_PART`.
 """
 
 from __future__ import annotations
@@ -11,10 +11,10 @@ import operator
 from collections.abc import Sequence
 
 from process_models.guard import check_action
-from sbc.contracts import CellObservation
-from sbc.errors import CellError
-from sbc.mdp import UNKNOWN_PART, next_state, split_state
-from sbc.product import Product
+from sbc.kernel.contracts import CellObservation
+from sbc.kernel.errors import CellError
+from sbc.kernel.mdp import UNKNOWN_PART, next_state, split_state
+from sbc.kernel.product import Product
 
 
 def state_vector(product: Product, tls: int, obs: CellObservation) -> tuple[int, ...]:

@@ -3,19 +3,19 @@
 Every figure here comes from the process model's public planning API: a Pick&Place
 (``move tl:k``, ``pick``, ``move station:p``, ``place``) is planned with
 :meth:`ProcessModel.plan_action` and the ``stop`` with :meth:`ProcessModel.plan_stop`,
-and a plan's robot time is its :attr:`~sbc.contracts.MotionPlan.duration_s` (the
+and a plan's robot time is its :attr:`~sbc.kernel.contracts.MotionPlan.duration_s` (the
 trajectory segments) plus the robot's gripper time per gripper event of the plan. Where a plan
 ends is read from its last segment (``sample(duration_s)``), so nothing depends on how
 the planner chooses its path (detours, collision checks): whatever it plans is what is
-timed. The start points are explained in :mod:`sbc.timing`.
+timed. The start points are explained in :mod:`sbc.kernel.timing`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from sbc.contracts import CellObservation, GripperCommand, MotionPlan
-from sbc.timing import BeltClock, CellTiming, TaskTimes
+from sbc.kernel.contracts import CellObservation, GripperCommand, MotionPlan
+from sbc.kernel.timing import BeltClock, CellTiming, TaskTimes
 
 __all__ = [
     "PlannedClock",
@@ -102,11 +102,11 @@ def cell_timing(pm, belt: BeltClock | None = None) -> CellTiming:  # noqa: ANN00
 
 
 class PlannedClock:
-    """Robot seconds planned from where the robot really is (a ``sbc.timing.RobotClock``).
+    """Robot seconds planned from where the robot really is (a ``sbc.kernel.timing.RobotClock``).
 
     Every Pick&Place is planned by the process model from the joint configuration the
     previous plan ended at, so the start point the time-aware model has to assume
-    (:mod:`sbc.timing`) is replaced by the true one; a line run with it shows how much
+    (:mod:`sbc.kernel.timing`) is replaced by the true one; a line run with it shows how much
     that assumption costs. A ``stop`` returns the robot home.
 
     Args:

@@ -13,7 +13,7 @@ import numpy as np
 import ruckig
 
 from process_models.robot import RobotModel
-from sbc.errors import TrajectoryError
+from sbc.kernel.errors import TrajectoryError
 
 #: Joint distances below this [rad] need no motion.
 STILL_RAD = 1e-9
@@ -21,7 +21,7 @@ STILL_RAD = 1e-9
 
 class RuckigSegment:
     """A ruckig trajectory along a joint-space line, satisfying
-    :class:`sbc.contracts.TrajectorySegment`.
+    :class:`sbc.kernel.contracts.TrajectorySegment`.
 
     ruckig times the path parameter ``s`` (radians along the line's largest joint
     distance): ``q(t) = start + s(t) * direction``, so the robot stays exactly on the
@@ -32,7 +32,7 @@ class RuckigSegment:
         trajectory: A calculated one-DoF ``ruckig.Trajectory`` of ``s``.
         start_rad: Start configuration (kept exact for sampling at t = 0).
         goal_rad: Goal configuration (returned exactly at the end).
-        contact_move: A grasp or place move (see :func:`sbc.contracts.is_contact_move`).
+        contact_move: A grasp or place move (see :func:`sbc.kernel.contracts.is_contact_move`).
     """
 
     __slots__ = (

@@ -17,7 +17,7 @@ import re
 import tempfile
 from pathlib import Path
 
-from sbc.errors import CellError
+from sbc.kernel.errors import CellError
 
 DISTRIBUTION = "example-robot-data"
 _SHARE = "cmeel.prefix/share"

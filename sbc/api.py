@@ -10,7 +10,7 @@
     cm = sbc.load("cm.json")
     sbc.solve(tls=3)                                # the exact optimum: 52.5228... cycles
 
-A product is ``None`` (the paper's module), a TOML file or a :class:`sbc.product.Product`;
+A product is ``None`` (the paper's module), a TOML file or a :class:`sbc.kernel.product.Product`;
 ``tls=None`` takes the product file's ``[cell] tls``, else :data:`DEFAULT_TLS`. The
 command line parses its flags and calls these functions, so the two cannot drift apart.
 """
@@ -24,14 +24,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from sbc.errors import ConfigError, ControlModelError
-from sbc.mdp import DEFAULT_MAX_CYCLES
+from sbc.kernel.errors import ConfigError, ControlModelError
+from sbc.kernel.mdp import DEFAULT_MAX_CYCLES
 
 if TYPE_CHECKING:
     from control_models import ControlModel
     from learning.config import LearnerConfig
-    from sbc.product import Product
-    from sbc.timing import CellTiming
+    from sbc.kernel.product import Product
+    from sbc.kernel.timing import CellTiming
 
 #: c when neither the call nor the product file gives one.
 DEFAULT_TLS = 1
@@ -42,7 +42,7 @@ DEFAULT_ROBOT = "panda"
 def product_and_tls(product: str | Path | Product | None, tls: int | None) -> tuple[Product, int]:
     """The product and c a call asks for (a product file's own ``[cell] tls`` before
     :data:`DEFAULT_TLS`)."""
-    from sbc.product import Product, load_product, validate_tls
+    from sbc.kernel.product import Product, load_product, validate_tls
 
     cell = None
     if isinstance(product, Product):
@@ -217,8 +217,8 @@ class Evaluation:
 
 
 def _recorded_timing(cm: ControlModel, source: str) -> CellTiming | None:
-    from sbc.errors import CellError
-    from sbc.timing import CellTiming
+    from sbc.kernel.errors import CellError
+    from sbc.kernel.timing import CellTiming
 
     recorded = cm.metadata.get("timing")
     if recorded is None:
@@ -350,7 +350,7 @@ class Run:
     """A finished run of a control model on a robot interface.
 
     Attributes:
-        result: The runtime's :class:`sbc.runtime.RunResult` (assembled, cycles, task
+        result: The runtime's :class:`sbc.kernel.runtime.RunResult` (assembled, cycles, task
             log, deviations, simulated and wall seconds).
         figures: What ``sbc run`` prints: the result's summary, the deviations and,
             where the backend measures them, mount accuracy and collisions.
@@ -397,8 +397,8 @@ def run(
     """
     from interfaces import create_interface
     from process_models import ProcessModel
-    from sbc.feed import check_seed
-    from sbc.runtime import DEFAULT_MAX_CYCLES as RUN_CYCLES
+    from sbc.kernel.feed import check_seed
+    from sbc.kernel.runtime import DEFAULT_MAX_CYCLES as RUN_CYCLES
 
     check_seed(seed, "seed")
     cm, _ = _as_model(model)
@@ -427,7 +427,7 @@ def run_on(
     ``inside`` is called with the interface still open after the run (a recorder
     finishing its film); its mapping joins the figures.
     """
-    from sbc.runtime import run as run_model
+    from sbc.kernel.runtime import run as run_model
 
     figures: dict[str, Any] = {}
     with iface:
@@ -446,7 +446,7 @@ def run_on(
 def accuracy_report(iface: Any, cell: Any, n_parts: int) -> dict[str, Any]:
     """Worst mount error of the placed parts, if the backend measures part poses."""
     from interfaces._cell import CellGeometry
-    from sbc.contracts import ReportsPartPoses
+    from sbc.kernel.contracts import ReportsPartPoses
 
     poses = iface.part_poses() if isinstance(iface, ReportsPartPoses) else None
     if not poses:
@@ -461,7 +461,7 @@ def accuracy_report(iface: Any, cell: Any, n_parts: int) -> dict[str, Any]:
 
 def collision_report(iface: Any, cell: Any) -> dict[str, Any]:
     """Robot contacts and the clearance kept, if the backend measures them."""
-    from sbc.contracts import ReportsCollisions
+    from sbc.kernel.contracts import ReportsCollisions
 
     if not isinstance(iface, ReportsCollisions):
         return {}

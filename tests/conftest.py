@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from sbc.product import Product, default_product, parse_product
+from sbc.kernel.product import Product, default_product, parse_product
 
 
 def make_product(n: int, rules: list[str], name: str = "test") -> Product:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from itertools import product as cartesian
 
-from sbc.mdp import CellModel, State
+from sbc.kernel.mdp import CellModel, State
 
 
 def bfs_closure(model: CellModel, policy: Callable[[State], int]) -> dict[State, int]:

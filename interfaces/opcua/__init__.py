@@ -3,7 +3,7 @@
 - :mod:`interfaces.opcua.model` -- the information model: namespace, browse paths, the
   encoding of trajectories and observations (pure Python, no ``asyncua``).
 - :mod:`interfaces.opcua.client` -- :class:`~interfaces.opcua.client.OpcUaInterface`,
-  the ``opcua`` backend: an :class:`~sbc.contracts.Interface` that talks to any server
+  the ``opcua`` backend: an :class:`~sbc.kernel.contracts.Interface` that talks to any server
   exposing the model (``sbc run --interface opcua --endpoint opc.tcp://HOST:PORT``).
 - :mod:`interfaces.opcua.server` -- the virtual controller: an OPC UA server that exposes
   any other backend (PyBullet, kinematic) through the model (``sbc serve``).

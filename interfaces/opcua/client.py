@@ -1,4 +1,4 @@
-"""The ``opcua`` backend: the :class:`~sbc.contracts.Interface` contract over OPC UA.
+"""The ``opcua`` backend: the :class:`~sbc.kernel.contracts.Interface` contract over OPC UA.
 
 :class:`OpcUaInterface` drives any controller that exposes the information model of
 :mod:`interfaces.opcua.model` (``sbc serve`` is one). The contract is synchronous, so
@@ -7,9 +7,9 @@
 executes it in real time).
 
 Failures: a lost connection, a timeout or a server whose backend lost its connection
-raise :class:`~sbc.errors.ConnectionLostError` (after that every call fails fast until
+raise :class:`~sbc.kernel.errors.ConnectionLostError` (after that every call fails fast until
 ``close()``/``connect()``); a refused login, a missing model or a command the controller
-refuses raise :class:`~sbc.errors.InterfaceError` with the controller's ``LastError``.
+refuses raise :class:`~sbc.kernel.errors.InterfaceError` with the controller's ``LastError``.
 
 The seed: the server's backend owns the part feed. ``reset(seed)`` calls the
 controller's ``Reset(seed)``, which rebuilds the cell with this client's seed, so ``sbc
@@ -47,7 +47,7 @@ from interfaces.opcua.security import (
     describe_certificate,
     load_identity,
 )
-from sbc.contracts import (
+from sbc.kernel.contracts import (
     CellObservation,
     Interface,
     JointState,
@@ -55,8 +55,8 @@ from sbc.contracts import (
     check_segment_limits,
     is_contact_move,
 )
-from sbc.errors import ConfigError, ConnectionLostError, InterfaceError, SBCError
-from sbc.feed import check_seed
+from sbc.kernel.errors import ConfigError, ConnectionLostError, InterfaceError, SBCError
+from sbc.kernel.feed import check_seed
 
 log = logging.getLogger("sbc.interfaces.opcua.client")
 

@@ -1,6 +1,6 @@
 """One private asyncio event loop in a daemon thread, for synchronous callers.
 
-The :class:`~sbc.contracts.Interface` contract is synchronous and asyncua is not: the
+The :class:`~sbc.kernel.contracts.Interface` contract is synchronous and asyncua is not: the
 client runs its session on a :class:`LoopThread`, and :class:`~interfaces.opcua.server.
 ServerThread` runs a whole server on one (tests, benchmarks). Plain asyncio, no asyncua.
 """

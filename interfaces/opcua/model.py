@@ -42,8 +42,8 @@ from urllib.parse import urlsplit
 
 import numpy as np
 
-from sbc.contracts import MAX_SEGMENT_S, SampledSegment, TrajectorySegment
-from sbc.errors import ConfigError
+from sbc.kernel.contracts import MAX_SEGMENT_S, SampledSegment, TrajectorySegment
+from sbc.kernel.errors import ConfigError
 
 #: Our namespace (versioned: a change of meaning gets a new URI).
 NAMESPACE_URI = "urn:sbc:opcua:cell:v1"
@@ -671,9 +671,9 @@ def decode_segment(joint_names: Any, times: Any, positions: Any, velocities: Any
     """Rebuild (and check) a :class:`WireSegment` from ``ExecuteTrajectory`` arguments.
 
     Checks the structure only (the robot's joints and limits are
-    :func:`sbc.contracts.check_segment`'s): at least one joint name; 2 to
+    :func:`sbc.kernel.contracts.check_segment`'s): at least one joint name; 2 to
     :data:`MAX_SAMPLES` sample times, starting at 0, strictly increasing, no denser than
-    :data:`MAX_RATE_HZ`, spanning at most :data:`~sbc.contracts.MAX_SEGMENT_S`; one
+    :data:`MAX_RATE_HZ`, spanning at most :data:`~sbc.kernel.contracts.MAX_SEGMENT_S`; one
     position and one velocity per sample and joint; every value finite.
 
     Raises:

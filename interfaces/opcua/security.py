@@ -36,9 +36,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sbc.atomic import atomic_write_with
-from sbc.errors import ConfigError
-from sbc.textfile import read_text
+from sbc.kernel.atomic import atomic_write_with
+from sbc.kernel.errors import ConfigError
+from sbc.kernel.textfile import read_text
 
 log = logging.getLogger("sbc.interfaces.opcua")
 

@@ -1,7 +1,7 @@
 """The virtual controller: an OPC UA server that exposes a backend through the model.
 
 :class:`CellServer` owns one backend (PyBullet, kinematic, any registered
-:class:`~sbc.contracts.Interface`), connected at start with the seed it was given, and
+:class:`~sbc.kernel.contracts.Interface`), connected at start with the seed it was given, and
 serves it through the information model of :mod:`interfaces.opcua.model` (its address
 space is built from :data:`~interfaces.opcua.model.NODES`). Every command runs the
 backend in one private worker thread (backends are not thread-safe, and a PyBullet
@@ -13,7 +13,7 @@ Rules (``docs/opcua.md``):
 
 - **Arguments** are type-, count- and range-checked (:func:`~interfaces.opcua.model.
   parse_arguments`), trajectories also against the robot's joints, position and velocity
-  limits (:func:`sbc.contracts.check_segment`); anything malformed is
+  limits (:func:`sbc.kernel.contracts.check_segment`); anything malformed is
   ``BadInvalidArgument`` with ``LastError`` naming the argument, and one log line.
 - **The control lease**: one session commands at a time. The first commanding call of a
   session takes the lease; another session's commands are refused with ``BadLocked``
@@ -62,15 +62,15 @@ from interfaces.opcua.security import (
     load_identity,
     make_user_manager,
 )
-from sbc.contracts import Interface, check_segment
-from sbc.errors import (
+from sbc.kernel.contracts import Interface, check_segment
+from sbc.kernel.errors import (
     ConfigError,
     ConnectionLostError,
     InterfaceError,
     SBCError,
     SegmentError,
 )
-from sbc.feed import check_seed
+from sbc.kernel.feed import check_seed
 
 log = logging.getLogger("sbc.interfaces.opcua.server")
 
@@ -89,7 +89,7 @@ LEASE_POLL_S = 0.2
 #: The asyncua session a method call came in on (set for the duration of each Call).
 _CALLER: contextvars.ContextVar[Any] = contextvars.ContextVar("sbc_opcua_caller", default=None)
 
-#: Argument names of ExecuteTrajectory by :attr:`sbc.errors.SegmentError.field`.
+#: Argument names of ExecuteTrajectory by :attr:`sbc.kernel.errors.SegmentError.field`.
 _SEGMENT_FIELDS = {"joint_names": 0, "times": 1, "positions": 2, "velocities": 3}
 
 
@@ -207,9 +207,9 @@ class CellServer:
 
     Args:
         interface: Registered name of the backend to serve (``pybullet``, ``kinematic``).
-        product: The product (``sbc.product.Product``).
-        cell: The cell (:class:`~sbc.contracts.CellSpec`).
-        robot: The robot (:class:`~sbc.contracts.RobotSpec`: its name names the motion
+        product: The product (``sbc.kernel.product.Product``).
+        cell: The cell (:class:`~sbc.kernel.contracts.CellSpec`).
+        robot: The robot (:class:`~sbc.kernel.contracts.RobotSpec`: its name names the motion
             device, its joints the axes, its limits bound every trajectory).
         seed: Seed of the belt's part feed at start (a client's ``Reset`` replaces it).
         endpoint: ``opc.tcp://HOST:PORT`` to listen on (port 0: any free port).

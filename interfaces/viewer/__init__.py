@@ -2,7 +2,7 @@
 
 Only the command line imports this package, and only for ``--view`` and ``sbc view``:
 viser stays off every other command's import path. What it needs is plain data --
-:class:`~sbc.contracts.CellSpec`, :class:`~sbc.contracts.RobotSpec`, observations and
+:class:`~sbc.kernel.contracts.CellSpec`, :class:`~sbc.kernel.contracts.RobotSpec`, observations and
 plans -- so it sits in the interface layer and serves every backend alike:
 
 - :mod:`interfaces.viewer.picture`: what is shown (robot joints, gripper, every part
@@ -12,14 +12,14 @@ plans -- so it sits in the interface layer and serves every backend alike:
 - :mod:`interfaces.viewer.scene`: the viser scene (robot meshes from the URDF, table,
   belt, station, obstacles, parts, the panel) drawing a picture.
 - :mod:`interfaces.viewer.observer`: :class:`~interfaces.viewer.observer.ViewObserver`,
-  a :class:`~sbc.contracts.RunObserver` for ``sbc run --view``, and
+  a :class:`~sbc.kernel.contracts.RunObserver` for ``sbc run --view``, and
   :class:`~interfaces.viewer.observer.ViewedInterface`, a backend wrapper that shows
   what a served backend does (``sbc serve --view``).
 """
 
 from __future__ import annotations
 
-from sbc.errors import ConfigError
+from sbc.kernel.errors import ConfigError
 
 #: Where the viewer serves unless told otherwise (loopback: nobody else can connect).
 DEFAULT_HOST = "127.0.0.1"

@@ -21,10 +21,11 @@ import contextlib
 from collections.abc import Callable
 from typing import Any
 
+from interfaces.plans import describe_action, describe_task, timeline
 from interfaces.viewer.picture import CellPicture
 from interfaces.viewer.player import Player
 from interfaces.viewer.scene import CellScene
-from sbc.contracts import (
+from sbc.kernel.contracts import (
     CellObservation,
     GripperCommand,
     Interface,
@@ -34,8 +35,7 @@ from sbc.contracts import (
     State,
     TrajectorySegment,
 )
-from sbc.errors import SBCError
-from sbc.plans import describe_action, describe_task, timeline
+from sbc.kernel.errors import SBCError
 
 #: Longest a served backend's call waits for the view [s] (the OPC UA client's call
 #: timeout is 5 s plus twice a trajectory's duration).

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from interfaces._cell import CAPTURE_TOL_M, CellGeometry, pose
-from sbc.contracts import CellObservation, CellSpec, RobotSpec
+from sbc.kernel.contracts import CellObservation, CellSpec, RobotSpec
 
 #: A closing gripper takes a part whose centre lies this close (horizontally) to the TCP.
 GRASP_REACH_M = 0.03
@@ -67,28 +67,6 @@ class CellPicture:
         """Show the belt advancing: every part ``fraction`` of the way to the next TL,
         the part on TL c leaving, ``new_part`` arriving on TL 1 (0: none); None ends."""
         self.sliding = (self.belt, int(new_part), float(fraction))
-
-    def _belt_parts(self) -> list[ShownPart]:
-        if self.sliding is None:
-            return [
-                ShownPart(f"tl{k}", p, self.geometry.tl_part_pose(k, p))
-                for k, p in enumerate(self.belt, start=1)
-                if p
-            ]
-        belt, new, f = self.sliding
-        c = len(belt)
-        surface = self.geometry.tl_surface
-        step = (surface[1] - surface[0]) if c > 1 else np.array([-0.1, 0.0, 0.0])
-        out = []
-        for k, p in enumerate([new, *belt], start=0):  # k = 0: the arriving part
-            if not p:
-                continue
-            centre = np.asarray(self.cell.tl_part_center_m(max(k, 1), p), dtype=float)
-            if k == 0:
-                centre = centre - step
-            # Keyed by the TL it moves to, so its box is the one it keeps there.
-            out.append(ShownPart(f"tl{k + 1}", p, pose(centre + f * step)))
-        return out
 
     def tcp(self) -> np.ndarray:
         """World TCP pose at the shown joints."""

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from interfaces.viewer.picture import CellPicture
-from sbc.contracts import CellObservation, TrajectorySegment
+from sbc.kernel.contracts import CellObservation, TrajectorySegment
 
 #: Frames per second while a segment plays.
 FRAME_HZ = 30.0
@@ -71,7 +71,7 @@ def check_speed(value: Any, flag: str = "--view-speed") -> float:
     Raises:
         ConfigError: naming ``flag`` and the value.
     """
-    from sbc.errors import ConfigError
+    from sbc.kernel.errors import ConfigError
 
     ok = isinstance(value, int | float) and not isinstance(value, bool)
     if not ok or not np.isfinite(value) or not 0.0 <= float(value) <= MAX_SPEED:

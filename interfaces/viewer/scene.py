@@ -1,8 +1,8 @@
 """The viser scene of a cell: robot meshes, table, belt, station, obstacles, parts, panel.
 
 :class:`CellScene` starts a viser server (loopback unless told otherwise), builds the
-static cell from its :class:`~sbc.contracts.CellSpec` and the robot from the URDF of
-its :class:`~sbc.contracts.RobotSpec` (viser draws it through yourdfpy, meshes
+static cell from its :class:`~sbc.kernel.contracts.CellSpec` and the robot from the URDF of
+its :class:`~sbc.kernel.contracts.RobotSpec` (viser draws it through yourdfpy, meshes
 included), and draws a :class:`~interfaces.viewer.picture.CellPicture` whenever
 :meth:`CellScene.draw` is called: joints, fingers, and one box per part where it is,
 in the part's colour. A panel shows the run's fields (cycle, state vector, action,
@@ -27,8 +27,8 @@ import numpy as np
 
 from interfaces.viewer import DEFAULT_HOST, DEFAULT_PORT
 from interfaces.viewer.picture import CellPicture
-from sbc.contracts import BoxSpec, CellSpec, RobotSpec
-from sbc.errors import ConfigError, InterfaceError
+from sbc.kernel.contracts import BoxSpec, CellSpec, RobotSpec
+from sbc.kernel.errors import ConfigError, InterfaceError
 
 #: Vertical field of view of the initial camera [rad] (tests project the robot with it).
 CAMERA_FOV_RAD = float(np.deg2rad(45.0))

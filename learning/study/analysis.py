@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from learning.study.grid import PAPER_N, learner_states, table_states
-from sbc.errors import ConfigError
+from sbc.kernel.errors import ConfigError
 
 #: The paper's figures (Sections 3 and 4; MATLAB on a standard PC).
 PAPER = {
@@ -60,8 +60,6 @@ PAPER = {
 
 #: The learner's time to criterion: CPU seconds of training (see the module doc).
 TIME = "cpu_seconds"
-#: The learner's cost to criterion (time, steps, episodes).
-METRICS = (TIME, "steps", "episodes")
 #: Every measure aggregated per cell (censored median, min, max over seeds).
 MEASURES = (
     "seconds",

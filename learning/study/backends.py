@@ -34,7 +34,7 @@ from collections.abc import Callable
 from typing import Any
 
 from learning.study.trial import warm_up
-from sbc.errors import ConfigError
+from sbc.kernel.errors import ConfigError
 
 BACKENDS = ("local", "ray", "serial")
 

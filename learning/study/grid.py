@@ -28,7 +28,7 @@ from learning.counting import (
     feasible_masks,
 )
 from learning.families import FAMILIES, make_family
-from sbc.errors import ConfigError
+from sbc.kernel.errors import ConfigError
 
 #: Learner names of the study: the paper's one agent, its c agents with management and
 #: the same sharing Q; then SBC's default learners (preset ``"sbc"``): one agent planning

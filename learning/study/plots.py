@@ -12,7 +12,7 @@ from typing import Any
 
 from learning.study.analysis import LEARNER_LABEL, TIME, fits
 from learning.study.grid import PAPER_N
-from sbc.atomic import atomic_write_with
+from sbc.kernel.atomic import atomic_write_with
 
 
 def _plt():  # noqa: ANN202

@@ -34,7 +34,7 @@ from learning.study.plots import (
     plot_summary,
     plot_time_vs_c,
 )
-from sbc.atomic import atomic_write_text
+from sbc.kernel.atomic import atomic_write_text
 
 
 # -- formatting ---------------------------------------------------------------------------

@@ -13,7 +13,7 @@ from typing import Any
 
 from learning.families import FAMILIES
 from learning.study.grid import LEARNERS
-from sbc.errors import ConfigError
+from sbc.kernel.errors import ConfigError
 
 FORMAT = "sbc.complexity-study/1"
 

@@ -22,7 +22,7 @@ from learning.families import make_family
 from learning.solver import solve
 from learning.study.grid import LEARNERS, learner_config, quick_grid
 from learning.trainer import Learner
-from sbc.mdp import state_space
+from sbc.kernel.mdp import state_space
 
 _warm = False
 

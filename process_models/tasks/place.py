@@ -7,8 +7,8 @@ import numpy as np
 from process_models.collision import Allowance
 from process_models.contract import TaskTransformer
 from process_models.planning import scene_after, scene_before
-from sbc.contracts import GripperCommand, MotionPlan
-from sbc.tasks import Place, Task
+from sbc.kernel.contracts import GripperCommand, MotionPlan
+from sbc.kernel.tasks import Place, Task
 
 
 class PlaceTransformer(TaskTransformer):

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from process_models.contract import TaskTransformer
-from sbc.contracts import MotionPlan
-from sbc.tasks import Stop, Task
+from sbc.kernel.contracts import MotionPlan
+from sbc.kernel.tasks import Stop, Task
 
 
 class StopTransformer(TaskTransformer):

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from process_models.contract import TaskTransformer
-from sbc.contracts import MotionPlan
-from sbc.errors import PlanningError
-from sbc.tasks import Task, Wait
+from sbc.kernel.contracts import MotionPlan
+from sbc.kernel.errors import PlanningError
+from sbc.kernel.tasks import Task, Wait
 
 
 class WaitTransformer(TaskTransformer):

@@ -3,7 +3,7 @@
 It composes every other layer and nothing imports it (checked by ``lint-imports``, see
 ``pyproject.toml``). Each subcommand module in this package exposes ``HELP`` (one line), ``add_arguments(parser)``
 and ``execute(args) -> dict``; the returned mapping is printed last as ``key: value``
-lines (or one JSON object with ``--json``). Errors derived from :class:`sbc.errors.SBCError`
+lines (or one JSON object with ``--json``). Errors derived from :class:`sbc.kernel.errors.SBCError`
 become one line on stderr and exit code 2 (tracebacks only with ``--debug``).
 
 Exit codes: 0 success; 2 bad input or a failure of the cell, the planner or a file;
@@ -21,8 +21,8 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from sbc.errors import SBCError
-from sbc.textfile import json_safe
+from sbc.kernel.errors import SBCError
+from sbc.kernel.textfile import json_safe
 
 #: Subcommand name -> module under sbc.cli (imported lazily: fast --help, and a
 #: command whose optional dependency is missing does not break the others).

@@ -5,13 +5,13 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING, Any
 
-from sbc.errors import ConfigError
-from sbc.feed import check_seed
+from sbc.kernel.errors import ConfigError
+from sbc.kernel.feed import check_seed
 
 if TYPE_CHECKING:
-    from sbc.timing import CellTiming
+    from sbc.kernel.timing import CellTiming
 from learning.report import exact_figures, exact_record, timed_figures, timed_record
-from sbc.product import Product, load_product, validate_tls
+from sbc.kernel.product import Product, load_product, validate_tls
 
 __all__ = ["exact_figures", "exact_record", "timed_figures", "timed_record"]
 

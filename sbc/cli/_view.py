@@ -58,7 +58,7 @@ def check_view_arguments(args: argparse.Namespace, *, optional: bool = True) -> 
     Raises:
         ConfigError: naming the flag and the value.
     """
-    from sbc.errors import ConfigError
+    from sbc.kernel.errors import ConfigError
 
     wanted = getattr(args, "view", True)
     given = [

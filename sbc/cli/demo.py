@@ -11,10 +11,10 @@ import argparse
 import time
 from typing import Any
 
-from sbc.atomic import make_folder
 from sbc.cli._common import CommandResult, non_negative
-from sbc.errors import ConfigError
-from sbc.product import validate_tls
+from sbc.kernel.atomic import make_folder
+from sbc.kernel.errors import ConfigError
+from sbc.kernel.product import validate_tls
 
 HELP = "learn the 3-TL module with multiple agents, run it in PyBullet, record a GIF"
 
@@ -47,7 +47,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
 
     seed = non_negative("--seed", args.seed)
     validate_tls(args.tls, "--tls")  # every option before the folder is made
-    from sbc.recording import parse_size
+    from interfaces.recording import parse_size
 
     parse_size(args.size)
     from interfaces import available_interfaces

@@ -7,7 +7,7 @@ from typing import Any
 
 from sbc.api import evaluate_on, evaluation_timing
 from sbc.cli._common import add_time_args, announce_compilation, non_negative, positive
-from sbc.errors import ConfigError
+from sbc.kernel.errors import ConfigError
 
 HELP = "evaluate a control model: success probability, mean cycles (or seconds) and gap (exact)"
 

@@ -46,7 +46,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         SBCError subclasses for bad flags or files; CellError if no layout is found.
     """
     from process_models import load_layout, load_robot
-    from sbc.atomic import Outputs
+    from sbc.kernel.atomic import Outputs
 
     robot_file = args.robot if args.robot.endswith(".toml") else None
     if args.layout_command == "init":

@@ -12,7 +12,6 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from sbc.atomic import Outputs, check_writable, same_file
 from sbc.cli._common import (
     add_product_args,
     add_time_args,
@@ -23,7 +22,8 @@ from sbc.cli._common import (
     progress_bar,
     timing_from_args,
 )
-from sbc.errors import CheckpointError, ConfigError, OutputError
+from sbc.kernel.atomic import Outputs, check_writable, same_file
+from sbc.kernel.errors import CheckpointError, ConfigError, OutputError
 
 if TYPE_CHECKING:  # the learning layer is imported when a run starts, not for --help
     from learning.config import LearnerConfig

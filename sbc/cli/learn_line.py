@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from sbc.atomic import Outputs
 from sbc.cli._common import product_and_tls, progress_bar, timed_figures, timed_record
-from sbc.errors import ConfigError
+from sbc.kernel.atomic import Outputs
+from sbc.kernel.errors import ConfigError
 
 #: Modules (episodes) of a run on the line unless --episodes says otherwise: each step
 #: is a run of the discrete-event model in Python (about 40 us), far slower than the
@@ -49,7 +49,7 @@ def learn_on_line(args: argparse.Namespace, config_from_args: Any) -> dict[str, 
     from learning.time_exact import evaluate_timed
     from learning.time_solver import time_optimum_if_feasible
     from line_models import load_line
-    from sbc.mdp import state_space
+    from sbc.kernel.mdp import state_space
 
     line = load_line(args.line, product.n_parts)
     timing = default_timing(product, tls, args.layout, args.robot or "panda")
@@ -71,7 +71,7 @@ def learn_on_line(args: argparse.Namespace, config_from_args: Any) -> dict[str, 
               "steps": learned.steps, "simulated_hours": learned.simulated_hours}  # fmt: skip
     cm = build_control_model(
         product, tls, table.__getitem__, seed=config.seed, learner=record, table=table,
-        metadata={"evaluation": timed_record(final, timing), "optimal_mean_seconds": optimum,
+        metadata={"evaluation": timed_record(final), "optimal_mean_seconds": optimum,
                   "timing": timing.to_dict()},
     )  # fmt: skip
     with outs.commit() as stage:

@@ -7,11 +7,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from sbc.atomic import Outputs
 from sbc.cli._common import MAX_RUN_CYCLES, CommandResult, bounded
 from sbc.cli._view import add_view_arguments, check_view_arguments
-from sbc.errors import ConfigError
-from sbc.feed import check_seed
+from sbc.kernel.atomic import Outputs
+from sbc.kernel.errors import ConfigError
+from sbc.kernel.feed import check_seed
 
 HELP = "run a control model on an interface (pybullet simulation, kinematic dry run, ...)"
 
@@ -100,7 +100,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         SBCError subclasses for bad input (file, flags) and failures (interface, planning).
     """
     from interfaces import create_interface
-    from sbc.runtime import DEFAULT_MAX_CYCLES
+    from sbc.kernel.runtime import DEFAULT_MAX_CYCLES
 
     # Every option is checked before anything is built, connected or reset.
     check_seed(args.seed, "--seed")
@@ -174,7 +174,7 @@ def _recorder(args: argparse.Namespace) -> Any:
         if given:
             raise ConfigError(f"{', '.join(given)}: only with --record")
         return None
-    from sbc import recording as r
+    from interfaces import recording as r
 
     width, height = r.parse_size(args.size) if args.size else r.DEFAULT_SIZE
     camera = r.camera_of(args.camera, args.camera_eye, args.camera_target)

@@ -26,7 +26,7 @@ from typing import Any
 
 from sbc.cli._common import add_product_args, product_and_tls
 from sbc.cli._view import add_view_arguments, check_view_arguments
-from sbc.errors import ConfigError
+from sbc.kernel.errors import ConfigError
 
 HELP = "serve a cell backend as an OPC UA robot controller (virtual controller)"
 
@@ -98,7 +98,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     m.require_asyncua()
     from interfaces.opcua.security import server_credentials
     from process_models import ProcessModel
-    from sbc.feed import check_seed
+    from sbc.kernel.feed import check_seed
 
     # Every flag is checked before anything starts (a seed that does not fit the model's
     # Int64 would otherwise surface as an internal error in every client).

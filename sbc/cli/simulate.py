@@ -7,9 +7,9 @@ import math
 from pathlib import Path
 from typing import Any
 
-from sbc.atomic import Outputs
 from sbc.cli._common import add_product_args, non_negative, product_and_tls
-from sbc.errors import ConfigError
+from sbc.kernel.atomic import Outputs
+from sbc.kernel.errors import ConfigError
 
 HELP = "run control models (or built-in strategies) in a discrete-event model of the line"
 
@@ -93,7 +93,7 @@ def _policies(product: Any, tls: int, timing: Any, cms: list, names: list[str]) 
     """``(policy, dense actions)`` per strategy: files first, then built-ins."""
     import numpy as np
 
-    from sbc.mdp import dense_actions, state_space
+    from sbc.kernel.mdp import dense_actions, state_space
 
     space = state_space(product, tls)
     out = []
@@ -139,7 +139,7 @@ def _simulate(
     from line_models import Line, report
     from process_models import ProcessModel
     from process_models.timing import PlannedClock, cell_timing
-    from sbc.mdp import state_space
+    from sbc.kernel.mdp import state_space
 
     pm = ProcessModel.create(product, tls, robot=args.robot or "panda", layout_path=args.layout)
     timing = cell_timing(pm)

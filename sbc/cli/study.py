@@ -6,8 +6,8 @@ import argparse
 import dataclasses
 from typing import Any
 
-from sbc.atomic import make_folder
-from sbc.errors import ConfigError
+from sbc.kernel.atomic import make_folder
+from sbc.kernel.errors import ConfigError
 
 HELP = (
     "complexity study: states explored and time to learn against parts n and TLs c (tables, plots)"
@@ -77,7 +77,7 @@ def _grid(args: argparse.Namespace):  # noqa: ANN202
 def _load_results(path: str) -> dict[str, Any]:
     """A results file, checked field by field (see :mod:`learning.study.schema`)."""
     from learning.study.schema import check_results
-    from sbc.textfile import parse_json, read_text
+    from sbc.kernel.textfile import parse_json, read_text
 
     text = read_text(path, ConfigError, "--replot results", max_bytes=256 * 1024 * 1024)
     return check_results(parse_json(text, f"--replot: {path}", ConfigError), f"--replot: {path}")

@@ -11,7 +11,7 @@ from learning.model import CellModel
 from learning.pipeline import control_model_from_learner
 from learning.solver import solve
 from learning.trainer import Learner
-from sbc.errors import ControlModelError
+from sbc.kernel.errors import ControlModelError
 from tests.oracle import bfs_closure
 
 

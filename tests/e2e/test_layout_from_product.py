@@ -11,8 +11,8 @@ import pytest
 
 from process_models import load_layout
 from sbc.cli import main
-from sbc.product import load_product
-from sbc.textfile import parse_toml
+from sbc.kernel.product import load_product
+from sbc.kernel.textfile import parse_toml
 
 ROOT = Path(__file__).resolve().parents[2]
 GEARBOX = str(ROOT / "examples" / "gearbox" / "product.toml")

@@ -134,12 +134,12 @@ def test_demo_writes_everything(capsys, tmp_path):
 
 
 def test_unwritable_log_is_refused_before_the_run(capsys, learned, monkeypatch):
-    import sbc.runtime
+    import sbc.kernel.runtime
 
     def no_run(*a, **k):
         raise AssertionError("the run started before the output path was checked")
 
-    monkeypatch.setattr(sbc.runtime, "run", no_run)
+    monkeypatch.setattr(sbc.kernel.runtime, "run", no_run)
     code, _, err = cli(
         capsys, "run", str(learned), "--interface", "kinematic", "--log", "/nonexistent/l.jsonl",
         "--layout", str(EXAMPLE / "layout.toml"),

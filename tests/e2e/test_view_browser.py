@@ -33,7 +33,7 @@ MIN_ROBOT_PIXELS = 2000
 def _camera():
     from interfaces.viewer.scene import CAMERA_FOV_RAD, camera_view
     from process_models import ProcessModel
-    from sbc.product import default_product
+    from sbc.kernel.product import default_product
 
     pm = ProcessModel.create(default_product(), 3)
     eye, target = camera_view(pm.cell_spec(), pm.robot_spec())

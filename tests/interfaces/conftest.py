@@ -11,8 +11,8 @@ import pytest
 
 from interfaces import create_interface
 from process_models import ProcessModel
-from sbc.contracts import Interface
-from sbc.product import default_product
+from sbc.kernel.contracts import Interface
+from sbc.kernel.product import default_product
 
 
 @pytest.fixture(scope="session")

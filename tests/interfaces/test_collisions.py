@@ -11,9 +11,9 @@ import pytest
 from control_models.baseline import GreedyStrategy
 from interfaces.conformance import smooth_segment
 from process_models import ProcessModel
-from sbc.contracts import ReportsCollisions
-from sbc.errors import InterfaceError
-from sbc.runtime import run
+from sbc.kernel.contracts import ReportsCollisions
+from sbc.kernel.errors import InterfaceError
+from sbc.kernel.runtime import run
 from tests.interfaces.conftest import running
 
 WALL = Path(__file__).parents[2] / "examples" / "obstacles" / "wall.toml"

@@ -15,7 +15,7 @@ from control_models.baseline import GreedyStrategy as Greedy
 from interfaces import create_interface
 from interfaces._cell import MOUNT_TOL_M, MOUNT_TOL_RAD
 from process_models import ProcessModel
-from sbc.runtime import STOP_ACTION, run
+from sbc.kernel.runtime import STOP_ACTION, run
 
 SEEDS = tuple(range(10))
 collisions: dict = {}  # (backend, seed) -> CollisionReport of the run

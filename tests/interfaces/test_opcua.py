@@ -29,8 +29,8 @@ from interfaces.kinematic import KinematicInterface  # noqa: E402
 from interfaces.opcua.security import Credentials  # noqa: E402
 from interfaces.opcua.server import ServerThread  # noqa: E402
 from process_models import ProcessModel  # noqa: E402
-from sbc.errors import ConfigError, ConnectionLostError, InterfaceError  # noqa: E402
-from sbc.runtime import run  # noqa: E402
+from sbc.kernel.errors import ConfigError, ConnectionLostError, InterfaceError  # noqa: E402
+from sbc.kernel.runtime import run  # noqa: E402
 
 PASSWORD = secrets.token_urlsafe(12)
 LOOPBACK = "opc.tcp://127.0.0.1:0"

@@ -34,9 +34,9 @@ from interfaces.conformance import smooth_segment  # noqa: E402
 from interfaces.opcua import model as m  # noqa: E402
 from interfaces.opcua.security import Credentials  # noqa: E402
 from interfaces.opcua.server import ServerThread  # noqa: E402
-from sbc.contracts import SampledSegment  # noqa: E402
-from sbc.errors import ConnectionLostError, InterfaceError, SegmentError  # noqa: E402
-from sbc.runtime import run  # noqa: E402
+from sbc.kernel.contracts import SampledSegment  # noqa: E402
+from sbc.kernel.errors import ConnectionLostError, InterfaceError, SegmentError  # noqa: E402
+from sbc.kernel.runtime import run  # noqa: E402
 from tests.interfaces.opcua_serve import Serve  # noqa: E402
 
 pytestmark = pytest.mark.slow  # real servers and subprocesses: CI runs it, `-m 'not slow'` skips it

@@ -18,8 +18,8 @@ from interfaces.opcua.security import (
     read_password_file,
     server_credentials,
 )
-from sbc.contracts import SampledSegment
-from sbc.errors import ConfigError
+from sbc.kernel.contracts import SampledSegment
+from sbc.kernel.errors import ConfigError
 
 
 @pytest.fixture(autouse=True)

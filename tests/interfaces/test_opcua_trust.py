@@ -17,7 +17,7 @@ pytest.importorskip("asyncua")
 
 from interfaces import create_interface  # noqa: E402
 from interfaces.opcua.security import TrustList, load_identity, thumbprint  # noqa: E402
-from sbc.errors import ConfigError, InterfaceError  # noqa: E402
+from sbc.kernel.errors import ConfigError, InterfaceError  # noqa: E402
 from tests.interfaces.opcua_serve import Serve  # noqa: E402
 
 pytestmark = pytest.mark.slow  # real servers and subprocesses: CI runs it, `-m 'not slow'` skips it

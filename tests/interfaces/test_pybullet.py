@@ -11,9 +11,9 @@ from interfaces import create_interface
 from interfaces._cell import CellGeometry
 from interfaces.conformance import smooth_segment
 from process_models import ProcessModel
-from sbc.errors import InterfaceError
-from sbc.feed import PartFeed
-from sbc.tasks import Move, Pick, Place
+from sbc.kernel.errors import InterfaceError
+from sbc.kernel.feed import PartFeed
+from sbc.kernel.tasks import Move, Pick, Place
 from tests.interfaces.conftest import running
 
 

@@ -8,8 +8,8 @@ import pytest
 from control_models.baseline import GreedyStrategy as Greedy
 from interfaces import create_interface
 from process_models import ProcessModel
-from sbc.errors import ConnectionLostError
-from sbc.runtime import run
+from sbc.kernel.errors import ConnectionLostError
+from sbc.kernel.runtime import run
 
 
 def test_server_lost_mid_run(product):

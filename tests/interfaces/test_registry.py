@@ -7,7 +7,7 @@ import pytest
 import interfaces
 from interfaces import available_interfaces, create_interface, register_interface
 from interfaces.kinematic import KinematicInterface
-from sbc.errors import ConfigError, InterfaceError
+from sbc.kernel.errors import ConfigError, InterfaceError
 
 
 def test_builtin_backends_are_registered():

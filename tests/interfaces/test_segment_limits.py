@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from interfaces.conformance import smooth_segment
-from sbc.errors import InterfaceError, SegmentError
+from sbc.kernel.errors import InterfaceError, SegmentError
 from tests.interfaces.conftest import running
 
 

@@ -10,12 +10,12 @@ import time
 import numpy as np
 import pytest
 
+from interfaces.plans import describe_action, describe_task, task_at, timeline
 from interfaces.viewer.picture import CellPicture
 from interfaces.viewer.player import Player, check_speed
-from sbc.contracts import CellObservation, GripperCommand, MotionPlan, SampledSegment
-from sbc.errors import ConfigError
-from sbc.plans import describe_action, describe_task, task_at, timeline
-from sbc.tasks import pick_place_tasks
+from sbc.kernel.contracts import CellObservation, GripperCommand, MotionPlan, SampledSegment
+from sbc.kernel.errors import ConfigError
+from sbc.kernel.tasks import pick_place_tasks
 
 
 @pytest.fixture(scope="module")
@@ -173,7 +173,7 @@ def test_a_served_backend_shows_what_its_client_commands(pm):
     from interfaces.opcua.server import ServerThread
     from interfaces.viewer.observer import ViewedInterface
     from interfaces.viewer.scene import CellScene
-    from sbc.runtime import run
+    from sbc.kernel.runtime import run
     from tests.browser import free_port
 
     scene = CellScene(pm.cell_spec(), pm.robot_spec(), 8, port=free_port())

@@ -14,7 +14,7 @@ import pytest
 from learning.checkpoint import load_checkpoint, save_checkpoint
 from learning.config import LearnerConfig
 from learning.trainer import Learner
-from sbc.errors import CheckpointError
+from sbc.kernel.errors import CheckpointError
 
 
 @pytest.mark.parametrize(

@@ -19,9 +19,9 @@ from learning.exact import evaluate_actions
 from learning.solver import solve
 from learning.time_solver import solve_time
 from learning.trainer import Learner
-from sbc.errors import ConfigError
-from sbc.mdp import feasible_masks, state_space
-from sbc.timing import BeltClock, CellTiming, TaskTimes
+from sbc.kernel.errors import ConfigError
+from sbc.kernel.mdp import feasible_masks, state_space
+from sbc.kernel.timing import BeltClock, CellTiming, TaskTimes
 from tests.conftest import make_product
 
 

@@ -14,7 +14,7 @@ from learning.evaluation import evaluate_strategy, evaluate_strategy_exact
 from learning.exact import evaluate_actions
 from learning.solver import solve
 from learning.trainer import Learner
-from sbc.mdp import state_space
+from sbc.kernel.mdp import state_space
 from tests.conftest import make_product
 
 

@@ -9,8 +9,8 @@ import pytest
 from learning.counting import count_agent_states, count_states, feasible_masks
 from learning.families import FAMILIES, MIN_PARTS, feasible_count, make_family
 from learning.model import CellModel
-from sbc.errors import ConfigError
-from sbc.product import default_product
+from sbc.kernel.errors import ConfigError
+from sbc.kernel.product import default_product
 
 
 def reachable_states(product, tls: int) -> set[tuple[int, ...]]:

@@ -21,7 +21,7 @@ from learning import kernel as K  # noqa: E402
 from learning.envs import ENV_ID  # noqa: E402
 from learning.gym_env import AssemblyCellEnv  # noqa: E402
 from learning.model import DEFAULT_MAX_CYCLES, FORBIDDEN_REWARD  # noqa: E402
-from sbc.errors import CellError, ConfigError, InputError, ProductError  # noqa: E402
+from sbc.kernel.errors import CellError, ConfigError, InputError, ProductError  # noqa: E402
 from tests.conftest import make_product  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -16,9 +16,9 @@ from learning.time_exact import evaluate_timed
 from learning.time_solver import solve_time
 from line_models import LineConfig
 from line_models.config import Arrivals
-from sbc.errors import InputError
-from sbc.mdp import state_space
-from sbc.timing import BeltClock, CellTiming, TaskTimes
+from sbc.kernel.errors import InputError
+from sbc.kernel.mdp import state_space
+from sbc.kernel.timing import BeltClock, CellTiming, TaskTimes
 from tests.conftest import make_product
 
 PRODUCT = make_product(3, ["2 after 1", "3 after 1"])

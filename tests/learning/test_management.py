@@ -8,7 +8,7 @@ import pytest
 from learning.config import LearnerConfig
 from learning.management import Management, Selection
 from learning.trainer import Learner
-from sbc.errors import ConfigError
+from sbc.kernel.errors import ConfigError
 
 
 def test_decompose_gives_each_agent_its_tl():

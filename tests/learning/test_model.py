@@ -74,11 +74,11 @@ def test_none_is_always_permitted(module):
 
 @pytest.mark.parametrize(("product_name", "c"), [("module", 1), ("module", 2), ("chain3", 3)])
 def test_kernel_step_matches_the_mdp_exhaustively(request, product_name, c):
-    """The compiled env_step and packed_step agree with sbc.mdp on every state, action
+    """The compiled env_step and packed_step agree with sbc.kernel.mdp on every state, action
     and new part of small cells."""
     from itertools import product as cartesian
 
-    from sbc.mdp import feasible_masks
+    from sbc.kernel.mdp import feasible_masks
 
     prod = request.getfixturevalue(product_name)
     n = prod.n_parts

@@ -16,7 +16,7 @@ from learning import kernel as K  # noqa: E402
 from learning.management import Management  # noqa: E402
 from learning.model import FORBIDDEN_REWARD  # noqa: E402
 from learning.pettingzoo_env import AssemblyCellParallelEnv, env, parallel_env  # noqa: E402
-from sbc.errors import CellError, ConfigError, InputError  # noqa: E402
+from sbc.kernel.errors import CellError, ConfigError, InputError  # noqa: E402
 from tests.conftest import make_product  # noqa: E402
 
 

@@ -15,8 +15,8 @@ from control_models.io import to_json_dict
 from learning.counting import count_states, feasible_masks
 from learning.model import CellModel
 from learning.solver import solve
-from sbc.errors import ControlModelError
-from sbc.product import Product
+from sbc.kernel.errors import ControlModelError
+from sbc.kernel.product import Product
 from tests.conftest import make_product
 from tests.learning.test_counting import brute_force
 

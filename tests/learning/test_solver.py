@@ -59,7 +59,7 @@ def test_policy_is_permitted_everywhere(module):
 
 def test_too_large_a_state_space_is_refused(module, monkeypatch):
     import learning.solver as S
-    from sbc.errors import ConfigError
+    from sbc.kernel.errors import ConfigError
 
     monkeypatch.setattr(S, "MAX_SOLVER_STATES", 1000)
     with pytest.raises(ConfigError, match="1,296 states"):
@@ -73,7 +73,7 @@ def test_too_large_a_state_space_is_refused(module, monkeypatch):
 def test_vectorised_and_compiled_solvers_agree(rules, tls):
     from learning.solver import _solve_numpy
     from learning.solver_kernel import solve_compiled
-    from sbc.mdp import state_space
+    from sbc.kernel.mdp import state_space
 
     product = make_product(4, rules)
     space = state_space(product, tls)

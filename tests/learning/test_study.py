@@ -25,7 +25,7 @@ from learning.study.report import markdown, write_report
 from learning.study.runner import FORMAT, run_study
 from learning.study.trial import CURVE_COLUMNS, run_task
 from sbc.cli import main
-from sbc.errors import ConfigError
+from sbc.kernel.errors import ConfigError
 
 #: Measured seconds differ between runs; everything else must not.
 TIMING = {

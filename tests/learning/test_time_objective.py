@@ -15,10 +15,10 @@ from learning.solver import solve
 from learning.time_exact import evaluate_timed, long_run
 from learning.time_solver import solve_time
 from learning.trainer import Learner
-from sbc.errors import ConfigError
-from sbc.mdp import dense_actions, state_space
-from sbc.smdp import TimedCellModel
-from sbc.timing import BeltClock, CellTiming, TaskTimes, uniform_timing
+from sbc.kernel.errors import ConfigError
+from sbc.kernel.mdp import dense_actions, state_space
+from sbc.kernel.smdp import TimedCellModel
+from sbc.kernel.timing import BeltClock, CellTiming, TaskTimes, uniform_timing
 from tests.conftest import make_product
 
 
@@ -231,7 +231,7 @@ def test_a_time_learner_resumes_from_its_checkpoint_exactly(tmp_path):
 def test_a_continuous_belt_control_model_holds_every_state_it_can_meet(tmp_path):
     from control_models import load_control_model, save_control_model
     from learning.pipeline import control_model_from_learner
-    from sbc.smdp import reachable_timed, timed_transitions
+    from sbc.kernel.smdp import reachable_timed, timed_transitions
 
     product = make_product(3, ["2 after 1", "3 after 1"])
     timing = realistic_timing(3, 3, "continuous")

@@ -7,7 +7,7 @@ from learning import qtable
 from learning.config import LearnerConfig
 from learning.solver import solve
 from learning.trainer import Learner
-from sbc.errors import ConfigError
+from sbc.kernel.errors import ConfigError
 from tests.conftest import make_product
 
 
@@ -165,7 +165,7 @@ def test_multi_agent_works_for_c_up_to_6(tmp_path, tls, shared):
 def test_too_large_a_table_is_refused_clearly(monkeypatch, module):
     import control_models.strategy as S
     from learning.pipeline import control_model_from_learner
-    from sbc.errors import ControlModelError
+    from sbc.kernel.errors import ControlModelError
 
     monkeypatch.setattr(S, "MAX_STRATEGY_STATES", 1000)
     learner = train(module, 2, agents="multi", episodes=3000)

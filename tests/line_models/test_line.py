@@ -12,8 +12,8 @@ from learning.time_exact import long_run
 from learning.time_solver import solve_time
 from line_models import Line, LineConfig, LineError, load_line, report
 from line_models.config import Arrivals
-from sbc.mdp import dense_actions, state_space
-from sbc.timing import BeltClock, CellTiming, TaskTimes
+from sbc.kernel.mdp import dense_actions, state_space
+from sbc.kernel.timing import BeltClock, CellTiming, TaskTimes
 from tests.conftest import make_product
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "line"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from process_models import ProcessModel
-from sbc.product import Product, default_product
+from sbc.kernel.product import Product, default_product
 
 
 @pytest.fixture(scope="session")

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import yourdfpy
 
-from sbc.errors import CellError
+from sbc.kernel.errors import CellError
 
 _REVOLUTE = ("revolute", "continuous")
 

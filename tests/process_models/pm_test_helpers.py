@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from process_models.robot import RobotModel
-from sbc.contracts import GripperCommand, MotionPlan
+from sbc.kernel.contracts import GripperCommand, MotionPlan
 
 
 def segments(plan: MotionPlan) -> list:

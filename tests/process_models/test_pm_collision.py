@@ -24,10 +24,10 @@ from process_models.collision import (
 )
 from process_models.contract import final_configuration
 from process_models.motion import MotionMeter
-from sbc.contracts import CellObservation, GripperCommand, is_contact_move
-from sbc.errors import PlanningError
-from sbc.product import load_product
-from sbc.tasks import Pick, Place
+from sbc.kernel.contracts import CellObservation, GripperCommand, is_contact_move
+from sbc.kernel.errors import PlanningError
+from sbc.kernel.product import load_product
+from sbc.kernel.tasks import Pick, Place
 
 EXAMPLES = Path(__file__).parents[2] / "examples" / "obstacles"
 

@@ -11,10 +11,10 @@ from pm_test_helpers import assert_plan_continuous, assert_segment_ok, segments
 from process_models import ProcessModel, load_layout, load_robot
 from process_models.contract import final_configuration
 from process_models.ik import ORIENTATION_TOL_RAD, POSITION_TOL_M, pose_error
-from sbc.contracts import GripperCommand, JointState
-from sbc.errors import CellError
-from sbc.feed import PartFeed, shift_belt
-from sbc.tasks import pick_place_tasks
+from sbc.kernel.contracts import GripperCommand, JointState
+from sbc.kernel.errors import CellError
+from sbc.kernel.feed import PartFeed, shift_belt
+from sbc.kernel.tasks import pick_place_tasks
 
 ROBOTS = Path(__file__).parents[2] / "process_models" / "data" / "robots"
 

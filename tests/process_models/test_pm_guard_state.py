@@ -6,10 +6,10 @@ import pytest
 
 from process_models import UNKNOWN_PART, ProcessModel
 from process_models.state import observation_from_state
-from sbc.contracts import CellObservation
-from sbc.errors import CellError, ForbiddenTaskError
-from sbc.mdp import matches
-from sbc.tasks import Move, Pick, Place
+from sbc.kernel.contracts import CellObservation
+from sbc.kernel.errors import CellError, ForbiddenTaskError
+from sbc.kernel.mdp import matches
+from sbc.kernel.tasks import Move, Pick, Place
 
 EMPTY = (0,) * 8
 

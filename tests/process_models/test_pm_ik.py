@@ -8,7 +8,7 @@ import pytest
 from process_models import ProcessModel
 from process_models.ik import ORIENTATION_TOL_RAD, POSITION_TOL_M, pose_error, solve_ik
 from process_models.robot import load_robot
-from sbc.errors import UnreachablePoseError
+from sbc.kernel.errors import UnreachablePoseError
 
 
 @pytest.mark.parametrize("name", ["panda", "ur5"])

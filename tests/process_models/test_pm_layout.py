@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from process_models.layout import load_layout, mount_order
-from sbc.errors import CellError
-from sbc.product import Product
+from sbc.kernel.errors import CellError
+from sbc.kernel.product import Product
 
 DEFAULT = Path(__file__).parents[2] / "process_models" / "data" / "layout_default.toml"
 

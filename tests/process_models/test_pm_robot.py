@@ -11,7 +11,7 @@ import yourdfpy
 
 from process_models.robot import load_robot
 from process_models.urdf import resolve_uri, robots_dir
-from sbc.errors import CellError
+from sbc.kernel.errors import CellError
 
 PANDA_TOML = Path(__file__).parents[2] / "process_models" / "data" / "robots" / "panda.toml"
 

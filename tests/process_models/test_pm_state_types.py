@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from process_models.state import state_vector
-from sbc.contracts import CellObservation
-from sbc.errors import CellError
-from sbc.product import default_product
+from sbc.kernel.contracts import CellObservation
+from sbc.kernel.errors import CellError
+from sbc.kernel.product import default_product
 
 
 def test_numpy_part_numbers_are_accepted():

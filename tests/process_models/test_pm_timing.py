@@ -16,8 +16,8 @@ from process_models.timing import (
     plan_seconds,
     task_times,
 )
-from sbc.contracts import GripperCommand
-from sbc.errors import CellError
+from sbc.kernel.contracts import GripperCommand
+from sbc.kernel.errors import CellError
 
 
 @pytest.fixture(scope="module")

@@ -17,9 +17,9 @@ from process_models.contract import (
 from process_models.ik import ORIENTATION_TOL_RAD, POSITION_TOL_M, pose_error
 from process_models.tasks import MoveTransformer
 from process_models.trajectory import RuckigSegment
-from sbc.contracts import GripperCommand, MotionPlan, SampledSegment, TrajectorySegment
-from sbc.errors import CellError, PlanningError, TrajectoryError
-from sbc.tasks import Move, Pick, Place, Stop, Task, Wait
+from sbc.kernel.contracts import GripperCommand, MotionPlan, SampledSegment, TrajectorySegment
+from sbc.kernel.errors import CellError, PlanningError, TrajectoryError
+from sbc.kernel.tasks import Move, Pick, Place, Stop, Task, Wait
 
 TASKS = [Move("home"), Move("tl:2"), Move("station:4"), Pick(3, 2), Place(7), Wait(2), Stop()]
 

@@ -9,7 +9,7 @@ import pytest
 
 import sbc
 from sbc.cli import main
-from sbc.errors import ConfigError, ControlModelError
+from sbc.kernel.errors import ConfigError, ControlModelError
 
 
 def test_import_sbc_is_light_and_names_its_api():

@@ -8,8 +8,8 @@ import os
 
 import pytest
 
-from sbc.atomic import Outputs, atomic_open, atomic_write_text, check_writable
-from sbc.errors import OutputError
+from sbc.kernel.atomic import Outputs, atomic_open, atomic_write_text, check_writable
+from sbc.kernel.errors import OutputError
 
 
 def test_failure_midway_keeps_the_old_file(tmp_path):

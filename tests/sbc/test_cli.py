@@ -121,7 +121,7 @@ def test_refused_learn_leaves_no_output(capsys, tmp_path, argv):
 
 
 def test_debug_shows_the_traceback(capsys):
-    from sbc.errors import CellError
+    from sbc.kernel.errors import CellError
 
     with pytest.raises(CellError):
         main(["--debug", "states", "--tls", "0"])

@@ -1,4 +1,4 @@
-"""The kernel's one segment check (:func:`sbc.contracts.check_segment`): joints,
+"""The kernel's one segment check (:func:`sbc.kernel.contracts.check_segment`): joints,
 duration, position and velocity limits of the robot, then the start."""
 
 from __future__ import annotations
@@ -8,14 +8,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from sbc.contracts import (
+from sbc.kernel.contracts import (
     MAX_SEGMENT_S,
     RobotSpec,
     SampledSegment,
     check_segment,
     check_segment_limits,
 )
-from sbc.errors import InterfaceError, SegmentError
+from sbc.kernel.errors import InterfaceError, SegmentError
 
 NAMES = ("j1", "j2")
 

@@ -331,8 +331,8 @@ def control_model_text(tmp_path_factory) -> str:
     """A valid control model (the greedy strategy of the 3-part product, c = 2)."""
     from control_models import build_control_model, control_model_text
     from control_models.baseline import GreedyStrategy
-    from sbc.product import parse_product
-    from sbc.textfile import parse_toml
+    from sbc.kernel.product import parse_product
+    from sbc.kernel.textfile import parse_toml
 
     product = parse_product(parse_toml(PRODUCT, "p", ValueError))[0]
     greedy = GreedyStrategy(product, 2)
@@ -458,7 +458,7 @@ def test_json_output_never_holds_non_finite_numbers(capsys, monkeypatch):
 
 
 def test_writing_to_a_full_disk_is_one_line_and_leaves_nothing(tmp_path, capsys, monkeypatch):
-    import sbc.atomic as atomic
+    import sbc.kernel.atomic as atomic
 
     def full(fd):
         raise OSError(errno.ENOSPC, "No space left on device")

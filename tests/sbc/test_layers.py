@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-PACKAGES = ("sbc", "control_models", "process_models", "interfaces", "learning")
+PACKAGES = ("sbc", "control_models", "process_models", "interfaces", "line_models", "learning")
 LINT = shutil.which("lint-imports") or str(Path(sys.executable).parent / "lint-imports")
 
 pytestmark = pytest.mark.skipif(not Path(LINT).exists(), reason="import-linter not installed")
@@ -38,13 +38,22 @@ def test_the_tree_keeps_its_layers(tmp_path):
     assert "BROKEN" not in out.stdout
 
 
+def test_no_import_is_exempt_from_the_layers():
+    text = (ROOT / "pyproject.toml").read_text()
+    assert "ignore_imports" not in text
+
+
 @pytest.mark.parametrize(
     ("module", "upward"),
     [
-        ("sbc/product.py", "learning"),  # the kernel imports a layer above it
+        ("sbc/kernel/product.py", "learning"),  # the kernel imports a layer above it
         ("interfaces/kinematic.py", "process_models"),  # IM and PM are independent
         ("control_models/model.py", "learning.trainer"),  # CM imports learning
         ("learning/solver.py", "sbc.cli"),  # nothing imports the command line
+        ("learning/solver.py", "sbc.api"),  # nor the Python API
+        ("line_models/sim.py", "learning"),  # the line is a model, below learning
+        ("sbc/kernel/mdp.py", "interfaces"),
+        ("sbc/api.py", "sbc.cli"),
     ],
 )
 def test_an_upward_import_breaks_the_contract(tmp_path, module, upward):

@@ -4,8 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from sbc.errors import CellError, ProductError
-from sbc.product import Cell, default_product, load_product
+from sbc.kernel.errors import CellError, ProductError
+from sbc.kernel.product import Cell, default_product, load_product
 from tests.conftest import make_product
 
 
@@ -108,7 +108,7 @@ def test_missing_file(tmp_path):
 
 
 def test_round_trip_through_dict(module):
-    from sbc.product import Product
+    from sbc.kernel.product import Product
 
     again = Product.from_dict(module.to_dict())
     assert again.prerequisite_masks == module.prerequisite_masks
@@ -125,6 +125,6 @@ def test_default_product_is_cached_data():
 
 
 def test_product_equality_ignores_how_rules_were_written(module):
-    from sbc.product import Product
+    from sbc.kernel.product import Product
 
     assert Product.from_dict(module.to_dict()) == module

@@ -12,9 +12,9 @@ from PIL import Image
 
 from control_models import build_control_model, save_control_model
 from control_models.baseline import GreedyStrategy
+from interfaces.recording import camera_of, draw_overlay, parse_size
 from sbc.cli import main
-from sbc.product import default_product
-from sbc.recording import camera_of, draw_overlay, parse_size
+from sbc.kernel.product import default_product
 
 
 @pytest.fixture(scope="module")

@@ -12,9 +12,9 @@ from PIL import Image
 from control_models.baseline import GreedyStrategy as Greedy
 from interfaces.kinematic import KinematicInterface
 from process_models import ProcessModel
-from sbc import runtime
 from sbc.cli import main
-from sbc.errors import (
+from sbc.kernel import runtime
+from sbc.kernel.errors import (
     ConfigError,
     ConnectionLostError,
     ControlModelError,
@@ -22,10 +22,10 @@ from sbc.errors import (
     InterfaceError,
     TrajectoryError,
 )
-from sbc.mdp import is_target
-from sbc.product import default_product
-from sbc.runtime import STOP_ACTION
-from sbc.tasks import Move, Pick, Place, Stop, Wait
+from sbc.kernel.mdp import is_target
+from sbc.kernel.product import default_product
+from sbc.kernel.runtime import STOP_ACTION
+from sbc.kernel.tasks import Move, Pick, Place, Stop, Wait
 
 
 class Spy(KinematicInterface):
@@ -76,7 +76,7 @@ def run(cm, pm, iface, **kw):
 
 def test_run_assembles_and_logs_every_task(pm, product, caplog):
     iface = _spy(pm, seed=3)
-    with caplog.at_level(logging.INFO, logger="sbc.runtime"), iface:
+    with caplog.at_level(logging.INFO, logger="sbc.kernel.runtime"), iface:
         result = run(Greedy(product, 3), pm, iface)
         final = iface.observe()
         clock = iface.sim_time_s
@@ -217,7 +217,7 @@ def test_failed_grasp_is_seen_as_a_deviation_and_recovered(pm, product, caplog):
                 self._held = 0  # the part slips out: it is gone
 
     iface = Butterfingers(product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(), seed=3)
-    with caplog.at_level(logging.WARNING, logger="sbc.runtime"), iface:
+    with caplog.at_level(logging.WARNING, logger="sbc.kernel.runtime"), iface:
         result = run(Greedy(product, 3), pm, iface)
     assert result.assembled  # part 1 comes again on the belt and is picked then
     assert len(result.deviations) == 1
@@ -322,7 +322,7 @@ def test_cli_record_writes_small_gif_and_png(cm_file, capsys, tmp_path):
 
 
 def test_observers_see_every_cycle_in_order(pm, product):
-    from sbc.contracts import RunObserver
+    from sbc.kernel.contracts import RunObserver
 
     class Watcher(RunObserver):
         def __init__(self):

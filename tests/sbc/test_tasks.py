@@ -2,8 +2,8 @@ from __future__ import annotations
 
 import pytest
 
-from sbc.errors import ControlModelError
-from sbc.tasks import Move, Pick, Place, Stop, Wait, action_tasks, task_from_dict
+from sbc.kernel.errors import ControlModelError
+from sbc.kernel.tasks import Move, Pick, Place, Stop, Wait, action_tasks, task_from_dict
 
 
 def test_pick_place_expands_to_four_tasks():

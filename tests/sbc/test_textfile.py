@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from sbc.errors import CellError, InputError, ProductError
-from sbc.product import default_product, load_product
+from sbc.kernel.errors import CellError, InputError, ProductError
+from sbc.kernel.product import default_product, load_product
 
 
 @pytest.fixture()

@@ -7,10 +7,10 @@ import itertools
 import numpy as np
 import pytest
 
-from sbc.errors import CellError
-from sbc.mdp import COMPLETES, NORMAL, state_space
-from sbc.smdp import TimedCellModel, timed_transitions
-from sbc.timing import BeltClock, CellTiming, TaskTimes, uniform_timing
+from sbc.kernel.errors import CellError
+from sbc.kernel.mdp import COMPLETES, NORMAL, state_space
+from sbc.kernel.smdp import TimedCellModel, timed_transitions
+from sbc.kernel.timing import BeltClock, CellTiming, TaskTimes, uniform_timing
 from tests.conftest import make_product
 
 

@@ -70,7 +70,7 @@ class ConnectionLostError(InterfaceError):
 
 class SegmentError(InterfaceError):
     """A trajectory segment does not fit the robot, whatever its state: other joints, too
-    long, or outside the position or velocity limits (:func:`sbc.contracts.check_segment`).
+    long, or outside the position or velocity limits (:func:`sbc.kernel.contracts.check_segment`).
 
     Attributes:
         field: What does not fit: ``joint_names``, ``times``, ``positions`` or

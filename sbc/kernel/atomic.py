@@ -10,7 +10,7 @@
   files first and renamed only when every one has been written, so a command writes all
   of its outputs or none of them (a full disk leaves no half set behind).
 
-Failures are :class:`sbc.errors.OutputError` with one line naming the file.
+Failures are :class:`sbc.kernel.errors.OutputError` with one line naming the file.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import IO
 
-from sbc.errors import OutputError
+from sbc.kernel.errors import OutputError
 
 
 def _target(path: str | Path) -> Path:

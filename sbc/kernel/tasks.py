@@ -14,7 +14,7 @@ import re
 from dataclasses import asdict, dataclass
 from typing import Any, ClassVar
 
-from sbc.errors import ControlModelError
+from sbc.kernel.errors import ControlModelError
 
 _TARGET = re.compile(r"^(home|tl:[1-9]\d*|station:[1-9]\d*)$")
 

@@ -7,7 +7,7 @@ Each cycle::
 
 A run starts with ``interface.reset(seed)``. When the observed state is the target
 (every part mounted), the process model's stop plan (robot to home) is executed and the
-run ends. The loop depends only on the contracts of :mod:`sbc.contracts`, never on a
+run ends. The loop depends only on the contracts of :mod:`sbc.kernel.contracts`, never on a
 concrete layer, so any control model, process model and backend compose.
 """
 
@@ -19,8 +19,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from sbc.contracts import ControlModel, Interface, MotionPlan, ProcessModel, RunObserver
-from sbc.errors import (
+from sbc.kernel.contracts import ControlModel, Interface, MotionPlan, ProcessModel, RunObserver
+from sbc.kernel.errors import (
     ConfigError,
     ControlModelError,
     ForbiddenTaskError,
@@ -28,11 +28,11 @@ from sbc.errors import (
     PlanningError,
     SBCError,
 )
-from sbc.feed import check_seed
-from sbc.mdp import is_target, matches
-from sbc.tasks import Task
+from sbc.kernel.feed import check_seed
+from sbc.kernel.mdp import is_target, matches
+from sbc.kernel.tasks import Task
 
-log = logging.getLogger("sbc.runtime")
+log = logging.getLogger("sbc.kernel.runtime")
 
 #: Cap on belt cycles when the caller gives none: far beyond any sensible assembly
 #: (the module needs ~10-40 cycles), small enough to end a run that never finishes.
@@ -122,7 +122,7 @@ def run(
         max_cycles: Maximum number of belt cycles; the run ends unassembled after them.
         on_cycle: Called as ``on_cycle(cycle, state, action)`` before each plan is sent
             (progress bars); ``action`` is ``STOP_ACTION`` for the final stop.
-        observers: :class:`sbc.contracts.RunObserver` objects (viewers, recorders).
+        observers: :class:`sbc.kernel.contracts.RunObserver` objects (viewers, recorders).
 
     Returns:
         The :class:`RunResult`; ``assembled`` is False if ``max_cycles`` ran out.

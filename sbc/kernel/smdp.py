@@ -1,7 +1,7 @@
-"""The time-aware cell model: the cell MDP of :mod:`sbc.mdp` with durations (a semi-MDP).
+"""The time-aware cell model: the cell MDP of :mod:`sbc.kernel.mdp` with durations (a semi-MDP).
 
-Same states, actions, rules and target as :mod:`sbc.mdp`; what changes is time
-(:mod:`sbc.timing`). Every step has a duration in seconds, and on a continuous belt a
+Same states, actions, rules and target as :mod:`sbc.kernel.mdp`; what changes is time
+(:mod:`sbc.kernel.timing`). Every step has a duration in seconds, and on a continuous belt a
 step moves the belt by as many TLs as the step lasts belt cycles: after a Pick&Place of
 ``s`` shifts, ``s`` new parts (each uniform in 0..n) have arrived on TL 1 and the parts of
 TLs ``c - s + 1 .. c`` have left. On an indexed belt every step shifts once, so the
@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sbc.errors import CellError
-from sbc.feed import shift_belt
-from sbc.mdp import (
+from sbc.kernel.errors import CellError
+from sbc.kernel.feed import shift_belt
+from sbc.kernel.mdp import (
     COMPLETES,
     FORBIDDEN,
     MISSING,
@@ -36,7 +36,7 @@ from sbc.mdp import (
     reachable,
     transitions,
 )
-from sbc.timing import CellTiming, StepTime
+from sbc.kernel.timing import CellTiming, StepTime
 
 
 @dataclass(frozen=True)
@@ -119,7 +119,7 @@ class TimedTransitions:
     """Where a strategy leads from every dense state, and how long each step lasts.
 
     Attributes:
-        kind: As :func:`sbc.mdp.transitions` (NORMAL, COMPLETES, FORBIDDEN, MISSING,
+        kind: As :func:`sbc.kernel.mdp.transitions` (NORMAL, COMPLETES, FORBIDDEN, MISSING,
             TARGET).
         level: NORMAL and COMPLETES states: ``L``, the successors are ``(n+1)^L``
             states (-1 / 0 elsewhere).

@@ -1,9 +1,9 @@
 """Time in the cell: the belt's clock and the robot's task times, as plain data.
 
-The paper's MDP (:mod:`sbc.mdp`) counts control cycles. A production cell is judged in
+The paper's MDP (:mod:`sbc.kernel.mdp`) counts control cycles. A production cell is judged in
 seconds per module, and there a Pick&Place from a far TL costs more than one from a near
 TL, and a belt that runs on its own clock keeps moving while the robot works. This module
-holds what the time-aware model (:mod:`sbc.smdp`) needs to know about time, computed once
+holds what the time-aware model (:mod:`sbc.kernel.smdp`) needs to know about time, computed once
 by the process model (``process_models.timing.cell_timing``) so that no layer above has
 to call into motion planning while it learns or solves:
 
@@ -34,7 +34,7 @@ from typing import Protocol
 
 import numpy as np
 
-from sbc.errors import CellError
+from sbc.kernel.errors import CellError
 
 #: How a belt can move (see the module doc).
 BELT_MODES = ("indexed", "continuous")

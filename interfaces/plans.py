@@ -1,4 +1,4 @@
-"""Reading a :class:`~sbc.contracts.MotionPlan` as it plays: which task a step belongs to,
+"""Reading a :class:`~sbc.kernel.contracts.MotionPlan` as it plays: which task a step belongs to,
 when it starts, and how to name tasks and actions for people.
 
 Viewers and recordings show "cycle 7 - Pick&Place TL 2 (part 3) - place part 3" while
@@ -15,8 +15,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sbc.contracts import GripperCommand, MotionPlan, TrajectorySegment, is_contact_move
-from sbc.tasks import Move, Pick, Place, Stop, Task, Wait
+from sbc.kernel.contracts import GripperCommand, MotionPlan, TrajectorySegment, is_contact_move
+from sbc.kernel.tasks import Move, Pick, Place, Stop, Task, Wait
 
 
 @dataclass(frozen=True)

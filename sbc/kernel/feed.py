@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sbc.errors import ConfigError
+from sbc.kernel.errors import ConfigError
 
 #: Seeds are non-negative 64-bit signed integers (what every layer, OPC UA included,
 #: can carry).

@@ -1,12 +1,12 @@
 """Recording a run (``--record``): an animated GIF, WebP or MP4, plus a PNG of the end.
 
 Frames come from the backend's own renderer (PyBullet's TinyRenderer, headless) from a
-named camera view or an explicit eye and target (:class:`sbc.contracts.Camera`), at the
-size asked for. The recorder is a :class:`~sbc.contracts.RunObserver`: it starts with the
+named camera view or an explicit eye and target (:class:`sbc.kernel.contracts.Camera`), at the
+size asked for. The recorder is a :class:`~sbc.kernel.contracts.RunObserver`: it starts with the
 run, samples a frame every ``speed / fps`` seconds of simulated time through the
 backend's step hook, and draws on each frame an overlay of what the run is doing --
 cycle, the learned action, the current task (from the plan's timeline,
-:mod:`sbc.plans`) and the simulated time -- so a recording explains itself. Played at
+:mod:`interfaces.plans`) and the simulated time -- so a recording explains itself. Played at
 ``fps``, the video runs ``speed`` times faster than the simulated cell.
 
 The format follows the file name: ``.gif`` (the default; Pillow, one palette for the
@@ -15,7 +15,7 @@ through imageio-ffmpeg, the extra ``video``; even sizes only). A GIF keeps at mo
 ``max_frames`` frames: whenever it holds more, every other frame is dropped and the
 sampling period doubled, so the frames always cover the whole run evenly.
 
-A backend can be recorded if it declares the :class:`sbc.contracts.Renders` capability.
+A backend can be recorded if it declares the :class:`sbc.kernel.contracts.Renders` capability.
 """
 
 from __future__ import annotations
@@ -29,8 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from sbc.atomic import Stage, check_writable
-from sbc.contracts import (
+from interfaces.plans import describe_action, describe_task, task_at, timeline
+from sbc.kernel.atomic import Stage, check_writable
+from sbc.kernel.contracts import (
     CAMERA_VIEWS,
     Camera,
     Interface,
@@ -40,8 +41,7 @@ from sbc.contracts import (
     RunObserver,
     State,
 )
-from sbc.errors import ConfigError, InputError
-from sbc.plans import describe_action, describe_task, task_at, timeline
+from sbc.kernel.errors import ConfigError, InputError
 
 #: Playback speed relative to simulated time (e.g. 4 = four times faster).
 DEFAULT_SPEEDUP = 4.0
@@ -133,8 +133,8 @@ class Recorder(RunObserver):
         height: Frame height in pixels.
         fps: Frames per second of the film.
         speed: Playback speed relative to simulated time.
-        camera: A view name of :data:`~sbc.contracts.CAMERA_VIEWS` or a
-            :class:`~sbc.contracts.Camera`.
+        camera: A view name of :data:`~sbc.kernel.contracts.CAMERA_VIEWS` or a
+            :class:`~sbc.kernel.contracts.Camera`.
         overlay: Draw cycle, action, task and time on every frame.
         max_frames: Upper bound on frames (default: 150 for a GIF).
         n_parts: Parts n of the product (names the part an action takes).

@@ -31,9 +31,9 @@ from functools import lru_cache
 
 import numpy as np
 
-from sbc.errors import CellError, ConfigError, ControlModelError
-from sbc.feed import shift_belt
-from sbc.product import Product, validate_tls
+from sbc.kernel.errors import CellError, ConfigError, ControlModelError
+from sbc.kernel.feed import shift_belt
+from sbc.kernel.product import Product, validate_tls
 
 State = tuple[int, ...]
 

@@ -1,6 +1,6 @@
 """Every contract between the SBC layers, and the data that crosses them.
 
-One control cycle of :func:`sbc.runtime.run` reads, in terms of this module only::
+One control cycle of :func:`sbc.kernel.runtime.run` reads, in terms of this module only::
 
     Interface.observe() -> CellObservation
       -> ProcessModel.state_vector() -> state [a_1..a_n, tl_1..tl_c]
@@ -33,9 +33,9 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from sbc.errors import InterfaceError, SegmentError
-from sbc.product import Product
-from sbc.tasks import Task
+from sbc.kernel.errors import InterfaceError, SegmentError
+from sbc.kernel.product import Product
+from sbc.kernel.tasks import Task
 
 State = tuple[int, ...]
 
@@ -430,8 +430,8 @@ class Interface(abc.ABC):
 
     A backend is constructed with the product, a :class:`CellSpec`, a :class:`RobotSpec`
     and its own options, and owns the cell's physical (or simulated) state: robot,
-    gripper, belt with its seeded :class:`sbc.feed.PartFeed`, assembly station, clock.
-    Every method may raise :class:`sbc.errors.InterfaceError` (or its subclass
+    gripper, belt with its seeded :class:`sbc.kernel.feed.PartFeed`, assembly station, clock.
+    Every method may raise :class:`sbc.kernel.errors.InterfaceError` (or its subclass
     ``ConnectionLostError``); none returns a partial result.
 
     Lifecycle: ``connect()`` -> ``reset(seed)`` -> any number of calls (and further
@@ -449,7 +449,7 @@ class Interface(abc.ABC):
     @abc.abstractmethod
     def reset(self, seed: int) -> None:
         """Start a run: robot at home, gripper open, empty assembly station, clock at
-        zero, and the belt fed by ``sbc.feed.PartFeed(n, c, seed)`` (its initial
+        zero, and the belt fed by ``sbc.kernel.feed.PartFeed(n, c, seed)`` (its initial
         allocation on the TLs). The only place a backend is seeded."""
 
     @abc.abstractmethod
@@ -602,7 +602,7 @@ class ReportsCollisions(abc.ABC):
 class RunObserver:
     """Watches a run without taking part: viewers, recorders, progress bars.
 
-    :func:`sbc.runtime.run` calls, in this order: :meth:`run_started` once, then per
+    :func:`sbc.kernel.runtime.run` calls, in this order: :meth:`run_started` once, then per
     belt cycle :meth:`cell_observed` (the measured cell at the start of the cycle) and,
     unless the run stops there, :meth:`plan_started` just before the plan is sent; then
     :meth:`run_ended`. Every method is a no-op unless overridden. An observer must not
@@ -643,7 +643,7 @@ class ControlModel(Protocol):
         """The action (0 = None, k = Pick&Place of TL k) for a non-target state.
 
         Raises:
-            sbc.errors.ControlModelError: if the strategy has no action for ``state``.
+            sbc.kernel.errors.ControlModelError: if the strategy has no action for ``state``.
         """
         ...
 
@@ -678,7 +678,7 @@ class ProcessModel(abc.ABC):
         """Map an observation to ``[a_1..a_n, tl_1..tl_c]``.
 
         Raises:
-            sbc.errors.CellError: for an observation that does not fit the cell.
+            sbc.kernel.errors.CellError: for an observation that does not fit the cell.
         """
 
     @abc.abstractmethod
@@ -686,21 +686,21 @@ class ProcessModel(abc.ABC):
         """The rule guard: return if ``action`` is permitted in ``state``.
 
         Raises:
-            sbc.errors.ForbiddenTaskError: naming the violated rule.
+            sbc.kernel.errors.ForbiddenTaskError: naming the violated rule.
         """
 
     @abc.abstractmethod
     def expected_state(self, state: State, action: int) -> State:
         """The state after a permitted ``action`` and the belt advance; the unknown new
-        part on TL 1 is ``sbc.mdp.UNKNOWN_PART`` (negative: matches any part)."""
+        part on TL 1 is ``sbc.kernel.mdp.UNKNOWN_PART`` (negative: matches any part)."""
 
     @abc.abstractmethod
     def plan_action(self, action: int, state: State, joint_state: JointState) -> MotionPlan:
         """The motion of ``action`` from ``joint_state`` (guarded first).
 
         Raises:
-            sbc.errors.ForbiddenTaskError: if the rules forbid ``action``.
-            sbc.errors.PlanningError: if no collision-free motion can be planned (one
+            sbc.kernel.errors.ForbiddenTaskError: if the rules forbid ``action``.
+            sbc.kernel.errors.PlanningError: if no collision-free motion can be planned (one
                 line naming the task and the colliding bodies).
         """
 

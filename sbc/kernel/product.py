@@ -27,8 +27,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from sbc.errors import CellError, ProductError
-from sbc.textfile import check_keys, file_kind, parse_toml, read_text
+from sbc.kernel.errors import CellError, ProductError
+from sbc.kernel.textfile import check_keys, file_kind, parse_toml, read_text
 
 #: Upper bounds that keep state keys inside one 64-bit integer (n bits + c * 5 bits).
 MAX_PARTS = 24
@@ -356,7 +356,9 @@ def load_product(path: str | Path | None = None) -> tuple[Product, Cell | None]:
         ProductError: for a missing file, TOML syntax error or invalid content.
     """
     if path is None:
-        text = resources.files("sbc.data").joinpath("module8.toml").read_text(encoding="utf-8")
+        text = (
+            resources.files("sbc.kernel.data").joinpath("module8.toml").read_text(encoding="utf-8")
+        )
         source = "module8.toml (default product)"
     else:
         source = str(path)
@@ -366,5 +368,5 @@ def load_product(path: str | Path | None = None) -> tuple[Product, Cell | None]:
 
 
 def default_product() -> Product:
-    """The paper's 8-part module (reconstructed precedence, see ``sbc/data/README.md``)."""
+    """The paper's 8-part module (reconstructed precedence, see ``sbc/kernel/data/README.md``)."""
     return load_product(None)[0]

@@ -19,7 +19,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from sbc.errors import InputError
+from sbc.kernel.errors import InputError
 
 if sys.version_info >= (3, 11):
     import tomllib

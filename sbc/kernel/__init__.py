@@ -1,0 +1,10 @@
+"""The SBC kernel: what every layer shares and nothing above it.
+
+The product and its rules (:mod:`~sbc.kernel.product`), the one cell MDP and its
+time-aware form (:mod:`~sbc.kernel.mdp`, :mod:`~sbc.kernel.smdp`,
+:mod:`~sbc.kernel.timing`), tasks (:mod:`~sbc.kernel.tasks`), the contracts between
+the layers (:mod:`~sbc.kernel.contracts`), the runtime that drives an interface
+(:mod:`~sbc.kernel.runtime`), the exception hierarchy (:mod:`~sbc.kernel.errors`) and
+careful file input and output (:mod:`~sbc.kernel.textfile`, :mod:`~sbc.kernel.atomic`).
+The kernel imports no other SBC package.
+"""
