@@ -42,6 +42,10 @@ class UpstreamBuffer:
         """Parts in the buffer (a part held by a blocked upstream not counted)."""
         return len(self.items)
 
+    def has_room(self) -> bool:
+        """Whether a part delivered now goes in at once."""
+        return self._held is None and len(self.items) < self.capacity
+
     @property
     def blocked(self) -> bool:
         """The upstream section holds a part it cannot deliver."""

@@ -16,19 +16,24 @@ one, and every bad value is one line naming the file, the field and the value::
     [buffer]
     capacity = 10              # parts between the upstream section and TL 1 (0: none)
     initial = 0                # parts in it at the start (drawn from the part mix)
+    on_full = "block"          # "block": the upstream section waits, producing nothing;
+                               # "lose": a part that finds the buffer full is lost
 
     [robot]
     durations = "table"        # "table": the time-aware model's; "planned": planned
-                               # from where the robot is (the process model)
+                               # from where the robot is (the process model);
+                               # "exponential": random, with the table's means
 
     [report]
     gantt_minutes = 5          # length of the task strip drawn in the plot
 
 Per-cycle processes (``uniform``, ``mix``) deliver one draw at every belt advance and
 also fill the initial belt; the time processes (``poisson``, ``trace``) deliver in time
-and the line starts with an empty belt. A full buffer blocks the upstream section (it
-holds its part until there is room: with capacity 0 until the belt takes it); an empty
-buffer leaves TL 1 empty.
+and the line starts with an empty belt. A full buffer blocks the upstream section
+(blocking after service: it holds its finished part until there is room, with capacity
+0 until the belt takes it, and produces nothing meanwhile, so the next part is made
+only after the held one is delivered); with ``on_full = "lose"`` a part that finds the
+buffer full is lost and counted instead. An empty buffer leaves TL 1 empty.
 """
 
 from __future__ import annotations
@@ -44,7 +49,9 @@ from sbc.kernel.textfile import check_keys, file_kind, parse_toml, read_text
 #: Arrival processes (see the module doc).
 PROCESSES = ("uniform", "mix", "poisson", "trace")
 #: Where the robot's task durations come from.
-DURATIONS = ("table", "planned")
+DURATIONS = ("table", "planned", "exponential")
+#: What a part that finds the buffer full does (see the module doc).
+ON_FULL = ("block", "lose")
 #: Largest trace read (rows of time_s,part).
 MAX_TRACE_ROWS = 2_000_000
 #: Largest buffer a line file may ask for.
@@ -54,7 +61,7 @@ _TABLES = ("line", "arrivals", "buffer", "robot", "report")
 _KEYS = {
     "line": ("name",),
     "arrivals": ("process", "weights", "rate_per_s", "file"),
-    "buffer": ("capacity", "initial"),
+    "buffer": ("capacity", "initial", "on_full"),
     "robot": ("durations",),
     "report": ("gantt_minutes",),
 }
@@ -110,9 +117,10 @@ class LineConfig:
         arrivals: The upstream arrival process.
         buffer_capacity: Parts the upstream buffer holds (0: direct handover).
         buffer_initial: Parts in the buffer at the start.
-        durations: ``table`` or ``planned``.
+        durations: ``table``, ``planned`` or ``exponential``.
         gantt_minutes: Length of the task strip in the plot.
         source: The file (or ``"default line"``).
+        on_full: ``block`` (the upstream section waits) or ``lose`` (the part is lost).
     """
 
     name: str = "line"
@@ -122,6 +130,7 @@ class LineConfig:
     durations: str = "table"
     gantt_minutes: float = 5.0
     source: str = "default line"
+    on_full: str = "block"
 
     @property
     def exact_model_applies(self) -> bool:
@@ -178,6 +187,16 @@ def parse_line(data: dict[str, Any], source: str, n_parts: int) -> LineConfig:
         raise LineError(
             f"{source}: field 'buffer.initial': {initial} parts do not fit a buffer of {capacity}"
         )
+    on_full = buf.get("on_full", "block")
+    if on_full not in ON_FULL:
+        raise LineError(
+            f"{source}: field 'buffer.on_full': expected one of {list(ON_FULL)}, got {on_full!r}"
+        )
+    if on_full == "lose" and capacity == 0:
+        raise LineError(
+            f"{source}: field 'buffer.on_full': \"lose\" needs a buffer (capacity >= 1); "
+            "without one every part would be lost"
+        )
     durations = tables["robot"].get("durations", "table")
     if durations not in DURATIONS:
         raise LineError(
@@ -185,7 +204,7 @@ def parse_line(data: dict[str, Any], source: str, n_parts: int) -> LineConfig:
         )
     gantt = float(_number(tables["report"].get("gantt_minutes", 5.0),
                           f"{source}: field 'report.gantt_minutes'", 0.1, 24 * 60))  # fmt: skip
-    return LineConfig(name, arrivals, capacity, initial, durations, gantt, source)
+    return LineConfig(name, arrivals, capacity, initial, durations, gantt, source, on_full)
 
 
 def _arrivals(table: dict[str, Any], source: str, n: int) -> Arrivals:

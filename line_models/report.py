@@ -59,10 +59,15 @@ class LineReport:
     buffer_mean_level: float
     buffer_max_level: int
     upstream_blocked_fraction: float
+    buffer_on_full: str = "block"
+    parts_lost: int = 0
 
     @property
     def modules_per_hour(self) -> float:
-        return self.modules / self.hours
+        """``3600 / seconds_per_module``: the estimator its interval is built around (a
+        count over the hours would also count the start-up and the unfinished module)."""
+        s = self.seconds_per_module
+        return 3600.0 / s if self.modules and s > 0 else 0.0
 
     @property
     def modules_per_hour_ci95(self) -> float:
@@ -77,6 +82,8 @@ class LineReport:
             note = "no module completed (arrivals too slow for the horizon?)"
         elif self.upstream_blocked_fraction > 0.5:
             note = "blocked: the upstream section delivers more than the cell takes"
+        elif self.parts_lost > self.parts_arrived:
+            note = "lost: more parts find the buffer full than enter it"
         elif self.tl1_empty_fraction > 0.5:
             note = "starved: the upstream section delivers less than the robot could mount"
         out: dict[str, Any] = {
@@ -102,7 +109,9 @@ class LineReport:
             "buffer_capacity": self.buffer_capacity,
             "buffer_mean_level": self.buffer_mean_level,
             "buffer_max_level": self.buffer_max_level,
+            "buffer_on_full": self.buffer_on_full,
             "upstream_blocked_fraction": self.upstream_blocked_fraction,
+            "parts_lost": self.parts_lost,
         }
         if note:
             out["note"] = note
@@ -138,4 +147,6 @@ def report(line: Line, hours: float) -> LineReport:
         buffer_mean_level=line.buffer.mean_level(),
         buffer_max_level=line.buffer.max_level,
         upstream_blocked_fraction=line.buffer.blocked_seconds() / total_s,
+        buffer_on_full=line.config.on_full,
+        parts_lost=cnt.lost,
     )

@@ -2,10 +2,14 @@
 
 Processes (one SimPy process each):
 
-- **upstream** (time arrivals only): releases each part at its arrival time (Poisson or
-  a trace) into the :class:`~line_models.buffer.UpstreamBuffer`, waiting while the
-  buffer is full (blocking). Per-cycle arrivals (the paper's feed, a part mix) have no
-  process: the upstream section delivers one draw at every belt advance.
+- **upstream** (time arrivals only): makes part after part (Poisson: exponential gaps;
+  a trace: the trace's gaps) and delivers each into the
+  :class:`~line_models.buffer.UpstreamBuffer`. A full buffer blocks it (blocking after
+  service): it holds the finished part, makes nothing meanwhile, and starts the next
+  part once the held one is in. With ``on_full = "lose"`` a part that finds the buffer
+  full is lost (counted) and production goes on. Per-cycle arrivals (the paper's feed,
+  a part mix) have no process: the upstream section delivers one draw at every belt
+  advance.
 - **belt**: at every advance the part on TL c leaves the cell (passed by: removal of
   unused parts), TL k takes TL k-1's part and TL 1 the buffer's first part (empty when
   the buffer is). An indexed belt advances once after every robot task, taking one belt
@@ -24,9 +28,11 @@ model of :mod:`sbc.kernel.smdp`, run module after module (the belt carried over)
 run converges to ``learning.time_exact.long_run`` (a test checks it).
 
 Random draws: ``numpy.random.SeedSequence(seed)`` spawns the streams of the arrivals
-(part draws; inter-arrival times), of the initial belt and of the initial buffer, so
-the arrivals do not depend on the strategy (common random numbers: two strategies run
-with one seed see the same parts in the same belt cycles, or at the same times).
+(part draws; production gaps), of the initial belt, of the initial buffer and of the
+robot's random durations (``durations = "exponential"``), so the draws do not depend on
+the strategy (common random numbers: two strategies run with one seed see the same
+parts in the same belt cycles, or the same parts after the same production gaps; under
+blocking, when a part arrives depends on when the line took the one before).
 """
 
 from __future__ import annotations
@@ -116,6 +122,31 @@ class Counters:
     completions_s: list[float] = field(default_factory=list)
     arrivals_by_part: list[int] = field(default_factory=list)
     passed_by_part: list[int] = field(default_factory=list)
+    lost: int = 0
+    lost_by_part: list[int] = field(default_factory=list)
+
+
+class ExponentialClock:
+    """A robot whose task times vary: each is exponential with the mean another clock
+    gives (``durations = "exponential"``; the M/M/1/K validation of the line uses it).
+
+    Args:
+        mean: The clock whose durations are the means.
+        rng: The line's robot stream.
+    """
+
+    def __init__(self, mean: RobotClock, rng: np.random.Generator) -> None:
+        self.mean, self.rng = mean, rng
+
+    def reset(self) -> None:
+        self.mean.reset()
+
+    def pick_place_s(self, state: State, action: int) -> float:
+        return float(self.rng.exponential(self.mean.pick_place_s(state, action)))
+
+    def stop_s(self, part: int) -> float:
+        m = self.mean.stop_s(part)
+        return float(self.rng.exponential(m)) if m > 0 else 0.0
 
 
 class Line:
@@ -152,17 +183,22 @@ class Line:
         self.product, self.c, self.n = product, tls, product.n_parts
         self.timing, self.config = timing, config
         self.seed = check_seed(seed)
-        self.clock = clock if clock is not None else TableClock(timing)
+        self.clock: RobotClock = clock if clock is not None else TableClock(timing)
         self.clock.reset()
         self.env = simpy.Environment()
         self.record = record
         self.tasks: list[Task] = []
         self.arrival_times: list[float] = []
         self.count = Counters(
-            arrivals_by_part=[0] * (self.n + 1), passed_by_part=[0] * (self.n + 1)
+            arrivals_by_part=[0] * (self.n + 1),
+            passed_by_part=[0] * (self.n + 1),
+            lost_by_part=[0] * (self.n + 1),
         )
         self.buffer = UpstreamBuffer(self.env, config.buffer_capacity, record)
-        arrivals, belt0, buffer0 = np.random.SeedSequence(self.seed).spawn(3)
+        arrivals, belt0, buffer0, robot0 = np.random.SeedSequence(self.seed).spawn(4)
+        if clock is None and config.durations == "exponential":
+            self.clock = ExponentialClock(TableClock(timing), np.random.default_rng(robot0))
+            self.clock.reset()
         self._setup_arrivals(config.arrivals, arrivals)
         self.mask = 0
         self.belt = [0] * tls
@@ -208,20 +244,31 @@ class Line:
             scale = 1.0 / arr.rate_per_s
             self._gaps = _Stream(lambda k: times_rng.exponential(scale, size=k))
 
-    def _arrivals_in_time(self) -> Iterator[tuple[float, int]]:
+    def _production(self) -> Iterator[tuple[float, int]]:
+        """``(seconds the upstream section takes to make it, part)`` for every part: the
+        gaps of a trace, or exponential gaps (Poisson production)."""
         arr = self.config.arrivals
         if arr.process == "trace":
-            yield from arr.trace
+            last = 0.0
+            for t, part in arr.trace:
+                yield t - last, part
+                last = t
             return
-        t = 0.0
         while True:
-            t += float(self._gaps.next())
-            yield t, int(self._types.next())
+            yield float(self._gaps.next()), int(self._types.next())
 
     def _upstream(self):  # noqa: ANN202  (a SimPy process)
-        for t, part in self._arrivals_in_time():
-            if t > self.env.now:
-                yield self.env.timeout(t - self.env.now)
+        """Blocking after service: a finished part waits until the buffer takes it, and
+        the next part is made only then (production pauses while blocked). With
+        ``on_full = "lose"`` a part that finds the buffer full is lost instead."""
+        lose = self.config.on_full == "lose"
+        for gap, part in self._production():
+            if gap > 0:
+                yield self.env.timeout(gap)
+            if lose and not self.buffer.has_room():
+                self.count.lost += 1
+                self.count.lost_by_part[part] += 1
+                continue
             yield self.buffer.put(part)  # waits while the buffer is full
             self.count.arrivals_by_part[part] += 1
             if self.record:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -145,7 +146,10 @@ def test_a_buffer_of_capacity_zero_blocks_upstream_and_runs_on():
     line, rep = run(cfg, mode="continuous", hours=1.0)
     assert rep.buffer_max_level == 0 and rep.buffer_mean_level == 0
     assert rep.upstream_blocked_fraction > 0.3  # a part every 0.5 s, the belt takes one a second
-    assert rep.modules > 0 and rep.tl1_empty_fraction < 0.05
+    # Blocking after service: the next part is started at the handover, so at the next
+    # tick it is ready with probability 1 - exp(-2 * 1 s): TL 1 stays empty exp(-2) of
+    # the ticks (a production that went on while blocked would leave it never empty).
+    assert rep.modules > 0 and abs(rep.tl1_empty_fraction - math.exp(-2.0)) < 0.02
     assert "note" in rep.as_dict()  # reported as blocked
 
 
