@@ -33,15 +33,23 @@ if TYPE_CHECKING:
     from sbc.kernel.product import Product
     from sbc.kernel.timing import CellTiming
 
-#: c when neither the call nor the product file gives one.
+#: c when neither the call nor the product file gives one (the module's file gives 3).
 DEFAULT_TLS = 1
 #: The robot of the time-aware model.
 DEFAULT_ROBOT = "panda"
 
 
-def product_and_tls(product: str | Path | Product | None, tls: int | None) -> tuple[Product, int]:
-    """The product and c a call asks for (a product file's own ``[cell] tls`` before
-    :data:`DEFAULT_TLS`)."""
+def product_and_tls(
+    product: str | Path | Product | None, tls: int | None, name: str = "tls"
+) -> tuple[Product, int]:
+    """The product and c a call asks for: ``tls`` if given, else the product file's own
+    ``[cell] tls`` (the built-in module's is 3), else :data:`DEFAULT_TLS`.
+
+    Args:
+        product: None (the paper's module), a TOML file or a Product.
+        tls: c, or None for the product's.
+        name: How errors name ``tls`` (``--tls`` on the command line).
+    """
     from sbc.kernel.product import Product, load_product, validate_tls
 
     cell = None
@@ -49,10 +57,8 @@ def product_and_tls(product: str | Path | Product | None, tls: int | None) -> tu
         prod = product
     else:
         prod, cell = load_product(product)
-        if product is None:
-            cell = None  # the built-in module: c is the caller's (default 1, the paper's)
     if tls is not None:
-        return prod, validate_tls(tls, "tls")
+        return prod, validate_tls(tls, name)
     return prod, cell.tls if cell is not None else DEFAULT_TLS
 
 

@@ -11,22 +11,21 @@ from sbc.kernel.feed import check_seed
 if TYPE_CHECKING:
     from sbc.kernel.timing import CellTiming
 from learning.report import exact_figures, exact_record, timed_figures, timed_record
-from sbc.kernel.product import Product, load_product, validate_tls
+from sbc.kernel.product import Product
 
 __all__ = ["exact_figures", "exact_record", "timed_figures", "timed_record"]
 
 
-def add_product_args(
-    p: argparse.ArgumentParser, tls_required: bool = False, default_tls: int = 1
-) -> None:
-    """``--product FILE`` and ``--tls C`` (``default_tls``: c without either)."""
+def add_product_args(p: argparse.ArgumentParser, tls_required: bool = False) -> None:
+    """``--product FILE`` and ``--tls C`` (without ``--tls``: the product's own c)."""
     p.add_argument("--product", metavar="FILE", help="product TOML (default: the paper's module)")
     p.add_argument(
         "--tls",
         type=int,
         required=tls_required,
         metavar="C",
-        help=f"transfer locations c (default: the product file's [cell] tls, else {default_tls})",
+        help="transfer locations c (default: the product file's [cell] tls, 3 for the "
+        "built-in module, else 1)",
     )
 
 
@@ -53,15 +52,11 @@ def timing_from_args(args: argparse.Namespace, product: Product, tls: int) -> Ce
     )  # fmt: skip
 
 
-def product_and_tls(args: argparse.Namespace, default_tls: int = 1) -> tuple[Product, int]:
-    """The product and c the arguments ask for (a product file's own [cell] tls before
-    ``default_tls``)."""
-    product, cell = load_product(args.product)
-    if args.tls is not None:
-        tls = validate_tls(args.tls, "--tls")
-    else:
-        tls = cell.tls if cell is not None and args.product is not None else default_tls
-    return product, tls
+def product_and_tls(args: argparse.Namespace) -> tuple[Product, int]:
+    """The product and c the arguments ask for (:func:`sbc.api.product_and_tls`)."""
+    from sbc.api import product_and_tls as from_api
+
+    return from_api(args.product, args.tls, "--tls")
 
 
 #: Largest counts the commands accept (far beyond use, well inside 64-bit arithmetic).

@@ -35,7 +35,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     check.add_argument("layout", help="layout TOML")
     check.add_argument("--table", action="store_true", help="print every taught point")
     for q in (init, check):
-        add_product_args(q, default_tls=3)
+        add_product_args(q)
         q.add_argument("--robot", default="panda", help="robot: panda, ur5 or a robot TOML file")
 
 
@@ -54,7 +54,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
 
         outs = Outputs([("--product", args.product), ("--robot", robot_file)])
         out = outs.add("--out", args.out)
-        product, tls = product_and_tls(args, default_tls=3)
+        product, tls = product_and_tls(args)
         design = design_layout(product, tls, load_robot(args.robot))
         with outs.commit() as stage:
             stage.text(out, layout_toml(design))
@@ -63,7 +63,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     from process_models.layout_check import check_layout
     from process_models.layout_init import table_rows
 
-    product, tls = product_and_tls(args, default_tls=3)
+    product, tls = product_and_tls(args)
     report = check_layout(product, load_layout(args.layout, product, tls), load_robot(args.robot))
     rows = table_rows(report)
     if args.table:

@@ -22,7 +22,7 @@ HELP = "show a layout and its taught points in a 3D view in the browser"
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Flags of ``sbc view``."""
     p.add_argument("layout", nargs="?", help="layout TOML (default: the built-in layout)")
-    add_product_args(p, default_tls=3)
+    add_product_args(p)
     p.add_argument("--robot", default="panda", help="robot: panda, ur5 or a robot TOML file")
     add_view_arguments(p, optional=False)
 
@@ -40,7 +40,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     from process_models.layout_check import check_process_model
     from sbc.cli._view import hold, say, start_scene
 
-    product, tls = product_and_tls(args, default_tls=3)
+    product, tls = product_and_tls(args)
     layout = load_layout(args.layout, product, tls)
     pm = ProcessModel(product, layout, load_robot(args.robot), teach=False)
     report = check_process_model(pm)

@@ -64,11 +64,20 @@ def test_evaluate_matches_sbc_evaluate(tmp_path, capsys):
     assert ev.gap is not None and 0 <= ev.gap < 0.01
 
 
-def test_defaults_are_the_command_lines():
-    # the built-in module without a c: one TL, as `sbc learn` and `sbc solve`
-    assert sbc.DEFAULT_TLS == 1
-    assert sbc.solve() == pytest.approx(sbc.solve(tls=1))
+def test_one_default_c_everywhere_the_products_own(tmp_path, capsys):
+    # the built-in module's file says tls = 3: Python and every command take it
+    assert sbc.solve() == pytest.approx(sbc.solve(tls=3))
     assert sbc.solve(tls=3) == pytest.approx(52.5228196, abs=1e-6)
+    for command in (["states"], ["solve"]):
+        assert main(command) == 0
+        out = dict(x.split(": ", 1) for x in capsys.readouterr().out.splitlines())
+        assert out["tls"] == "3" if "tls" in out else out["states"] == "11664"
+    # a product file without [cell]: one TL
+    plain = tmp_path / "p.toml"
+    plain.write_text('[product]\nname = "two"\n[[parts]]\nnumber = 1\nname = "a"\n'
+                     '[[parts]]\nnumber = 2\nname = "b"\n')  # fmt: skip
+    assert sbc.DEFAULT_TLS == 1
+    assert sbc.solve(plain) == pytest.approx(sbc.solve(plain, tls=1))
 
 
 def test_bad_calls_raise_our_errors():
