@@ -80,7 +80,7 @@ def test_belt_conserves_parts_except_the_leaving_one(data, product, tls):
     leaving = belt[-1]
     expect = Counter(belt[:-1] + [new])
     assert Counter(r.state[n:]) == expect
-    assert Counter(belt) - Counter([leaving]) + Counter([new]) == expect
+    assert r.state[n] == new and tuple(r.state[n + 1 :]) == tuple(belt[:-1])  # order kept
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])

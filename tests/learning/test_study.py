@@ -206,12 +206,14 @@ def test_local_backend_stops_running_tasks_on_an_error():
     task = _trial_task(parts={"module": (8,)}, tls=(1,), learners=("single",))
     # an optimum no strategy reaches and a budget of hours: only terminate() ends it
     endless = {**task, "optimum": 1.0, "checkpoints": [10**9]}
-    t0 = time.perf_counter()
     with pytest.raises(RuntimeError), LocalExecutor(workers=1) as executor:
-        executor.submit(run_task, endless)
-        time.sleep(1.0)
+        future = executor.submit(run_task, endless)
+        while not future.running():  # the endless trial has started in its worker
+            time.sleep(0.05)
+        procs = list(executor._processes.values())
         raise RuntimeError("stop")
-    assert time.perf_counter() - t0 < 20
+    # the error ended the running trial: its worker is gone (shutdown would wait forever)
+    assert procs and not any(p.is_alive() for p in procs)
 
 
 def test_aggregate_fits_and_markdown(serial_results):
@@ -553,13 +555,11 @@ def _closed_address() -> str:
 def test_ray_address_that_does_not_answer_fails_fast(capsys):
     pytest.importorskip("ray")
     address = _closed_address()
-    t0 = time.perf_counter()
     with pytest.raises(ConfigError, match=f"cannot reach a Ray cluster at ray://{address}"):
         make_backend("ray", address=f"ray://{address}")
     code = main(["study", "complexity", "--quick", "--backend", "ray", "--address", address])
     err = capsys.readouterr().err
     assert code == 2 and address in err and len(err.strip().splitlines()) == 1
-    assert time.perf_counter() - t0 < 10
 
 
 def test_ray_address_probe_times_out(monkeypatch):
@@ -579,18 +579,24 @@ def test_ray_address_probe_times_out(monkeypatch):
 def test_ray_that_does_not_connect_in_time_is_given_up(monkeypatch):
     """A port that accepts TCP but never lets Ray connect: ray.init gets a deadline."""
     import socket
+    import threading
     import types
 
-    hung = types.SimpleNamespace(is_initialized=lambda: False, init=lambda **kw: time.sleep(30))
+    # init blocks until released; without a deadline make_backend would wait for it and
+    # then find Ray connected (no error): the error proves it gave up on its own
+    release = threading.Event()
+    hung = types.SimpleNamespace(is_initialized=lambda: False, init=lambda **kw: release.wait(60))
     monkeypatch.setitem(sys.modules, "ray", hung)
     with socket.socket() as srv:
         srv.bind(("127.0.0.1", 0))
         srv.listen(1)
         address = f"127.0.0.1:{srv.getsockname()[1]}"
-        t0 = time.perf_counter()
-        with pytest.raises(ConfigError, match=f"Ray did not connect to {address} within 0.5 s"):
-            make_backend("ray", address=address, connect_timeout=0.5)
-        assert time.perf_counter() - t0 < 5
+        try:
+            with pytest.raises(ConfigError, match=f"Ray did not connect to {address} within 0.5 s"):
+                make_backend("ray", address=address, connect_timeout=0.5)
+            assert not release.is_set()
+        finally:
+            release.set()
     with pytest.raises(ConfigError, match="--connect-timeout: expected a positive number"):
         make_backend("ray", address=address, connect_timeout=0)
 

@@ -99,13 +99,20 @@ def test_the_paper_feed_is_uniform_per_cycle_and_common_to_strategies():
     assert rep.buffer_max_level == 0 and rep.upstream_blocked_fraction == 0
     # every advance one draw uniform in 0..3: a quarter of them gaps, the rest parts
     assert abs(rep.tl1_empty_fraction - 0.25) < 4 * np.sqrt(0.25 * 0.75 / advances)
+
     # another strategy on the same seed sees the same part in the same belt cycle
-    other, _ = run(hours=6.0, policy=lambda s: 0 if s[3:] == (0, 0, 0) else greedy()(s))
-    k = min(advances, other.count.advances)
-    assert k > 1000
-    a = Line(PRODUCT, 3, timing(), LineConfig(), 1)
-    b = Line(PRODUCT, 3, timing(), LineConfig(), 1)
-    assert [a._cycle.next() for _ in range(k)] == [b._cycle.next() for _ in range(k)]
+    def drawn(policy):  # the part each belt cycle delivers, in order, under a strategy
+        one = Line(PRODUCT, 3, timing(), LineConfig(), 1)
+        seen, draw = [], one._cycle.next
+        one._cycle.next = lambda: seen.append(draw()) or seen[-1]
+        one.run(policy, 6.0)
+        return seen
+
+    waits_often = drawn(lambda s: 0 if s[3:] == (0, 0, 0) or s[4] == 0 else greedy()(s))
+    eager = drawn(greedy())
+    k = min(len(waits_often), len(eager))
+    assert k > 1000 and len(waits_often) != len(eager)  # two different runs ...
+    assert waits_often[:k] == eager[:k]  # ... seeing the same parts in the same cycles
 
 
 def test_a_weighted_mix_per_cycle():
