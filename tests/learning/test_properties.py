@@ -77,7 +77,6 @@ def test_belt_conserves_parts_except_the_leaving_one(data, product, tls):
         mounted = belt[a - 1]
         belt[a - 1] = 0
         assert r.state[mounted - 1] == mounted
-    leaving = belt[-1]
     expect = Counter(belt[:-1] + [new])
     assert Counter(r.state[n:]) == expect
     assert r.state[n] == new and tuple(r.state[n + 1 :]) == tuple(belt[:-1])  # order kept
