@@ -1,0 +1,313 @@
+"""The plain data that crosses the SBC layers: motion plans and their segments, what an
+interface observes, and what a process model tells a backend about the cell and the
+robot (:class:`CellSpec`, :class:`RobotSpec`).
+
+Everything here is data (frozen dataclasses and one protocol); the contracts that
+produce and consume it are in :mod:`sbc.kernel.contracts`, the segment checks in
+:mod:`sbc.kernel.validation`. ``from sbc.kernel.contracts import X`` works for every
+name defined here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from sbc.kernel.tasks import Task
+
+State = tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class JointState:
+    """Positions and velocities of the robot's actuated joints (order of ``joint_names``)."""
+
+    positions_rad: tuple[float, ...]
+    velocities_rad_s: tuple[float, ...]
+
+
+@runtime_checkable
+class TrajectorySegment(Protocol):
+    """A timed joint trajectory that starts and ends at rest.
+
+    Implementations: the process model's ruckig segments and :class:`SampledSegment`.
+    A segment may carry ``contact_move = True`` (see :func:`is_contact_move`).
+    """
+
+    joint_names: tuple[str, ...]
+
+    @property
+    def duration_s(self) -> float:
+        """Duration in seconds."""
+        ...
+
+    def sample(self, time_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions [rad], velocities [rad/s], accelerations [rad/s^2] at ``time_s``.
+
+        Times outside ``[0, duration_s]`` are clamped.
+        """
+        ...
+
+
+@dataclass(frozen=True)
+class SampledSegment:
+    """A trajectory segment given as samples; linear interpolation in between.
+
+    Used to carry a segment across a process boundary (e.g. OPC UA) at a chosen rate.
+    """
+
+    joint_names: tuple[str, ...]
+    times_s: np.ndarray
+    positions_rad: np.ndarray
+    velocities_rad_s: np.ndarray
+    # Keyword-only: subclasses (the OPC UA server's) add positional fields after these.
+    contact_move: bool = field(default=False, kw_only=True)
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.times_s[-1])
+
+    def sample(self, time_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t = min(max(time_s, 0.0), self.duration_s)
+        q = np.array([np.interp(t, self.times_s, col) for col in self.positions_rad.T])
+        dq = np.array([np.interp(t, self.times_s, col) for col in self.velocities_rad_s.T])
+        return q, dq, np.zeros_like(q)
+
+    @staticmethod
+    def from_segment(segment: TrajectorySegment, rate_hz: float) -> SampledSegment:
+        """Sample any segment at ``rate_hz`` (always including both end points)."""
+        n = max(2, int(np.ceil(segment.duration_s * rate_hz)) + 1)
+        times = np.linspace(0.0, segment.duration_s, n)
+        qs, dqs = [], []
+        for t in times:
+            q, dq, _ = segment.sample(float(t))
+            qs.append(q)
+            dqs.append(dq)
+        return SampledSegment(
+            tuple(segment.joint_names),
+            times,
+            np.array(qs),
+            np.array(dqs),
+            contact_move=is_contact_move(segment),
+        )
+
+
+def is_contact_move(segment: TrajectorySegment) -> bool:
+    """Whether ``segment`` is a grasp or place move (its ``contact_move`` attribute).
+
+    The process model marks the vertical moves into and out of a grasp or a place: on
+    them the gripper may touch the part it takes or leaves and that part may touch what
+    it lies on, and the clearance of the layout does not apply (the fingers pass the belt
+    and the stack within millimetres). Every other move is a transit move: no contact,
+    and at least the clearance from every body.
+    """
+    return bool(getattr(segment, "contact_move", False))
+
+
+@dataclass(frozen=True)
+class GripperCommand:
+    """Open or close the gripper.
+
+    Attributes:
+        close: True to grasp, False to release.
+        part: The part being grasped or released (0 if none).
+    """
+
+    close: bool
+    part: int = 0
+
+
+@dataclass(frozen=True)
+class MotionPlan:
+    """What one task (or one expanded Pick&Place) becomes: segments and gripper events.
+
+    Attributes:
+        tasks: The basic tasks this plan carries out.
+        steps: In execution order.
+    """
+
+    tasks: tuple[Task, ...]
+    steps: tuple[TrajectorySegment | GripperCommand, ...] = field(default=())
+
+    @property
+    def duration_s(self) -> float:
+        """Robot time of all segments (gripper events take no time here)."""
+        return float(sum(s.duration_s for s in self.steps if not isinstance(s, GripperCommand)))
+
+
+@dataclass(frozen=True)
+class CellObservation:
+    """What an interface reports about the cell.
+
+    Attributes:
+        tl_parts: Part number on each transfer location 1..c (0 = empty).
+        mounted_parts: Part numbers mounted at the assembly station, ascending.
+        held_part: The part in the gripper (0 = none).
+    """
+
+    tl_parts: tuple[int, ...]
+    mounted_parts: tuple[int, ...]
+    held_part: int = 0
+
+
+# -- what a backend is told about the cell and the robot (plain data) -------------------
+@dataclass(frozen=True)
+class BoxSpec:
+    """A box of the scene: centre [m], full size [m], orientation, colour.
+
+    The orientation is roll-pitch-yaw ``(roll_rad, pitch_rad, yaw_rad)``, R = Rz Ry Rx.
+    """
+
+    center_xyz_m: tuple[float, float, float]
+    size_m: tuple[float, float, float]
+    yaw_rad: float = 0.0
+    rgba: tuple[float, float, float, float] = (0.7, 0.7, 0.7, 1.0)
+    roll_rad: float = 0.0
+    pitch_rad: float = 0.0
+    name: str = ""
+
+    @property
+    def rpy_rad(self) -> tuple[float, float, float]:
+        """``(roll, pitch, yaw)``."""
+        return (self.roll_rad, self.pitch_rad, self.yaw_rad)
+
+
+@dataclass(frozen=True)
+class CellSpec:
+    """The cell a backend builds: static boxes, the belt's TLs, the parts.
+
+    Attributes:
+        source: Where the description came from (for messages).
+        tls: Transfer locations c.
+        table: The table (robot, belt and station stand on it).
+        belt: The belt.
+        station: The assembly station (parts are not simulated against it).
+        tl_positions_m: Per TL, the point on the belt surface under a part's centre.
+        part_sizes_m: Per part 1..n (index p - 1), the full box size.
+        part_rgba: Per part, its colour.
+        mount_centers_m: Per part, its box centre when mounted at the station.
+        obstacles: Further static boxes of the cell.
+    """
+
+    source: str
+    tls: int
+    table: BoxSpec
+    belt: BoxSpec
+    station: BoxSpec
+    tl_positions_m: tuple[tuple[float, float, float], ...]
+    part_sizes_m: tuple[tuple[float, float, float], ...]
+    part_rgba: tuple[tuple[float, float, float, float], ...]
+    mount_centers_m: tuple[tuple[float, float, float], ...]
+    obstacles: tuple[BoxSpec, ...] = ()
+    clearance_m: float = 0.0
+
+    @property
+    def n_parts(self) -> int:
+        return len(self.part_sizes_m)
+
+    def tl_part_center_m(self, tl: int, part: int) -> tuple[float, float, float]:
+        """Centre of ``part`` (1..n) lying on TL ``tl`` (1..c)."""
+        x, y, z = self.tl_positions_m[tl - 1]
+        return (x, y, z + self.part_sizes_m[part - 1][2] / 2)
+
+
+@dataclass(frozen=True, eq=False)
+class RobotSpec:
+    """The robot a backend drives, mounted in the cell.
+
+    Attributes:
+        name: Robot name (``panda``, ``ur5``, ...).
+        urdf_path: A URDF with absolute mesh paths (what a simulator loads).
+        joint_names: Actuated arm joints, in the order of every joint vector.
+        lower_rad: Lower position limits.
+        upper_rad: Upper position limits.
+        max_velocity_rad_s: Velocity limits.
+        tcp_link: URDF link of the tool centre point.
+        tcp_offset: 4x4 transform from ``tcp_link`` to the TCP.
+        gripper_joint_names: Finger joints (empty for a rigid gripper).
+        gripper_open_positions: Finger positions when open.
+        gripper_closed_positions: Finger positions when fully closed.
+        base_pose: 4x4 world pose of the URDF root link.
+        home_rad: Where the robot starts and ends.
+        tcp_pose: Forward kinematics: arm joint positions [rad] -> 4x4 world TCP pose
+            (a backend without its own physics uses it to know where the gripper is).
+        check_motion: The process model's collision world as a function: a segment and
+            the cell's contents while it runs -> :class:`MotionReport` (a backend
+            without its own geometry measures contacts and clearance with it; None if
+            the process model has no collision world).
+    """
+
+    name: str
+    urdf_path: str
+    joint_names: tuple[str, ...]
+    lower_rad: tuple[float, ...]
+    upper_rad: tuple[float, ...]
+    max_velocity_rad_s: tuple[float, ...]
+    tcp_link: str
+    tcp_offset: np.ndarray
+    gripper_joint_names: tuple[str, ...]
+    gripper_open_positions: tuple[float, ...]
+    gripper_closed_positions: tuple[float, ...]
+    base_pose: np.ndarray
+    home_rad: tuple[float, ...]
+    tcp_pose: Callable[[np.ndarray], np.ndarray] = field(repr=False)
+    check_motion: Callable[[TrajectorySegment, CellObservation], MotionReport] | None = field(
+        default=None, repr=False
+    )
+
+
+@dataclass(frozen=True)
+class MotionReport:
+    """What a segment does in the collision world (:attr:`RobotSpec.check_motion`).
+
+    Attributes:
+        contacts: Body pairs ``(a, b)`` that touch during the segment, other than the
+            contacts a grasp or place move is for.
+        min_clearance_m: Smallest distance of the robot and its held part from every
+            other body over a transit move (``inf`` for grasp and place moves, which are
+            held to no clearance).
+    """
+
+    contacts: tuple[tuple[str, str], ...] = ()
+    min_clearance_m: float = float("inf")
+
+
+#: The camera views every :class:`~sbc.kernel.contracts.Renders` backend offers by name.
+CAMERA_VIEWS = ("cell", "station", "belt", "work", "top")
+
+
+@dataclass(frozen=True)
+class Camera:
+    """An explicit camera: where it is, what it looks at, its vertical field of view.
+
+    Attributes:
+        eye_m: Camera position in the world [m].
+        target_m: The point it looks at [m] (world z is up in the picture).
+        fov_deg: Vertical field of view [degrees].
+    """
+
+    eye_m: tuple[float, float, float]
+    target_m: tuple[float, float, float]
+    fov_deg: float = 50.0
+
+
+@dataclass(frozen=True)
+class CollisionReport:
+    """Robot contacts and clearance measured since the last ``reset``.
+
+    Attributes:
+        collisions: Contacts of the robot or its held part with anything, other than
+            the grasp contacts (gripper and the part it takes or leaves, that part and
+            its support, during grasp and place moves and gripper commands), and the
+            robot's base standing on the table. Each contact counts once, when it starts.
+        pairs: The body pairs of the first few of them.
+        min_clearance_m: Smallest distance of the robot and its held part from every
+            other body measured during transit moves (``inf`` if none was measured).
+    """
+
+    collisions: int = 0
+    pairs: tuple[tuple[str, str], ...] = ()
+    min_clearance_m: float = float("inf")
