@@ -30,35 +30,41 @@ velocities [rad/s], both flattened sample-major (``[q(t0) j1..jJ, q(t1) j1..jJ, 
 Method arguments are checked by :func:`parse_arguments` (types, counts) and
 :func:`decode_segment` (shapes, sample rate, duration); a malformed one raises
 :class:`ArgumentError` naming it.
+
+The argument checks live in :mod:`interfaces.opcua.arguments`, the segment encoding in
+:mod:`interfaces.opcua.wire` and the endpoints in :mod:`interfaces.opcua.endpoint`;
+every name of theirs is importable from here as well (``m.parse_arguments``, ...).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
-from urllib.parse import urlsplit
 
-import numpy as np
-
-from sbc.kernel.contracts import MAX_SEGMENT_S, SampledSegment, TrajectorySegment
+# Re-exported (``m.parse_arguments``, ...): the redundant aliases mark them public.
+from interfaces.opcua.arguments import ACCEPTED_TYPES as ACCEPTED_TYPES
+from interfaces.opcua.arguments import INTEGER_TYPES as INTEGER_TYPES
+from interfaces.opcua.arguments import Arg as Arg
+from interfaces.opcua.arguments import ArgumentError as ArgumentError
+from interfaces.opcua.arguments import describe_value as describe_value
+from interfaces.opcua.arguments import parse_arguments as parse_arguments
+from interfaces.opcua.endpoint import DEFAULT_ENDPOINT as DEFAULT_ENDPOINT
+from interfaces.opcua.endpoint import DEFAULT_PORT as DEFAULT_PORT
+from interfaces.opcua.endpoint import format_endpoint as format_endpoint
+from interfaces.opcua.endpoint import parse_endpoint as parse_endpoint
+from interfaces.opcua.wire import DEFAULT_RATE_HZ as DEFAULT_RATE_HZ
+from interfaces.opcua.wire import MAX_RATE_HZ as MAX_RATE_HZ
+from interfaces.opcua.wire import MAX_SAMPLES as MAX_SAMPLES
+from interfaces.opcua.wire import WireSegment as WireSegment
+from interfaces.opcua.wire import decode_segment as decode_segment
+from interfaces.opcua.wire import encode_segment as encode_segment
+from interfaces.opcua.wire import trajectory_timeout_s as trajectory_timeout_s
+from interfaces.opcua.wire import wire_segment as wire_segment
 from sbc.kernel.errors import ConfigError
 
 #: Our namespace (versioned: a change of meaning gets a new URI).
 NAMESPACE_URI = "urn:sbc:opcua:cell:v1"
-#: Where ``sbc serve`` listens and ``--interface opcua`` connects unless told otherwise.
-DEFAULT_ENDPOINT = "opc.tcp://127.0.0.1:4840"
-#: The port OPC UA registered with IANA (used when an endpoint names none).
-DEFAULT_PORT = 4840
-#: Default rate at which segments are sampled for the wire (keeps messages small; the
-#: end points are always exact, so a kinematic run is bit-identical to a direct one).
-DEFAULT_RATE_HZ = 100.0
-#: Longest trajectory the server accepts, in samples (10 min at 200 Hz).
-MAX_SAMPLES = 120_000
-#: Densest sampling the server accepts [Hz]: a segment of duration T may carry at most
-#: ``ceil(T x MAX_RATE_HZ) + 1`` samples (what ``SampledSegment.from_segment`` makes).
-MAX_RATE_HZ = 10_000.0
 
 #: Values of ``.../ParameterSet/State`` of the motion device.
 STATE_IDLE = "Idle"
@@ -134,43 +140,6 @@ ROBOT = "<robot>"
 JOINT = "<joint>"
 
 OBJECT, FOLDER, VARIABLE, METHOD = "object", "folder", "variable", "method"
-
-#: OPC UA built-in types of the model's values (``ua.VariantType`` names) and the
-#: variant types a method argument of that type may arrive as.
-INTEGER_TYPES = ("SByte", "Byte", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64")
-ACCEPTED_TYPES: dict[str, tuple[str, ...]] = {
-    "String": ("String",),
-    "Double": ("Double", "Float"),
-    "Int32": INTEGER_TYPES,
-    "Int64": INTEGER_TYPES,
-    "Boolean": ("Boolean",),
-}
-
-
-@dataclass(frozen=True)
-class Arg:
-    """An input argument of a method.
-
-    Attributes:
-        name: Its name (what errors name).
-        vtype: Its OPC UA type (a key of :data:`ACCEPTED_TYPES`).
-        array: One-dimensional array (True) or scalar.
-        doc: Its description (the method's InputArguments property carries it).
-        optional: May be left out by a caller that sends only the arguments before it
-            (trailing arguments only; an omitted one arrives as ``None``).
-    """
-
-    name: str
-    vtype: str
-    array: bool
-    doc: str
-    optional: bool = False
-
-    @property
-    def signature(self) -> str:
-        """``Name: Type`` or ``Name: Type[]`` (in brackets if optional)."""
-        text = f"{self.name}: {self.vtype}{'[]' if self.array else ''}"
-        return f"[{text}]" if self.optional else text
 
 
 @dataclass(frozen=True)
@@ -456,124 +425,6 @@ def address_space(robot: str, joints: Sequence[str]) -> Iterator[tuple[str, Node
             yield entry.concrete_key(joint), entry, entry.concrete(robot, joint)
 
 
-def parse_arguments(method: Node, variants: Sequence[Any]) -> list[Any]:
-    """The Python values of a method call's input arguments, checked against ``method``.
-
-    Variants are duck-typed (``VariantType.name``, ``Value``, ``is_array``,
-    ``Dimensions``), so this needs no asyncua. Integers arrive as ``int`` (never bool),
-    doubles as ``float``, arrays as lists (a null array as ``[]``).
-
-    Raises:
-        ArgumentError: for a wrong argument count, type or array rank, naming it.
-    """
-    want = method.args
-    required = sum(1 for a in want if not a.optional)
-    if not required <= len(variants) <= len(want):
-        count = f"{required} to {len(want)}" if required < len(want) else str(required)
-        raise ArgumentError(
-            f"expected {count} argument{'s' if len(want) != 1 else ''} "
-            f"({', '.join(a.signature for a in want) or 'none'}), got {len(variants)}",
-            index=None,
-            code="BadArgumentsMissing" if len(variants) < required else "BadTooManyArguments",
-        )
-    given = [
-        _argument(i, arg, v)
-        for i, (arg, v) in enumerate(zip(want[: len(variants)], variants, strict=True))
-    ]
-    return given + [None] * (len(want) - len(given))
-
-
-def _argument(index: int, arg: Arg, variant: Any) -> Any:
-    vtype = getattr(getattr(variant, "VariantType", None), "name", None)
-    value = getattr(variant, "Value", variant)
-    is_array = bool(getattr(variant, "is_array", isinstance(value, list)))
-    dims = getattr(variant, "Dimensions", None)
-    if vtype is None:  # a plain Python value (tests, in-process callers)
-        vtype = _python_type(value)
-    got = describe_value(vtype, value, is_array)
-    if vtype not in ACCEPTED_TYPES[arg.vtype] or is_array != arg.array or (dims and len(dims) > 1):
-        raise ArgumentError(
-            f"{arg.name}: expected {arg.vtype}{'[]' if arg.array else ''}, got {got}",
-            index=index,
-            code="BadTypeMismatch",
-        )
-    if arg.array:
-        items = list(value) if value is not None else []
-        kind = str if arg.vtype == "String" else float if arg.vtype == "Double" else int
-        # A typed numeric array as asyncua decodes it holds only numbers of its type (and
-        # trajectories hold thousands: the hot path); strings may be null, plain Python
-        # values anything.
-        typed = getattr(variant, "VariantType", None) is not None and kind is not str
-        for i, item in enumerate(() if typed else items):
-            ok = (
-                isinstance(item, kind) and not isinstance(item, bool)
-                if kind is not float
-                else isinstance(item, int | float) and not isinstance(item, bool)
-            )
-            if not ok:
-                raise ArgumentError(
-                    f"{arg.name}[{i}]: expected {arg.vtype}, got {item!r:.40}",
-                    index=index,
-                    code="BadTypeMismatch",
-                )
-        return [float(x) for x in items] if kind is float else items
-    if arg.vtype in ("Int32", "Int64"):
-        if not isinstance(value, int) or isinstance(value, bool):
-            raise ArgumentError(
-                f"{arg.name}: expected {arg.vtype}, got {got}", index=index, code="BadTypeMismatch"
-            )
-        return int(value)
-    if arg.vtype == "Boolean":
-        if not isinstance(value, bool):
-            raise ArgumentError(
-                f"{arg.name}: expected Boolean, got {got}", index=index, code="BadTypeMismatch"
-            )
-        return value
-    if not isinstance(value, str):
-        raise ArgumentError(
-            f"{arg.name}: expected {arg.vtype}, got {got}", index=index, code="BadTypeMismatch"
-        )
-    return value
-
-
-def _python_type(value: Any) -> str:
-    item = value[0] if isinstance(value, list) and value else value
-    if isinstance(item, bool):
-        return "Boolean"
-    if isinstance(item, int):
-        return "Int64"
-    if isinstance(item, float):
-        return "Double"
-    if isinstance(item, str):
-        return "String"
-    return type(item).__name__
-
-
-def describe_value(vtype: str, value: Any, is_array: bool) -> str:
-    """``String 'abc'``, ``Double 1.5``, ``String[2]``: a value for a one-line message."""
-    if is_array:
-        return f"{vtype}[{len(value) if value is not None else 0}]"
-    return f"{vtype} {value!r:.40}"
-
-
-class ArgumentError(ValueError):
-    """A method argument (or the argument list) is malformed.
-
-    Attributes:
-        index: The argument's position (None: the list as a whole, e.g. its length).
-        code: The per-argument status code name (``BadTypeMismatch``,
-            ``BadOutOfRange``, ``BadInvalidArgument``, ...); the call itself always
-            returns ``BadInvalidArgument``.
-    """
-
-    def __init__(
-        self, message: str, index: int | None = None, code: str = "BadInvalidArgument"
-    ) -> None:
-        super().__init__(message)
-        self.index = index
-        self.code = code
-
-
 def node_id_string(path: Sequence[str]) -> str:
     """The string NodeId identifier the server gives the node at ``path`` (dotted path).
 
@@ -581,152 +432,6 @@ def node_id_string(path: Sequence[str]) -> str:
     dotted string ids only make the server's address space easy to read.
     """
     return ".".join(path)
-
-
-def parse_endpoint(url: str) -> tuple[str, int]:
-    """Host and port of an ``opc.tcp://HOST[:PORT][/path]`` endpoint.
-
-    Raises:
-        ConfigError: for another scheme, no host, a bad port, or credentials in the URL
-            (they would show in process lists and logs; use the environment instead).
-    """
-    if not isinstance(url, str) or not url:
-        raise ConfigError(f"--endpoint: expected opc.tcp://HOST:PORT, got {url!r}")
-    parts = urlsplit(url)
-    if parts.scheme != "opc.tcp":
-        raise ConfigError(f"--endpoint: expected an opc.tcp://HOST:PORT URL, got {url!r}")
-    if "@" in parts.netloc:
-        # Never echo the URL here: it holds the secret.
-        raise ConfigError(
-            "--endpoint: credentials in the URL are refused; use --user and "
-            "SBC_OPCUA_PASSWORD or --password-file"
-        )
-    try:
-        port = parts.port
-    except ValueError:
-        raise ConfigError(f"--endpoint: bad port in {url!r}") from None
-    if not parts.hostname:
-        raise ConfigError(f"--endpoint: no host in {url!r}")
-    return parts.hostname, DEFAULT_PORT if port is None else port
-
-
-def format_endpoint(host: str, port: int) -> str:
-    """``opc.tcp://host:port`` (IPv6 hosts in brackets)."""
-    return f"opc.tcp://[{host}]:{port}" if ":" in host else f"opc.tcp://{host}:{port}"
-
-
-class WireSegment(SampledSegment):
-    """A :class:`SampledSegment` as the server rebuilds it from ``ExecuteTrajectory``.
-
-    Same samples, same values: :meth:`sample` interpolates all joints at once with
-    exactly ``numpy.interp``'s arithmetic, instead of one ``interp`` per joint -- a
-    backend samples at every simulation step (120 Hz in PyBullet), so this is the hot
-    loop of a served trajectory.
-    """
-
-    def sample(self, time_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        ts = self.times_s
-        t = min(max(float(time_s), float(ts[0])), float(ts[-1]))
-        i = int(np.searchsorted(ts, t, side="right")) - 1
-        if i >= len(ts) - 1:  # the end point, exactly
-            q, dq = self.positions_rad[-1].copy(), self.velocities_rad_s[-1].copy()
-        elif t == ts[i]:  # a sample point, exactly (as numpy.interp)
-            q, dq = self.positions_rad[i].copy(), self.velocities_rad_s[i].copy()
-        else:
-            h, dt = ts[i + 1] - ts[i], t - ts[i]
-            q0, q1 = self.positions_rad[i], self.positions_rad[i + 1]
-            v0, v1 = self.velocities_rad_s[i], self.velocities_rad_s[i + 1]
-            q = (q1 - q0) / h * dt + q0
-            dq = (v1 - v0) / h * dt + v0
-        return q, dq, np.zeros_like(q)
-
-
-def wire_segment(segment: TrajectorySegment, rate_hz: float) -> SampledSegment:
-    """The samples that go on the wire for ``segment``.
-
-    A :class:`SampledSegment` that is already no denser than ``rate_hz`` travels as it
-    is (no resampling error); anything else is sampled at ``rate_hz``, end points
-    included.
-    """
-    if isinstance(segment, SampledSegment) and len(segment.times_s) >= 2:
-        span = float(segment.times_s[-1] - segment.times_s[0])
-        if span <= 0 or (len(segment.times_s) - 1) / span <= rate_hz * 1.001:
-            return segment
-    return SampledSegment.from_segment(segment, rate_hz)
-
-
-def encode_segment(
-    segment: SampledSegment,
-) -> tuple[list[str], list[float], list[float], list[float]]:
-    """The four method arguments of ``ExecuteTrajectory`` for a sampled segment."""
-    return (
-        list(segment.joint_names),
-        np.asarray(segment.times_s, dtype=float).tolist(),
-        np.asarray(segment.positions_rad, dtype=float).ravel().tolist(),
-        np.asarray(segment.velocities_rad_s, dtype=float).ravel().tolist(),
-    )
-
-
-def decode_segment(joint_names: Any, times: Any, positions: Any, velocities: Any) -> WireSegment:
-    """Rebuild (and check) a :class:`WireSegment` from ``ExecuteTrajectory`` arguments.
-
-    Checks the structure only (the robot's joints and limits are
-    :func:`sbc.kernel.contracts.check_segment`'s): at least one joint name; 2 to
-    :data:`MAX_SAMPLES` sample times, starting at 0, strictly increasing, no denser than
-    :data:`MAX_RATE_HZ`, spanning at most :data:`~sbc.kernel.contracts.MAX_SEGMENT_S`; one
-    position and one velocity per sample and joint; every value finite.
-
-    Raises:
-        ArgumentError: naming the argument (index 0..3) and what is wrong with it.
-    """
-    names = tuple(str(n) for n in (joint_names or ()))
-    j = len(names)
-    if j == 0:
-        raise ArgumentError("JointNames: must not be empty", 0)
-    n = len(times) if times is not None else 0
-    if n > MAX_SAMPLES:  # before any array is built from it
-        raise ArgumentError(f"Times: {n} samples, more than {MAX_SAMPLES}", 1, "BadOutOfRange")
-    t = np.asarray(times if times is not None else [], dtype=float)
-    if t.ndim != 1 or len(t) < 2:
-        raise ArgumentError(f"Times: must hold at least 2 samples, got {t.size}", 1)
-    if not np.all(np.isfinite(t)):
-        raise ArgumentError("Times: must be finite", 1)
-    if abs(t[0]) > 1e-12 or not np.all(np.diff(t) > 0):
-        raise ArgumentError("Times: must start at 0 and increase strictly", 1)
-    duration = float(t[-1])
-    if duration > MAX_SEGMENT_S:
-        raise ArgumentError(
-            f"Times: the segment lasts {duration:.6g} s, longer than {MAX_SEGMENT_S:g} s",
-            1,
-            "BadOutOfRange",
-        )
-    densest = max(2, math.ceil(duration * MAX_RATE_HZ) + 1)
-    if n > densest:
-        raise ArgumentError(
-            f"Times: {n} samples over {duration:.6g} s, denser than {MAX_RATE_HZ:g} Hz",
-            1,
-            "BadOutOfRange",
-        )
-    for index, name, values in ((2, "Positions", positions), (3, "Velocities", velocities)):
-        size = len(values) if values is not None else 0
-        if size != n * j:
-            raise ArgumentError(
-                f"{name}: must hold {n} samples x {j} joints = {n * j} values, got {size}",
-                index,
-            )
-    q = np.asarray(positions, dtype=float)
-    dq = np.asarray(velocities, dtype=float)
-    if not np.all(np.isfinite(q)):
-        raise ArgumentError("Positions: must be finite", 2)
-    if not np.all(np.isfinite(dq)):
-        raise ArgumentError("Velocities: must be finite", 3)
-    return WireSegment(names, t, q.reshape(n, j), dq.reshape(n, j))
-
-
-def trajectory_timeout_s(call_timeout_s: float, duration_s: float) -> float:
-    """How long a client waits for ``ExecuteTrajectory``: a real controller (or a GUI
-    paced to real time) needs the segment's duration, plus margin for settling."""
-    return float(call_timeout_s) + 2.0 * max(0.0, float(duration_s))
 
 
 def require_asyncua() -> Any:
