@@ -24,29 +24,22 @@ segment against the *controller's* limits before sending it (the controller chec
 Trust: with a trust list (``server_cert`` and/or ``trust_dir``) the server's certificate
 must be in it before anything secret is sent (both security modes: the password is
 encrypted with that certificate); ``sign-encrypt`` requires one.
+
+The client is built in layers: the requests and their errors
+(:mod:`~interfaces.opcua.client_calls`), the session and the controller's model
+(:mod:`~interfaces.opcua.client_connect`), and here the contract itself.
 """
 
 from __future__ import annotations
 
-import asyncio
-import concurrent.futures
-import dataclasses
 import logging
 import math
-from collections.abc import Coroutine, Sequence
 from typing import Any
 
 from interfaces.opcua import model as m
+from interfaces.opcua.client_connect import WATCHDOG_S, _alive, _ClientConnect
 from interfaces.opcua.loop import LoopThread
-from interfaces.opcua.security import (
-    CERT_FILES,
-    CLIENT_APPLICATION_URI,
-    TrustList,
-    check_cert_dir,
-    client_credentials,
-    describe_certificate,
-    load_identity,
-)
+from interfaces.opcua.security import TrustList, check_cert_dir, client_credentials
 from sbc.kernel.contracts import (
     CellObservation,
     Interface,
@@ -55,8 +48,10 @@ from sbc.kernel.contracts import (
     check_segment_limits,
     is_contact_move,
 )
-from sbc.kernel.errors import ConfigError, ConnectionLostError, InterfaceError, SBCError
+from sbc.kernel.errors import ConfigError
 from sbc.kernel.feed import check_seed
+
+__all__ = ["SECURITY_MODES", "WATCHDOG_S", "OpcUaInterface"]
 
 log = logging.getLogger("sbc.interfaces.opcua.client")
 
@@ -65,39 +60,8 @@ log = logging.getLogger("sbc.interfaces.opcua.client")
 #: certificate must be trusted).
 SECURITY_MODES = ("none", "sign-encrypt")
 
-#: Interval of asyncua's keep-alive probe [s] (see ``_aconnect``).
-WATCHDOG_S = 60.0
 
-# Status codes (by name, resolved lazily) that mean the link or the cell is gone ...
-_LOST = {
-    "BadConnectionClosed",
-    "BadSecureChannelClosed",
-    "BadSecureChannelIdInvalid",
-    "BadSessionClosed",
-    "BadSessionIdInvalid",
-    "BadCommunicationError",
-    "BadNotConnected",
-    "BadServerNotConnected",
-    "BadServerHalted",
-    "BadShutdown",
-    "BadTimeout",
-    "BadNoCommunication",
-    "BadDisconnect",
-    "BadTcpInternalError",
-}
-# ... and those that mean the server refused who we are.
-_REFUSED = {
-    "BadUserAccessDenied",
-    "BadIdentityTokenRejected",
-    "BadIdentityTokenInvalid",
-    "BadSecurityPolicyRejected",
-    "BadCertificateInvalid",
-    "BadCertificateUntrusted",
-    "BadSecurityChecksFailed",
-}
-
-
-class OpcUaInterface(Interface):
+class OpcUaInterface(_ClientConnect, Interface):
     """A robot cell behind an OPC UA controller (``--interface opcua``).
 
     Args:
@@ -246,366 +210,6 @@ class OpcUaInterface(Interface):
                 log.debug("disconnect_socket: %r", exc)
         loop.stop()
 
-    # -- plumbing --------------------------------------------------------------------
-    def _run(self, coro: Coroutine[Any, Any, Any], timeout_s: float, what: str) -> Any:
-        """Run ``coro`` on the private loop; map every failure to an SBC error."""
-        if self._loop is None:
-            coro.close()
-            raise InterfaceError("opcua interface: not connected (call connect() first)")
-        if self._broken is not None:
-            coro.close()
-            raise ConnectionLostError(
-                f"opcua {self.endpoint}: {what}: the connection was lost earlier "
-                f"({self._broken}); reconnect"
-            )
-        try:
-            return self._loop.run(coro, timeout_s)
-        except SBCError:
-            raise
-        except (asyncio.TimeoutError, concurrent.futures.TimeoutError):
-            self._broken = f"no answer to {what} within {timeout_s:.1f} s"
-            raise ConnectionLostError(f"opcua {self.endpoint}: {self._broken}") from None
-        except Exception as exc:
-            raise self._map(exc, what) from None
-
-    def _map(self, exc: Exception, what: str) -> SBCError:
-        from asyncua import ua
-
-        where = f"opcua {self.endpoint}: {what}"
-        if isinstance(exc, ua.UaStatusCodeError):
-            name = ua.StatusCode(exc.code).name
-            if name == "BadCertificateUntrusted" and self._untrusted is not None:
-                assert self.trust is not None
-                return InterfaceError(
-                    f"{where}: the server's certificate ({describe_certificate(self._untrusted)})"
-                    f" is not trusted; if it is your controller's ('sbc serve' prints its "
-                    f"thumbprint), {self.trust.where()} (its --cert-dir holds "
-                    f"{CERT_FILES['server'][0]})"
-                )
-            if name == "BadCertificateUntrusted":
-                mine = describe_certificate(self._client_cert) if self._client_cert else "none"
-                hint = (
-                    f"copy {self.cert_dir / CERT_FILES['client'][0]} into the server's --trust-dir"
-                    if self.cert_dir is not None
-                    else "give this client a --cert-dir and copy its "
-                    f"{CERT_FILES['client'][0]} into the server's --trust-dir"
-                )
-                return InterfaceError(
-                    f"{where}: the controller does not trust this client's certificate "
-                    f"({mine}) ({name}); {hint}"
-                )
-            if name in ("BadSecurityPolicyRejected", "BadSecurityModeRejected"):
-                return InterfaceError(
-                    f"{where}: the controller refuses this channel ({name}); it may accept "
-                    "only --security sign-encrypt with a client certificate it trusts "
-                    "(--cert-dir)"
-                )
-            if name in _REFUSED:
-                who = (
-                    f"user {self._credentials.user!r}" if self._credentials else "anonymous client"
-                )
-                hint = (
-                    "wrong user name or password"
-                    if self._credentials
-                    else f"the server refuses anonymous clients; set {_env_hint()}"
-                )
-                return InterfaceError(f"{where}: login refused for {who} ({name}): {hint}")
-            if name in _LOST:
-                self._broken = f"{name}"
-                return ConnectionLostError(f"{where}: connection lost ({name})")
-            return InterfaceError(f"{where}: {name}")
-        if isinstance(exc, ua.UaError) and str(exc).startswith("No matching endpoints"):
-            # The controller offers no endpoint for our security mode (asyncua's words).
-            return InterfaceError(
-                f"{where}: the controller offers no endpoint with --security {self.security}; "
-                "it may accept only --security sign-encrypt with a client certificate it "
-                "trusts (--cert-dir)"
-            )
-        if isinstance(exc, (ConnectionError, OSError, EOFError, asyncio.IncompleteReadError)):
-            reason = " ".join(str(exc).split()) or type(exc).__name__
-            self._broken = reason
-            if what == "connect":
-                return ConnectionLostError(
-                    f"{where}: cannot reach the controller ({reason}); is 'sbc serve' running?"
-                )
-            return ConnectionLostError(f"{where}: connection lost ({reason})")
-        return InterfaceError(f"{where}: {type(exc).__name__}: {exc}")
-
-    def call_method(
-        self, method: str, args: Sequence[Any] = (), timeout_s: float | None = None
-    ) -> None:
-        """Call the model's method ``method`` (a key of :data:`~interfaces.opcua.model.
-        NODES`, e.g. ``"close"``) with ``args`` (``ua.Variant`` objects) as they are.
-
-        For the contract's own calls, diagnostics and tests; a Bad result raises with the
-        controller's ``LastError``.
-
-        Raises:
-            InterfaceError: if the controller refuses (``ConnectionLostError`` if it or
-                its backend is gone).
-        """
-        self._require(run=False)
-        row = m.node(method)
-        self._run(
-            self._acall(row, args),
-            self.timeout_s if timeout_s is None else timeout_s,
-            row.label,
-        )
-
-    async def _acall(self, row: m.Node, args: Sequence[Any]) -> None:
-        from asyncua import ua
-
-        parent = m.parent_of(row)
-        assert parent is not None
-        req = ua.CallMethodRequest()
-        req.ObjectId = self._nodes[parent.key]
-        req.MethodId = self._nodes[row.key]
-        req.InputArguments = list(args)
-        self.round_trips += 1
-        res = (await self._client.uaclient.call([req]))[0]
-        if res.StatusCode.is_good():
-            return
-        name = res.StatusCode.name
-        where = f"opcua {self.endpoint}"
-        if name == "BadShutdown":
-            # The server is going down: no time to ask it why.
-            self._broken = name
-            raise ConnectionLostError(
-                f"{where}: {row.label}: the controller is shutting down; the server is "
-                f"stopping ({name})"
-            )
-        if name == "BadLocked":
-            # Another session holds the control lease; LastError is that session's.
-            owner = await self._detail("owner")
-            raise InterfaceError(
-                f"{where}: {row.label} refused: the controller is commanded by "
-                f"{owner or 'another client'}; this client may only read until that one "
-                f"disconnects ({name})"
-            )
-        message = await self._detail("error") or row.label
-        if name == "BadNoCommunication":
-            # The server is up but its backend (simulator, drive) lost its connection.
-            self._broken = message
-            raise ConnectionLostError(f"{where}: controller: {message} ({name})")
-        raise InterfaceError(f"{where}: controller refused {message} ({name})")
-
-    async def _detail(self, key: str) -> str:
-        """The string variable ``key`` (LastError, ControlOwner) that explains a Bad
-        result; "" if it cannot be read (the status code still says what happened)."""
-        try:
-            (value,) = await self._read([self._nodes[key]])
-        except Exception as exc:
-            log.debug("reading %s after a Bad result: %r", key, exc)
-            return ""
-        return str(value or "")
-
-    async def _read(self, nodes: Sequence[Any]) -> list[Any]:
-        """Values of ``nodes`` (NodeIds) in one Read request."""
-        from asyncua import ua
-
-        self.round_trips += 1
-        params = ua.ReadParameters()
-        for nid in nodes:
-            rv = ua.ReadValueId()
-            rv.NodeId = nid
-            rv.AttributeId = ua.AttributeIds.Value
-            params.NodesToRead.append(rv)
-        results = await self._client.uaclient.read(params)
-        values = []
-        for nid, dv in zip(nodes, results, strict=True):
-            if dv.StatusCode is not None and not dv.StatusCode.is_good():
-                raise InterfaceError(
-                    f"opcua {self.endpoint}: reading {nid.to_string()}: {dv.StatusCode.name}"
-                )
-            values.append(dv.Value.Value if dv.Value is not None else None)
-        return values
-
-    async def _resolve(self, ns: int, paths: dict[str, tuple[str, ...]]) -> dict[str, Any]:
-        """NodeIds of browse paths from Objects, in one TranslateBrowsePaths request."""
-        from asyncua import ua
-
-        rpaths = []
-        for path in paths.values():
-            rp = ua.RelativePath()
-            for name in path:
-                el = ua.RelativePathElement()
-                el.ReferenceTypeId = ua.NodeId(ua.ObjectIds.HierarchicalReferences)
-                el.IsInverse = False
-                el.IncludeSubtypes = True
-                el.TargetName = ua.QualifiedName(name, ns)
-                rp.Elements.append(el)
-            rpaths.append(rp)
-        self.round_trips += 1
-        results = await self._client.translate_browsepaths(
-            ua.NodeId(ua.ObjectIds.ObjectsFolder), rpaths
-        )
-        out = {}
-        for (key, path), res in zip(paths.items(), results, strict=True):
-            if not res.StatusCode.is_good() or not res.Targets:
-                raise InterfaceError(
-                    f"opcua {self.endpoint}: the controller has no node {'/'.join(path)} "
-                    f"(is it an SBC cell controller, namespace {m.NAMESPACE_URI}?)"
-                )
-            out[key] = ua.NodeId(
-                res.Targets[0].TargetId.Identifier, res.Targets[0].TargetId.NamespaceIndex
-            )
-        return out
-
-    async def _aconnect(self) -> None:
-        from asyncua import Client, ua
-        from asyncua.crypto import security_policies
-
-        from interfaces.opcua.server import quiet_asyncua
-
-        quiet_asyncua()
-        # A long inner request timeout: the outer wait_for of every call is what bounds it
-        # (trajectories need longer than ordinary reads).
-        # asyncua's watchdog probes the server every interval and declares the link dead
-        # if the probe takes longer than the interval -- but the server answers nothing
-        # else on a connection while a method runs, so a long trajectory would look like
-        # a dead link. Our own per-call timeouts detect dead links; the probe only keeps
-        # the session alive when the client idles (session timeout 10 min).
-        client = Client(f"{self.endpoint}/", timeout=3600.0, watchdog_intervall=WATCHDOG_S)
-        client.application_uri = CLIENT_APPLICATION_URI
-        client.name = client.description = "SBC opcua interface"
-        client.session_timeout = 600_000  # ms
-        if self.trust is not None:
-            # Runs on CreateSession, before ActivateSession sends the password.
-            client.certificate_validator = self._validate_server
-        if self._credentials is not None:
-            client.set_user(self._credentials.user)
-            client.set_password(self._credentials.password)
-        if self.security == "sign-encrypt":
-            from cryptography.hazmat.primitives import serialization
-
-            identity = await asyncio.get_running_loop().run_in_executor(
-                None,
-                lambda: load_identity(self.cert_dir, "client", CLIENT_APPLICATION_URI, self.host),
-            )
-            self._client_cert = identity.der
-            policy = security_policies.SecurityPolicyBasic256Sha256
-            mode = ua.MessageSecurityMode.SignAndEncrypt
-            # Check the server's certificate before opening a channel to it: GetEndpoints
-            # on a temporary unsecured channel carries it and sends nothing of ours.
-            self.round_trips += 3
-            endpoints = await client.connect_and_get_server_endpoints()
-            offered = [
-                e for e in endpoints if e.SecurityMode == mode and e.SecurityPolicyUri == policy.URI
-            ]
-            if not offered:
-                raise InterfaceError(
-                    f"opcua {self.endpoint}: the controller offers no signed and encrypted "
-                    "(Basic256Sha256) endpoint"
-                )
-            server_der = _first_certificate(offered[0].ServerCertificate)
-            if self.trust is not None and self.trust.problem(server_der) is not None:
-                self._untrusted = server_der
-                raise ua.UaStatusCodeError(ua.StatusCodes.BadCertificateUntrusted)
-            await client.set_security(
-                policy,
-                identity.der,
-                identity.key.private_bytes(
-                    serialization.Encoding.DER,
-                    serialization.PrivateFormat.PKCS8,
-                    serialization.NoEncryption(),
-                ),
-                server_certificate=server_der,
-                mode=mode,
-            )
-        self.round_trips += 4  # hello, channel, session create + activate
-        self._client = client
-        await client.connect()
-        self.round_trips += 1
-        namespaces = await client.get_namespace_array()
-        if m.NAMESPACE_URI not in namespaces:
-            raise InterfaceError(
-                f"opcua {self.endpoint}: the server does not expose the SBC cell model "
-                f"(namespace {m.NAMESPACE_URI})"
-            )
-        ns = namespaces.index(m.NAMESPACE_URI)
-        robot = await self._find_robot(ns)
-        # Every node of the table but the per-axis ones (the joints are not known yet).
-        self._nodes = await self._resolve(
-            ns,
-            {
-                row.key: row.concrete(robot)
-                for row in m.NODES
-                if not row.per_joint and row.kind != m.FOLDER
-            },
-        )
-        nodes = self._nodes
-        names, lower, upper, vmax, n_parts, n_tls, seed = await self._read(
-            [
-                nodes[k]
-                for k in ("joint_names", "lower", "upper", "max_velocity", "n_parts", "n_tls")
-            ]
-            + [nodes["seed"]]
-        )
-        names = tuple(names or ())
-        if names != self._names:
-            raise InterfaceError(
-                f"opcua {self.endpoint}: the controller's robot has joints {names}, the "
-                f"process model's {self._names} (start 'sbc serve' with the same --robot)"
-            )
-        if n_parts != self.product.n_parts or n_tls != self.tls:
-            raise InterfaceError(
-                f"opcua {self.endpoint}: the controller's cell has {n_parts} parts and "
-                f"{n_tls} TLs, the control model {self.product.n_parts} and {self.tls} "
-                f"(start 'sbc serve' with the same --product and --tls)"
-            )
-        self.controller_robot = self._controller_robot(names, lower, upper, vmax)
-        axes = await self._resolve(
-            ns,
-            {
-                row.concrete_key(j): row.concrete(robot, j)
-                for row in (m.node("q"), m.node("dq"))
-                for j in names
-            },
-        )
-        self._axes = [(axes[f"q:{j}"], axes[f"dq:{j}"]) for j in names]
-        self._controller_seed = seed
-
-    def _controller_robot(self, names: tuple[str, ...], lower: Any, upper: Any, vmax: Any) -> Any:
-        """The process model's robot with the controller's limits (the controller is the
-        authority on them); a difference is worth one warning."""
-        limits = {}
-        for field, values in (
-            ("lower_rad", lower),
-            ("upper_rad", upper),
-            ("max_velocity_rad_s", vmax),
-        ):
-            got = tuple(float(v) for v in (values or ()))
-            if len(got) != len(names) or not all(math.isfinite(v) for v in got):
-                raise InterfaceError(
-                    f"opcua {self.endpoint}: the controller's {field} {got} do not fit its "
-                    f"{len(names)} joints"
-                )
-            limits[field] = got
-            mine = tuple(float(v) for v in getattr(self._robot, field))
-            if any(abs(a - b) > 1e-9 for a, b in zip(got, mine, strict=True)):
-                log.warning(
-                    "opcua %s: the controller's %s %s differ from the process model's %s; "
-                    "the controller's apply",
-                    self.endpoint,
-                    field,
-                    got,
-                    mine,
-                )
-        return dataclasses.replace(self._robot, joint_names=names, **limits)
-
-    async def _validate_server(self, certificate: Any, description: Any) -> None:
-        """asyncua's CreateSession hook: refuse a server certificate not in the trust list
-        (before ActivateSession sends the password)."""
-        from asyncua import ua
-        from asyncua.common.utils import ServiceError
-        from cryptography.hazmat.primitives import serialization
-
-        assert self.trust is not None
-        der = certificate.public_bytes(serialization.Encoding.DER)
-        if self.trust.problem(der) is not None:
-            self._untrusted = der
-            raise ServiceError(ua.StatusCodes.BadCertificateUntrusted)
-
     def reset(self, seed: int) -> None:
         """Start a run: the controller's ``Reset(seed)`` rebuilds its cell (with
         ``reset=False``: the running cell must already run ``seed``).
@@ -631,25 +235,6 @@ class OpcUaInterface(Interface):
             )
         self.seed = seed
 
-    async def _find_robot(self, ns: int) -> str:
-        """The motion device to drive: the one named like the robot, else the only one."""
-        from asyncua import ua
-
-        found = await self._resolve(ns, {"devices": m.node("devices").path})
-        devices = self._client.get_node(found["devices"])
-        self.round_trips += 1
-        descriptions = await devices.get_children_descriptions(nodeclassmask=ua.NodeClass.Object)
-        names = [d.BrowseName.Name for d in descriptions]
-        if self._robot_name in names:
-            return self._robot_name
-        if len(names) == 1:
-            return names[0]
-        raise InterfaceError(
-            f"opcua {self.endpoint}: the controller has motion devices {names}; none is "
-            f"the process model's robot {self._robot_name!r}"
-        )
-
-    # -- robot -----------------------------------------------------------------------
     @property
     def joint_names(self) -> tuple[str, ...]:
         return self._names
@@ -735,40 +320,3 @@ class OpcUaInterface(Interface):
         """Call ``Abort()``: stop the controller's running motion (needs no control lease;
         from another connection than the one waiting for the motion)."""
         self.call_method("abort")
-
-    def _require(self, run: bool = True) -> None:
-        if self._loop is None or not self._nodes:
-            raise InterfaceError("opcua interface: not connected (call connect() first)")
-        if run and self.seed is None:
-            raise InterfaceError("opcua interface: no run started (call reset(seed) first)")
-
-
-def _first_certificate(chain: bytes | None) -> bytes:
-    """The first certificate (DER) of a DER chain, as an endpoint carries it."""
-    if not chain:
-        return b""
-    # A DER SEQUENCE: tag 0x30, then its length in short or long form.
-    if len(chain) < 2 or chain[0] != 0x30:
-        return bytes(chain)
-    first = chain[1]
-    if first < 0x80:
-        return bytes(chain[: 2 + first])
-    n = first & 0x7F
-    length = int.from_bytes(chain[2 : 2 + n], "big")
-    return bytes(chain[: 2 + n + length])
-
-
-def _alive(client: Any) -> bool:
-    """Whether the client's transport still looks connected (skip a doomed goodbye)."""
-    try:
-        from asyncua.client.ua_client import UaClientState
-
-        return client.uaclient.state is UaClientState.CONNECTED
-    except Exception:
-        return False
-
-
-def _env_hint() -> str:
-    from interfaces.opcua.security import ENV_PASSWORD
-
-    return f"{ENV_PASSWORD} (or --password-file) and optionally --user"
