@@ -1,0 +1,103 @@
+"""What every part of the PyBullet backend shares: pose conversions between PyBullet and
+4x4 matrices, and :class:`_PyBulletState`, the base of
+:class:`~interfaces.pybullet_backend.PyBulletInterface`'s layers (contacts, stepping,
+the world, the camera), which declares the state they share and checks the connection.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from trimesh import transformations
+
+from interfaces._cell import CellGeometry
+from interfaces._quiet_pybullet import pb
+from sbc.kernel.contracts import CellSpec, RobotSpec
+from sbc.kernel.errors import ConnectionLostError, InterfaceError
+from sbc.kernel.feed import PartFeed
+from sbc.kernel.product import Product
+
+
+def _mat_from_quat(q: Any) -> np.ndarray:
+    return np.array(pb.getMatrixFromQuaternion(q)).reshape(3, 3)
+
+
+def _quat_from_mat(r: np.ndarray) -> tuple[float, float, float, float]:
+    """PyBullet's quaternion (x, y, z, w) of a 3x3 rotation matrix."""
+    m = np.eye(4)
+    m[:3, :3] = r
+    w, x, y, z = transformations.quaternion_from_matrix(m)
+    return (float(x), float(y), float(z), float(w))
+
+
+def _pose(pos: Any, quat: Any) -> np.ndarray:
+    t = np.eye(4)
+    t[:3, :3] = _mat_from_quat(quat)
+    t[:3, 3] = pos
+    return t
+
+
+class _PyBulletState:
+    """The state of a :class:`~interfaces.pybullet_backend.PyBulletInterface`: its
+    options (set by ``__init__``) and the simulated cell (set by ``_build``)."""
+
+    product: Product
+    cell: CellSpec
+    geometry: CellGeometry
+    robot: RobotSpec
+    home_rad: np.ndarray
+    gui: bool
+    dt: float
+    solver_iterations: int
+    belt_cycle_s: float
+    gripper_s: float
+    position_gain: float
+    force_scale: float
+    skip_rest: bool
+    _names: tuple[str, ...]
+    _cid: int | None
+    _listeners: list[Callable[[float], None]]
+    _urdf: str
+    _seeded: bool
+    # The cell, built by _build.
+    _table: int
+    _belt_body: int
+    _station: int
+    _names_of: dict[int, str]
+    _robot: int
+    _mount_links: set[int]
+    _link_names: dict[int, str]
+    _arm: list[int]
+    _fingers: list[int]
+    _tcp_link: int
+    _tcp_offset: np.ndarray
+    _forces: list[float]
+    _finger_forces: list[float]
+    _target: np.ndarray
+    _target_vel: list[float]
+    _finger_target: list[float]
+    _shapes: dict[int, tuple[int, int]]
+    _parts: dict[int, int]  # body id -> part number
+    _grasp: tuple[int, int] | None  # (body, constraint) while holding
+    _fixed: dict[int, int]  # body -> fixture constraint at the station
+    _steps: int
+    _physics_steps: int
+    _collisions: int
+    _collision_pairs: list[tuple[str, str]]
+    _touching: set[tuple[int, int, int]]
+    _grasp_contacts: set[tuple[int, int, int]]
+    _clearance: float
+    _phase: str  # "transit", "contact" (grasp/place move) or "hold"
+    _feed: PartFeed
+    _wall0: float
+
+    def _c(self, seeded: bool = True) -> int:
+        if self._cid is None:
+            raise InterfaceError("pybullet interface: not connected (call connect() first)")
+        if not pb.isConnected(physicsClientId=self._cid):
+            raise ConnectionLostError("pybullet: the physics server is gone")
+        if seeded and not self._seeded:
+            raise InterfaceError("pybullet interface: no run started (call reset(seed) first)")
+        return self._cid
