@@ -21,7 +21,7 @@ import stat
 import tempfile
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 from sbc.kernel.errors import OutputError
 
@@ -67,15 +67,17 @@ def check_writable(path: str | Path) -> Path:
     return Path(path)
 
 
-def _temporary(target: Path, binary: bool) -> tuple[IO, str]:
+def _temporary(target: Path, binary: bool) -> tuple[IO[Any], str]:
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     except OSError as exc:
         raise OutputError(f"{target}: cannot write here ({exc.strerror})") from None
-    return os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"encoding": "utf-8"})), tmp
+    if binary:
+        return os.fdopen(fd, "wb"), tmp
+    return os.fdopen(fd, "w", encoding="utf-8"), tmp
 
 
-def _finish(fh: IO, tmp: str, label: Path) -> None:
+def _finish(fh: IO[Any], tmp: str, label: Path) -> None:
     """Flush and sync a staged file and give it the mode a plain open() would."""
     try:
         fh.flush()
@@ -93,7 +95,7 @@ def _write_error(label: Path, exc: OSError) -> OutputError:
 
 
 @contextlib.contextmanager
-def atomic_open(path: str | Path, mode: str = "w") -> Iterator[IO]:
+def atomic_open(path: str | Path, mode: str = "w") -> Iterator[IO[Any]]:
     """Open a temporary sibling of ``path``'s target for writing; rename it over the target
     on success, remove it on any failure.
 
@@ -126,7 +128,9 @@ def atomic_write_text(path: str | Path, text: str) -> None:
         fh.write(text)
 
 
-def atomic_write_with(path: str | Path, writer: Callable[[IO], None], binary: bool = True) -> None:
+def atomic_write_with(
+    path: str | Path, writer: Callable[[IO[Any]], object], binary: bool = True
+) -> None:
     """Let ``writer`` fill a temporary file, then rename it to ``path``."""
     with atomic_open(path, "wb" if binary else "w") as fh:
         writer(fh)
@@ -211,7 +215,9 @@ class Stage:
     def __init__(self) -> None:
         self._staged: list[tuple[str, Path, Path]] = []  # (tmp, target, label)
 
-    def write(self, path: str | Path, writer: Callable[[IO], None], binary: bool = True) -> None:
+    def write(
+        self, path: str | Path, writer: Callable[[IO[Any]], object], binary: bool = True
+    ) -> None:
         """Stage ``path``: ``writer`` fills its temporary file."""
         label = Path(path)
         target = _target(path)

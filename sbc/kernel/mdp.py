@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numpy.typing import NDArray
 
 from sbc.kernel.errors import CellError, ConfigError, ControlModelError
 from sbc.kernel.feasible import MAX_FEASIBLE, count_feasible, feasible_masks
@@ -212,7 +213,7 @@ class CellModel:
         """Bit mask of the mounted parts of a state vector."""
         return self.product.mask_of(state)
 
-    def make_state(self, mask: int, tl_parts: Sequence[int]) -> State:
+    def make_state(self, mask: int, tl_parts: Sequence[int] | NDArray[np.integer]) -> State:
         """The state vector of an assembly mask and a belt allocation."""
         a = tuple((p + 1) if mask >> p & 1 else 0 for p in range(self.n_parts))
         return a + tuple(int(x) for x in tl_parts)

@@ -17,6 +17,7 @@ import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 from sbc.kernel.contracts import ControlModel, Interface, MotionPlan, ProcessModel, RunObserver
@@ -172,7 +173,7 @@ def run(
             for o in observers:
                 o.cell_observed(cycle, obs, state, joints, now)
         if is_target(product, state):
-            plan = _plan(cycle, lambda js=joints: process_model.plan_stop(js))
+            plan = _plan(cycle, partial(process_model.plan_stop, joints))
             send(STOP_ACTION, plan)
             assembled = True
             break
@@ -190,9 +191,7 @@ def run(
             raise ForbiddenTaskError(
                 f"cycle {cycle}: state {list(state)}: action {action} refused: {exc}"
             ) from exc
-        plan = _plan(
-            cycle, lambda a=action, s=state, js=joints: process_model.plan_action(a, s, js)
-        )
+        plan = _plan(cycle, partial(process_model.plan_action, action, state, joints))
         send(action, plan)
         _call(cycle, "advance_belt", interface.advance_belt)
         expected = tuple(int(x) for x in process_model.expected_state(state, action))

@@ -37,7 +37,10 @@ class TrajectorySegment(Protocol):
     A segment may carry ``contact_move = True`` (see :func:`is_contact_move`).
     """
 
-    joint_names: tuple[str, ...]
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The joints it moves, in the order of its vectors."""
+        ...
 
     @property
     def duration_s(self) -> float:

@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
 from sbc.kernel.errors import InterfaceError, SegmentError
 from sbc.kernel.specs import RobotSpec, SampledSegment, TrajectorySegment
@@ -30,7 +31,9 @@ CHECK_RATE_HZ = 20.0
 
 
 def check_segment_start(
-    segment: TrajectorySegment, joint_names: Sequence[str], q_now: Sequence[float]
+    segment: TrajectorySegment,
+    joint_names: Sequence[str],
+    q_now: Sequence[float] | NDArray[np.floating],
 ) -> None:
     """The check every backend makes before following a segment: same joints, and a
     start within :data:`SEGMENT_START_TOL_RAD` of the joint state ``q_now``.
@@ -131,7 +134,9 @@ def check_segment_limits(segment: TrajectorySegment, robot: RobotSpec) -> None:
         )
 
 
-def check_segment(segment: TrajectorySegment, robot: RobotSpec, q_now: Sequence[float]) -> None:
+def check_segment(
+    segment: TrajectorySegment, robot: RobotSpec, q_now: Sequence[float] | NDArray[np.floating]
+) -> None:
     """The one check every backend (and a controller serving one) makes before following
     a segment: :func:`check_segment_limits` against ``robot``, then
     :func:`check_segment_start` against the measured joint state ``q_now``.
