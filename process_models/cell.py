@@ -6,6 +6,7 @@ tool pointing down (TCP z axis = -world z). Loading lives in :mod:`process_model
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +17,18 @@ from sbc.kernel.product import Product
 
 Vec3 = tuple[float, float, float]
 Rgba = tuple[float, float, float, float]
+
+
+def vec3(values: Iterable[float]) -> Vec3:
+    """Three values as a :data:`Vec3` (the values as they are)."""
+    x, y, z = values
+    return (x, y, z)
+
+
+def rgba4(values: Iterable[float]) -> Rgba:
+    """Four values as an :data:`Rgba` (the values as they are)."""
+    r, g, b, a = values
+    return (r, g, b, a)
 
 
 @dataclass(frozen=True)

@@ -145,9 +145,9 @@ def pair_mask(
         if want("self"):
             mask[index[("held", h, "robot")]] = True
         if want("cell"):
-            for key in world.cell_keys:
-                if key not in allowance.held:
-                    mask[index[("held", h, ("cell", key))]] = True
+            for cell_key in world.cell_keys:
+                if cell_key not in allowance.held:
+                    mask[index[("held", h, ("cell", cell_key))]] = True
         for slot in scene.slots():
             if want(slot) and slot not in allowance.held:
                 mask[index[("held", h, slot)]] = True

@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from process_models.cell import Box, CellLayout
-from process_models.collision_world import SNAP_TOL_RAD, CollisionWorld, Slot
+from process_models.collision_world import SNAP_TOL_RAD, CollisionWorld, PairGroup, Slot
 from process_models.kinematics import Kinematics, pose_from_xyz_rpy
 from sbc.kernel.errors import CellError
 
@@ -211,7 +211,7 @@ class _Pairs:
 
     firsts: list[int] = field(default_factory=list)
     seconds: list[int] = field(default_factory=list)
-    groups: list[object] = field(default_factory=list)
+    groups: list[PairGroup] = field(default_factory=list)
     kinds: list[str] = field(default_factory=list)
     grips: list[bool] = field(default_factory=list)
 
@@ -229,7 +229,7 @@ def _collision_pairs(
     slots and the arm (not the gripper: their contact is the grasp)."""
     pairs = _Pairs()
 
-    def pair(a: int, b: int, group: object, kind: str, grip: bool) -> None:
+    def pair(a: int, b: int, group: PairGroup, kind: str, grip: bool) -> None:
         lo, hi = min(a, b), max(a, b)
         geometry.addCollisionPair(pin.CollisionPair(lo, hi))
         pairs.firsts.append(lo)
@@ -319,7 +319,7 @@ def _group_index(pairs: _Pairs, slots: Iterable[Slot]) -> dict[object, np.ndarra
     return {k: np.array(v, dtype=int) for k, v in index.items()}
 
 
-def _scene_groups(groups: list[object]) -> tuple[object, ...]:
+def _scene_groups(groups: list[PairGroup]) -> tuple[object, ...]:
     """The scene group each pair reports to (for caches per group): the robot against
     itself, the static cell, or one slot; held-part pairs count with their other body."""
     scene_groups: list[object] = []

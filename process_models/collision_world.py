@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -26,6 +27,9 @@ CONTACT_STEP_M = 0.004
 SNAP_TOL_RAD = 1e-4
 
 Slot = tuple  # ("tl", k, part) | ("mount", part)
+#: A collision pair's group key: ``"self"``, ``("cell", key)``, a slot or
+#: ``("held", part, other)`` (see :attr:`CollisionWorld.pair_group`).
+PairGroup = str | tuple[Any, ...]
 
 
 @dataclass(frozen=True)

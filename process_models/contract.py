@@ -9,7 +9,7 @@ implementation against it, in the style of gymnasium's ``env_checker``.
 from __future__ import annotations
 
 import abc
-from typing import ClassVar
+from typing import ClassVar, NoReturn
 
 import numpy as np
 
@@ -105,7 +105,7 @@ def check_transformer(
         TransformerContractError: naming the first violated clause.
     """
 
-    def fail(msg: str) -> None:
+    def fail(msg: str) -> NoReturn:
         raise TransformerContractError(f"{type(transformer).__name__}: {msg}")
 
     if not isinstance(transformer, TaskTransformer):

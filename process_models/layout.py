@@ -24,6 +24,7 @@ from process_models.cell import (
     direct_predecessors,
     mount_centers,
     mount_order,
+    vec3,
 )
 from sbc.kernel.errors import CellError, InputError
 from sbc.kernel.product import Product, validate_tls
@@ -95,7 +96,7 @@ class _Reader:
     def num(self, key: str, default: float | None = None, lo: float | None = None) -> float:
         self.asked.add(key)
         v = self.data.get(key, default)
-        if type(v) not in (int, float) or (lo is not None and v < lo):
+        if v is None or type(v) not in (int, float) or (lo is not None and v < lo):
             bound = f" >= {lo}" if lo is not None else ""
             hint = missing_hint(self.data, key) if v is None else ""
             raise CellError(f"{self.where}.{key}': expected a number{bound}, got {v!r}{hint}")
@@ -162,7 +163,7 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
     thickness = belt.num("thickness_m", 0.04, lo=1e-3)
     width = belt.num("width_m", 0.12, lo=1e-3)
     tl_pos = tuple(
-        tuple(float(x) for x in np.array(tl1) + k * pitch * direction) for k in range(tls)
+        vec3(float(x) for x in np.array(tl1) + k * pitch * direction) for k in range(tls)
     )
     length = (tls - 1) * pitch + 2 * margin
     mid = (np.array(tl_pos[0]) + np.array(tl_pos[-1])) / 2
@@ -189,7 +190,7 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
         robot_base_rpy_rad=robot.vec("base_rpy_rad", 3, [0.0, 0.0, 0.0]),
         table=table_box.box(),
         belt=belt_box,
-        belt_direction=tuple(float(x) for x in direction),
+        belt_direction=vec3(float(x) for x in direction),
         tl_positions_m=tl_pos,
         station=station,
         approach_height_m=motion.num("approach_height_m", 0.10, lo=0.01),

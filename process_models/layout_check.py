@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
@@ -244,9 +245,7 @@ def check_process_model(pm: ProcessModel) -> LayoutReport:
     n = len(lay.parts)
     for tl in range(1, lay.tls + 1):
         name = f"above TL {tl}"
-        above = pts.add(
-            name, lay.tl_approach_pose(tl), lambda tl=tl: taught.tl_above(tl), False, tl=tl
-        )
+        above = pts.add(name, lay.tl_approach_pose(tl), partial(taught.tl_above, tl), False, tl=tl)
         for part in range(1, n + 1):
             pts.descent(
                 tl, part, "" if above.reachable else f"its approach point {name!r} is unreachable"
@@ -254,7 +253,7 @@ def check_process_model(pm: ProcessModel) -> LayoutReport:
     for part in range(1, n + 1):
         name = f"above the station (part {part})"
         pose = lay.mount_approach_pose(part)
-        above = pts.add(name, pose, lambda p=part: taught.station_above(p), False, part)
+        above = pts.add(name, pose, partial(taught.station_above, part), False, part)
         pts.descent(
             0, part, "" if above.reachable else f"its approach point {name!r} is unreachable"
         )

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from process_models import guard, state
-from process_models.cell import Box
+from process_models.cell import Box, rgba4, vec3
 from process_models.collision import Scene
 from process_models.contract import TaskTransformer, final_configuration
 from process_models.layout import CellLayout, load_layout
@@ -132,16 +132,16 @@ class ProcessModel(contracts.ProcessModel):
             table=_box(lay.table),
             belt=_box(lay.belt),
             station=_box(lay.station),
-            tl_positions_m=tuple(tuple(map(float, p)) for p in lay.tl_positions_m),
-            part_sizes_m=tuple(tuple(lay.part_geometry(p).size_m) for p in range(1, n + 1)),
-            part_rgba=tuple(tuple(lay.part_geometry(p).rgba) for p in range(1, n + 1)),
-            mount_centers_m=tuple(tuple(lay.mount_part_center_m(p)) for p in range(1, n + 1)),
+            tl_positions_m=tuple(vec3(map(float, p)) for p in lay.tl_positions_m),
+            part_sizes_m=tuple(vec3(lay.part_geometry(p).size_m) for p in range(1, n + 1)),
+            part_rgba=tuple(rgba4(lay.part_geometry(p).rgba) for p in range(1, n + 1)),
+            mount_centers_m=tuple(vec3(lay.mount_part_center_m(p)) for p in range(1, n + 1)),
             obstacles=tuple(
                 BoxSpec(
-                    tuple(ob.center_xyz_m),
-                    tuple(ob.size_m),
+                    vec3(ob.center_xyz_m),
+                    vec3(ob.size_m),
                     float(ob.rpy_rad[2]),
-                    tuple(ob.rgba),
+                    rgba4(ob.rgba),
                     float(ob.rpy_rad[0]),
                     float(ob.rpy_rad[1]),
                     ob.name,
@@ -297,4 +297,4 @@ class ProcessModel(contracts.ProcessModel):
 
 
 def _box(box: Box) -> BoxSpec:
-    return BoxSpec(tuple(box.center_xyz_m), tuple(box.size_m), float(box.yaw_rad), tuple(box.rgba))
+    return BoxSpec(vec3(box.center_xyz_m), vec3(box.size_m), float(box.yaw_rad), rgba4(box.rgba))

@@ -95,7 +95,8 @@ class PathChecker:
         if missing:
             self.checks += 1
             for g, hit in self._check_groups(qa, qb, scene, contact, allowance, missing).items():
-                self._cache[(*base, g)] = hit
+                key = (*base, g)
+                self._cache[key] = hit
                 if hit is not None:
                     found.append(hit)
         return min(found, key=lambda c: c.fraction) if found else None

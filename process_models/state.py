@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import operator
 from collections.abc import Sequence
+from typing import SupportsIndex
 
 from process_models.guard import check_action
 from sbc.kernel.contracts import CellObservation
@@ -27,28 +28,30 @@ def state_vector(product: Product, tls: int, obs: CellObservation) -> tuple[int,
     belt = tuple(_part_number(p) for p in obs.tl_parts)
     if len(belt) != tls:
         raise CellError(f"observation: expected {tls} transfer locations, got {len(belt)}")
+    checked: list[int] = []
     for k, part in enumerate(belt, start=1):
         if part is None or not 0 <= part <= n:
             raise CellError(
                 f"observation: TL {k} holds {obs.tl_parts[k - 1]!r}; expected a part 0..{n}"
             )
+        checked.append(part)
     assembly = [0] * n
     for raw in obs.mounted_parts:
         part = _part_number(raw)
         if part is None or not 1 <= part <= n:
             raise CellError(f"observation: mounted part {raw!r} not in 1..{n}")
         assembly[part - 1] = part
-    return (*assembly, *belt)
+    return (*assembly, *checked)
 
 
 def _part_number(value: object) -> int | None:
     """An integer part number, accepting any integer type a backend reports (numpy's
     too, via ``__index__``); None for anything else (floats, strings, bools)."""
-    if isinstance(value, bool):
+    if isinstance(value, bool) or not isinstance(value, SupportsIndex):
         return None
     try:
-        return operator.index(value)  # type: ignore[arg-type]
-    except TypeError:
+        return operator.index(value)
+    except TypeError:  # an __index__ that refuses
         return None
 
 
