@@ -12,6 +12,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
 from sbc.kernel.contracts import (
     CellObservation,
@@ -32,8 +33,8 @@ class ConformanceError(InterfaceError):
 
 def smooth_segment(
     joint_names: Sequence[str],
-    start: Sequence[float],
-    end: Sequence[float],
+    start: Sequence[float] | NDArray[np.floating],
+    end: Sequence[float] | NDArray[np.floating],
     duration_s: float,
     rate_hz: float = 100.0,
 ) -> SampledSegment:
@@ -230,7 +231,10 @@ def _require(ok: bool, message: str) -> None:
 
 
 def _require_close(
-    actual: Sequence[float], expected: Sequence[float], tol: float, what: str
+    actual: Sequence[float] | NDArray[np.floating],
+    expected: Sequence[float] | NDArray[np.floating],
+    tol: float,
+    what: str,
 ) -> None:
     a = np.asarray(actual, dtype=float)
     e = np.asarray(expected, dtype=float)

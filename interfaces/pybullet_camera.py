@@ -108,8 +108,8 @@ class _Camera(_PyBulletState):
                 f"camera view {view!r}: expected one of {', '.join(CAMERA_VIEWS)} or an eye and "
                 "a target"
             )
-        pts = [base, st, *tls]
-        target = np.mean(pts, axis=0) + np.array([-0.05, 0.0, 0.2])
+        bodies = [base, st, *tls]
+        target = np.mean(bodies, axis=0) + np.array([-0.05, 0.0, 0.2])
         return (target + np.array([1.15, -0.3, 0.7])).tolist(), target.tolist(), 50.0
 
     def _belt_step(self) -> np.ndarray:

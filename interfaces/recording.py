@@ -81,7 +81,7 @@ def parse_point(text: str, flag: str) -> tuple[float, float, float]:
         xyz = ()
     if len(xyz) != 3 or not all(np.isfinite(xyz)) or max(abs(v) for v in xyz) > 100:
         raise ConfigError(f"{flag}: expected X,Y,Z in metres, got {text!r}")
-    return xyz  # type: ignore[return-value]
+    return xyz
 
 
 def camera_of(view: str | None, eye: str | None, target: str | None) -> str | Camera:
@@ -233,6 +233,7 @@ class Recorder(RunObserver):
             ConfigError: if the backend cannot render, or the camera view is unknown.
         """
         self.check(backend)
+        assert isinstance(backend, Renders)  # what check() made sure of
         self._backend = backend
         self._next_t = float(backend.sim_time_s)
         backend.add_step_listener(self._on_step)

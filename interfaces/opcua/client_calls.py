@@ -261,15 +261,18 @@ class _ClientCalls:
             rp = ua.RelativePath()
             for name in path:
                 el = ua.RelativePathElement()
-                el.ReferenceTypeId = ua.NodeId(ua.ObjectIds.HierarchicalReferences)
-                el.IsInverse = False
-                el.IncludeSubtypes = True
+                # asyncua annotates these with its own ua.Int32 and ua.Boolean classes, but
+                # takes (and its examples pass) plain ints and bools.
+                el.ReferenceTypeId = ua.NodeId(ua.ObjectIds.HierarchicalReferences)  # type: ignore[arg-type]
+                el.IsInverse = False  # type: ignore[assignment]
+                el.IncludeSubtypes = True  # type: ignore[assignment]
                 el.TargetName = ua.QualifiedName(name, ns)
                 rp.Elements.append(el)
             rpaths.append(rp)
         self.round_trips += 1
         results = await self._client.translate_browsepaths(
-            ua.NodeId(ua.ObjectIds.ObjectsFolder), rpaths
+            ua.NodeId(ua.ObjectIds.ObjectsFolder),  # type: ignore[arg-type]  # an int, as above
+            rpaths,
         )
         out = {}
         for (key, path), res in zip(paths.items(), results, strict=True):

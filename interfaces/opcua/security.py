@@ -34,11 +34,15 @@ import stat
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast, overload
 
 from sbc.kernel.atomic import atomic_write_with
 from sbc.kernel.errors import ConfigError
 from sbc.kernel.textfile import read_text
+
+if TYPE_CHECKING:
+    from cryptography import x509
+    from cryptography.hazmat.primitives.asymmetric import rsa
 
 log = logging.getLogger("sbc.interfaces.opcua")
 
@@ -242,7 +246,11 @@ def short_thumbprint(der: bytes) -> str:
     return ":".join(t[i : i + 4] for i in range(0, 16, 4))
 
 
-def _der(cert: Any) -> bytes | None:
+@overload
+def _der(cert: None) -> None: ...
+@overload
+def _der(cert: bytes | bytearray | x509.Certificate) -> bytes: ...
+def _der(cert: bytes | bytearray | x509.Certificate | None) -> bytes | None:
     """DER bytes of a ``cryptography`` certificate, or of DER bytes themselves."""
     if cert is None:
         return None
@@ -275,7 +283,7 @@ def _load_certificate(path: Path, flag: str) -> bytes:
         raise ConfigError(
             f"{flag}: {str(path)!r} is not an X.509 certificate (DER or PEM)"
         ) from None
-    return _der(cert)  # type: ignore[return-value]
+    return _der(cert)
 
 
 def _not_after(cert: Any) -> datetime.datetime:
@@ -382,7 +390,7 @@ class Identity:
 
     @property
     def der(self) -> bytes:
-        return _der(self.certificate)  # type: ignore[return-value]
+        return _der(self.certificate)
 
     def describe(self) -> str:
         """``SHA-256 abcd:... (DIR/server-cert.der)`` or ``... (ephemeral)``."""
@@ -453,7 +461,11 @@ def load_identity(
             raise ConfigError(
                 f"{flag}: cannot load {cert_name}/{key_name} in {folder}: {exc}"
             ) from None
-        if cert.public_key().public_numbers() != key.public_key().public_numbers():
+        # SBC's certificates carry RSA keys (ephemeral_certificate; Basic256Sha256 needs
+        # them): compared as such, as they always were.
+        cert_key = cast("rsa.RSAPublicKey", cert.public_key())
+        own_key = cast("rsa.RSAPublicKey", key.public_key())
+        if cert_key.public_numbers() != own_key.public_numbers():
             raise ConfigError(f"{flag}: {key_name} in {folder} is not the key of {cert_name}")
         return Identity(cert, key, cert_path)
     if have != (False, False):

@@ -213,7 +213,7 @@ class CellServer(_Methods):
         await server.set_application_uri(SERVER_APPLICATION_URI)
         server.product_uri = "urn:sbc"
         server.manufacturer_name = "SBC"
-        tokens = [ua.UserNameIdentityToken]
+        tokens: list[type] = [ua.UserNameIdentityToken]
         if self.credentials is None:
             tokens.insert(0, ua.AnonymousIdentityToken)
         server.set_identity_tokens(tokens)

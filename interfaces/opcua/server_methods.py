@@ -9,7 +9,7 @@ import asyncio
 import concurrent.futures
 import logging
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from interfaces.opcua import model as m
 from interfaces.opcua.server_backend import _one_line
@@ -25,6 +25,9 @@ from sbc.kernel.errors import (
 )
 from sbc.kernel.feed import check_seed
 
+if TYPE_CHECKING:
+    from asyncua import ua
+
 log = logging.getLogger("sbc.interfaces.opcua.server")
 
 #: How long ``Abort()`` waits for the motion to stop before it reports failure [s].
@@ -33,6 +36,15 @@ ABORT_WAIT_S = 5.0
 
 #: Argument names of ExecuteTrajectory by :attr:`sbc.kernel.errors.SegmentError.field`.
 _SEGMENT_FIELDS = {"joint_names": 0, "times": 1, "positions": 2, "velocities": 3}
+
+
+def _status(code: int) -> ua.StatusCode:
+    """``ua.StatusCode(code)`` for a code of ``ua.StatusCodes``."""
+    from asyncua import ua
+
+    # asyncua annotates the value with its ua.UInt32 class; it takes the plain ints of
+    # ua.StatusCodes (as its own code does).
+    return ua.StatusCode(code)  # type: ignore[arg-type]
 
 
 class _Methods(_Lease):
@@ -50,7 +62,7 @@ class _Methods(_Lease):
         if refusal is not None:
             # Not the cell's error: State and LastError stay the lease holder's.
             log.warning("%s refused: %s", row.label, refusal)
-            return ua.StatusCode(ua.StatusCodes.BadLocked)
+            return _status(ua.StatusCodes.BadLocked)
         assert self._lock is not None and self._idle is not None
         async with self._lock:
             fut: concurrent.futures.Future[Any] | None = None
@@ -125,13 +137,13 @@ class _Methods(_Lease):
         except Exception as again:
             log.debug("refresh after a failure: %r", again)
         result = ua.CallMethodResult()
-        result.StatusCode = ua.StatusCode(code)
+        result.StatusCode = _status(code)
         if row.args:
             required = sum(1 for a in row.args if not a.optional)
             n = sent if sent is not None and required <= sent <= len(row.args) else len(row.args)
-            results = [ua.StatusCode(ua.StatusCodes.Good) for _ in range(n)]
+            results = [_status(ua.StatusCodes.Good) for _ in range(n)]
             if index is not None and index < len(results):
-                results[index] = ua.StatusCode(getattr(ua.StatusCodes, arg_code))
+                results[index] = _status(getattr(ua.StatusCodes, arg_code))
             result.InputArgumentResults = results
         return result
 
@@ -199,7 +211,7 @@ class _Methods(_Lease):
                 return await self._failed(row, exc)
             # LastError and State are the lease holder's: only the log hears of it.
             log.warning("%s refused: %s", row.label, exc)
-            return ua.StatusCode(ua.StatusCodes.BadInvalidArgument)
+            return _status(ua.StatusCodes.BadInvalidArgument)
         assert self._idle is not None
         if not self._moving:
             return []
@@ -209,7 +221,7 @@ class _Methods(_Lease):
             await asyncio.wait_for(self._idle.wait(), ABORT_WAIT_S)
         except asyncio.TimeoutError:
             log.warning("Abort: the backend did not stop within %.0f s", ABORT_WAIT_S)
-            return ua.StatusCode(ua.StatusCodes.BadInvalidState)
+            return _status(ua.StatusCodes.BadInvalidState)
         return []
 
 

@@ -50,7 +50,8 @@ class _AddressSpace(_BackendHost):
         vt = ua.VariantType
 
         def nid(path: Sequence[str]) -> Any:
-            return ua.NodeId(m.node_id_string(path), idx)
+            # asyncua annotates the identifier with its ua.String class; it takes a str.
+            return ua.NodeId(m.node_id_string(path), idx)  # type: ignore[arg-type]
 
         def arg(a: m.Arg) -> Any:
             out = ua.Argument()

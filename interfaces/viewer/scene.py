@@ -18,12 +18,13 @@ from __future__ import annotations
 import ipaddress
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from interfaces.viewer import DEFAULT_HOST, DEFAULT_PORT
 from interfaces.viewer.picture import CellPicture
@@ -87,17 +88,28 @@ def check_port(port: Any, flag: str = "--view-port") -> int:
     return port
 
 
+def _xyz(values: Iterable[Any]) -> tuple[float, float, float]:
+    """Three values (a position, a size, an RGB colour) as the floats viser takes."""
+    x, y, z = (float(v) for v in values)
+    return (x, y, z)
+
+
+def _quaternion(values: Iterable[Any]) -> tuple[float, float, float, float]:
+    w, x, y, z = (float(v) for v in values)
+    return (w, x, y, z)
+
+
 def _wxyz(rotation: np.ndarray) -> tuple[float, float, float, float]:
     from viser import transforms as tf
 
-    return tuple(float(x) for x in tf.SO3.from_matrix(np.asarray(rotation)[:3, :3]).wxyz)
+    return _quaternion(tf.SO3.from_matrix(np.asarray(rotation)[:3, :3]).wxyz)
 
 
 def _box_wxyz(box: BoxSpec) -> tuple[float, float, float, float]:
     from viser import transforms as tf
 
     so3 = tf.SO3.from_rpy_radians(box.roll_rad, box.pitch_rad, box.yaw_rad)
-    return tuple(float(x) for x in so3.wxyz)
+    return _quaternion(so3.wxyz)
 
 
 def camera_view(cell: CellSpec, robot: RobotSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -251,9 +263,9 @@ class CellScene:
         alpha = float(box.rgba[3])
         self.server.scene.add_box(
             name,
-            color=tuple(float(c) for c in box.rgba[:3]),
-            dimensions=tuple(float(s) for s in box.size_m),
-            position=tuple(float(c) for c in box.center_xyz_m),
+            color=_xyz(box.rgba[:3]),
+            dimensions=_xyz(box.size_m),
+            position=_xyz(box.center_xyz_m),
             wxyz=_box_wxyz(box),
             opacity=None if alpha >= 1.0 else alpha,
         )
@@ -280,7 +292,11 @@ class CellScene:
             time.sleep(0.05)
         return True
 
-    def robot_configuration(self, q: Sequence[float], fingers: Sequence[float]) -> np.ndarray:
+    def robot_configuration(
+        self,
+        q: Sequence[float] | NDArray[np.floating],
+        fingers: Sequence[float] | NDArray[np.floating],
+    ) -> np.ndarray:
         """The URDF's actuated joint vector for arm joints ``q`` and finger positions."""
         values = dict(zip(self.robot.joint_names, (float(x) for x in q), strict=True))
         values.update(zip(self.robot.gripper_joint_names, (float(x) for x in fingers), strict=True))
@@ -305,11 +321,11 @@ class CellScene:
         for shown in picture.parts():
             seen.add(shown.key)
             old = self._parts.get(shown.key)
-            position = tuple(float(x) for x in shown.pose[:3, 3])
+            position = _xyz(shown.pose[:3, 3])
             wxyz = _wxyz(shown.pose)
             rgba = self.cell.part_rgba[shown.part - 1]
-            colour = tuple(float(c) for c in rgba[:3])
-            size = tuple(float(s) for s in self.cell.part_sizes_m[shown.part - 1])
+            colour = _xyz(rgba[:3])
+            size = _xyz(self.cell.part_sizes_m[shown.part - 1])
             opacity = None if rgba[3] >= 1.0 else float(rgba[3])
             if old is not None:
                 handle = old[1]
@@ -347,7 +363,7 @@ class CellScene:
                 axes_radius=0.0015,
                 origin_radius=0.004,
                 origin_color=colour,
-                position=tuple(float(x) for x in pt.pose[:3, 3]),
+                position=_xyz(pt.pose[:3, 3]),
                 wxyz=_wxyz(pt.pose),
             )
             if not pt.ok:
@@ -363,8 +379,9 @@ class CellScene:
 
     def close(self) -> None:
         """Stop serving (idempotent)."""
-        server, self.server = getattr(self, "server", None), None
+        server = getattr(self, "server", None)
         if server is not None:
+            del self.server  # closed: as before the server started
             server.stop()
 
 
