@@ -20,6 +20,7 @@ import json
 import math
 import zipfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -73,7 +74,8 @@ def save_checkpoint(learner: Learner, path: str | Path) -> None:
           _curve_mean(p.evaluation)] for p in learner.curve],
         dtype=np.float64,
     ).reshape(-1, len(_CURVE_COLUMNS))  # fmt: skip
-    arrays = {
+    # Keyword arguments of numpy.savez_compressed: the arrays by name.
+    arrays: dict[str, Any] = {
         "meta": np.array(json.dumps(meta, allow_nan=False)),
         **engine_arrays(learner.engine),
         "rng": learner.rng,
@@ -156,7 +158,7 @@ def load_checkpoint(path: str | Path) -> Learner:
     )  # fmt: skip
 
 
-def _curve_mean(ev: object) -> float:
+def _curve_mean(ev: ExactEvaluation | TimedEvaluation) -> float:
     return float(ev.mean_seconds if isinstance(ev, TimedEvaluation) else ev.mean_cycles)
 
 

@@ -4,13 +4,22 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from typing import Any, Literal
+from typing import Any, Literal, TypedDict
 
 from learning.model import DEFAULT_MAX_CYCLES, FORBIDDEN_REWARD
 from sbc.kernel.errors import ConfigError
 
+
+class _Episodes(TypedDict):
+    single: dict[int, int]  # by c
+    multi: int
+
+
 #: Default episodes of the paper's learners (preset "paper"; benchmarks/bench_learning.py).
-DEFAULT_EPISODES = {"single": {1: 100_000, 2: 300_000, 3: 1_000_000}, "multi": 60_000}
+DEFAULT_EPISODES: _Episodes = {
+    "single": {1: 100_000, 2: 300_000, 3: 1_000_000},
+    "multi": 60_000,
+}
 #: Default budgets of the default learners (preset "sbc"), in environment steps: the
 #: one agent plans on its model after every step, so it needs far fewer; c agents pass
 #: a step down the belt one decision at a time, so the budget falls with c beyond 3.
@@ -24,6 +33,8 @@ Objective = Literal["cycles", "time"]
 Arbiter = Literal["index", "value"]
 Management = Literal["defer", "index", "value"]
 Preset = Literal["sbc", "paper"]
+#: The two learners: one agent on the full state, or c agents and the management.
+Agents = Literal["single", "multi"]
 #: The management's arbitration codes of the paper's kernel (learning.kernel.ARB_*).
 ARBITER_CODES = {"index": 0, "value": 1}
 #: Fields only the paper's learners use (preset "paper"), with their defaults.
@@ -109,7 +120,7 @@ class LearnerConfig:
         min_tries: *sbc*, one agent: an estimate from fewer tries is no evidence.
     """
 
-    agents: Literal["single", "multi"] = "single"
+    agents: Agents = "single"
     shared_q: bool = False
     episodes: int | None = None
     alpha: float = 0.5

@@ -56,7 +56,7 @@ class CostRun(NamedTuple):
 def make_cost_run(**fields: Any) -> CostRun:
     """A :class:`CostRun` with every field cast to its declared type (one numba
     signature for every call)."""
-    out = {}
+    out: dict[str, Any] = {}
     for name, kind in get_type_hints(CostRun).items():
         v = fields[name]
         if kind is np.ndarray:

@@ -266,7 +266,10 @@ class DeferralEngine:
             )  # fmt: skip
         learner.episode = int(learner.stats[K.ST_EPISODES])
 
-    def _args(self, learner: Learner) -> tuple:
+    def _args(self, learner: Learner) -> tuple[
+        np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+        np.ndarray, np.ndarray, np.ndarray, int, int,
+    ]:  # fmt: skip
         return (self.ds.keys, self.ds.rows, self.q, self.n, self.s2, self.rules.keys,
                 self.rules.rows, self.rule, self.ds.shift, self.rules.shift)  # fmt: skip
 

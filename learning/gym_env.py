@@ -26,7 +26,7 @@ import numpy as np
 from gymnasium import spaces
 
 from learning.envs import RENDER_MODES, CellEpisode, cell_settings, register, render
-from learning.model import DEFAULT_MAX_CYCLES, FORBIDDEN_REWARD
+from learning.model import DEFAULT_MAX_CYCLES, FORBIDDEN_REWARD, CellModel
 from sbc.kernel.errors import InputError
 from sbc.kernel.product import Product
 
@@ -49,6 +49,10 @@ class AssemblyCellEnv(gym.Env[np.ndarray, np.int64]):
     """
 
     metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 4}
+    # Set by CellSettings.apply in __init__.
+    model: CellModel
+    max_cycles: int
+    forbidden_reward: float
 
     def __init__(
         self,

@@ -91,7 +91,7 @@ def untimed_tables(n: int, c: int) -> tuple[np.ndarray, np.ndarray]:
 
 def make_run(**fields: Any) -> Run:
     """A :class:`Run` with every field cast to its declared type (one numba signature)."""
-    out = {}
+    out: dict[str, Any] = {}
     for name, kind in get_type_hints(Run).items():
         v = fields[name]
         if kind is np.ndarray:

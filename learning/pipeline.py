@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from control_models.model import ControlModel, build_control_model
 from control_models.strategy import table_from_actions
@@ -115,15 +115,18 @@ def finish(learner: Learner, optimum: float | None) -> Learned:
     evaluation and the optimum in its metadata (what ``sbc learn`` writes)."""
     final = learner.evaluate_exact()
     timing = learner.timing
+    # evaluate_exact evaluates on the time-aware model exactly when the learner has a timing.
     if timing is not None:
+        timed = cast("TimedEvaluation", final)
         metadata = {
-            "evaluation": timed_record(final),
+            "evaluation": timed_record(timed),
             "optimal_mean_seconds": optimum,
             "timing": timing.to_dict(),
         }
-        figures = timed_figures(final, optimum)
+        figures = timed_figures(timed, optimum)
     else:
-        metadata = {"evaluation": exact_record(final), "optimal_mean_cycles": optimum}
-        figures = exact_figures(final, optimum)
+        exact = cast("ExactEvaluation", final)
+        metadata = {"evaluation": exact_record(exact), "optimal_mean_cycles": optimum}
+        figures = exact_figures(exact, optimum)
     cm = control_model_from_learner(learner, metadata=metadata)
     return Learned(cm, final, optimum, figures)

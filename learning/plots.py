@@ -13,8 +13,12 @@ from __future__ import annotations
 
 import io
 import math
+from typing import TYPE_CHECKING
 
 from learning.trainer import CurvePoint
+
+if TYPE_CHECKING:
+    from PIL import Image
 
 _W, _H = 760, 420
 _LEFT, _RIGHT, _TOP, _BOTTOM = 70, 70, 52, 56
@@ -74,6 +78,8 @@ def learning_curve_png(curve: list[CurvePoint], optimum: float | None, title: st
         draw.text(((x0 + x1) / 2, (y0 + y1) / 2), "no curve points", fill=_GREY, font=font,
                   anchor="mm")  # fmt: skip
         return _png(img)
+    e_lo: float
+    e_hi: float
     e_lo, e_hi = min(p[0] for p in pts), max(p[0] for p in pts)
     if e_hi <= e_lo:
         e_lo, e_hi = e_lo / 2, e_hi * 2
@@ -143,7 +149,7 @@ def learning_curve_png(curve: list[CurvePoint], optimum: float | None, title: st
     return _png(img)
 
 
-def _png(img: object) -> bytes:
+def _png(img: Image.Image) -> bytes:
     buf = io.BytesIO()
-    img.save(buf, format="PNG", optimize=True)  # type: ignore[attr-defined]
+    img.save(buf, format="PNG", optimize=True)
     return buf.getvalue()

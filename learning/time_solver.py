@@ -79,7 +79,7 @@ def _solve(space: StateSpace, timing: CellTiming, tol: float, max_iter: int):  #
     v = np.zeros((n_masks, belts))
     pol = np.zeros((n_masks, belts), dtype=np.int8)
     # sums[L][j]: block sums of mask j's values over blocks of (n+1)^L states
-    sums = [None] + [np.zeros((n_masks, belts // m**L)) for L in range(1, c + 1)]
+    sums = {L: np.zeros((n_masks, belts // m**L)) for L in range(1, c + 1)}
     for mi in range(n_masks - 2, -1, -1):
         first = int(space.masks[mi] == 0)
         candidates = np.full((c + 1, belts), np.inf)

@@ -33,9 +33,11 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 import simpy
+from numpy.typing import NDArray
 
 from line_models.buffer import UpstreamBuffer
 from line_models.config import Arrivals, LineConfig, LineError
@@ -172,9 +174,10 @@ class Line:
         if config.buffer_initial:
             rng = np.random.default_rng(buffer0)
             probs = np.array(config.arrivals.probabilities(self.n))
+            weights: NDArray[np.float64] | None = probs
             if config.arrivals.per_cycle:  # parts only: drop the gap and renormalise
-                probs = probs[1:] / probs[1:].sum() if probs[1:].sum() > 0 else None
-            parts = rng.choice(np.arange(1, self.n + 1), size=config.buffer_initial, p=probs)
+                weights = probs[1:] / probs[1:].sum() if probs[1:].sum() > 0 else None
+            parts = rng.choice(np.arange(1, self.n + 1), size=config.buffer_initial, p=weights)
             self.buffer.fill([int(p) for p in parts])
             for p in parts:
                 self.count.arrivals_by_part[int(p)] += 1
@@ -287,6 +290,7 @@ class Line:
         if self._policy is not None:
             return int(self._policy(state))
         self._answer = self.env.event()
+        assert self._asked is not None  # begin() or act() set it before the robot asks
         self._asked.succeed(state)
         action = yield self._answer
         return int(action)
@@ -353,7 +357,12 @@ class Line:
         """Run to the first decision (the external use); returns its state."""
         self._asked = self.env.event()
         self.env.run(until=self._asked)
-        return self._asked.value
+        return self._pending_state()
+
+    def _pending_state(self) -> State:
+        """The state of the pending decision: what the robot's last ask carried."""
+        assert self._asked is not None
+        return cast(State, self._asked.value)
 
     def act(self, action: int) -> Step:
         """Carry out a permitted ``action`` at the pending decision and run to the next.
@@ -364,7 +373,7 @@ class Line:
         if self._answer is None or self._answer.triggered:
             raise LineError("act(): no decision is pending; call begin() first")
         if not self.permitted(int(action)):
-            reason = forbidden_reason(self.product, self.c, self._asked.value, int(action))
+            reason = forbidden_reason(self.product, self.c, self._pending_state(), int(action))
             raise LineError(f"act(): action {action} is forbidden ({reason})")
         t0, busy0, adv0 = self.env.now, self.count.robot_busy_s, self.count.advances
         done0 = len(self.count.completions_s)
@@ -376,5 +385,5 @@ class Line:
             self.count.robot_busy_s - busy0,
             self.count.advances - adv0,
             len(self.count.completions_s) > done0,
-            self._asked.value,
+            self._pending_state(),
         )

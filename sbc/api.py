@@ -22,14 +22,14 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from sbc.kernel.errors import ConfigError, ControlModelError
 from sbc.kernel.mdp import DEFAULT_MAX_CYCLES
 
 if TYPE_CHECKING:
     from control_models import ControlModel
-    from learning.config import LearnerConfig
+    from learning.config import Agents, LearnerConfig, Preset
     from sbc.kernel.product import Product
     from sbc.kernel.timing import CellTiming
 
@@ -106,8 +106,12 @@ def learner_config(
     kw = {k: v for k, v in fields.items() if v is not None}
     if management is not None:
         kw["management"] = management
+    # LearnerConfig checks both names (a ConfigError naming a bad one).
     return LearnerConfig(
-        agents=agents, preset=preset or ("paper" if paper else "sbc"), seed=seed, **kw
+        agents=cast("Agents", agents),
+        preset=cast("Preset", preset or ("paper" if paper else "sbc")),
+        seed=seed,
+        **kw,
     )
 
 

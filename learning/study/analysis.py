@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 import statistics
 from collections import defaultdict
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -119,7 +120,7 @@ def loglog_fit(xs: list[float], ys: list[float]) -> tuple[float, float, float]:
     return float(slope), float(intercept), r2
 
 
-def _fit(pts: list[tuple[float, float]], min_points: int) -> tuple[float | None, float | None]:
+def _fit(pts: Sequence[tuple[float, float]], min_points: int) -> tuple[float | None, float | None]:
     """``(exponent, R²)`` of points, or ``(None, None)`` with fewer than ``min_points``."""
     if len(pts) < max(2, min_points):
         return None, None
@@ -232,6 +233,9 @@ def fits(rows: list[dict[str, Any]], min_points: int = 3) -> list[dict[str, Any]
             pts = [(r["n"], r[f"{m}_median"]) for r in have]
             entry[f"{m}_censored"] = [r["n"] for r in rs if r[f"{m}_median"] is None]
             entry[f"{m}_n"] = [p[0] for p in pts]
+            b: float | None
+            a: float | None
+            r2: float | None
             if len(pts) >= max(2, min_points):
                 b, a, r2 = loglog_fit([p[0] for p in pts], [p[1] for p in pts])
             else:

@@ -31,7 +31,8 @@ import os
 import socket
 import threading
 from collections.abc import Callable
-from typing import Any
+from types import TracebackType
+from typing import Any, Literal
 
 from learning.study.trial import warm_up
 from sbc.kernel.errors import ConfigError
@@ -98,7 +99,12 @@ class LocalExecutor(cf.ProcessPoolExecutor):
             initializer=warm_up,
         )
 
-    def __exit__(self, exc_type: object, exc: object, tb: object) -> bool:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> bool | None:
         if exc_type is not None:
             self.terminate()
         return super().__exit__(exc_type, exc, tb)
@@ -204,7 +210,12 @@ class RayExecutor(cf.Executor):
             self._ray.shutdown()
         self._owned = False
 
-    def __exit__(self, exc_type: object, exc: object, tb: object) -> bool:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> Literal[False]:
         self.shutdown(wait=exc_type is None, cancel_futures=exc_type is not None)
         return False
 

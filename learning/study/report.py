@@ -279,7 +279,8 @@ def markdown(results: dict[str, Any]) -> str:
         "|---|---|---|---|---|---|---|",
     ]
     for d in deps:
-        r_by_c = {c: look.get((d["family"], d["n"], c, d["learner"])) for c in d["explored_max_c"]}
+        # c_dependence lists the c values of these very rows: each one is there.
+        r_by_c = {c: look[(d["family"], d["n"], c, d["learner"])] for c in d["explored_max_c"]}
         if len(r_by_c) < 2:
             continue
         largest = ", ".join(f"{c}: {_num(r['explored_max_median'])}" for c, r in r_by_c.items())

@@ -155,7 +155,11 @@ def _evaluate(
             return screen.success, screen.mean_cycles, k, None
     # What Learner.evaluate_exact does, with the dense strategy kept for the comparison.
     actions = learner.dense_actions()
-    if last.evaluation is not None and np.array_equal(actions, last.actions):
+    if (
+        last.evaluation is not None
+        and last.actions is not None
+        and np.array_equal(actions, last.actions)
+    ):
         ev = last.evaluation
     else:
         space = state_space(learner.product, learner.tls)
@@ -201,7 +205,7 @@ def _trial(task: dict[str, Any]) -> dict[str, Any]:
             hit = point
             hit_rows = learner.explored_states
             break
-    last = curve[-1]
+    end = curve[-1]
     return {
         **_identity(task),
         "status": "ok",
@@ -211,13 +215,13 @@ def _trial(task: dict[str, Any]) -> dict[str, Any]:
         "steps": hit[1] if hit else None,
         "seconds": hit[2] if hit else None,
         "cpu_seconds": hit[5] if hit else None,
-        "final_episodes": last[0],
-        "final_steps": last[1],
-        "final_seconds": last[2],
-        "final_cpu_seconds": last[5],
-        "final_success": last[3],
-        "final_mean_cycles": last[4],
-        "final_gap": (last[4] / optimum - 1.0) if last[4] is not None else None,
+        "final_episodes": end[0],
+        "final_steps": end[1],
+        "final_seconds": end[2],
+        "final_cpu_seconds": end[5],
+        "final_success": end[3],
+        "final_mean_cycles": end[4],
+        "final_gap": (end[4] / optimum - 1.0) if end[4] is not None else None,
         # Q-table rows explored when the criterion was met (or at the end): the paper's
         # measure of the state space a learner has to analyse.
         "explored_states": hit_rows if hit is not None else learner.explored_states,

@@ -19,7 +19,7 @@ import json
 import math
 import sys
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NoReturn
 
 from sbc.kernel.errors import SBCError
 from sbc.kernel.textfile import json_safe
@@ -44,7 +44,7 @@ COMMANDS: dict[str, str] = {
 class _Parser(argparse.ArgumentParser):
     """argparse that reports bad arguments as one line with exit code 2."""
 
-    def error(self, message: str) -> None:  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         sys.stderr.write(f"sbc: error: {message}\n")
         raise SystemExit(2)
 
