@@ -30,7 +30,9 @@ from sbc.kernel.mdp import DEFAULT_MAX_CYCLES
 if TYPE_CHECKING:
     from control_models import ControlModel
     from learning.config import Agents, LearnerConfig, Preset
+    from sbc.kernel.contracts import CellSpec, Interface, ProcessModel, RunObserver
     from sbc.kernel.product import Product
+    from sbc.kernel.runtime import RunResult
     from sbc.kernel.timing import CellTiming
 
 #: c when neither the call nor the product file gives one.
@@ -360,7 +362,7 @@ class Run:
             where the backend measures them, mount accuracy and collisions.
     """
 
-    result: Any
+    result: RunResult
     figures: dict[str, Any]
 
     @property
@@ -417,12 +419,12 @@ def run(
 
 def run_on(
     cm: ControlModel,
-    pm: Any,
-    iface: Any,
+    pm: ProcessModel,
+    iface: Interface,
     *,
     seed: int,
     max_cycles: int,
-    observers: Sequence[Any] = (),
+    observers: Sequence[RunObserver] = (),
     on_cycle: Callable[[int, tuple[int, ...], int], None] | None = None,
     inside: Callable[[], Any] | None = None,
 ) -> Run:
@@ -447,7 +449,7 @@ def run_on(
     return Run(result, figures)
 
 
-def accuracy_report(iface: Any, cell: Any, n_parts: int) -> dict[str, Any]:
+def accuracy_report(iface: Interface, cell: CellSpec, n_parts: int) -> dict[str, Any]:
     """Worst mount error of the placed parts, if the backend measures part poses."""
     from interfaces._cell import CellGeometry
     from sbc.kernel.contracts import ReportsPartPoses
@@ -463,7 +465,7 @@ def accuracy_report(iface: Any, cell: Any, n_parts: int) -> dict[str, Any]:
     }
 
 
-def collision_report(iface: Any, cell: Any) -> dict[str, Any]:
+def collision_report(iface: Interface, cell: CellSpec) -> dict[str, Any]:
     """Robot contacts and the clearance kept, if the backend measures them."""
     from sbc.kernel.contracts import ReportsCollisions
 

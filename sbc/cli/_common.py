@@ -94,7 +94,7 @@ def non_negative(name: str, value: Any) -> int:
     return check_seed(value, name)
 
 
-def progress_bar(total: int, desc: str, unit: str = "ep"):  # noqa: ANN201
+def progress_bar(total: int | None, desc: str, unit: str = "ep"):  # noqa: ANN201
     """A tqdm bar on stderr (hidden when stderr is not a terminal)."""
     from tqdm import tqdm
 

@@ -14,9 +14,13 @@ import sys
 import threading
 import time
 from collections.abc import Iterator
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from interfaces.viewer import DEFAULT_HOST, DEFAULT_PORT
+
+if TYPE_CHECKING:
+    from interfaces.viewer.scene import CellScene
+    from sbc.kernel.contracts import CellSpec, RobotSpec
 
 
 def add_view_arguments(p: argparse.ArgumentParser, *, optional: bool = True) -> None:
@@ -86,7 +90,9 @@ def check_view_arguments(args: argparse.Namespace, *, optional: bool = True) -> 
         check_speed(args.view_speed)
 
 
-def start_scene(args: argparse.Namespace, cell: Any, robot: Any, n_parts: int, title: str) -> Any:
+def start_scene(
+    args: argparse.Namespace, cell: CellSpec, robot: RobotSpec, n_parts: int, title: str
+) -> CellScene:
     """Start the viser server and build the cell; tells the user where it is."""
     from interfaces.viewer.scene import CellScene, is_loopback
 
@@ -101,7 +107,7 @@ def start_scene(args: argparse.Namespace, cell: Any, robot: Any, n_parts: int, t
     return scene
 
 
-def hold(args: argparse.Namespace, scene: Any, what: str) -> None:
+def hold(args: argparse.Namespace, scene: CellScene, what: str) -> None:
     """Keep serving ``scene`` until Ctrl-C (SIGINT) or SIGTERM; then return normally."""
     say(args, f"{what}; the view stays on {scene.url} until Ctrl-C")
     with interruptible():

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sbc.api import evaluate_on, evaluation_timing
 from sbc.cli._common import add_time_args, announce_compilation, non_negative, positive
 from sbc.kernel.errors import ConfigError
+
+if TYPE_CHECKING:
+    from control_models import ControlModel
 
 HELP = "evaluate a control model: success probability, mean cycles (or seconds) and gap (exact)"
 
@@ -43,7 +46,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     return evaluate_on(cm, timing, max_cycles).as_dict()
 
 
-def _sampled(args: argparse.Namespace, cm: Any, max_cycles: int) -> dict[str, Any]:
+def _sampled(args: argparse.Namespace, cm: ControlModel, max_cycles: int) -> dict[str, Any]:
     from learning.evaluation import evaluate_strategy
     from learning.solver import optimum_if_feasible
 

@@ -28,6 +28,7 @@ from sbc.kernel.errors import CheckpointError, ConfigError, OutputError
 if TYPE_CHECKING:  # the learning layer is imported when a run starts, not for --help
     from learning.config import LearnerConfig
     from learning.trainer import Learner
+    from sbc.kernel.product import Product
 
 HELP = "learn an assembly strategy by Q-learning and write it as a control model"
 
@@ -217,7 +218,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
 def _learn(
     args: argparse.Namespace,
     learner: Learner,
-    product: Any,
+    product: Product,
     tls: int,
     config: LearnerConfig,
     outs: Outputs,

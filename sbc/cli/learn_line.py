@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 from sbc.cli._common import product_and_tls, progress_bar, timed_figures, timed_record
 from sbc.kernel.atomic import Outputs
 from sbc.kernel.errors import ConfigError
+
+if TYPE_CHECKING:
+    from learning.config import LearnerConfig
 
 #: Modules (episodes) of a run on the line unless --episodes says otherwise: each step
 #: is a run of the discrete-event model in Python (about 40 us), far slower than the
@@ -28,7 +32,9 @@ def check_line_args(args: argparse.Namespace) -> None:
             raise ConfigError(f"--{flag.replace('_', '-')}: not with --on line (no checkpoints)")
 
 
-def learn_on_line(args: argparse.Namespace, config_from_args: Any) -> dict[str, Any]:
+def learn_on_line(
+    args: argparse.Namespace, config_from_args: Callable[..., LearnerConfig]
+) -> dict[str, Any]:
     """Train on the line of ``--line`` (with ``--layout``/``--robot``) and write the
     control model; its recorded figures are the time-aware model's (exact)."""
     check_line_args(args)

@@ -5,13 +5,22 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sbc.cli._common import MAX_RUN_CYCLES, CommandResult, bounded
 from sbc.cli._view import add_view_arguments, check_view_arguments
 from sbc.kernel.atomic import Outputs
 from sbc.kernel.errors import ConfigError
 from sbc.kernel.feed import check_seed
+
+if TYPE_CHECKING:
+    from control_models import ControlModel
+    from interfaces.recording import Recorder
+    from interfaces.viewer.observer import ViewObserver
+    from interfaces.viewer.scene import CellScene
+    from process_models import ProcessModel
+    from sbc.kernel.contracts import Interface, RunObserver
+    from sbc.kernel.runtime import RunResult
 
 HELP = "run a control model on an interface (pybullet simulation, kinematic dry run, ...)"
 
@@ -137,7 +146,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         recorder.set_parts(cm.product.n_parts)
     scene = viewer = None
     try:
-        observers: list[Any] = []
+        observers: list[RunObserver] = []
         if getattr(args, "view", False):
             scene, viewer = _start_view(args, cm, pm, iface)
             observers.append(viewer)
@@ -157,7 +166,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     return CommandResult(figures, exit_code=0 if result.assembled else EXIT_NOT_ASSEMBLED)
 
 
-def _recorder(args: argparse.Namespace) -> Any:
+def _recorder(args: argparse.Namespace) -> Recorder | None:
     """The recorder the flags ask for (None without --record); every flag checked."""
     flags = {
         "--size": getattr(args, "size", None),
@@ -189,7 +198,9 @@ def _recorder(args: argparse.Namespace) -> Any:
     )
 
 
-def _start_view(args: argparse.Namespace, cm: Any, pm: Any, iface: Any) -> tuple[Any, Any]:
+def _start_view(
+    args: argparse.Namespace, cm: ControlModel, pm: ProcessModel, iface: Interface
+) -> tuple[CellScene, ViewObserver]:
     """The viewer of ``sbc run --view``: serve the scene, wait for a browser."""
     from interfaces.viewer.observer import ViewObserver
     from sbc.cli._view import interruptible, say, start_scene
@@ -206,15 +217,15 @@ def _start_view(args: argparse.Namespace, cm: Any, pm: Any, iface: Any) -> tuple
 
 def _run_and_write(
     args: argparse.Namespace,
-    cm: Any,
-    pm: Any,
-    iface: Any,
+    cm: ControlModel,
+    pm: ProcessModel,
+    iface: Interface,
     outs: Outputs,
-    recorder: Any,
+    recorder: Recorder | None,
     max_cycles: int,
-    observers: list[Any],
+    observers: list[RunObserver],
     log_to_stdout: bool,
-) -> tuple[Any, dict[str, Any]]:
+) -> tuple[RunResult, dict[str, Any]]:
     """Run, then write the log and the recording (all or none)."""
     from sbc.api import run_on
 
@@ -259,7 +270,7 @@ def _opcua_options(args: argparse.Namespace) -> dict[str, Any]:
     return given
 
 
-def _load_control_model(path: str) -> Any:
+def _load_control_model(path: str) -> ControlModel:
     from control_models import load_control_model
 
     return load_control_model(path)

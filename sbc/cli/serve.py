@@ -22,11 +22,19 @@ import os
 import signal
 import sys
 import threading
-from typing import Any
+from collections.abc import Callable
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
 from sbc.cli._common import add_product_args, product_and_tls
 from sbc.cli._view import add_view_arguments, check_view_arguments
 from sbc.kernel.errors import ConfigError
+
+if TYPE_CHECKING:
+    from interfaces.opcua.security import Credentials
+    from interfaces.viewer.scene import CellScene
+    from process_models import ProcessModel
+    from sbc.kernel.contracts import Interface
 
 HELP = "serve a cell backend as an OPC UA robot controller (virtual controller)"
 
@@ -123,7 +131,9 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
             scene.close()
 
 
-def _view(args: argparse.Namespace, pm: Any) -> tuple[Any, Any]:
+def _view(
+    args: argparse.Namespace, pm: ProcessModel
+) -> tuple[CellScene, Callable[[Interface], Interface]]:
     """The 3D view of the served cell: a scene, and the wrapper that feeds it."""
     from interfaces.viewer.observer import ViewedInterface
     from sbc.cli._view import start_scene
@@ -133,7 +143,7 @@ def _view(args: argparse.Namespace, pm: Any) -> tuple[Any, Any]:
     title = f"{pm.product.name}: served {args.interface} cell"
     scene = start_scene(args, cell, robot, n, title)
 
-    def wrap(backend: Any) -> Any:
+    def wrap(backend: Interface) -> Interface:
         return ViewedInterface(backend, scene, n, args.view_speed, state_of=pm.state_vector)
 
     return scene, wrap
@@ -141,14 +151,14 @@ def _view(args: argparse.Namespace, pm: Any) -> tuple[Any, Any]:
 
 def _serve(
     args: argparse.Namespace,
-    m: Any,
-    pm: Any,
+    m: ModuleType,
+    pm: ProcessModel,
     tls: int,
     seed: int,
     host: str,
-    credentials: Any,
-    scene: Any,
-    wrap: Any,
+    credentials: Credentials | None,
+    scene: CellScene | None,
+    wrap: Callable[[Interface], Interface] | None,
 ) -> dict[str, Any]:
     from interfaces.opcua.server import STOP_GRACE_S, CellServer, serve
 

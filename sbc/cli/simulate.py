@@ -4,12 +4,25 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sbc.cli._common import add_product_args, non_negative, product_and_tls
 from sbc.kernel.atomic import Outputs
 from sbc.kernel.errors import ConfigError
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from control_models import ControlModel
+    from line_models.config import LineConfig
+    from sbc.kernel.mdp import StateSpace
+    from sbc.kernel.product import Product
+    from sbc.kernel.timing import CellTiming
+
+    #: A strategy as the line asks it: a state vector -> the action.
+    _Policy = Callable[[tuple[int, ...]], int]
 
 HELP = "run control models (or built-in strategies) in a discrete-event model of the line"
 
@@ -89,14 +102,20 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     return _simulate(args, product, tls, config, cms, labels, hours, seed, outs, plot)
 
 
-def _policies(product: Any, tls: int, timing: Any, cms: list, names: list[str]) -> list:
+def _policies(
+    product: Product,
+    tls: int,
+    timing: CellTiming,
+    cms: list[ControlModel],
+    names: list[str],
+) -> list[tuple[_Policy, np.ndarray]]:
     """``(policy, dense actions)`` per strategy: files first, then built-ins."""
     import numpy as np
 
     from sbc.kernel.mdp import dense_actions, state_space
 
     space = state_space(product, tls)
-    out = []
+    out: list[tuple[_Policy, np.ndarray]] = []
     for cm in cms:
         out.append((cm.action_for, dense_actions(space, cm.strategy)))
     states = None
@@ -126,10 +145,10 @@ def _policies(product: Any, tls: int, timing: Any, cms: list, names: list[str]) 
 
 def _simulate(
     args: argparse.Namespace,
-    product: Any,
+    product: Product,
     tls: int,
-    config: Any,
-    cms: list,
+    config: LineConfig,
+    cms: list[ControlModel],
     labels: list[str],
     hours: float,
     seed: int,
@@ -178,7 +197,9 @@ def _simulate(
     return result
 
 
-def _model_figures(space: Any, actions: Any, timing: Any, config: Any) -> dict[str, Any]:
+def _model_figures(
+    space: StateSpace, actions: np.ndarray, timing: CellTiming, config: LineConfig
+) -> dict[str, Any]:
     """The time-aware model's exact long run of the strategy, where it describes the line
     (the paper's feed, table durations); else n/a."""
     if not config.exact_model_applies:

@@ -11,10 +11,15 @@ until Ctrl-C, then prints the layout check's figures.
 from __future__ import annotations
 
 import argparse
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sbc.cli._common import add_product_args, product_and_tls
 from sbc.cli._view import add_view_arguments, check_view_arguments
+
+if TYPE_CHECKING:
+    from interfaces.viewer.picture import CellPicture
+    from process_models import ProcessModel
+    from process_models.layout_check import PointReport
 
 HELP = "show a layout and its taught points in a 3D view in the browser"
 
@@ -87,7 +92,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     return {**report.summary(), "url": scene.url}
 
 
-def _show_point(picture: Any, pm: Any, point: Any, n: int) -> None:
+def _show_point(picture: CellPicture, pm: ProcessModel, point: PointReport, n: int) -> None:
     """The robot at ``point`` with the part it serves: on its TL, or in the gripper
     above the parts mounted before it."""
     import numpy as np
