@@ -235,6 +235,7 @@ class OpcUaInterface(_ClientConnect, Interface):
             )
         self.seed = seed
 
+    # -- robot -----------------------------------------------------------------------
     @property
     def joint_names(self) -> tuple[str, ...]:
         return self._names
