@@ -22,15 +22,17 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 from sbc.kernel.errors import ConfigError, ControlModelError
 from sbc.kernel.mdp import DEFAULT_MAX_CYCLES
 
 if TYPE_CHECKING:
     from control_models import ControlModel
-    from learning.config import LearnerConfig
+    from learning.config import Agents, LearnerConfig, Preset
+    from sbc.kernel.contracts import CellSpec, Interface, ProcessModel, RunObserver
     from sbc.kernel.product import Product
+    from sbc.kernel.runtime import RunResult
     from sbc.kernel.timing import CellTiming
 
 #: c when neither the call nor the product file gives one (the module's file gives 3).
@@ -112,8 +114,12 @@ def learner_config(
     kw = {k: v for k, v in fields.items() if v is not None}
     if management is not None:
         kw["management"] = management
+    # LearnerConfig checks both names (a ConfigError naming a bad one).
     return LearnerConfig(
-        agents=agents, preset=preset or ("paper" if paper else "sbc"), seed=seed, **kw
+        agents=cast("Agents", agents),
+        preset=cast("Preset", preset or ("paper" if paper else "sbc")),
+        seed=seed,
+        **kw,
     )
 
 
@@ -362,7 +368,7 @@ class Run:
             where the backend measures them, mount accuracy and collisions.
     """
 
-    result: Any
+    result: RunResult
     figures: dict[str, Any]
 
     @property
@@ -419,12 +425,12 @@ def run(
 
 def run_on(
     cm: ControlModel,
-    pm: Any,
-    iface: Any,
+    pm: ProcessModel,
+    iface: Interface,
     *,
     seed: int,
     max_cycles: int,
-    observers: Sequence[Any] = (),
+    observers: Sequence[RunObserver] = (),
     on_cycle: Callable[[int, tuple[int, ...], int], None] | None = None,
     inside: Callable[[], Any] | None = None,
 ) -> Run:
@@ -449,7 +455,7 @@ def run_on(
     return Run(result, figures)
 
 
-def accuracy_report(iface: Any, cell: Any, n_parts: int) -> dict[str, Any]:
+def accuracy_report(iface: Interface, cell: CellSpec, n_parts: int) -> dict[str, Any]:
     """Worst mount error of the placed parts, if the backend measures part poses."""
     from interfaces._cell import CellGeometry
     from sbc.kernel.contracts import ReportsPartPoses
@@ -465,7 +471,7 @@ def accuracy_report(iface: Any, cell: Any, n_parts: int) -> dict[str, Any]:
     }
 
 
-def collision_report(iface: Any, cell: Any) -> dict[str, Any]:
+def collision_report(iface: Interface, cell: CellSpec) -> dict[str, Any]:
     """Robot contacts and the clearance kept, if the backend measures them."""
     from sbc.kernel.contracts import ReportsCollisions
 
