@@ -37,7 +37,7 @@ blocking, when a part arrives depends on when the line took the one before).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import cast
 
@@ -143,7 +143,7 @@ class ExponentialClock:
     def reset(self) -> None:
         self.mean.reset()
 
-    def pick_place_s(self, state: State, action: int) -> float:
+    def pick_place_s(self, state: Sequence[int], action: int) -> float:
         return float(self.rng.exponential(self.mean.pick_place_s(state, action)))
 
     def stop_s(self, part: int) -> float:

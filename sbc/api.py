@@ -17,8 +17,6 @@ command line parses its flags and calls these functions, so the two cannot drift
 
 from __future__ import annotations
 
-import json
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,7 +28,7 @@ from sbc.kernel.mdp import DEFAULT_MAX_CYCLES
 if TYPE_CHECKING:
     from control_models import ControlModel
     from learning.config import Agents, LearnerConfig, Preset
-    from sbc.kernel.contracts import CellSpec, Interface, ProcessModel, RunObserver
+    from sbc.kernel.contracts import Interface, ProcessModel, RunObserver
     from sbc.kernel.product import Product
     from sbc.kernel.runtime import RunResult
     from sbc.kernel.timing import CellTiming
@@ -377,6 +375,8 @@ class Run:
 
     def log_text(self) -> str:
         """The task log as JSON lines (``sbc run --log``)."""
+        from interfaces.reports import task_log_text
+
         return task_log_text(self.result.log)
 
 
@@ -439,6 +439,7 @@ def run_on(
     ``inside`` is called with the interface still open after the run (a recorder
     finishing its film); its mapping joins the figures.
     """
+    from interfaces.reports import accuracy_report, collision_report
     from sbc.kernel.runtime import run as run_model
 
     figures: dict[str, Any] = {}
@@ -453,52 +454,3 @@ def run_on(
         if inside is not None:
             figures.update(inside())
     return Run(result, figures)
-
-
-def accuracy_report(iface: Interface, cell: CellSpec, n_parts: int) -> dict[str, Any]:
-    """Worst mount error of the placed parts, if the backend measures part poses."""
-    from interfaces._cell import CellGeometry
-    from sbc.kernel.contracts import ReportsPartPoses
-
-    poses = iface.part_poses() if isinstance(iface, ReportsPartPoses) else None
-    if not poses:
-        return {}
-    geometry = CellGeometry(cell, n_parts)
-    errors = [geometry.mount_error(p, t) for p, t in poses.items()]
-    return {
-        "max_mount_error_mm": round(1000 * max(e[0] for e in errors), 3),
-        "max_mount_error_deg": round(math.degrees(max(e[1] for e in errors)), 3),
-    }
-
-
-def collision_report(iface: Interface, cell: CellSpec) -> dict[str, Any]:
-    """Robot contacts and the clearance kept, if the backend measures them."""
-    from sbc.kernel.contracts import ReportsCollisions
-
-    if not isinstance(iface, ReportsCollisions):
-        return {}
-    report = iface.collision_report()
-    out: dict[str, Any] = {"collisions": report.collisions}
-    if report.pairs:
-        out["collision_pairs"] = "; ".join(f"{a} - {b}" for a, b in report.pairs)
-    measured = report.min_clearance_m
-    out["min_clearance_mm"] = round(1000 * measured, 2) if math.isfinite(measured) else "n/a"
-    out["layout_clearance_mm"] = round(1000 * float(cell.clearance_m), 2)
-    return out
-
-
-def task_log_text(records: Sequence[Any]) -> str:
-    """A run's task log as JSON lines: cycle, state, action, task, simulated time."""
-    lines = [
-        json.dumps(
-            {
-                "cycle": r.cycle,
-                "state": list(r.state),
-                "action": r.action,
-                "task": r.task.to_dict(),
-                "sim_time_s": round(r.sim_time_s, 6),
-            }
-        )
-        for r in records
-    ]
-    return "\n".join(lines) + "\n"
