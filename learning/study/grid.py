@@ -35,6 +35,9 @@ from sbc.kernel.errors import ConfigError
 #: on the model it learns, and c agents that learn when to let a part pass.
 LEARNERS = ("single", "multi", "multi-shared", "sbc-single", "sbc-multi")
 
+#: The paper's learners (the quick grid's).
+PAPER_LEARNERS = ("single", "multi", "multi-shared")
+
 #: The learners whose table is over full states ``F (n+1)^c`` (capped like the paper's).
 FULL_STATE = ("single", "sbc-single")
 
@@ -137,6 +140,10 @@ def quick_grid() -> StudyGrid:
             "loose": (4, 5, 6, 7, 8),
         },
         tls=(1, 2, 3, 4, 5),
+        # The paper's learners only: SBC's, checked at the same geometric checkpoints,
+        # read their strategy by sweeping their learned model at every one, which made
+        # this sweep take over an hour; they run in the full grid and in custom grids.
+        learners=PAPER_LEARNERS,
         seeds=(1, 2, 3, 4, 5),
         max_episodes=1_000_000,
         # Every trial judges its criterion by exact policy evaluation over all states
