@@ -41,7 +41,7 @@ from sbc.kernel.contracts import (
     RunObserver,
     State,
 )
-from sbc.kernel.errors import ConfigError, InputError
+from sbc.kernel.errors import ConfigError, InputError, OutputError
 
 #: Playback speed relative to simulated time (e.g. 4 = four times faster).
 DEFAULT_SPEEDUP = 4.0
@@ -381,32 +381,43 @@ class Recorder(RunObserver):
     def _write_mp4(self, stage: Stage, hold: int) -> None:
         imageio = require_video()
         # ffmpeg writes a file by name: a temporary sibling, copied into the stage.
-        fd, tmp = tempfile.mkstemp(
-            prefix=f".{self.path.stem}.", suffix=".mp4", dir=self.path.parent
-        )
-        os.close(fd)
         try:
-            writer = imageio.get_writer(
-                tmp,
-                format="FFMPEG",
-                fps=self.fps,
-                codec="libx264",
-                quality=7,
-                pixelformat="yuv420p",
-                macro_block_size=2,
-                ffmpeg_log_level="error",
+            fd, tmp = tempfile.mkstemp(
+                prefix=f".{self.path.stem}.", suffix=".mp4", dir=self.path.parent
             )
+            os.close(fd)
+        except OSError as exc:
+            raise OutputError(f"{self.path}: cannot write ({exc.strerror or exc})") from None
+        try:
             try:
-                for frame in self.frames:
-                    writer.append_data(frame)
-                for _ in range(hold):
-                    writer.append_data(self.frames[-1])
-            finally:
-                writer.close()
-            data = Path(tmp).read_bytes()
+                writer = imageio.get_writer(
+                    tmp,
+                    format="FFMPEG",
+                    fps=self.fps,
+                    codec="libx264",
+                    quality=7,
+                    pixelformat="yuv420p",
+                    macro_block_size=2,
+                    ffmpeg_log_level="quiet",  # its failures are ours to report, in one line
+                )
+                try:
+                    for frame in self.frames:
+                        writer.append_data(frame)
+                    for _ in range(hold):
+                        writer.append_data(self.frames[-1])
+                finally:
+                    writer.close()
+                data = Path(tmp).read_bytes()
+            except OSError as exc:
+                first = (exc.strerror or str(exc) or type(exc).__name__).splitlines()[0]
+                raise OutputError(f"{self.path}: cannot write ({first})") from None
         finally:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
+        # ffmpeg writes the index ("moov") last; without it (a full disk) the film is cut off.
+        if b"moov" not in data:
+            raise OutputError(f"{self.path}: cannot write (ffmpeg could not finish the film; is "
+                              "the disk full?)")  # fmt: skip
         stage.write(self.path, lambda fh: fh.write(data))
 
 

@@ -33,6 +33,9 @@ PAPER_ONLY = {"shared_q": False, "alpha": 0.5, "alpha_end": None, "alpha_decay_s
 SBC_ONLY = {"steps": None, "bonus": 10.0, "evidence_z": None, "rate_exponent": 0.7,
             "min_tries": 8}  # fmt: skip
 
+#: Most cycles of one episode (``max_cycles``; sbc learn --max-cycles).
+MAX_EPISODE_CYCLES = 10**7
+
 #: Single agent beyond the table above: a state space (n + 1) times larger per TL.
 _SINGLE_BEYOND = 3_000_000
 
@@ -213,6 +216,11 @@ class LearnerConfig:
             v = getattr(self, name)
             if type(v) is not int or v < 1:
                 raise ConfigError(f"{name}: expected a positive integer, got {v!r}")
+        if self.max_cycles > MAX_EPISODE_CYCLES:  # the compiled kernels count in int64
+            raise ConfigError(
+                f"max_cycles: expected an integer in 1..{MAX_EPISODE_CYCLES:,}, "
+                f"got {self.max_cycles}"
+            )
 
     def resolved_episodes(self, tls: int) -> int:
         """The episodes to train: explicit, or the paper's default for this learner and c."""

@@ -39,11 +39,14 @@ buffer full is lost and counted instead. An empty buffer leaves TL 1 empty.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from sbc.kernel.errors import LineError
+from sbc.kernel.product import MAX_PARTS
+from sbc.kernel.ranges import Range, check_name, shown
 from sbc.kernel.textfile import check_keys, file_kind, parse_toml, read_text
 
 #: Arrival processes (see the module doc).
@@ -56,6 +59,25 @@ ON_FULL = ("block", "lose")
 MAX_TRACE_ROWS = 2_000_000
 #: Largest buffer a line file may ask for.
 MAX_CAPACITY = 100_000
+#: Longest ``line.name`` (one line of printable characters: it is printed as
+#: ``line: NAME`` and drawn in the plot's title).
+MAX_NAME = 200
+
+#: The range of every number of a line file and of its trace (``trace.time_s``,
+#: ``trace.part``). Besides: ``arrivals.weights`` one per part (n + 1 for ``mix``, the
+#: first for "no part") with a finite sum > 0; ``buffer.initial`` at most
+#: ``buffer.capacity``; trace times written as plain decimals (digits, a point, an
+#: optional exponent), in non-decreasing order; at most MAX_TRACE_ROWS arrivals.
+RANGES: dict[str, Range] = {
+    "arrivals.weights": Range(0.0, 1e300),
+    # at most one part per millisecond, like the fastest belt (belt.cycle_s >= 1 ms)
+    "arrivals.rate_per_s": Range(1e-9, 1000.0, "parts/s"),
+    "buffer.capacity": Range(0, MAX_CAPACITY, integer=True),
+    "buffer.initial": Range(0, MAX_CAPACITY, integer=True),
+    "report.gantt_minutes": Range(0.1, 24 * 60.0, "min"),
+    "trace.time_s": Range(0.0, 1e9, "s"),
+    "trace.part": Range(1, MAX_PARTS, integer=True),
+}
 
 _TABLES = ("line", "arrivals", "buffer", "robot", "report")
 _KEYS = {
@@ -66,7 +88,8 @@ _KEYS = {
     "report": ("gantt_minutes",),
 }
 #: Arrival keys each process accepts (besides ``process``).
-__all__ = ["Arrivals", "LineConfig", "LineError", "load_line", "load_trace", "parse_line"]
+__all__ = ["RANGES", "Arrivals", "LineConfig", "LineError", "load_line", "load_trace",
+           "parse_line", "referenced_files"]  # fmt: skip
 
 _PROCESS_KEYS = {
     "uniform": (),
@@ -143,14 +166,8 @@ class LineConfig:
         )
 
 
-def _number(value: Any, where: str, low: float, high: float, integer: bool = False) -> float:
-    ok = isinstance(value, int | float) and not isinstance(value, bool)
-    if ok and integer:
-        ok = isinstance(value, int)
-    if not ok or not math.isfinite(value) or not low <= value <= high:
-        kind = "an integer" if integer else "a number"
-        raise LineError(f"{where}: expected {kind} in {low:g}..{high:g}, got {value!r}")
-    return value
+def _number(value: Any, where: str, key: str) -> float:
+    return RANGES[key].check(value, f"{where}: field '{key}'", LineError)
 
 
 def load_line(path: str | Path | None, n_parts: int) -> LineConfig:
@@ -162,7 +179,29 @@ def load_line(path: str | Path | None, n_parts: int) -> LineConfig:
     if path is None:
         return LineConfig()
     text = read_text(path, LineError, "line file")
-    return parse_line(parse_toml(text, str(path), LineError), str(path), n_parts)
+    return parse_line(parse_toml(text, str(path), LineError, RANGES), str(path), n_parts)
+
+
+def referenced_files(path: str | Path | None) -> tuple[tuple[str, Path], ...]:
+    """The files a line file names (``arrivals.file``, the trace), as ``(label, path)``:
+    inputs of a command that reads the line, which no output may replace. Empty for an
+    unreadable or malformed file (loading it reports that)."""
+    if path is None:
+        return ()
+    try:
+        data = parse_toml(read_text(path, LineError, "line file"), str(path), LineError)
+    except LineError:
+        return ()
+    arrivals = data.get("arrivals")
+    ref = arrivals.get("file") if isinstance(arrivals, dict) else None
+    if not isinstance(ref, str) or not ref:
+        return ()
+    return ((f"arrivals.file of {path}", _relative(ref, str(path))),)
+
+
+def _relative(ref: str, source: str) -> Path:
+    path = Path(ref)
+    return path if path.is_absolute() else Path(source).parent / path
 
 
 def parse_line(data: dict[str, Any], source: str, n_parts: int) -> LineConfig:
@@ -175,14 +214,11 @@ def parse_line(data: dict[str, Any], source: str, n_parts: int) -> LineConfig:
     for name in _TABLES:
         tables[name] = check_keys(data.get(name, {}), _KEYS[name], f"{source}: [{name}]", LineError)
     name = tables["line"].get("name", Path(source).stem if source != "default line" else "line")
-    if not isinstance(name, str) or not 0 < len(name) <= 200:
-        raise LineError(f"{source}: field 'line.name': expected a short text, got {name!r}")
+    check_name(name, f"{source}: field 'line.name'", LineError, MAX_NAME)
     arrivals = _arrivals(tables["arrivals"], source, n_parts)
     buf = tables["buffer"]
-    capacity = int(_number(buf.get("capacity", 10), f"{source}: field 'buffer.capacity'",
-                           0, MAX_CAPACITY, True))  # fmt: skip
-    initial = int(_number(buf.get("initial", 0), f"{source}: field 'buffer.initial'",
-                          0, MAX_CAPACITY, True))  # fmt: skip
+    capacity = int(_number(buf.get("capacity", 10), source, "buffer.capacity"))
+    initial = int(_number(buf.get("initial", 0), source, "buffer.initial"))
     if initial > capacity:
         raise LineError(
             f"{source}: field 'buffer.initial': {initial} parts do not fit a buffer of {capacity}"
@@ -202,8 +238,8 @@ def parse_line(data: dict[str, Any], source: str, n_parts: int) -> LineConfig:
         raise LineError(
             f"{source}: field 'robot.durations': expected one of {list(DURATIONS)}, got {durations!r}"
         )
-    gantt = float(_number(tables["report"].get("gantt_minutes", 5.0),
-                          f"{source}: field 'report.gantt_minutes'", 0.1, 24 * 60))  # fmt: skip
+    gantt = float(_number(tables["report"].get("gantt_minutes", 5.0), source,
+                          "report.gantt_minutes"))  # fmt: skip
     return LineConfig(name, arrivals, capacity, initial, durations, gantt, source, on_full)
 
 
@@ -220,16 +256,16 @@ def _arrivals(table: dict[str, Any], source: str, n: int) -> Arrivals:
         size = n + 1 if process == "mix" else n
         what = "no part, parts 1..n" if process == "mix" else "parts 1..n"
         raw = table["weights"]
+        rng = RANGES["arrivals.weights"]
         if (
             not isinstance(raw, list)
             or len(raw) != size
-            or not all(isinstance(w, int | float) and not isinstance(w, bool) for w in raw)
-            or not all(math.isfinite(w) and w >= 0 for w in raw)
-            or not sum(raw) > 0
+            or not all(rng.contains(w) for w in raw)
+            or not 0 < sum(float(w) for w in raw) < math.inf
         ):
             raise LineError(
-                f"{where}.weights': expected {size} non-negative numbers ({what}) "
-                f"with a positive sum, got {str(raw)[:80]}"
+                f"{where}.weights': expected {size} numbers {rng.phrase} ({what}) "
+                f"with a finite sum > 0, got {shown(raw)}"
             )
         weights = tuple(float(w) for w in raw)
     if process == "mix" and not weights:
@@ -237,18 +273,21 @@ def _arrivals(table: dict[str, Any], source: str, n: int) -> Arrivals:
     if process == "poisson":
         if "rate_per_s" not in table:
             raise LineError(f"{where}.rate_per_s': process 'poisson' needs a rate")
-        rate = float(_number(table["rate_per_s"], f"{where}.rate_per_s'", 1e-9, 1e6))
-        if not rate > 0:
-            raise LineError(f"{where}.rate_per_s': expected a positive rate, got {rate!r}")
+        rate = float(_number(table["rate_per_s"], source, "arrivals.rate_per_s"))
         return Arrivals(process, weights, rate)
     if process == "trace":
         if "file" not in table or not isinstance(table["file"], str) or not table["file"]:
             raise LineError(f"{where}.file': process 'trace' needs a CSV file name")
-        path = Path(table["file"])
-        if not path.is_absolute():
-            path = Path(source).parent / path
+        check_name(table["file"], f"{where}.file'", LineError, 4096)
+        path = _relative(table["file"], source)
         return Arrivals(process, (), 0.0, load_trace(path, n), str(path))
     return Arrivals(process, weights)
+
+
+#: A trace time: plain decimal digits with an optional point and exponent (no sign, no
+#: ``_``, no ``inf``/``nan``); a part: plain digits.
+_DECIMAL = re.compile(r"(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]{1,3})?")
+_PART = re.compile(r"[0-9]{1,6}")
 
 
 def load_trace(path: str | Path, n_parts: int) -> tuple[tuple[float, int], ...]:
@@ -264,18 +303,30 @@ def load_trace(path: str | Path, n_parts: int) -> tuple[tuple[float, int], ...]:
         raise LineError(f"{path}:1: expected the header 'time_s,part'")
     rows: list[tuple[float, int]] = []
     last = 0.0
+    times = RANGES["trace.time_s"]
     for i, line in enumerate(lines[1:], start=2):
         if not line.strip():
             continue
         cells = [c.strip() for c in line.split(",")]
-        try:
-            if len(cells) != 2:
-                raise ValueError
-            t, part = float(cells[0]), int(cells[1])
-        except ValueError:
-            raise LineError(f"{path}:{i}: expected 'time_s,part', got {line[:60]!r}") from None
-        if not math.isfinite(t) or t < last:
-            raise LineError(f"{path}:{i}: time {cells[0]} is not >= the previous ({last:g})")
+        if len(cells) != 2:
+            raise LineError(f"{path}:{i}: expected 'time_s,part', got {line[:60]!r}")
+        if not _DECIMAL.fullmatch(cells[0]):
+            raise LineError(
+                f"{path}:{i}: field 'time_s': expected a plain decimal number of seconds "
+                f"{times.phrase} (digits, a point, an optional exponent), got {cells[0][:30]!r}"
+            )
+        if not _PART.fullmatch(cells[1]):
+            raise LineError(
+                f"{path}:{i}: field 'part': expected a part number 1..{n_parts} in plain "
+                f"digits, got {cells[1][:30]!r}"
+            )
+        t, part = float(cells[0]), int(cells[1])
+        times.check(t, f"{path}:{i}: field 'time_s'", LineError)
+        if t < last:
+            raise LineError(
+                f"{path}:{i}: field 'time_s': time {cells[0]} is before the previous "
+                f"({last:g}); expected times in non-decreasing order"
+            )
         if not 1 <= part <= n_parts:
             raise LineError(f"{path}:{i}: part {part} is not a part 1..{n_parts}")
         rows.append((t, part))

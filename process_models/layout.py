@@ -26,9 +26,10 @@ from process_models.cell import (
     mount_order,
 )
 from sbc.kernel.errors import CellError, InputError
-from sbc.kernel.product import Product, validate_tls
+from sbc.kernel.product import MAX_PARTS, Product, validate_tls
+from sbc.kernel.ranges import Range, check_name, shown
 from sbc.kernel.textfile import check_keys, file_kind, missing_hint, parse_toml, read_text
-from sbc.kernel.timing import BELT_MODES
+from sbc.kernel.timing import BELT_MODES, CYCLE_S
 
 __all__ = [
     "Box",
@@ -40,10 +41,66 @@ __all__ = [
     "mount_centers",
     "mount_order",
     "parse_layout",
+    "referenced_files",
 ]
 
 #: Widest part the Panda hand can take (its opening is 0.08 m), with some clearance.
 MAX_GRASP_WIDTH_M = 0.075
+#: Half the side of the cell [m]: every position lies within +-CELL_M of the origin on
+#: each axis, every size is at most 2 * CELL_M.
+CELL_M = 10.0
+#: Most ``[[obstacles]]`` a layout may have (every check and plan tests each of them).
+MAX_OBSTACLES = 200
+
+_POSITION = Range(-CELL_M, CELL_M, "m")
+_SIZE = Range(0.0, 2 * CELL_M, "m", open_low=True)
+_PART_SIZE = Range(0.0, 1.0, "m", open_low=True)
+_ANGLE = Range(-2 * math.pi, 2 * math.pi, "rad")
+_COLOUR = Range(0.0, 1.0)
+
+#: The range of every number of a layout file (``[[parts]]`` keys as ``parts.KEY``).
+#: Besides: ``belt.direction`` horizontal and not zero, ``belt.pitch_m`` more than the
+#: longest part along the belt (with two TLs or more), a part's narrow side at most
+#: MAX_GRASP_WIDTH_M and its ``grasp_height_m`` at most its height, at most
+#: MAX_OBSTACLES obstacles, none enclosing the robot base, the station or a TL; names
+#: one line of 1..200 printable characters.
+RANGES: dict[str, Range] = {
+    "robot.base_xyz_m": _POSITION,
+    "robot.base_rpy_rad": _ANGLE,
+    "home": Range(-10.0, 10.0, "rad"),
+    "table.center_xyz_m": _POSITION,
+    "table.size_m": _SIZE,
+    "table.yaw_rad": _ANGLE,
+    "table.rgba": _COLOUR,
+    "belt.tl1_xyz_m": _POSITION,
+    "belt.direction": Range(-1000.0, 1000.0),
+    "belt.pitch_m": Range(0.0, 2.0, "m", open_low=True),
+    "belt.margin_m": Range(0.0, 2.0, "m"),
+    "belt.thickness_m": Range(0.001, 1.0, "m"),
+    "belt.width_m": Range(0.001, 2.0, "m"),
+    "belt.cycle_s": CYCLE_S,
+    "belt.rgba": _COLOUR,
+    "station.center_xyz_m": _POSITION,
+    "station.size_m": _SIZE,
+    "station.yaw_rad": _ANGLE,
+    "station.rgba": _COLOUR,
+    "station.sibling_gap_m": Range(0.0, 0.5, "m"),
+    "motion.approach_height_m": Range(0.01, 1.0, "m"),
+    "motion.grasp_height_m": Range(0.0, 0.5, "m"),
+    "motion.grasp_yaw_rad": _ANGLE,
+    "motion.approach_waypoints": Range(0, 10, integer=True),
+    "motion.clearance_m": Range(0.0, 0.2, "m"),
+    "motion.planning_budget_s": Range(0.01, 600.0, "s"),
+    "part_defaults.size_m": _PART_SIZE,
+    "parts.number": Range(1, MAX_PARTS, integer=True),
+    "parts.size_m": _PART_SIZE,
+    "parts.grasp_height_m": Range(0.0, 1.0, "m"),
+    "parts.rgba": _COLOUR,
+    "obstacles.center_xyz_m": _POSITION,
+    "obstacles.size_m": _SIZE,
+    "obstacles.rpy_rad": _ANGLE,
+    "obstacles.rgba": _COLOUR,
+}
 _PALETTE = (
     (0.85, 0.33, 0.10, 1.0),
     (0.93, 0.69, 0.13, 1.0),
@@ -69,18 +126,36 @@ def load_layout(path: str | Path | None, product: Product, tls: int) -> CellLayo
     else:
         source = str(path)
         text = read_text(path, CellError, "layout file")
-    data = parse_toml(text, source, CellError)
+    data = parse_toml(text, source, CellError, RANGES)
     return parse_layout(data, source, product, validate_tls(tls, f"{source}: tls"))
+
+
+def referenced_files(path: str | Path | None) -> tuple[tuple[str, Path], ...]:
+    """The files a layout names (``cell.product_file``), as ``(label, path)``: inputs
+    of a command that reads the layout, which no output may replace. Empty for an
+    unreadable or malformed layout (loading it reports that)."""
+    if path is None:
+        return ()
+    try:
+        data = parse_toml(read_text(path, CellError, "layout file"), str(path), CellError)
+    except InputError:
+        return ()
+    cell = data.get("cell")
+    ref = cell.get("product_file") if isinstance(cell, dict) else None
+    if not isinstance(ref, str) or not ref:
+        return ()
+    return ((f"cell.product_file of {path}", Path(path).parent / ref),)
 
 
 class _Reader:
     """One TOML table; remembers every key the parser asks for, so that :meth:`done`
-    can refuse the keys nobody asked for (a typo never silently drops a setting)."""
+    can refuse the keys nobody asked for (a typo never silently drops a setting).
+    ``kind`` names its entries in :data:`RANGES` (``belt``, ``parts``)."""
 
-    def __init__(self, data: Any, where: str) -> None:
+    def __init__(self, data: Any, where: str, kind: str = "") -> None:
         if not isinstance(data, dict):
             raise CellError(f"{where} must be a table")
-        self.data, self.where = data, where
+        self.data, self.where, self.kind = data, where, kind
         self.asked: set[str] = set()
 
     def allow(self, *keys: str) -> None:
@@ -92,39 +167,34 @@ class _Reader:
         table = self.where.replace(": field '", ": [", 1) + "]"
         check_keys(self.data, sorted(self.asked), table, CellError)
 
-    def num(self, key: str, default: float | None = None, lo: float | None = None) -> float:
-        self.asked.add(key)
-        v = self.data.get(key, default)
-        if type(v) not in (int, float) or (lo is not None and v < lo):
-            bound = f" >= {lo}" if lo is not None else ""
-            hint = missing_hint(self.data, key) if v is None else ""
-            raise CellError(f"{self.where}.{key}': expected a number{bound}, got {v!r}{hint}")
-        return float(v)
+    def range(self, key: str) -> Range:
+        return RANGES[f"{self.kind}.{key}"]
 
-    def vec(self, key: str, n: int, default: list[float] | None = None, pos: bool = False) -> Any:
+    def num(self, key: str, default: float | None = None) -> float:
         self.asked.add(key)
         v = self.data.get(key, default)
-        if (
-            not isinstance(v, list)
-            or len(v) != n
-            or not all(type(x) in (int, float) for x in v)
-            or (pos and not all(x > 0 for x in v))
-        ):
-            what = "positive numbers" if pos else "numbers"
+        hint = missing_hint(self.data, key) if v is None else ""
+        return float(self.range(key).check(v, f"{self.where}.{key}'", CellError, hint))
+
+    def vec(self, key: str, n: int, default: list[float] | None = None) -> Any:
+        self.asked.add(key)
+        v = self.data.get(key, default)
+        rng = self.range(key)
+        if not isinstance(v, list) or len(v) != n or not all(rng.contains(x) for x in v):
             hint = missing_hint(self.data, key) if v is None else ""
-            raise CellError(f"{self.where}.{key}': expected a list of {n} {what}, got {v!r}{hint}")
+            raise CellError(
+                f"{self.where}.{key}': expected a list of {n} numbers {rng.phrase}, "
+                f"got {shown(v)}{hint}"
+            )
         return tuple(float(x) for x in v)
 
     def rgba(self, key: str, default: Rgba) -> Rgba:
-        v = self.vec(key, 4, list(default))
-        if not all(0.0 <= x <= 1.0 for x in v):
-            raise CellError(f"{self.where}.{key}': colour values must lie in 0..1, got {list(v)}")
-        return v
+        return self.vec(key, 4, list(default))
 
     def box(self) -> Box:
         return Box(
             self.vec("center_xyz_m", 3),
-            self.vec("size_m", 3, pos=True),
+            self.vec("size_m", 3),
             self.num("yaw_rad", 0.0),
             self.rgba("rgba", (0.5, 0.5, 0.5, 1.0)),
         )
@@ -140,10 +210,10 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
 
     def table(name: str, required: bool = True) -> _Reader:
         if name not in data and not required:
-            return _Reader({}, f"{source}: field '{name}")
+            return _Reader({}, f"{source}: field '{name}", name)
         if name not in data:
             raise CellError(f"{source}: field '{name}' is missing")
-        return _Reader(data[name], f"{source}: field '{name}")
+        return _Reader(data[name], f"{source}: field '{name}", name)
 
     kind = file_kind(data)
     if kind not in (None, "layout"):
@@ -157,10 +227,10 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
     if np.linalg.norm(direction[:2]) < 1e-9 or abs(direction[2]) > 1e-9:
         raise CellError(f"{belt.where}.direction': expected a horizontal non-zero vector")
     direction /= np.linalg.norm(direction)
-    pitch = belt.num("pitch_m", lo=0.0)
-    margin = belt.num("margin_m", 0.08, lo=0.0)
-    thickness = belt.num("thickness_m", 0.04, lo=1e-3)
-    width = belt.num("width_m", 0.12, lo=1e-3)
+    pitch = belt.num("pitch_m")
+    margin = belt.num("margin_m", 0.08)
+    thickness = belt.num("thickness_m", 0.04)
+    width = belt.num("width_m", 0.12)
     tl_pos = tuple(
         tuple(float(x) for x in np.array(tl1) + k * pitch * direction) for k in range(tls)
     )
@@ -176,12 +246,15 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
     parts = _parts(data, source, product)
     station_table = table("station")
     station = station_table.box()
-    sibling_gap = station_table.num("sibling_gap_m", SIBLING_GAP_M, lo=0.0)
+    sibling_gap = station_table.num("sibling_gap_m", SIBLING_GAP_M)
     homes = data.get("home", {})
+    joint = RANGES["home"]
     if not isinstance(homes, dict) or not all(
-        isinstance(v, list) and all(type(x) in (int, float) for x in v) for v in homes.values()
+        isinstance(v, list) and all(joint.contains(x) for x in v) for v in homes.values()
     ):
-        raise CellError(f"{source}: field 'home': expected robot-name = [joint angles in rad]")
+        raise CellError(
+            f"{source}: field 'home': expected robot-name = [joint angles {joint.phrase}]"
+        )
     layout = CellLayout(
         source=source,
         tls=tls,
@@ -192,8 +265,8 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
         belt_direction=tuple(float(x) for x in direction),
         tl_positions_m=tl_pos,
         station=station,
-        approach_height_m=motion.num("approach_height_m", 0.10, lo=0.01),
-        grasp_height_m=motion.num("grasp_height_m", 0.014, lo=0.0),
+        approach_height_m=motion.num("approach_height_m", 0.10),
+        grasp_height_m=motion.num("grasp_height_m", 0.014),
         grasp_yaw_rad=motion.num("grasp_yaw_rad", 0.0),
         approach_waypoints=_count(motion, "approach_waypoints", 1),
         parts=parts,
@@ -201,15 +274,54 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
         mount_centers_m=mount_centers(product, parts, station, sibling_gap),
         home_overrides=tuple((k, tuple(float(x) for x in v)) for k, v in homes.items()),
         obstacles=_obstacles(data, source),
-        clearance_m=motion.num("clearance_m", 0.005, lo=0.0),
-        planning_budget_s=motion.num("planning_budget_s", 5.0, lo=0.01),
+        clearance_m=motion.num("clearance_m", 0.005),
+        planning_budget_s=motion.num("planning_budget_s", 5.0),
         sibling_gap_m=sibling_gap,
         belt_mode=belt_mode,
         belt_cycle_s=belt_cycle_s,
     )
     for reader in (robot, belt, motion, station_table, table_box):
         reader.done()  # every key of every table was asked for: none is a typo
+    _check_geometry(layout, source)
     return layout
+
+
+def _check_geometry(layout: CellLayout, source: str) -> None:
+    """The layout itself, before any taught point is solved: parts on neighbouring TLs
+    apart, and no obstacle enclosing the robot base, the station or a TL.
+
+    Raises:
+        CellError: naming the field.
+    """
+    dx, dy, _ = layout.belt_direction
+    if layout.tls >= 2:
+        along = [(abs(dx) * g.size_m[0] + abs(dy) * g.size_m[1], g.number) for g in layout.parts]
+        longest, part = max(along)
+        pitch = math.dist(layout.tl_positions_m[1][:2], layout.tl_positions_m[0][:2])
+        if pitch <= longest:
+            raise CellError(
+                f"{source}: field 'belt.pitch_m': {pitch:g} m puts parts on neighbouring TLs "
+                f"into each other; expected more than the longest part along the belt "
+                f"(part {part}: {longest:g} m)"
+            )
+    base = np.asarray(layout.robot_base_pose)
+    points = [("the robot base", base[:3, 3] + 0.05 * base[:3, 2])]
+    sx, sy, _ = layout.station.center_xyz_m
+    points.append(("the station", np.array([sx, sy, layout.station.top_z_m + 0.005])))
+    for k, (x, y, z) in enumerate(layout.tl_positions_m, start=1):
+        points.append((f"TL {k}", np.array([x, y, z + 0.005])))
+    for i, ob in enumerate(layout.obstacles):
+        pose = ob.pose
+        half = np.asarray(ob.size_m) / 2
+        for what, point in points:
+            local = pose[:3, :3].T @ (point - pose[:3, 3])
+            if np.all(np.abs(local) < half):
+                at = ", ".join(f"{v:.3g}" for v in point)
+                raise CellError(
+                    f"{source}: field 'obstacles[{i}]': obstacle {ob.name!r} encloses {what} "
+                    f"(at {at}); expected obstacles clear of the robot base, the station "
+                    "and the TLs"
+                )
 
 
 def _obstacles(data: dict[str, Any], source: str) -> tuple[Obstacle, ...]:
@@ -218,14 +330,17 @@ def _obstacles(data: dict[str, Any], source: str) -> tuple[Obstacle, ...]:
     raw = data.get("obstacles", [])
     if not isinstance(raw, list):
         raise CellError(f"{source}: field 'obstacles' must be a list of [[obstacles]] tables")
+    if len(raw) > MAX_OBSTACLES:
+        raise CellError(
+            f"{source}: field 'obstacles': expected at most {MAX_OBSTACLES} obstacles, "
+            f"got {len(raw)}"
+        )
     out: list[Obstacle] = []
     names: set[str] = set()
     for i, entry in enumerate(raw):
-        r = _Reader(entry, f"{source}: field 'obstacles[{i}]")
+        r = _Reader(entry, f"{source}: field 'obstacles[{i}]", "obstacles")
         r.allow("name")
-        name = entry.get("name", f"obstacle {i + 1}")
-        if not isinstance(name, str) or not name.strip():
-            raise CellError(f"{r.where}.name': expected a non-empty string, got {name!r}")
+        name = check_name(entry.get("name", f"obstacle {i + 1}"), f"{r.where}.name'", CellError)
         if name in names:
             raise CellError(f"{r.where}.name': duplicate obstacle name {name!r}")
         names.add(name)
@@ -233,7 +348,7 @@ def _obstacles(data: dict[str, Any], source: str) -> tuple[Obstacle, ...]:
             Obstacle(
                 name,
                 r.vec("center_xyz_m", 3),
-                r.vec("size_m", 3, pos=True),
+                r.vec("size_m", 3),
                 r.vec("rpy_rad", 3, [0.0, 0.0, 0.0]),
                 r.rgba("rgba", (0.80, 0.25, 0.25, 1.0)),
             )
@@ -248,20 +363,13 @@ def _belt_clock(belt: _Reader) -> tuple[str, float]:
     mode = belt.data.get("mode", "indexed")
     if mode not in BELT_MODES:
         raise CellError(f"{belt.where}.mode': expected one of {list(BELT_MODES)}, got {mode!r}")
-    cycle = belt.num("cycle_s", 1.0)
-    if not math.isfinite(cycle) or cycle <= 0:
-        raise CellError(
-            f"{belt.where}.cycle_s': expected a positive number of seconds, got {cycle!r}"
-        )
-    return mode, cycle
+    return mode, belt.num("cycle_s", 1.0)
 
 
 def _count(reader: _Reader, key: str, default: int) -> int:
     reader.asked.add(key)
     v = reader.data.get(key, default)
-    if type(v) is not int or not 0 <= v <= 10:
-        raise CellError(f"{reader.where}.{key}': expected an integer 0..10, got {v!r}")
-    return v
+    return int(reader.range(key).check(v, f"{reader.where}.{key}'", CellError))
 
 
 def _check_product(data: dict[str, Any], source: str, product: Product) -> None:
@@ -269,13 +377,12 @@ def _check_product(data: dict[str, Any], source: str, product: Product) -> None:
     stack would not fit. ``[cell] product = "name"`` pins the product's name;
     ``product_file = "product.toml"`` (relative to the layout) pins its whole
     definition: parts and rules."""
-    cell = _Reader(data.get("cell", {}), f"{source}: field 'cell")
+    cell = _Reader(data.get("cell", {}), f"{source}: field 'cell", "cell")
     cell.allow("product", "product_file")
     cell.done()
     name = cell.data.get("product")
     if name is not None:
-        if not isinstance(name, str):
-            raise CellError(f"{source}: field 'cell.product': expected a product name")
+        check_name(name, f"{source}: field 'cell.product'", CellError)
         if name != product.name:
             raise CellError(
                 f"{source}: field 'cell.product': this layout is for product {name!r}, "
@@ -303,27 +410,27 @@ def _check_product(data: dict[str, Any], source: str, product: Product) -> None:
 
 
 def _parts(data: dict[str, Any], source: str, product: Product) -> tuple[PartGeometry, ...]:
-    defaults = _Reader(data.get("part_defaults", {}), f"{source}: field 'part_defaults")
-    size = defaults.vec("size_m", 3, [0.04, 0.04, 0.02], pos=True)
+    defaults = _Reader(data.get("part_defaults", {}), f"{source}: field 'part_defaults",
+                       "part_defaults")  # fmt: skip
+    size = defaults.vec("size_m", 3, [0.04, 0.04, 0.02])
     defaults.done()
     raw = data.get("parts", [])
     if not isinstance(raw, list):
         raise CellError(f"{source}: field 'parts' must be a list of [[parts]] tables")
     given: dict[int, PartGeometry] = {}
     for i, entry in enumerate(raw):
-        r = _Reader(entry, f"{source}: field 'parts[{i}]")
+        r = _Reader(entry, f"{source}: field 'parts[{i}]", "parts")
         r.allow("number", "grasp_height_m")
         num = entry.get("number")
-        if type(num) is not int or num < 1:
-            raise CellError(f"{r.where}.number': expected a part number >= 1, got {num!r}")
+        r.range("number").check(num, f"{r.where}.number'", CellError)
         if num in given:
             raise CellError(f"{r.where}.number': duplicate part {num}")
         grasp = entry.get("grasp_height_m")
         geo = PartGeometry(
             num,
-            r.vec("size_m", 3, list(size), pos=True),
+            r.vec("size_m", 3, list(size)),
             r.rgba("rgba", _PALETTE[(num - 1) % len(_PALETTE)]),
-            None if grasp is None else r.num("grasp_height_m", lo=0.0),
+            None if grasp is None else r.num("grasp_height_m"),
         )
         if geo.grasp_height_m is not None and geo.grasp_height_m > geo.size_m[2]:
             raise CellError(

@@ -144,6 +144,30 @@ def load_robot(name_or_path: str | Path) -> RobotModel:
     return _parse_robot(data, path)
 
 
+def referenced_files(name_or_path: str | Path | None) -> tuple[tuple[str, Path], ...]:
+    """The files a robot TOML names (``robot.urdf``, ``robot.srdf``), as ``(label,
+    path)``: inputs of a command that reads the robot, which no output may replace.
+    Empty for a built-in robot and for an unreadable or malformed file (loading it
+    reports that)."""
+    if name_or_path is None or str(name_or_path) in BUILTIN_ROBOTS:
+        return ()
+    path = Path(name_or_path)
+    try:
+        rob = load_toml(path, CellError, "robot file").get("robot")
+        if not isinstance(rob, dict):
+            return ()
+        out = []
+        if isinstance(rob.get("urdf"), str) and rob["urdf"]:
+            out.append((f"robot.urdf of {path}", _find_urdf(rob["urdf"], path)))
+        ref = rob.get("srdf")
+        if isinstance(ref, str) and ref:
+            srdf = Path(ref) if Path(ref).is_absolute() else urdf_files.robots_dir() / ref
+            out.append((f"robot.srdf of {path}", srdf if srdf.is_file() else path.parent / ref))
+    except (CellError, OSError):
+        return ()
+    return tuple(out)
+
+
 class _Fields:
     """Typed access to one TOML table with errors naming file and field."""
 

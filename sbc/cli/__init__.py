@@ -97,13 +97,21 @@ def build_parser(
     return parser, mods
 
 
+def one_line(text: str) -> str:
+    """``text`` with its line breaks and control characters escaped (``\\n``), so a
+    value or a message is always one line and never forges another."""
+    if text.isprintable():
+        return text
+    return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in text)
+
+
 def format_value(value: Any) -> str:
     """How one result value is printed in ``key: value`` form."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, float):
         return f"{value:.6g}" if math.isfinite(value) else "n/a"
-    return str(value)
+    return one_line(str(value))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -115,7 +123,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SBCError as exc:
         if args.debug:
             raise
-        sys.stderr.write(f"sbc {args.command}: error: {exc}\n")
+        sys.stderr.write(f"sbc {args.command}: error: {one_line(str(exc))}\n")
         return 2
     except KeyboardInterrupt:
         sys.stderr.write(f"sbc {args.command}: interrupted\n")

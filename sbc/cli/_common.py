@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterable
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from sbc.kernel.errors import ConfigError
 from sbc.kernel.feed import check_seed
+from sbc.kernel.ranges import Range
 
 if TYPE_CHECKING:
     from sbc.kernel.timing import CellTiming
@@ -52,6 +55,29 @@ def timing_from_args(args: argparse.Namespace, product: Product, tls: int) -> Ce
     )  # fmt: skip
 
 
+def with_references(
+    inputs: Iterable[tuple[str, str | Path | None]],
+) -> list[tuple[str, str | Path | None]]:
+    """A command's input files and the files named inside them, which no output may
+    replace either: a ``--line`` file's trace, a ``--layout``'s ``cell.product_file``,
+    a robot TOML's URDF and SRDF (``--robot``)."""
+    out: list[tuple[str, str | Path | None]] = []
+    for label, path in inputs:
+        out.append((label, path))
+        if path is None:
+            continue
+        if label == "--line":
+            from line_models.config import referenced_files
+        elif label == "--layout":
+            from process_models.layout import referenced_files
+        elif label == "--robot":
+            from process_models.robot import referenced_files
+        else:
+            continue
+        out.extend(referenced_files(path))
+    return out
+
+
 def product_and_tls(args: argparse.Namespace) -> tuple[Product, int]:
     """The product and c the arguments ask for (:func:`sbc.api.product_and_tls`)."""
     from sbc.api import product_and_tls as from_api
@@ -61,7 +87,22 @@ def product_and_tls(args: argparse.Namespace) -> tuple[Product, int]:
 
 #: Largest counts the commands accept (far beyond use, well inside 64-bit arithmetic).
 MAX_EPISODES = 10**12
+#: Most belt cycles of one run or one episode (sbc run, sbc learn --max-cycles).
 MAX_RUN_CYCLES = 10**7
+#: Longest simulated horizon of sbc simulate (a year).
+MAX_HOURS = 24 * 366
+
+#: The numbers of the command line (seeds: integers 0..2^63-1, ``sbc.kernel.feed``;
+#: recording flags: ``interfaces.recording``).
+RANGES: dict[str, Range] = {
+    "--episodes": Range(1, MAX_EPISODES, integer=True),
+    "--steps": Range(1, MAX_EPISODES, integer=True),
+    "--checkpoint-every": Range(1, MAX_EPISODES, integer=True),
+    "--max-cycles": Range(1, MAX_RUN_CYCLES, integer=True),  # run, learn
+    "evaluate --max-cycles": Range(1, MAX_EPISODES, integer=True),
+    "evaluate --episodes": Range(1, MAX_EPISODES, integer=True),
+    "simulate --hours": Range(0, MAX_HOURS, "h", open_low=True),
+}
 
 
 class CommandResult(dict):
@@ -70,6 +111,16 @@ class CommandResult(dict):
     def __init__(self, values: dict[str, Any], exit_code: int = 0) -> None:
         super().__init__(values)
         self.exit_code = exit_code
+
+
+def in_range(flag: str, value: Any, key: str | None = None) -> Any:
+    """Check a number of the command line against :data:`RANGES` (``key``: its entry,
+    default ``flag``).
+
+    Raises:
+        ConfigError: naming the flag, the value and the range.
+    """
+    return RANGES[key or flag].check(value, flag, ConfigError)
 
 
 def bounded(name: str, value: Any, high: int, low: int = 1) -> int:

@@ -6,7 +6,7 @@ import argparse
 from typing import Any
 
 from sbc.api import evaluate_on, evaluation_timing
-from sbc.cli._common import add_time_args, announce_compilation, non_negative, positive
+from sbc.cli._common import add_time_args, announce_compilation, in_range, non_negative
 from sbc.kernel.errors import ConfigError
 
 HELP = "evaluate a control model: success probability, mean cycles (or seconds) and gap (exact)"
@@ -28,7 +28,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def execute(args: argparse.Namespace) -> dict[str, Any]:
     if not args.sampled and (args.episodes is not None or args.seed is not None):
         raise ConfigError("--episodes, --seed: only with --sampled (exact evaluation needs none)")
-    max_cycles = positive("--max-cycles", 1000 if args.max_cycles is None else args.max_cycles)
+    max_cycles = in_range(
+        "--max-cycles",
+        1000 if args.max_cycles is None else args.max_cycles,
+        "evaluate --max-cycles",
+    )
     from control_models import load_control_model
 
     cm = load_control_model(args.file)
@@ -49,7 +53,9 @@ def _sampled(args: argparse.Namespace, cm: Any, max_cycles: int) -> dict[str, An
 
     announce_compilation("sampled")
     optimum = optimum_if_feasible(cm.product, cm.tls)
-    episodes = positive("--episodes", 10_000 if args.episodes is None else args.episodes)
+    episodes = in_range(
+        "--episodes", 10_000 if args.episodes is None else args.episodes, "evaluate --episodes"
+    )
     seed = non_negative("--seed", 2024 if args.seed is None else args.seed)
     ev = evaluate_strategy(cm.product, cm.tls, cm.strategy, episodes, seed, max_cycles)
     low, high = ev.success_ci95

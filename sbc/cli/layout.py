@@ -18,7 +18,7 @@ import argparse
 import sys
 from typing import Any
 
-from sbc.cli._common import CommandResult, add_product_args, product_and_tls
+from sbc.cli._common import CommandResult, add_product_args, product_and_tls, with_references
 
 HELP = "write a layout for a product (init) or check a layout's taught points (check)"
 
@@ -52,7 +52,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     if args.layout_command == "init":
         from process_models.layout_init import design_layout, design_summary, layout_toml
 
-        outs = Outputs([("--product", args.product), ("--robot", robot_file)])
+        outs = Outputs(with_references([("--product", args.product), ("--robot", robot_file)]))
         out = outs.add("--out", args.out)
         product, tls = product_and_tls(args)
         design = design_layout(product, tls, load_robot(args.robot))

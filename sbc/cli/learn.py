@@ -16,11 +16,12 @@ from sbc.cli._common import (
     add_product_args,
     add_time_args,
     announce_compilation,
+    in_range,
     non_negative,
-    positive,
     product_and_tls,
     progress_bar,
     timing_from_args,
+    with_references,
 )
 from sbc.kernel.atomic import Outputs, check_writable, same_file
 from sbc.kernel.errors import CheckpointError, ConfigError, OutputError
@@ -109,9 +110,9 @@ def config_from_args(args: argparse.Namespace, default_preset: str = "sbc") -> L
     unless ``--preset`` says otherwise (then they are refused).
     """
 
-    for flag in ("episodes", "steps"):
+    for flag in ("episodes", "steps", "max_cycles"):
         if getattr(args, flag, None) is not None:
-            positive(f"--{flag}", getattr(args, flag))
+            in_range("--" + flag.replace("_", "-"), getattr(args, flag))
     seed = 1 if args.seed is None else non_negative("--seed", args.seed)
     management = {"paper": "index"}.get(args.management, args.management)
     paper_flags = [
@@ -178,8 +179,8 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     if args.line is not None:
         raise ConfigError("--line: only with --on line")
     robot_file = args.robot if args.robot and args.robot.endswith(".toml") else None
-    outs = Outputs([("--product", args.product), ("--resume", args.resume),
-                    ("--layout", args.layout), ("--robot", robot_file)])  # fmt: skip
+    outs = Outputs(with_references([("--product", args.product), ("--resume", args.resume),
+                                    ("--layout", args.layout), ("--robot", robot_file)]))  # fmt: skip
     out = outs.add("--out", args.out)
     curve_path = outs.add("--curve", args.curve or out.with_suffix(".png"))
     default_ckpt = out.with_suffix(".ckpt.npz")
@@ -199,7 +200,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         learner = Learner.create(product, tls, config, timing_from_args(args, product, tls))
     every = args.checkpoint_every
     if every is not None:
-        positive("--checkpoint-every", every)
+        in_range("--checkpoint-every", every)
     else:
         every = max(1, learner.budget // 10)
     made_default = not ckpt.exists() and ckpt == default_ckpt and not args.checkpoint

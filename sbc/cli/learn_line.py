@@ -5,7 +5,13 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from sbc.cli._common import product_and_tls, progress_bar, timed_figures, timed_record
+from sbc.cli._common import (
+    product_and_tls,
+    progress_bar,
+    timed_figures,
+    timed_record,
+    with_references,
+)
 from sbc.kernel.atomic import Outputs
 from sbc.kernel.errors import ConfigError
 
@@ -26,6 +32,8 @@ def check_line_args(args: argparse.Namespace) -> None:
     for flag in ("resume", "checkpoint", "checkpoint_every"):
         if getattr(args, flag) is not None:
             raise ConfigError(f"--{flag.replace('_', '-')}: not with --on line (no checkpoints)")
+    if args.curve is not None:
+        raise ConfigError("--curve: not with --on line (a run on the line draws no learning curve)")
 
 
 def learn_on_line(args: argparse.Namespace, config_from_args: Any) -> dict[str, Any]:
@@ -33,8 +41,8 @@ def learn_on_line(args: argparse.Namespace, config_from_args: Any) -> dict[str, 
     control model; its recorded figures are the time-aware model's (exact)."""
     check_line_args(args)
     robot_file = args.robot if args.robot and args.robot.endswith(".toml") else None
-    outs = Outputs([("--product", args.product), ("--layout", args.layout),
-                    ("--robot", robot_file), ("--line", args.line)])  # fmt: skip
+    outs = Outputs(with_references([("--product", args.product), ("--layout", args.layout),
+                                    ("--robot", robot_file), ("--line", args.line)]))  # fmt: skip
     out = outs.add("--out", args.out)
     product, tls = product_and_tls(args)
     args.objective = "time"

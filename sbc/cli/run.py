@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 from typing import Any
 
-from sbc.cli._common import MAX_RUN_CYCLES, CommandResult, bounded
+from sbc.cli._common import CommandResult, in_range, with_references
 from sbc.cli._view import add_view_arguments, check_view_arguments
 from sbc.kernel.atomic import Outputs
 from sbc.kernel.errors import ConfigError
@@ -105,14 +106,16 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     # Every option is checked before anything is built, connected or reset.
     check_seed(args.seed, "--seed")
     max_cycles = DEFAULT_MAX_CYCLES if args.max_cycles is None else args.max_cycles
-    bounded("--max-cycles", max_cycles, MAX_RUN_CYCLES)
+    in_range("--max-cycles", max_cycles)
     if args.gui and args.interface != "pybullet":
         raise ConfigError("--gui: only the pybullet interface has a GUI")
     check_view_arguments(args)
     robot_file = args.robot if args.robot.endswith(".toml") else None
     outs = Outputs(
-        [("FILE", args.file), ("--layout", args.layout), ("--robot", robot_file),
-         ("--password-file", getattr(args, "password_file", None))]
+        with_references([("FILE", args.file), ("--layout", args.layout), ("--robot", robot_file),
+                         ("--password-file", getattr(args, "password_file", None)),
+                         ("--server-cert", getattr(args, "server_cert", None))])
+        + _certificate_files(args)
     )  # fmt: skip
     log_to_stdout = args.log == "-"
     if args.log and not log_to_stdout:
@@ -257,6 +260,23 @@ def _opcua_options(args: argparse.Namespace) -> dict[str, Any]:
         names = ", ".join(flags[key][0] for key in given)
         raise ConfigError(f"{names}: only for --interface opcua")
     return given
+
+
+def _certificate_files(args: argparse.Namespace) -> list[tuple[str, Path]]:
+    """The certificates of ``--trust-dir`` and ``--cert-dir`` (this client's, made there
+    on first use): inputs no output may replace."""
+    out: list[tuple[str, Path]] = []
+    trust = getattr(args, "trust_dir", None)
+    if trust is not None and Path(trust).is_dir():
+        with contextlib.suppress(OSError):
+            out += [(f"a certificate of --trust-dir {trust}", p) for p in Path(trust).iterdir()
+                    if p.is_file()]  # fmt: skip
+    own = getattr(args, "cert_dir", None)
+    if own is not None:
+        from interfaces.opcua.security import CERT_FILES
+
+        out += [(f"--cert-dir {own}", Path(own) / name) for name in CERT_FILES["client"]]
+    return out
 
 
 def _load_control_model(path: str) -> Any:

@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 from typing import Any
 
-from sbc.cli._common import add_product_args, non_negative, product_and_tls
+from sbc.cli._common import (
+    add_product_args,
+    in_range,
+    non_negative,
+    product_and_tls,
+    with_references,
+)
 from sbc.kernel.atomic import Outputs
 from sbc.kernel.errors import ConfigError
 
@@ -15,8 +20,6 @@ HELP = "run control models (or built-in strategies) in a discrete-event model of
 
 #: Strategies that need no file.
 BUILTIN = ("greedy", "cycle-optimal", "time-optimal")
-#: Longest simulated horizon (a year).
-MAX_HOURS = 24 * 366
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -55,19 +58,19 @@ def _labels(args: argparse.Namespace) -> list[str]:
 def execute(args: argparse.Namespace) -> dict[str, Any]:
     if not args.files and not args.strategy:
         raise ConfigError("nothing to simulate: give control-model files or --strategy NAME")
-    hours = args.hours
-    if not (isinstance(hours, float) and math.isfinite(hours) and 0 < hours <= MAX_HOURS):
-        raise ConfigError(f"--hours: expected 0 < hours <= {MAX_HOURS}, got {hours}")
+    hours = float(in_range("--hours", args.hours, "simulate --hours"))
     seed = 1 if args.seed is None else non_negative("--seed", args.seed)
     robot_file = args.robot if args.robot and args.robot.endswith(".toml") else None
     outs = Outputs(
-        [
-            *((f"CM {f}", f) for f in args.files),
-            ("--line", args.line),
-            ("--layout", args.layout),
-            ("--robot", robot_file),
-            ("--product", args.product),
-        ]  # fmt: skip
+        with_references(
+            [
+                *((f"CM {f}", f) for f in args.files),
+                ("--line", args.line),
+                ("--layout", args.layout),
+                ("--robot", robot_file),
+                ("--product", args.product),
+            ]
+        )
     )
     plot = None if args.plot == "none" else outs.add("--plot", args.plot or "line.png")
     labels = _labels(args)

@@ -2,11 +2,12 @@
 
 - Atomic: a file is written to a temporary sibling, flushed, synced and renamed over its
   name, so a crash or Ctrl-C leaves either the old file or the new one.
-- Refused targets: a folder, a character or block device, a FIFO or socket; a symlink
-  is written through (its target is replaced, the link stays).
+- Refused targets: a folder, a character or block device, a FIFO or socket, a symlink
+  loop; a symlink is written through (its target is replaced, the link stays).
 - :class:`Outputs`: the files of one command, declared before any work. An output that
   is one of the command's inputs, or another of its outputs, is refused (resolved
-  paths compared, like Git refusing to clobber); all outputs are staged to temporary
+  paths compared, like Git refusing to clobber; :meth:`Outputs.add_inputs` adds the
+  files named inside an input, such as a line file's trace); all outputs are staged to temporary
   files first and renamed only when every one has been written, so a command writes all
   of its outputs or none of them (a full disk leaves no half set behind).
 
@@ -26,6 +27,20 @@ from typing import IO
 from sbc.kernel.errors import OutputError
 
 
+def _resolved(path: Path) -> Path:
+    """``path`` with every symlink followed.
+
+    Raises:
+        OutputError: for a symlink loop (or a chain too long to follow).
+    """
+    try:
+        return path.resolve(strict=False)
+    except (RuntimeError, OSError):  # Python < 3.13: RuntimeError("Symlink loop ...")
+        raise OutputError(
+            f"{path}: is a symlink loop (or too many levels of symlinks); give a file name"
+        ) from None
+
+
 def _target(path: str | Path) -> Path:
     """The file that writing ``path`` replaces (a symlink's target), checked."""
     raw = Path(path)
@@ -35,7 +50,7 @@ def _target(path: str | Path) -> Path:
     if absolute.parts[1:2] in (("dev",), ("proc",)) and absolute.parts[1:3] != ("dev", "shm"):
         # /dev/stdout, /dev/full, /proc/self/fd/1: streams and devices, never files
         raise OutputError(f"{raw}: is a stream or device, not a regular file; give a file name")
-    target = raw.resolve() if raw.is_symlink() else raw
+    target = _resolved(raw) if raw.is_symlink() else raw
     try:
         st = os.stat(target)
     except FileNotFoundError:
@@ -85,11 +100,20 @@ def _finish(fh: IO, tmp: str, label: Path) -> None:
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
     except OSError as exc:
+        _close_quietly(fh)
         raise OutputError(f"{label}: cannot write ({exc.strerror})") from None
 
 
+def _close_quietly(fh: IO) -> None:
+    """Close a staged file that failed: flushing its buffer fails again on a full disk,
+    and the file is removed anyway."""
+    with contextlib.suppress(OSError):
+        fh.close()
+
+
 def _write_error(label: Path, exc: OSError) -> OutputError:
-    return OutputError(f"{label}: cannot write ({exc.strerror or exc})")
+    reason = exc.strerror or " ".join(str(exc).split())[:200] or type(exc).__name__
+    return OutputError(f"{label}: cannot write ({reason})")
 
 
 @contextlib.contextmanager
@@ -114,7 +138,7 @@ def atomic_open(path: str | Path, mode: str = "w") -> Iterator[IO]:
         except OSError as exc:
             raise _write_error(label, exc) from None
     except BaseException:
-        fh.close()
+        _close_quietly(fh)
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
@@ -148,9 +172,20 @@ def make_folder(label: str, path: str | Path) -> Path:
     return out
 
 
+def _real(path: str | Path) -> str:
+    """The path with symlinks followed as far as they go (a loop stays as it is)."""
+    return os.path.realpath(os.path.abspath(path))
+
+
 def same_file(a: str | Path, b: str | Path) -> bool:
-    """Whether two paths name the same file (resolved; the file need not exist)."""
-    return Path(a).resolve() == Path(b).resolve()
+    """Whether two paths name the same file (resolved, or the same inode; the file need
+    not exist; a symlink loop is only the same as itself)."""
+    if _real(a) == _real(b):
+        return True
+    try:
+        return os.path.samefile(a, b)  # hard links, bind mounts
+    except (OSError, ValueError):
+        return False
 
 
 class Outputs:
@@ -172,14 +207,35 @@ class Outputs:
     """
 
     def __init__(self, inputs: Iterable[tuple[str, str | Path | None]] = ()) -> None:
-        self._inputs = [(label, Path(p)) for label, p in inputs if p is not None]
+        self._inputs: list[tuple[str, Path]] = []
         self._outputs: list[tuple[str, Path]] = []
+        self.add_inputs(inputs)
+
+    def add_inputs(self, inputs: Iterable[tuple[str, str | Path | None]]) -> None:
+        """Declare more inputs (None entries are skipped): files named inside an input
+        (a line file's trace, a layout's product file) or found once it is read.
+
+        Raises:
+            OutputError: if one of them is an output declared already.
+        """
+        for label, path in inputs:
+            if path is None:
+                continue
+            p = Path(path)
+            for out_label, out in self._outputs:
+                if same_file(p, out):
+                    raise OutputError(
+                        f"{out_label} {out}: is also the input {label} {p}; "
+                        "give it another name (nothing was written)"
+                    )
+            self._inputs.append((label, p))
 
     def add(self, label: str, path: str | Path) -> Path:
         """Declare an output; returns its path.
 
         Raises:
-            OutputError: if it is an input, another output, or cannot be written.
+            OutputError: if it is an input, another output, a symlink loop, or cannot
+                be written.
         """
         p = Path(path)
         for other_label, other in (*self._inputs, *self._outputs):
@@ -220,10 +276,10 @@ class Stage:
         try:
             writer(fh)
         except OSError as exc:
-            fh.close()
+            _close_quietly(fh)
             raise _write_error(label, exc) from None
         except BaseException:
-            fh.close()
+            _close_quietly(fh)
             raise
         _finish(fh, tmp, label)
 

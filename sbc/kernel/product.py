@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from sbc.kernel.errors import CellError, ProductError
+from sbc.kernel.ranges import Range, check_name
 from sbc.kernel.textfile import check_keys, file_kind, parse_toml, read_text
 
 #: Upper bounds that keep state keys inside one 64-bit integer (n bits + c * 5 bits).
@@ -38,6 +39,13 @@ MAX_TLS = 8
 MAX_NAME = 200
 MAX_DESCRIPTION = 2000
 MAX_RULES = 1000
+
+#: The numbers of a product file (names: one line of 1..MAX_NAME printable characters;
+#: at most MAX_RULES rules).
+RANGES = {
+    "parts.number": Range(1, MAX_PARTS, integer=True),
+    "cell.tls": Range(1, MAX_TLS, integer=True),
+}
 
 _RULE_AFTER = re.compile(r"^\s*(\d{1,3})\s+after\s+(\d{1,3}|all)\s*$")
 _RULE_FIRST = re.compile(r"^\s*(\d{1,3})\s+first\s*$")
@@ -249,9 +257,9 @@ def _build(meta: dict[str, Any], parts_raw: Any, source: str) -> Product:
         if num in seen:
             raise ProductError(f"{where}.number': duplicate part number {num}")
         seen.add(num)
-        name = entry.get("name", f"part {num}")
-        if not isinstance(name, str) or len(name) > MAX_NAME:
-            raise ProductError(f"{where}.name': expected a string of at most {MAX_NAME} characters")
+        name = check_name(
+            entry.get("name", f"part {num}"), f"{where}.name'", ProductError, MAX_NAME
+        )
         parts.append(Part(num, name))
     n = len(parts)
     if n > MAX_PARTS:
@@ -278,11 +286,8 @@ def _build(meta: dict[str, Any], parts_raw: Any, source: str) -> Product:
         raise ProductError(
             f"{source}: field 'product.rules' is cyclic ({path}); no assembly order exists"
         )
-    name = meta.get("name", "product")
-    if not isinstance(name, str) or not 0 < len(name) <= MAX_NAME:
-        raise ProductError(
-            f"{source}: field 'product.name': expected a string of 1..{MAX_NAME} characters"
-        )
+    name = check_name(meta.get("name", "product"), f"{source}: field 'product.name'",
+                      ProductError, MAX_NAME)  # fmt: skip
     desc = meta.get("description", "")
     if not isinstance(desc, str) or len(desc) > MAX_DESCRIPTION:
         raise ProductError(
@@ -363,7 +368,7 @@ def load_product(path: str | Path | None = None) -> tuple[Product, Cell | None]:
     else:
         source = str(path)
         text = read_text(path, ProductError, "product file")
-    data = parse_toml(text, source, ProductError)
+    data = parse_toml(text, source, ProductError, RANGES)
     return parse_product(data, source)
 
 

@@ -13,13 +13,15 @@ import difflib
 import json
 import math
 import os
+import re
 import stat
 import sys
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
 from sbc.kernel.errors import InputError
+from sbc.kernel.ranges import Range
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -69,19 +71,69 @@ def read_text(
         raise error(f"{p}: cannot read {what} (not UTF-8 text)") from None
 
 
-def parse_toml(text: str, source: str, error: type[InputError]) -> dict[str, Any]:
-    """Parse TOML text, reporting syntax errors as one line naming ``source``."""
+def parse_toml(
+    text: str, source: str, error: type[InputError], ranges: Mapping[str, Range] | None = None
+) -> dict[str, Any]:
+    """Parse TOML text, reporting syntax errors as one line naming ``source``.
+
+    An integer with more digits than Python converts (4300) is one line naming the line,
+    the key and, if ``ranges`` (dotted keys, ``parts.size_m`` for ``[[parts]]``) holds
+    the key, its range.
+    """
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{source}: TOML syntax error: {' '.join(str(exc).split())}") from None
     except RecursionError:
         raise error(f"{source}: TOML nested too deeply") from None
+    except ValueError:  # int() of a number beyond the int-conversion limit
+        raise error(_huge_integer(text, source, ranges or {})) from None
 
 
-def load_toml(path: str | Path, error: type[InputError], what: str) -> dict[str, Any]:
+_HEADER = re.compile(r"^\s*(\[\[?)\s*([^\]]+?)\s*\]\]?")
+_KEY = re.compile(r"^\s*([A-Za-z0-9_.\"' -]+?)\s*=")
+_DIGITS = re.compile(r"[0-9][0-9_]*")
+
+
+def _huge_integer(text: str, source: str, ranges: Mapping[str, Range]) -> str:
+    """The one-line message for an integer too long to convert: where it is and what the
+    key accepts."""
+    limit = sys.get_int_max_str_digits() if hasattr(sys, "get_int_max_str_digits") else 4300
+    table, lookup, key, counts = "", "", "", {}
+    for number, line in enumerate(text.splitlines(), start=1):
+        head = _HEADER.match(line)
+        if head:
+            name = head.group(2).replace('"', "").replace("'", "").strip()
+            table = lookup = name
+            if head.group(1) == "[[":
+                counts[name] = counts.get(name, -1) + 1
+                table = f"{name}[{counts[name]}]"
+            continue
+        found = _KEY.match(line)
+        if found:
+            key = found.group(1).strip().strip("\"'")
+        for run in _DIGITS.findall(line):
+            digits = len(run.replace("_", ""))
+            if digits > limit:
+                field = f"{table}.{key}" if table else key
+                known = ranges.get(f"{lookup}.{key}" if lookup else key)
+                expected = (
+                    f"expected {known.kind} {known.phrase}"
+                    if known is not None
+                    else "expected a number in the range this field documents"
+                )
+                return (
+                    f"{source}:{number}: field '{field}': {expected}, got an integer of "
+                    f"{digits} digits"
+                )
+    return f"{source}: a number is too large to read (integers have at most {limit} digits)"
+
+
+def load_toml(
+    path: str | Path, error: type[InputError], what: str, ranges: Mapping[str, Range] | None = None
+) -> dict[str, Any]:
     """Read and parse a TOML file (see :func:`read_text`, :func:`parse_toml`)."""
-    return parse_toml(read_text(path, error, what), str(path), error)
+    return parse_toml(read_text(path, error, what), str(path), error, ranges)
 
 
 def _no_constant(name: str) -> Any:

@@ -35,6 +35,7 @@ from typing import Protocol
 import numpy as np
 
 from sbc.kernel.errors import CellError
+from sbc.kernel.ranges import Range
 
 #: How a belt can move (see the module doc).
 BELT_MODES = ("indexed", "continuous")
@@ -42,6 +43,10 @@ BELT_MODES = ("indexed", "continuous")
 #: Tolerance [s] when counting belt cycles: a task that ends within a microsecond of a
 #: tick is counted as ending at it (planned durations carry rounding noise).
 TICK_TOL_S = 1e-6
+
+#: Seconds one belt cycle may take (``belt.cycle_s``): at least a millisecond, so the
+#: work of a simulated hour is bounded (at most 3.6 million belt cycles), at most an hour.
+CYCLE_S = Range(0.001, 3600.0, "s")
 
 #: Most belt cycles one step may take (a task far longer than the belt cycle is a
 #: layout mistake; it would also make every part pass by).
@@ -69,9 +74,7 @@ class BeltClock:
     def __post_init__(self) -> None:
         if self.mode not in BELT_MODES:
             raise CellError(f"belt.mode: expected one of {BELT_MODES}, got {self.mode!r}")
-        c = self.cycle_s
-        if isinstance(c, bool) or not isinstance(c, int | float) or not math.isfinite(c) or c <= 0:
-            raise CellError(f"belt.cycle_s: expected a positive number of seconds, got {c!r}")
+        CYCLE_S.check(self.cycle_s, "belt.cycle_s", CellError)
 
     def to_dict(self) -> dict[str, object]:
         return {"mode": self.mode, "cycle_s": float(self.cycle_s)}
