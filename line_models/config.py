@@ -324,8 +324,8 @@ def load_trace(path: str | Path, n_parts: int) -> tuple[tuple[float, int], ...]:
         times.check(t, f"{path}:{i}: field 'time_s'", LineError)
         if t < last:
             raise LineError(
-                f"{path}:{i}: field 'time_s': time {cells[0]} is before the previous "
-                f"({last:g}); expected times in non-decreasing order"
+                f"{path}:{i}: time {cells[0]} is before the previous ({last:g}); expected "
+                "field 'time_s' in non-decreasing order"
             )
         if not 1 <= part <= n_parts:
             raise LineError(f"{path}:{i}: part {part} is not a part 1..{n_parts}")

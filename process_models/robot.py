@@ -9,6 +9,7 @@ from the URDF unless the configuration overrides them. See ``data/robots/README.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -25,10 +26,32 @@ from process_models.kinematics import (
     tcp_pose,
 )
 from sbc.kernel.errors import CellError
+from sbc.kernel.ranges import Range, check_name, shown
 from sbc.kernel.textfile import check_keys, file_kind, load_toml, missing_hint
 
 #: Robots shipped in ``process_models/data/robots``.
 BUILTIN_ROBOTS = ("panda", "ur5")
+
+_POSITION = Range(-10.0, 10.0, "m")
+_ANGLE = Range(-2 * math.pi, 2 * math.pi, "rad")
+#: The range of every number of a robot file (every list element; the URDF's limits,
+#: used where the file has none, are checked the same way). Besides: lower limits below
+#: upper limits, ``home_rad`` within them; ``robot.name`` one line of printable characters.
+RANGES: dict[str, Range] = {
+    "robot.base_xyz_m": _POSITION,
+    "robot.base_rpy_rad": _ANGLE,
+    "robot.tcp_offset_xyz_m": _POSITION,
+    "robot.tcp_offset_rpy_rad": _ANGLE,
+    "robot.home_rad": Range(-100.0, 100.0, "rad"),
+    "limits.lower_rad": Range(-100.0, 100.0, "rad"),
+    "limits.upper_rad": Range(-100.0, 100.0, "rad"),
+    "limits.max_velocity_rad_s": Range(0.0, 100.0, "rad/s", open_low=True),
+    "limits.max_acceleration_rad_s2": Range(0.0, 1e4, "rad/s^2", open_low=True),
+    "limits.max_jerk_rad_s3": Range(0.0, 1e7, "rad/s^3", open_low=True),
+    "gripper.open": Range(-1.0, 1.0, "m or rad"),
+    "gripper.closed": Range(-1.0, 1.0, "m or rad"),
+    "gripper.actuation_s": Range(0.0, 60.0, "s"),
+}
 
 
 def _frozen(values: Any) -> np.ndarray:
@@ -140,7 +163,7 @@ def load_robot(name_or_path: str | Path) -> RobotModel:
             raise CellError(
                 f"robot {text_name!r}: unknown; expected one of {list(BUILTIN_ROBOTS)} or a TOML path"
             )
-    data = load_toml(path, CellError, "robot file")
+    data = load_toml(path, CellError, "robot file", RANGES)
     return _parse_robot(data, path)
 
 
@@ -205,15 +228,17 @@ class _Fields:
     def floats(self, key: str, n: int | None, default: list[float] | None = None) -> np.ndarray:
         self.asked.add(key)
         value = self.data.get(key, default)
+        rng = RANGES[f"{self.table}.{key}"]
         if (
             not isinstance(value, list)
-            or not all(type(v) in (int, float) for v in value)
+            or not all(rng.contains(v) for v in value)
             or (n is not None and len(value) != n)
         ):
             size = f"{n} " if n is not None else ""
             hint = missing_hint(self.data, key) if value is None else ""
             raise CellError(
-                f"{self.where(key)}: expected a list of {size}numbers, got {value!r}{hint}"
+                f"{self.where(key)}: expected a list of {size}numbers {rng.phrase}, "
+                f"got {shown(value)}{hint}"
             )
         return np.array(value, dtype=float)
 
@@ -221,10 +246,7 @@ class _Fields:
         self.asked.add(key)
         if key not in self.data and default is not None:
             return default
-        arr = self.floats(key, n)
-        if not np.all(arr > 0):
-            raise CellError(f"{self.where(key)}: every value must be > 0, got {arr.tolist()}")
-        return arr
+        return self.floats(key, n)
 
 
 def _find_urdf(ref: str, source: Path) -> Path:
@@ -311,13 +333,10 @@ def _parse_robot(data: dict[str, Any], source: Path) -> RobotModel:
     if not (np.all(home >= lower) and np.all(home <= upper)):
         raise CellError(f"{rob.where('home_rad')}: {home.tolist()} is outside the joint limits")
     srdf = _find_srdf(rob, urdf_path, source)
-    name = rob.text("name")
-    actuation = grip.data.get("actuation_s", 0.0)
-    if type(actuation) not in (int, float) or not 0 <= actuation < 60:
-        raise CellError(
-            f"{grip.where('actuation_s')}: expected seconds in 0..60, got {actuation!r}"
-        )
-    grip.asked.add("actuation_s")
+    name = check_name(rob.text("name"), rob.where("name"), CellError)
+    actuation = RANGES["gripper.actuation_s"].check(
+        grip.data.get("actuation_s", 0.0), grip.where("actuation_s"), CellError
+    )
     for fields in (rob, lim, grip):
         fields.done()  # every key was asked for: none is a typo
     return RobotModel(
