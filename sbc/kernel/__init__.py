@@ -5,6 +5,7 @@ time-aware form (:mod:`~sbc.kernel.mdp`, :mod:`~sbc.kernel.smdp`,
 :mod:`~sbc.kernel.timing`), tasks (:mod:`~sbc.kernel.tasks`), the contracts between
 the layers (:mod:`~sbc.kernel.contracts`), the runtime that drives an interface
 (:mod:`~sbc.kernel.runtime`), the exception hierarchy (:mod:`~sbc.kernel.errors`) and
-careful file input and output (:mod:`~sbc.kernel.textfile`, :mod:`~sbc.kernel.atomic`).
+careful file input and output (:mod:`~sbc.kernel.textfile`, :mod:`~sbc.kernel.ranges`,
+:mod:`~sbc.kernel.atomic`).
 The kernel imports no other SBC package.
 """

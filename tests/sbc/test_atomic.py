@@ -8,7 +8,7 @@ import os
 
 import pytest
 
-from sbc.kernel.atomic import Outputs, atomic_open, atomic_write_text, check_writable
+from sbc.kernel.atomic import Outputs, atomic_open, atomic_write_text, check_writable, same_file
 from sbc.kernel.errors import OutputError
 
 
@@ -98,3 +98,26 @@ def test_outputs_are_written_all_or_none(tmp_path, monkeypatch):
 def test_stdout_dash_is_refused_where_not_supported():
     with pytest.raises(OutputError, match="standard output"):
         check_writable("-")
+
+
+def test_a_symlink_loop_is_refused_and_is_only_the_same_as_itself(tmp_path):
+    os.symlink("b", tmp_path / "a")
+    os.symlink("a", tmp_path / "b")
+    with pytest.raises(OutputError, match="symlink loop"):
+        check_writable(tmp_path / "a")
+    with pytest.raises(OutputError, match="symlink loop"):
+        Outputs([("--in", tmp_path / "x")]).add("--out", tmp_path / "a")
+    assert same_file(tmp_path / "a", tmp_path / "a")
+    assert not same_file(tmp_path / "a", tmp_path / "b")
+
+
+def test_inputs_found_later_are_checked_against_the_outputs(tmp_path):
+    (tmp_path / "trace.csv").write_text("time_s,part\n")
+    os.link(tmp_path / "trace.csv", tmp_path / "hard.csv")
+    outs = Outputs([("--line", tmp_path / "line.toml")])
+    outs.add("--plot", tmp_path / "hard.csv")
+    with pytest.raises(OutputError, match=r"--plot .*hard.csv: is also the input arrivals.file"):
+        outs.add_inputs([("arrivals.file", tmp_path / "trace.csv")])
+    outs.add_inputs([("other", tmp_path / "other.csv"), ("none", None)])
+    with pytest.raises(OutputError, match="is also the input other"):
+        outs.add("--curve", tmp_path / "other.csv")

@@ -927,3 +927,31 @@ def test_a_full_disk_while_writing_is_one_line_and_leaves_no_partial_file(
     assert len(lines) == 1 and "Traceback" not in err, err
     assert output in lines[0] and "No space left on device" in lines[0], lines[0]
     assert _contents(tmp_path) == before  # no partial output, no temporary file left
+
+
+def test_a_value_or_message_with_a_newline_stays_one_line(capsys, monkeypatch):
+    """Whatever a command returns or raises, each value is one ``key: value`` line and an
+    error one line (line breaks escaped), so no text can forge another line."""
+    import argparse
+
+    from sbc import cli
+    from sbc.kernel.errors import InputError
+
+    class Fake:
+        HELP = "fake"
+
+        @staticmethod
+        def add_arguments(p: argparse.ArgumentParser) -> None:
+            p.add_argument("--fail", action="store_true")
+
+        @staticmethod
+        def execute(args: argparse.Namespace) -> dict:
+            if args.fail:
+                raise InputError("x.toml: bad\nforged: line")
+            return {"out": "a\nb: c"}
+
+    monkeypatch.setattr(cli, "_available", lambda *only: {"fake": Fake})
+    assert main(["fake"]) == 0
+    assert capsys.readouterr().out == "out: a\\nb: c\n"
+    assert main(["fake", "--fail"]) == 2
+    assert capsys.readouterr().err == "sbc fake: error: x.toml: bad\\nforged: line\n"
