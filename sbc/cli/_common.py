@@ -102,6 +102,8 @@ RANGES: dict[str, Range] = {
     "evaluate --max-cycles": Range(1, MAX_EPISODES, integer=True),
     "evaluate --episodes": Range(1, MAX_EPISODES, integer=True),
     "simulate --hours": Range(0, MAX_HOURS, "h", open_low=True),
+    "study --seeds": Range(1, 1000, integer=True),
+    "study --workers": Range(1, 1024, integer=True),
 }
 
 

@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 from typing import Any
 
+from sbc.cli._common import in_range
 from sbc.kernel.atomic import make_folder
 from sbc.kernel.errors import ConfigError
 
@@ -88,8 +89,9 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
 
     from learning.study import make_backend, run_study, write_report
 
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError(f"--workers: expected a positive integer, got {args.workers}")
+    for flag in ("seeds", "workers"):
+        if getattr(args, flag) is not None:
+            in_range(f"--{flag}", getattr(args, flag), f"study --{flag}")
     if args.address is not None and args.backend != "ray":
         raise ConfigError("--address: only valid with --backend ray")
     if args.connect_timeout is not None and args.address is None:
