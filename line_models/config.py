@@ -45,7 +45,6 @@ from pathlib import Path
 from typing import Any
 
 from sbc.kernel.errors import LineError
-from sbc.kernel.product import MAX_PARTS
 from sbc.kernel.ranges import Range, check_name, shown
 from sbc.kernel.textfile import check_keys, file_kind, parse_toml, read_text
 
@@ -63,11 +62,11 @@ MAX_CAPACITY = 100_000
 #: ``line: NAME`` and drawn in the plot's title).
 MAX_NAME = 200
 
-#: The range of every number of a line file and of its trace (``trace.time_s``,
-#: ``trace.part``). Besides: ``arrivals.weights`` one per part (n + 1 for ``mix``, the
-#: first for "no part") with a finite sum > 0; ``buffer.initial`` at most
-#: ``buffer.capacity``; trace times written as plain decimals (digits, a point, an
-#: optional exponent), in non-decreasing order; at most MAX_TRACE_ROWS arrivals.
+#: The range of every number of a line file and of its trace (``trace.time_s``).
+#: Besides: ``arrivals.weights`` one per part (n + 1 for ``mix``, the first for "no
+#: part") with a finite sum > 0; ``buffer.initial`` at most ``buffer.capacity``; trace
+#: times written as plain decimals (digits, a point, an optional exponent), in
+#: non-decreasing order, trace parts 1..n in plain digits; at most MAX_TRACE_ROWS rows.
 RANGES: dict[str, Range] = {
     "arrivals.weights": Range(0.0, 1e300),
     # at most one part per millisecond, like the fastest belt (belt.cycle_s >= 1 ms)
@@ -76,7 +75,6 @@ RANGES: dict[str, Range] = {
     "buffer.initial": Range(0, MAX_CAPACITY, integer=True),
     "report.gantt_minutes": Range(0.1, 24 * 60.0, "min"),
     "trace.time_s": Range(0.0, 1e9, "s"),
-    "trace.part": Range(1, MAX_PARTS, integer=True),
 }
 
 _TABLES = ("line", "arrivals", "buffer", "robot", "report")
