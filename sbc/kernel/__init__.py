@@ -7,6 +7,7 @@ the layers (:mod:`~sbc.kernel.contracts`; the data crossing them in
 :mod:`~sbc.kernel.specs`, the segment check in :mod:`~sbc.kernel.validation`, the run
 observer in :mod:`~sbc.kernel.observer`), the runtime that drives an interface
 (:mod:`~sbc.kernel.runtime`), the exception hierarchy (:mod:`~sbc.kernel.errors`) and
-careful file input and output (:mod:`~sbc.kernel.textfile`, :mod:`~sbc.kernel.atomic`).
+careful file input and output (:mod:`~sbc.kernel.textfile`, :mod:`~sbc.kernel.ranges`,
+:mod:`~sbc.kernel.atomic`).
 The kernel imports no other SBC package.
 """
