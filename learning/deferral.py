@@ -46,6 +46,7 @@ from learning.kernel import (
     ST_STEPS,
     ST_SUCCESS,
     ST_TRUNCATED,
+    belt_digits,
     find_row,
     get_row,
     rand_float,
@@ -254,16 +255,12 @@ def deferral_actions(
     keys, rows, q, n, s2, rkeys, rrows, rule, shift, rshift, masks, nn, c, bits, omega, z
 ):  # noqa: ANN001
     """The derived strategy in every dense state (:func:`sbc.kernel.mdp.state_space` order)."""
-    m = nn + 1
-    belts = m**c
-    out = np.zeros(masks.shape[0] * belts, dtype=np.int64)
-    tls = np.zeros(c, dtype=np.int64)
+    digits = belt_digits(nn, c)
+    belts = digits.shape[0]
+    out = np.empty(masks.shape[0] * belts, dtype=np.int64)
     for i in range(masks.shape[0]):
         for b in range(belts):
-            rem = b
-            for k in range(c):
-                tls[k] = rem % m
-                rem //= m
+            tls = digits[b]
             out[i * belts + b] = deferral_action(
                 keys, rows, q, n, s2, rkeys, rrows, rule, shift, rshift, masks[i], tls, nn,
                 bits, omega, z,

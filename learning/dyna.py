@@ -51,6 +51,7 @@ from learning.kernel import (
     ST_SUCCESS,
     ST_TRUNCATED,
     _more_parts,
+    belt_digits,
     find_row,
     get_row,
     packed_step,
@@ -391,16 +392,12 @@ def dyna_action(keys, rows, q, n, margin, rkeys, rrows, rule, shift, rshift, mas
 @njit(cache=True)
 def dyna_actions(keys, rows, q, n, margin, rkeys, rrows, rule, shift, rshift, masks, nn, c, bits):  # noqa: ANN001
     """:func:`dyna_action` in every dense state (:func:`sbc.kernel.mdp.state_space` order)."""
-    m = nn + 1
-    belts = m**c
-    out = np.zeros(masks.shape[0] * belts, dtype=np.int64)
-    tls = np.zeros(c, dtype=np.int64)
+    digits = belt_digits(nn, c)
+    belts = digits.shape[0]
+    out = np.empty(masks.shape[0] * belts, dtype=np.int64)
     for i in range(masks.shape[0]):
         for b in range(belts):
-            rem = b
-            for k in range(c):
-                tls[k] = rem % m
-                rem //= m
+            tls = digits[b]
             out[i * belts + b] = dyna_action(
                 keys, rows, q, n, margin, rkeys, rrows, rule, shift, rshift, masks[i], tls,
                 nn, bits,

@@ -91,16 +91,12 @@ class ExactEvaluation:
 @njit(cache=True)
 def dense_policy(pol, masks, n, c, bits):  # noqa: ANN001
     """A derived strategy's action in every dense state (-1 where a table lacks it)."""
-    m = n + 1
-    belts = m**c
+    digits = K.belt_digits(n, c)
+    belts = digits.shape[0]
     act = np.empty(masks.shape[0] * belts, dtype=np.int64)
-    tls = np.zeros(c, dtype=np.int64)
     for i in range(masks.shape[0]):
         for b in range(belts):
-            rem = b
-            for k in range(c):
-                tls[k] = rem % m
-                rem //= m
+            tls = digits[b]
             act[i * belts + b] = K.policy_action(pol, masks[i], tls, n, bits)
     return act
 

@@ -106,6 +106,21 @@ def get_row(
     return rows[t, i]
 
 
+@njit(cache=True)
+def belt_digits(n: int, c: int) -> np.ndarray:
+    """``(belts, c)``: the TL contents of every belt index of the dense state order
+    (:func:`sbc.kernel.mdp.state_space`; TL 1 the lowest digit in base ``n + 1``)."""
+    m = n + 1
+    belts = m**c
+    out = np.empty((belts, c), dtype=np.int64)
+    for b in range(belts):
+        rem = b
+        for k in range(c):
+            out[b, k] = rem % m
+            rem //= m
+    return out
+
+
 @njit(cache=True, inline="always")
 def permitted(part: int, mask: int, prereq: np.ndarray) -> bool:
     """Rules 1-6 for a Pick&Place of ``part`` (0 = empty TL) onto ``mask``."""
