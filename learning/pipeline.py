@@ -130,3 +130,13 @@ def finish(learner: Learner, optimum: float | None) -> Learned:
         figures = exact_figures(exact, optimum)
     cm = control_model_from_learner(learner, metadata=metadata)
     return Learned(cm, final, optimum, figures)
+
+
+def curve_png(learner: Learner, optimum: float | None) -> bytes:
+    """The learning curve of a trained learner as ``sbc learn --curve`` draws it."""
+    from learning.plots import learning_curve_png
+
+    title = f"{learner.product.name}, c = {learner.tls}, {learner.config.agents} agent(s)"
+    if learner.timing is not None:
+        title += f", seconds ({learner.timing.belt.mode} belt)"
+    return learning_curve_png(learner.curve, optimum, title)

@@ -22,12 +22,16 @@ __all__ = [
     "DEFAULT_TLS",
     "Evaluation",
     "Run",
+    "Simulation",
     "__version__",
     "evaluate",
+    "layout_check",
+    "layout_init",
     "learn",
     "load",
     "run",
     "save",
+    "simulate",
     "solve",
 ]
 

@@ -11,8 +11,8 @@ import argparse
 import time
 from typing import Any
 
-from sbc.cli._common import CommandResult, non_negative
-from sbc.kernel.atomic import make_folder
+from sbc.cli._common import CommandResult, announce_compilation, non_negative, progress_bar
+from sbc.kernel.atomic import atomic_write_text, make_folder
 from sbc.kernel.errors import ConfigError
 from sbc.kernel.product import validate_tls
 
@@ -35,23 +35,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _args(command: Any, *argv: str) -> argparse.Namespace:
-    """Arguments for another subcommand, parsed by its own parser (so its defaults hold)."""
-    parser = argparse.ArgumentParser(prog=f"sbc {command.__name__.rsplit('.', 1)[-1]}")
-    command.add_arguments(parser)
-    return parser.parse_args(list(argv))
-
-
 def execute(args: argparse.Namespace) -> dict[str, Any]:
-    from sbc.cli import evaluate, layout, learn, run
+    """The demo as a sequence of API calls: learn, save, evaluate, layout, run."""
+    import sbc
+    from interfaces import available_interfaces
+    from interfaces.recording import Recorder, parse_size
 
     seed = non_negative("--seed", args.seed)
     validate_tls(args.tls, "--tls")  # every option before the folder is made
-    from interfaces.recording import parse_size
-
-    parse_size(args.size)
-    from interfaces import available_interfaces
-
+    width, height = parse_size(args.size)
     if args.interface not in available_interfaces():
         raise ConfigError(
             f"--interface: unknown interface {args.interface!r}; expected one of "
@@ -59,65 +51,46 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         )
     out = make_folder("--out", args.out)
     t0 = time.perf_counter()
-    cm_path = out / "control_model.json"
-    curve = out / "learning_curve.png"
-    learned = learn.execute(
-        _args(
-            learn,
-            "--tls",
-            str(args.tls),
-            "--agents",
-            "multi",
-            "--seed",
-            str(seed),
-            "--out",
-            str(cm_path),
-            "--curve",
-            str(curve),
-        )  # fmt: skip
-    )
-    ev = evaluate.execute(_args(evaluate, str(cm_path)))
+    cm_path, curve = out / "control_model.json", out / "learning_curve.png"
+    layout_path, log_path = out / "layout.toml", out / "task_log.jsonl"
+    announce_compilation()
+    t_learn = time.perf_counter()
+    cm = sbc.learn(tls=args.tls, agents="multi", seed=seed, progress=True, curve=curve)
+    learn_seconds = time.perf_counter() - t_learn
+    sbc.save(cm, cm_path)
+    ev = sbc.evaluate(cm).as_dict()
     # The cell from the product, no hand-placed coordinates (its parts are larger than the
     # built-in layout's 12 mm pins, so the film shows them).
-    layout_path = out / "layout.toml"
-    layout.execute(_args(layout, "init", "--tls", str(args.tls), "--out", str(layout_path)))
+    sbc.layout_init(tls=args.tls, out=layout_path)
     gif = None if args.no_record else out / "assembly.gif"
-    record = ["--record", str(gif), "--camera", DEMO_CAMERA, "--size", args.size] if gif else []
-    ran = run.execute(
-        _args(
-            run,
-            str(cm_path),
-            "--interface",
-            args.interface,
-            "--seed",
-            str(seed),
-            "--log",
-            str(out / "task_log.jsonl"),
-            "--layout",
-            str(layout_path),
-            *record,
-        )  # fmt: skip
+    recorder = (
+        None if gif is None else Recorder(gif, width=width, height=height, camera=DEMO_CAMERA)
     )
+    with progress_bar(None, "run", "cycle") as bar:
+        ran = sbc.run(cm, interface=args.interface, layout=layout_path, seed=seed,
+                      record=recorder, on_cycle=lambda *_: bar.update(1))  # fmt: skip
+    atomic_write_text(log_path, ran.log_text())
+    figures = ran.figures
     result: dict[str, Any] = {
         "tls": args.tls,
         "agents": "multi",
-        "episodes": learned["episodes"],
-        "learn_seconds": learned["wall_seconds"],
+        "episodes": cm.learner.get("episodes"),
+        "learn_seconds": learn_seconds,
         "success_probability": ev["success_probability"],
         "mean_cycles": ev["mean_cycles"],
         "optimal_mean_cycles": ev["optimal_mean_cycles"],
         "gap": ev["gap"],
-        "assembled": ran["assembled"],
-        "cycles": ran["cycles"],
-        "sim_seconds": ran["sim_seconds"],
-        "realtime_factor": ran["realtime_factor"],
+        "assembled": ran.assembled,
+        "cycles": figures["cycles"],
+        "sim_seconds": figures["sim_seconds"],
+        "realtime_factor": figures["realtime_factor"],
         "control_model": str(cm_path),
         "layout": str(layout_path),
         "learning_curve": str(curve),
-        "task_log": str(out / "task_log.jsonl"),
+        "task_log": str(log_path),
     }
     for key in ("record", "record_final"):
-        if key in ran:
-            result[key] = ran[key]
+        if key in figures:
+            result[key] = figures[key]
     result["wall_seconds"] = time.perf_counter() - t0
-    return CommandResult(result, exit_code=getattr(ran, "exit_code", 0))
+    return CommandResult(result, exit_code=0 if ran.assembled else 3)

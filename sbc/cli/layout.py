@@ -45,26 +45,25 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     Raises:
         SBCError subclasses for bad flags or files; CellError if no layout is found.
     """
-    from process_models import load_layout, load_robot
+    from sbc.api.layouts import layout_check, layout_init
     from sbc.kernel.atomic import Outputs
 
     robot_file = args.robot if args.robot.endswith(".toml") else None
     if args.layout_command == "init":
-        from process_models.layout_init import design_layout, design_summary, layout_toml
+        from process_models.layout_init import design_summary, layout_toml
 
         outs = Outputs(with_references([("--product", args.product), ("--robot", robot_file)]))
         out = outs.add("--out", args.out)
         product, tls = product_and_tls(args)
-        design = design_layout(product, tls, load_robot(args.robot))
+        design = layout_init(product, tls, robot=args.robot)
         with outs.commit() as stage:
             stage.text(out, layout_toml(design))
         return {**design_summary(design), "out": str(out)}
 
-    from process_models.layout_check import check_layout
     from process_models.layout_init import table_rows
 
     product, tls = product_and_tls(args)
-    report = check_layout(product, load_layout(args.layout, product, tls), load_robot(args.robot))
+    report = layout_check(args.layout, product, tls, robot=args.robot)
     rows = table_rows(report)
     if args.table:
         sys.stdout.write("\n".join(rows) + "\n")

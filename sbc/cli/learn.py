@@ -232,8 +232,7 @@ def _learn(
     from learning.checkpoint import save_checkpoint
     from learning.counting import count_agent_states, count_states, deferral_agent_states
     from learning.kernel import ST_STEPS
-    from learning.pipeline import cell_optimum, finish
-    from learning.plots import learning_curve_png
+    from learning.pipeline import cell_optimum, curve_png, finish
 
     timing = learner.timing
     optimum = cell_optimum(learner)
@@ -262,10 +261,7 @@ def _learn(
         raise KeyboardInterrupt
     learned = finish(learner, optimum)
     cm, figures = learned.control_model, learned.figures
-    title = f"{product.name}, c = {tls}, {config.agents} agent(s)"
-    if timing is not None:
-        title += f", seconds ({timing.belt.mode} belt)"
-    png = learning_curve_png(learner.curve, optimum, title)
+    png = curve_png(learner, optimum)
     with outs.commit() as stage:  # the control model and its curve, or neither
         stage.text(out, control_model_text(cm))
         stage.write(curve_path, lambda fh: fh.write(png))

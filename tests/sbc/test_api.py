@@ -102,3 +102,54 @@ def test_run_from_python_logs_what_sbc_run_logs(tmp_path, capsys):
     assert ran.assembled and printed["assembled"] == "true"
     assert ran.log_text() == log.read_text()
     assert str(ran.figures["cycles"]) == printed["cycles"]
+
+
+def test_simulate_from_python_prints_what_sbc_simulate_prints(tmp_path, capsys):
+    argv = ["--json", "simulate", "--strategy", "greedy", "--strategy", "cycle-optimal"]
+    argv += ["--tls", "2", "--hours", "0.5", "--seed", "7", "--plot", str(tmp_path / "l.png")]
+    assert main(argv) == 0
+    import json
+
+    printed = json.loads(capsys.readouterr().out)
+    sim = sbc.simulate(strategies=["greedy", "cycle-optimal"], tls=2, hours=0.5, seed=7,
+                       record=True)  # fmt: skip
+    assert [label for label, _ in sim.runs] == ["greedy", "cycle-optimal"]
+    # --json prints a figure without a value (too short a run for an interval) as null
+    plain = {k: None if v != v else v for k, v in sim.figures.items()}
+    assert {**plain, "plot": str(tmp_path / "l.png")} == printed
+    assert sim.figures["greedy.modules"] > 0
+    assert sim.png() == (tmp_path / "l.png").read_bytes()  # the same picture, too
+    with pytest.raises(ConfigError, match="nothing to simulate"):
+        sbc.simulate()
+    with pytest.raises(ConfigError, match="strategy 'fastest'"):
+        sbc.simulate(strategies=["fastest"])
+    with pytest.raises(ConfigError, match="hours"):
+        sbc.simulate(strategies=["greedy"], hours=0)
+
+
+def test_a_learning_curve_from_python_is_the_one_sbc_learn_draws(tmp_path, capsys):
+    out = tmp_path / "cli.json"
+    assert main(["learn", "--tls", "2", "--steps", "100000", "--out", str(out)]) == 0
+    capsys.readouterr()
+    sbc.learn(tls=2, steps=100_000, curve=tmp_path / "api.png")
+    assert (tmp_path / "api.png").read_bytes() == out.with_suffix(".png").read_bytes()
+
+
+def test_layouts_from_python_are_the_ones_sbc_layout_writes_and_checks(tmp_path, capsys):
+    product = tmp_path / "p.toml"
+    product.write_text('[product]\nname = "two"\n[[parts]]\nnumber = 1\nname = "a"\n'
+                       '[[parts]]\nnumber = 2\nname = "b"\n')  # fmt: skip
+    cli_file = tmp_path / "cli.toml"
+    argv = ["layout", "init", "--product", str(product), "--tls", "2", "--out", str(cli_file)]
+    assert main(argv) == 0
+    capsys.readouterr()
+    design = sbc.layout_init(product, 2, out=tmp_path / "api.toml")
+    assert (tmp_path / "api.toml").read_bytes() == cli_file.read_bytes()
+    assert design.tls == 2 and design.report is not None and design.report.ok
+    assert main(["--json", "layout", "check", str(cli_file), "--product", str(product),
+                 "--tls", "2"]) == 0  # fmt: skip
+    import json
+
+    printed = json.loads(capsys.readouterr().out)
+    report = sbc.layout_check(cli_file, product, 2)
+    assert report.ok and json.loads(json.dumps(report.summary())) == printed

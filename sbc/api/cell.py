@@ -1,23 +1,7 @@
-"""SBC from Python: the functions behind every command, with the command line's defaults.
-
-``import sbc`` gives these names (loaded on first use, so the import stays fast)::
-
-    import sbc
-
-    cm = sbc.learn(tls=3, agents="multi", seed=1)   # a ControlModel, as `sbc learn` writes it
-    ev = sbc.evaluate(cm)                           # exact: ev.gap, ev.mean_cycles, ...
-    cm.save("cm.json")                              # byte for byte what `sbc learn --out` writes
-    cm = sbc.load("cm.json")
-    sbc.solve(tls=3)                                # the exact optimum: 52.5228... cycles
-
-A product is ``None`` (the paper's module), a TOML file or a :class:`sbc.kernel.product.Product`;
-``tls=None`` takes the product file's ``[cell] tls``, else :data:`DEFAULT_TLS`. The
-command line parses its flags and calls these functions, so the two cannot drift apart.
-"""
+"""Learning, evaluating and solving a cell; loading and saving control models."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
@@ -28,9 +12,7 @@ from sbc.kernel.mdp import DEFAULT_MAX_CYCLES
 if TYPE_CHECKING:
     from control_models import ControlModel
     from learning.config import Agents, LearnerConfig, Preset
-    from sbc.kernel.contracts import Interface, ProcessModel, RunObserver
     from sbc.kernel.product import Product
-    from sbc.kernel.runtime import RunResult
     from sbc.kernel.timing import CellTiming
 
 #: c when neither the call nor the product file gives one (the module's file gives 3).
@@ -133,6 +115,7 @@ def learn(
     robot: str | None = None,
     seed: int = 1,
     progress: bool = False,
+    curve: str | Path | None = None,
     **hyper: Any,
 ) -> ControlModel:
     """Learn a strategy for a cell and write it down as a control model.
@@ -148,6 +131,7 @@ def learn(
         robot: ``objective="time"``: ``"panda"`` (default), ``"ur5"`` or a robot TOML.
         seed: The one seed of the run.
         progress: Show a progress bar on stderr.
+        curve: Write the learning curve here (PNG, atomically; what ``sbc learn`` draws).
         **hyper: Further :class:`learning.config.LearnerConfig` fields (``steps``,
             ``episodes``, ``alpha``, ...).
 
@@ -172,7 +156,14 @@ def learn(
             learner.train(progress=bar.update)
     else:
         learner.train()
-    return finish(learner, optimum).control_model
+    learned = finish(learner, optimum)
+    if curve is not None:
+        from learning.pipeline import curve_png
+        from sbc.kernel.atomic import atomic_write_with
+
+        png = curve_png(learner, optimum)
+        atomic_write_with(curve, lambda fh: fh.write(png))
+    return learned.control_model
 
 
 @dataclass(frozen=True)
@@ -275,7 +266,7 @@ def evaluate(
         robot: A robot for the time objective.
         max_cycles: The cycle cap of an episode.
     """
-    cm, source = _as_model(model)
+    cm, source = as_model(model)
     return evaluate_on(cm, evaluation_timing(cm, objective, layout, robot, source), max_cycles)
 
 
@@ -343,7 +334,7 @@ def save(model: ControlModel, path: str | Path) -> None:
     save_control_model(model, path)
 
 
-def _as_model(model: ControlModel | str | Path) -> tuple[ControlModel, str]:
+def as_model(model: ControlModel | str | Path) -> tuple[ControlModel, str]:
     if isinstance(model, (str, Path)):
         return load(model), str(model)
     from control_models import ControlModel
@@ -353,104 +344,3 @@ def _as_model(model: ControlModel | str | Path) -> tuple[ControlModel, str]:
             f"expected a ControlModel or a control-model file, got {type(model).__name__}"
         )
     return model, "control model"
-
-
-@dataclass(frozen=True)
-class Run:
-    """A finished run of a control model on a robot interface.
-
-    Attributes:
-        result: The runtime's :class:`sbc.kernel.runtime.RunResult` (assembled, cycles, task
-            log, deviations, simulated and wall seconds).
-        figures: What ``sbc run`` prints: the result's summary, the deviations and,
-            where the backend measures them, mount accuracy and collisions.
-    """
-
-    result: RunResult
-    figures: dict[str, Any]
-
-    @property
-    def assembled(self) -> bool:
-        return bool(self.result.assembled)
-
-    def log_text(self) -> str:
-        """The task log as JSON lines (``sbc run --log``)."""
-        from interfaces.reports import task_log_text
-
-        return task_log_text(self.result.log)
-
-
-def run(
-    model: ControlModel | str | Path,
-    *,
-    interface: str = "pybullet",
-    layout: str | Path | None = None,
-    robot: str = DEFAULT_ROBOT,
-    seed: int = 1,
-    max_cycles: int | None = None,
-    observers: Sequence[Any] = (),
-    on_cycle: Callable[[int, tuple[int, ...], int], None] | None = None,
-    **options: Any,
-) -> Run:
-    """Run a control model on a robot interface: its tasks become the process model's
-    collision-checked trajectories, executed by the backend.
-
-    Args:
-        model: A control model or its file.
-        interface: A registered backend: ``"pybullet"`` (default), ``"kinematic"``,
-            ``"opcua"`` or a plugin.
-        layout: The cell layout TOML (None: the built-in layout).
-        robot: ``"panda"``, ``"ur5"`` or a robot TOML.
-        seed: Seed of the belt's part feed.
-        max_cycles: Cap on belt cycles (None: the runtime's).
-        observers: Run observers (a recorder, a viewer), called as the run goes.
-        on_cycle: Called after every cycle with ``(cycle, state, action)``.
-        **options: Backend options (``gui=True``; OPC UA ``endpoint``, ``user``, ...).
-    """
-    from interfaces import create_interface
-    from process_models import ProcessModel
-    from sbc.kernel.feed import check_seed
-    from sbc.kernel.runtime import DEFAULT_MAX_CYCLES as RUN_CYCLES
-
-    check_seed(seed, "seed")
-    cm, _ = _as_model(model)
-    pm = ProcessModel.create(cm.product, cm.tls, robot=robot, layout_path=layout)
-    cell = pm.cell_spec()
-    iface = create_interface(
-        interface, product=pm.product, cell=cell, robot=pm.robot_spec(), **options
-    )
-    return run_on(cm, pm, iface, seed=seed, max_cycles=max_cycles or RUN_CYCLES,
-                  observers=observers, on_cycle=on_cycle)  # fmt: skip
-
-
-def run_on(
-    cm: ControlModel,
-    pm: ProcessModel,
-    iface: Interface,
-    *,
-    seed: int,
-    max_cycles: int,
-    observers: Sequence[RunObserver] = (),
-    on_cycle: Callable[[int, tuple[int, ...], int], None] | None = None,
-    inside: Callable[[], Any] | None = None,
-) -> Run:
-    """:func:`run` on a built process model and interface (connected and closed here).
-
-    ``inside`` is called with the interface still open after the run (a recorder
-    finishing its film); its mapping joins the figures.
-    """
-    from interfaces.reports import accuracy_report, collision_report
-    from sbc.kernel.runtime import run as run_model
-
-    figures: dict[str, Any] = {}
-    with iface:
-        result = run_model(cm, pm, iface, seed=seed, max_cycles=max_cycles,
-                           on_cycle=on_cycle, observers=observers)  # fmt: skip
-        figures.update(result.summary())
-        figures["deviations"] = len(result.deviations)
-        cell = pm.cell_spec()
-        figures.update(accuracy_report(iface, cell, cm.product.n_parts))
-        figures.update(collision_report(iface, cell))
-        if inside is not None:
-            figures.update(inside())
-    return Run(result, figures)
