@@ -13,7 +13,7 @@ EXAMPLES = sorted((Path(__file__).resolve().parents[2] / "examples").glob("[0-9]
 
 
 def test_there_are_numbered_examples_using_only_the_public_api():
-    assert [p.name[:2] for p in EXAMPLES] == ["01", "02", "03", "04"]
+    assert [p.name[:2] for p in EXAMPLES] == ["01", "02", "03", "04", "05"]
     for path in EXAMPLES:
         tree = ast.parse(path.read_text())
         imported = {

@@ -53,7 +53,7 @@ def test_no_import_is_exempt_from_the_layers():
         ("learning/solver.py", "sbc.api"),  # nor the Python API
         ("line_models/sim.py", "learning"),  # the line is a model, below learning
         ("sbc/kernel/mdp.py", "interfaces"),
-        ("sbc/api.py", "sbc.cli"),
+        ("sbc/api/cell.py", "sbc.cli"),
     ],
 )
 def test_an_upward_import_breaks_the_contract(tmp_path, module, upward):
