@@ -242,7 +242,7 @@ def _curve_point(p: Path, r: np.ndarray, config: LearnerConfig) -> CurvePoint:
     nan, cap = math.nan, config.max_cycles
     if config.objective == "time":
         evaluation: ExactEvaluation | TimedEvaluation = TimedEvaluation(
-            success, mean, nan, nan, nan, nan, nan, cap, -1
+            success, nan, nan, nan, nan, cap, -1, mean_seconds=mean
         )
     else:
         evaluation = ExactEvaluation(success, mean, nan, nan, nan, cap, -1)

@@ -31,13 +31,13 @@ is above ``-1e-7``. :meth:`ExactEvaluation.gap` reports a gap only for such stra
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
 from learning import kernel as K
 from learning.model import DEFAULT_MAX_CYCLES
+from learning.report import ExactEvaluation
 from sbc.kernel.mdp import (
     COMPLETES,
     FORBIDDEN,
@@ -48,44 +48,6 @@ from sbc.kernel.mdp import (
     reachable,
     transitions,
 )
-
-#: A strategy whose success probability is below 1 by more than this has no gap.
-SUCCESS_TOLERANCE = 1e-9
-
-
-@dataclass(frozen=True)
-class ExactEvaluation:
-    """A strategy's exact figures of merit from the episode-start distribution.
-
-    Attributes:
-        success_probability: P(the assembly completes within ``max_cycles`` cycles).
-        mean_cycles: Expected cycles of the episodes that complete (nan if none can).
-        forbidden_probability: P(an episode is aborted by a forbidden action).
-        missing_probability: P(an episode meets a state the strategy table lacks).
-        truncated_probability: P(an episode is still running at the cycle cap).
-        max_cycles: The cycle cap.
-        reachable_states: Non-target states the strategy can meet from a start state.
-    """
-
-    success_probability: float
-    mean_cycles: float
-    forbidden_probability: float
-    missing_probability: float
-    truncated_probability: float
-    max_cycles: int
-    reachable_states: int
-
-    @property
-    def always_succeeds(self) -> bool:
-        """Success probability 1 up to :data:`SUCCESS_TOLERANCE`."""
-        return self.success_probability >= 1.0 - SUCCESS_TOLERANCE
-
-    def gap(self, optimum: float | None) -> float | None:
-        """``mean_cycles / optimum - 1``; None without an optimum or when the strategy
-        can fail (a conditional mean of a failing strategy is no measure of quality)."""
-        if optimum is None or not self.always_succeeds or not optimum > 0:
-            return None
-        return self.mean_cycles / optimum - 1.0
 
 
 @njit(cache=True)

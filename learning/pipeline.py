@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any
 
 from control_models.model import ControlModel, build_control_model
 from control_models.strategy import table_from_actions
 from learning.kernel import ST_STEPS
-from learning.report import exact_figures, exact_record, timed_figures, timed_record
 from learning.trainer import Learner
 from sbc.kernel.mdp import state_space
 
@@ -116,18 +115,12 @@ def finish(learner: Learner, optimum: float | None) -> Learned:
     final = learner.evaluate_exact()
     timing = learner.timing
     # evaluate_exact evaluates on the time-aware model exactly when the learner has a timing.
+    metadata: dict[str, Any] = {"evaluation": final.record()}
     if timing is not None:
-        timed = cast("TimedEvaluation", final)
-        metadata = {
-            "evaluation": timed_record(timed),
-            "optimal_mean_seconds": optimum,
-            "timing": timing.to_dict(),
-        }
-        figures = timed_figures(timed, optimum)
+        metadata.update(optimal_mean_seconds=optimum, timing=timing.to_dict())
     else:
-        exact = cast("ExactEvaluation", final)
-        metadata = {"evaluation": exact_record(exact), "optimal_mean_cycles": optimum}
-        figures = exact_figures(exact, optimum)
+        metadata["optimal_mean_cycles"] = optimum
+    figures = final.figures(optimum)
     cm = control_model_from_learner(learner, metadata=metadata)
     return Learned(cm, final, optimum, figures)
 

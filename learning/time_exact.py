@@ -26,54 +26,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from learning.exact import SUCCESS_TOLERANCE
 from learning.model import DEFAULT_MAX_CYCLES
+from learning.report import SUCCESS_TOLERANCE, TimedEvaluation
 from sbc.kernel.mdp import COMPLETES, FORBIDDEN, MISSING, NORMAL, TARGET, StateSpace
 from sbc.kernel.smdp import TimedTransitions, reachable_timed, timed_transitions
 from sbc.kernel.timing import CellTiming
-
-
-@dataclass(frozen=True)
-class TimedEvaluation:
-    """A strategy's exact figures on the time-aware model, from the episode start.
-
-    Attributes:
-        success_probability: P(the module completes within ``max_cycles`` decisions).
-        mean_seconds: Expected seconds of the episodes that complete (nan if none can).
-        mean_cycles: Expected decisions (control cycles) of those episodes.
-        mean_robot_seconds: Expected robot seconds of those episodes.
-        forbidden_probability: P(an episode is aborted by a forbidden action).
-        missing_probability: P(an episode meets a state the strategy lacks).
-        truncated_probability: P(an episode is still running at the cap).
-        max_cycles: The cap on decisions.
-        reachable_states: Non-target states the strategy can meet from a start state.
-    """
-
-    success_probability: float
-    mean_seconds: float
-    mean_cycles: float
-    mean_robot_seconds: float
-    forbidden_probability: float
-    missing_probability: float
-    truncated_probability: float
-    max_cycles: int
-    reachable_states: int
-
-    @property
-    def always_succeeds(self) -> bool:
-        return self.success_probability >= 1.0 - SUCCESS_TOLERANCE
-
-    @property
-    def robot_utilisation(self) -> float:
-        """Expected robot seconds over expected seconds per module."""
-        return self.mean_robot_seconds / self.mean_seconds if self.mean_seconds > 0 else math.nan
-
-    def gap(self, optimum: float | None) -> float | None:
-        """``mean_seconds / optimum - 1``; None without an optimum or when the strategy
-        can fail."""
-        if optimum is None or not self.always_succeeds or not optimum > 0:
-            return None
-        return self.mean_seconds / optimum - 1.0
 
 
 @njit(cache=True)
@@ -200,7 +157,7 @@ def _evaluate(
     else:
         sec = cyc = rob = math.nan
     if not detail:
-        return TimedEvaluation(ps, sec, cyc, rob, math.nan, math.nan, math.nan, max_cycles, -1)
+        return TimedEvaluation(ps, cyc, math.nan, math.nan, math.nan, max_cycles, -1, sec, rob)
 
     def absorbed(kind: int) -> float:
         if not (tt.kind == kind).any():
@@ -211,7 +168,7 @@ def _evaluate(
     seen = reachable_timed(space, tt)
     reach = int((seen & (tt.kind != TARGET)).sum())
     trunc = max(0.0, 1.0 - ps - fs - xs)
-    return TimedEvaluation(ps, sec, cyc, rob, fs, xs, trunc, max_cycles, reach)
+    return TimedEvaluation(ps, cyc, fs, xs, trunc, max_cycles, reach, sec, rob)
 
 
 @dataclass(frozen=True)

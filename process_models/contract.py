@@ -13,6 +13,7 @@ from typing import ClassVar, NoReturn
 
 import numpy as np
 
+from process_models.collision import Scene
 from process_models.motion import MotionMeter
 from process_models.planning import PlanningContext, scene_after, scene_before
 from sbc.kernel.contracts import (
@@ -39,8 +40,9 @@ class TaskTransformer(abc.ABC):
       :meth:`transform` raises :class:`sbc.kernel.errors.PlanningError` for any other task.
     - It does not check product rules (the process model's rule guard does that first)
       and does not touch the cell: it only computes.
-    - It is deterministic: the same task and start configuration give the same plan.
-    - Its plan is collision-free in the cell the context's ``scene`` describes (as
+    - It is deterministic and keeps no state: the same task, start configuration and
+      scene give the same plan.
+    - Its plan is collision-free in the cell ``scene`` describes (as
       :func:`process_models.planning.scene_before` adjusts it for the task): transit
       moves keep the layout's clearance from every body, grasp and place moves
       (segments marked ``contact_move``) touch nothing but the part being grasped or
@@ -56,8 +58,11 @@ class TaskTransformer(abc.ABC):
         self.context = context
 
     @abc.abstractmethod
-    def transform(self, task: Task, start_rad: np.ndarray) -> MotionPlan:
-        """Plan ``task`` from the configuration ``start_rad`` (the robot at rest).
+    def transform(
+        self, task: Task, start_rad: np.ndarray, scene: Scene | None = None
+    ) -> MotionPlan:
+        """Plan ``task`` from the configuration ``start_rad`` (the robot at rest) in the
+        cell ``scene`` (parts on the belt, mounted, held; None: an empty cell).
 
         Returns:
             A plan whose ``tasks`` is ``(task,)`` and whose steps are trajectory segments
@@ -94,6 +99,7 @@ def check_transformer(
     start_rad: np.ndarray,
     samples_per_segment: int = 40,
     rel_tol: float = 1e-6,
+    scene: Scene | None = None,
 ) -> MotionPlan:
     """Check ``transformer`` against the contract on ``task``; return its plan.
 
@@ -117,7 +123,7 @@ def check_transformer(
         fail(f"check called with {task!r}, not a {tt.__name__}")
     robot = transformer.context.robot
     start = np.asarray(start_rad, dtype=float)
-    plan = transformer.transform(task, start.copy())
+    plan = transformer.transform(task, start.copy(), scene)
     if not isinstance(plan, MotionPlan):
         fail(f"transform returned {type(plan).__name__}, not MotionPlan")
     if plan.tasks != (task,):
@@ -160,12 +166,12 @@ def check_transformer(
                     fail(f"step {i}: jerk {jerk.tolist()} near t={t:.4f} s exceeds its limit")
             prev_acc = ddqs
         q = q1
-    _check_collisions(transformer, task, plan, fail)
-    again = transformer.transform(task, start.copy())
+    _check_collisions(transformer, task, plan, fail, scene)
+    again = transformer.transform(task, start.copy(), scene)
     if len(again.steps) != len(plan.steps) or abs(again.duration_s - plan.duration_s) > 1e-12:
         fail("transform is not deterministic")
     try:
-        transformer.transform(_OtherTask(), start.copy())
+        transformer.transform(_OtherTask(), start.copy(), scene)
     except PlanningError:
         pass
     else:
@@ -173,11 +179,13 @@ def check_transformer(
     return plan
 
 
-def _check_collisions(transformer: TaskTransformer, task: Task, plan: MotionPlan, fail) -> None:
+def _check_collisions(
+    transformer: TaskTransformer, task: Task, plan: MotionPlan, fail, start: Scene | None
+) -> None:
     """The plan's collision clause, measured segment by segment."""
     ctx = transformer.context
     meter = MotionMeter(ctx.world)
-    scene = scene_before(task, ctx.scene)
+    scene = scene_before(task, ctx.empty_scene if start is None else start)
     clearance = ctx.layout.clearance_m
     for i, step in enumerate(plan.steps):
         if isinstance(step, GripperCommand):

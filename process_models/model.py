@@ -97,7 +97,6 @@ class ProcessModel(contracts.ProcessModel):
             self.context.taught.teach_all()
             self.context.check_taught_points()
         self._meter: MotionMeter | None = None
-        self._observed: Scene | None = None
 
     @classmethod
     def create(
@@ -183,14 +182,8 @@ class ProcessModel(contracts.ProcessModel):
     # --- state mapping -------------------------------------------------------------
 
     def state_vector(self, obs: CellObservation) -> tuple[int, ...]:
-        """``[a_1..a_n, tl_1..tl_c]`` of an observation (see :mod:`process_models.state`).
-
-        The model remembers the last state it mapped: :meth:`plan_stop`, which is given
-        no state, checks its move in that cell.
-        """
-        sv = state.state_vector(self.product, self.tls, obs)
-        self._observed = self.scene_of(sv)
-        return sv
+        """``[a_1..a_n, tl_1..tl_c]`` of an observation (see :mod:`process_models.state`)."""
+        return state.state_vector(self.product, self.tls, obs)
 
     def expected_state(self, sv: Sequence[int], action: int) -> tuple[int, ...]:
         """State after ``action``; TL 1 holds ``sbc.kernel.mdp.UNKNOWN_PART`` (-1)."""
@@ -232,8 +225,8 @@ class ProcessModel(contracts.ProcessModel):
         """
         self.check_action(action, state_vector)
         belt = tuple(int(v) for v in tuple(state_vector)[self.product.n_parts :])
-        self.context.scene = self.scene_of(state_vector)
-        return self.plan_tasks(action_tasks(int(action), belt), joint_state)
+        tasks = action_tasks(int(action), belt)
+        return self.plan_tasks(tasks, joint_state, self.scene_of(state_vector))
 
     def scene_of(self, state_vector: Sequence[int]) -> Scene:
         """The collision scene of a state vector: parts on the belt, mounted parts, and
@@ -248,13 +241,16 @@ class ProcessModel(contracts.ProcessModel):
         task: Task,
         joint_state: JointState | np.ndarray | Sequence[float],
         state_vector: Sequence[int] | None = None,
+        scene: Scene | None = None,
     ) -> MotionPlan:
         """Plan one basic task from ``joint_state``.
 
         Args:
             task: ``Move``, ``Pick``, ``Place``, ``Wait`` or ``Stop``.
             joint_state: Current joint positions (the robot at rest).
-            state_vector: If given, the rule guard checks ``task`` against it first.
+            state_vector: If given, the rule guard checks ``task`` against it first,
+                and the plan is collision-checked in the cell it describes.
+            scene: Without ``state_vector``: the cell to check in (None: empty).
 
         Raises:
             ForbiddenTaskError: if ``state_vector`` is given and the rules forbid ``task``.
@@ -262,33 +258,36 @@ class ProcessModel(contracts.ProcessModel):
         """
         if state_vector is not None:
             self.check_task(task, state_vector)
-            self.context.scene = self.scene_of(state_vector)
+            scene = self.scene_of(state_vector)
         transformer = self.transformers.get(task.kind)
         if transformer is None or not isinstance(task, transformer.task_type):
             raise PlanningError(f"no transformer for task {task!r}")
-        return transformer.transform(task, self._start(joint_state))
+        return transformer.transform(task, self._start(joint_state), scene)
 
     def plan_tasks(
-        self, tasks: Iterable[Task], joint_state: JointState | np.ndarray | Sequence[float]
+        self,
+        tasks: Iterable[Task],
+        joint_state: JointState | np.ndarray | Sequence[float],
+        scene: Scene | None = None,
     ) -> MotionPlan:
-        """Plan tasks one after another (each from where the previous ends) as one plan."""
+        """Plan tasks one after another (each from where the previous ends, in the cell
+        the previous leaves) as one plan; ``scene`` is the cell at the start."""
         q = self._start(joint_state)
-        done: list[Task] = []
-        steps: list = []
+        scene = self.context.empty_scene if scene is None else scene
+        plan = MotionPlan()
         for task in tasks:
-            plan = self.plan_task(task, q)
-            self.context.scene = scene_after(task, self.context.scene)
-            done.extend(plan.tasks)
-            steps.extend(plan.steps)
-            q = final_configuration(plan, q)
-        return MotionPlan(tuple(done), tuple(steps))
+            part = self.plan_task(task, q, scene=scene)
+            scene = scene_after(task, scene)
+            plan = plan.then(part)
+            q = final_configuration(part, q)
+        return plan
 
-    def plan_stop(self, joint_state: JointState | np.ndarray | Sequence[float]) -> MotionPlan:
-        """Plan the final ``stop``: back to home, checked in the cell of the last state
-        :meth:`state_vector` mapped (the parts on the belt then, everything mounted)."""
-        if self._observed is not None:
-            self.context.scene = self._observed
-        return self.plan_task(Stop(), joint_state)
+    def plan_stop(
+        self, state_vector: Sequence[int], joint_state: JointState | np.ndarray | Sequence[float]
+    ) -> MotionPlan:
+        """Plan the final ``stop``: back to home, checked in the cell ``state_vector``
+        describes (the parts on the belt, everything mounted)."""
+        return self.plan_task(Stop(), joint_state, scene=self.scene_of(state_vector))
 
     def _start(self, joint_state: JointState | np.ndarray | Sequence[float]) -> np.ndarray:
         if isinstance(joint_state, JointState):

@@ -202,8 +202,8 @@ class PlanningContext:
         generator: The ruckig segment generator.
         world: The collision world of the cell.
         checker: Cached collision checks of joint-space lines.
-        scene: The cell's movable contents the next plan starts in (set by the process
-            model from the state vector; the transformers read it, never change it).
+        empty_scene: The cell with nothing on the belt, mounted or held (the scene of
+            a plan that is given none).
     """
 
     def __init__(
@@ -230,7 +230,7 @@ class PlanningContext:
             offsets,
         )
         self.checker = PathChecker(self.world)
-        self.scene = Scene((0,) * layout.tls)
+        self.empty_scene = Scene((0,) * layout.tls)
         self._detours: dict[tuple, list[np.ndarray]] = {}
         self._known: np.ndarray | None = None
 
@@ -286,7 +286,7 @@ class PlanningContext:
             PlanningError: naming ``what`` and the colliding bodies, if a grasp or place
                 move collides or no detour around a collision is found in the budget.
         """
-        scene = self.scene if scene is None else scene
+        scene = self.empty_scene if scene is None else scene
         steps: list[Step] = []
         q = start
         for wp in waypoints:

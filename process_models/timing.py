@@ -78,9 +78,9 @@ def task_times(pm) -> TaskTimes:  # noqa: ANN001  (a process_models.ProcessModel
             pp[1, k - 1, p - 1] = plan_seconds(pm.plan_action(k, state, home), grip)
     stop = np.zeros(n)  # 0 for a part that is never the last (the entry is never read)
     done = CellObservation(tl_parts=(0,) * c, mounted_parts=tuple(range(1, n + 1)))
-    pm.state_vector(done)  # the stop is checked in the cell of the finished module
+    finished = pm.state_vector(done)  # the stop is checked in the cell of the finished module
     for p in last_parts(pm.product):
-        stop[p - 1] = plan_seconds(pm.plan_stop(above[p - 1]), grip)
+        stop[p - 1] = plan_seconds(pm.plan_stop(finished, above[p - 1]), grip)
     return TaskTimes(pp, stop)
 
 
@@ -130,7 +130,7 @@ class PlannedClock:
     def stop_s(self, part: int) -> float:
         n, c = self.pm.product.n_parts, self.pm.tls
         # the stop is checked in the cell of the finished module (belt not known here)
-        self.pm.state_vector(CellObservation((0,) * c, tuple(range(1, n + 1))))
-        plan = self.pm.plan_stop(self.q)
+        finished = self.pm.state_vector(CellObservation((0,) * c, tuple(range(1, n + 1))))
+        plan = self.pm.plan_stop(finished, self.q)
         self.q = self.home
         return plan_seconds(plan, self.gripper_s)

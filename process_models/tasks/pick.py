@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from process_models.collision import Allowance
+from process_models.collision import Allowance, Scene
 from process_models.contract import TaskTransformer
 from process_models.planning import scene_after, scene_before
 from sbc.kernel.contracts import GripperCommand, MotionPlan
@@ -22,7 +22,9 @@ class PickTransformer(TaskTransformer):
 
     task_type = Pick
 
-    def transform(self, task: Task, start_rad: np.ndarray) -> MotionPlan:
+    def transform(
+        self, task: Task, start_rad: np.ndarray, scene: Scene | None = None
+    ) -> MotionPlan:
         """See :meth:`TaskTransformer.transform`; ends above the TL holding the part."""
         if not isinstance(task, Pick):
             raise self.wrong_task(task)
@@ -31,7 +33,7 @@ class PickTransformer(TaskTransformer):
         above = taught.tl_above(task.tl)
         via = taught.tl_descent(task.tl, task.part)
         grip = GripperCommand(True, task.part)
-        before = scene_before(task, ctx.scene)
+        before = scene_before(task, ctx.empty_scene if scene is None else scene)
         after = scene_after(task, before)
         slot = ("tl", task.tl, task.part)
         steps = ctx.dip(
@@ -45,4 +47,4 @@ class PickTransformer(TaskTransformer):
             down=Allowance(gripper=frozenset({slot})),
             up=Allowance(held=frozenset({"belt"})),
         )
-        return MotionPlan((task,), steps)
+        return MotionPlan.of(task, steps)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from process_models.collision import Allowance
+from process_models.collision import Allowance, Scene
 from process_models.contract import TaskTransformer
 from process_models.planning import scene_after, scene_before
 from sbc.kernel.contracts import GripperCommand, MotionPlan
@@ -21,7 +21,9 @@ class PlaceTransformer(TaskTransformer):
 
     task_type = Place
 
-    def transform(self, task: Task, start_rad: np.ndarray) -> MotionPlan:
+    def transform(
+        self, task: Task, start_rad: np.ndarray, scene: Scene | None = None
+    ) -> MotionPlan:
         """See :meth:`TaskTransformer.transform`; ends above the mount pose, gripper open."""
         if not isinstance(task, Place):
             raise self.wrong_task(task)
@@ -30,7 +32,7 @@ class PlaceTransformer(TaskTransformer):
         above = taught.station_above(task.part)
         via = taught.station_descent(task.part)
         grip = GripperCommand(False, task.part)
-        before = scene_before(task, ctx.scene)
+        before = scene_before(task, ctx.empty_scene if scene is None else scene)
         after = scene_after(task, before)
         support = ctx.layout.supports(task.part)
         steps = ctx.dip(
@@ -44,4 +46,4 @@ class PlaceTransformer(TaskTransformer):
             down=Allowance(held=frozenset(support)),
             up=Allowance(gripper=frozenset({("mount", task.part)})),
         )
-        return MotionPlan((task,), steps)
+        return MotionPlan.of(task, steps)

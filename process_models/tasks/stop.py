@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from process_models.collision import Scene
 from process_models.contract import TaskTransformer
 from sbc.kernel.contracts import MotionPlan
 from sbc.kernel.tasks import Stop, Task
@@ -14,9 +15,13 @@ class StopTransformer(TaskTransformer):
 
     task_type = Stop
 
-    def transform(self, task: Task, start_rad: np.ndarray) -> MotionPlan:
+    def transform(
+        self, task: Task, start_rad: np.ndarray, scene: Scene | None = None
+    ) -> MotionPlan:
         """See :meth:`TaskTransformer.transform`; ends at home."""
         if not isinstance(task, Stop):
             raise self.wrong_task(task)
-        steps, _ = self.context.path(start_rad, self.context.taught.home_rad, what="stop")
-        return MotionPlan((task,), tuple(steps))
+        steps, _ = self.context.path(
+            start_rad, self.context.taught.home_rad, what="stop", scene=scene
+        )
+        return MotionPlan.of(task, steps)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from process_models.collision import Scene
 from process_models.contract import TaskTransformer
 from sbc.kernel.contracts import MotionPlan
 from sbc.kernel.errors import PlanningError
@@ -21,7 +22,9 @@ class WaitTransformer(TaskTransformer):
 
     task_type = Wait
 
-    def transform(self, task: Task, start_rad: np.ndarray) -> MotionPlan:
+    def transform(
+        self, task: Task, start_rad: np.ndarray, scene: Scene | None = None
+    ) -> MotionPlan:
         """See :meth:`TaskTransformer.transform`; the plan has no steps.
 
         Raises:
@@ -31,4 +34,4 @@ class WaitTransformer(TaskTransformer):
             raise self.wrong_task(task)
         if type(task.cycles) is not int or task.cycles < 1:
             raise PlanningError(f"wait: cycles must be a positive integer, got {task.cycles!r}")
-        return MotionPlan((task,), ())
+        return MotionPlan.of(task)

@@ -275,7 +275,6 @@ def evaluate_on(
 ) -> Evaluation:
     """:func:`evaluate` on a given time-aware model (None: the cycles objective)."""
     from learning.evaluation import evaluate_strategy_exact, evaluate_strategy_timed
-    from learning.report import exact_figures, timed_figures
 
     if timing is not None:
         from learning.time_solver import time_optimum_if_feasible
@@ -284,7 +283,7 @@ def evaluate_on(
         optimum = time_optimum_if_feasible(cm.product, cm.tls, timing)
         figures = {
             "belt": f"{timing.belt.mode}, {timing.belt.cycle_s:g} s per cycle",
-            **timed_figures(tev, optimum),
+            **tev.figures(optimum),
         }
         return Evaluation("time", cm.tls, max_cycles, tev.success_probability, tev.mean_cycles,
                           tev.mean_seconds, optimum, tev.gap(optimum), tev.forbidden_probability,
@@ -297,7 +296,7 @@ def evaluate_on(
     return Evaluation("cycles", cm.tls, max_cycles, ev.success_probability, ev.mean_cycles, None,
                       optimum, ev.gap(optimum), ev.forbidden_probability, ev.missing_probability,
                       ev.truncated_probability, ev.reachable_states,
-                      exact_figures(ev, optimum))  # fmt: skip
+                      ev.figures(optimum))  # fmt: skip
 
 
 def solve(

@@ -12,11 +12,8 @@ from sbc.kernel.feed import check_seed
 from sbc.kernel.ranges import Range
 
 if TYPE_CHECKING:
+    from sbc.kernel.product import Product
     from sbc.kernel.timing import CellTiming
-from learning.report import exact_figures, exact_record, timed_figures, timed_record
-from sbc.kernel.product import Product
-
-__all__ = ["exact_figures", "exact_record", "timed_figures", "timed_record"]
 
 
 def add_product_args(p: argparse.ArgumentParser, tls_required: bool = False) -> None:

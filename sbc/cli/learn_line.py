@@ -9,8 +9,6 @@ from typing import TYPE_CHECKING, Any
 from sbc.cli._common import (
     product_and_tls,
     progress_bar,
-    timed_figures,
-    timed_record,
     with_references,
 )
 from sbc.kernel.atomic import Outputs
@@ -85,7 +83,7 @@ def learn_on_line(
               "steps": learned.steps, "simulated_hours": learned.simulated_hours}  # fmt: skip
     cm = build_control_model(
         product, tls, table.__getitem__, seed=config.seed, learner=record, table=table,
-        metadata={"evaluation": timed_record(final), "optimal_mean_seconds": optimum,
+        metadata={"evaluation": final.record(), "optimal_mean_seconds": optimum,
                   "timing": timing.to_dict()},
     )  # fmt: skip
     with outs.commit() as stage:
@@ -98,7 +96,7 @@ def learn_on_line(
         "episodes": learned.episodes,
         "steps": learned.steps,
         "simulated_hours": learned.simulated_hours,
-        **timed_figures(final, optimum),
+        **final.figures(optimum),
         "strategy_states": len(cm.strategy),
         "out": str(out),
     }

@@ -52,6 +52,8 @@ from sbc.kernel.specs import (
     RobotSpec,
     SampledSegment,
     State,
+    Step,
+    TaskMotion,
     TrajectorySegment,
     is_contact_move,
 )
@@ -92,6 +94,8 @@ __all__ = [
     "RunObserver",
     "SampledSegment",
     "State",
+    "Step",
+    "TaskMotion",
     "TrajectorySegment",
     "check_segment",
     "check_segment_limits",
@@ -315,8 +319,9 @@ class ProcessModel(abc.ABC):
         """
 
     @abc.abstractmethod
-    def plan_stop(self, joint_state: JointState) -> MotionPlan:
-        """The task ``stop``: back to home."""
+    def plan_stop(self, state: State, joint_state: JointState) -> MotionPlan:
+        """The task ``stop``: back to home from ``joint_state``, in the cell ``state``
+        describes (a process model keeps no state between calls)."""
 
     @abc.abstractmethod
     def cell_spec(self) -> CellSpec:

@@ -173,7 +173,7 @@ def run(
             for o in observers:
                 o.cell_observed(cycle, obs, state, joints, now)
         if is_target(product, state):
-            plan = _plan(cycle, partial(process_model.plan_stop, joints))
+            plan = _plan(cycle, partial(process_model.plan_stop, state, joints))
             send(STOP_ACTION, plan)
             assembled = True
             break
@@ -182,8 +182,9 @@ def run(
         except ControlModelError as exc:
             raise ControlModelError(f"cycle {cycle}: {exc}") from exc
         try:
-            # The guard runs before anything of the task reaches the interface.
-            process_model.check_action(action, state)
+            # plan_action runs the rule guard first (once), before anything of the task
+            # is planned or reaches the interface.
+            plan = _plan(cycle, partial(process_model.plan_action, action, state, joints))
         except ForbiddenTaskError as exc:
             log.error(
                 "cycle %d: state %s: refused forbidden action %d: %s", cycle, state, action, exc
@@ -191,7 +192,6 @@ def run(
             raise ForbiddenTaskError(
                 f"cycle {cycle}: state {list(state)}: action {action} refused: {exc}"
             ) from exc
-        plan = _plan(cycle, partial(process_model.plan_action, action, state, joints))
         send(action, plan)
         _call(cycle, "advance_belt", interface.advance_belt)
         expected = tuple(int(x) for x in process_model.expected_state(state, action))

@@ -10,7 +10,7 @@ name defined here.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -123,17 +123,51 @@ class GripperCommand:
     part: int = 0
 
 
+#: One step of a plan: a trajectory segment or a gripper event.
+Step = TrajectorySegment | GripperCommand
+
+
 @dataclass(frozen=True)
-class MotionPlan:
-    """What one task (or one expanded Pick&Place) becomes: segments and gripper events.
+class TaskMotion:
+    """One basic task and the steps that carry it out.
 
     Attributes:
-        tasks: The basic tasks this plan carries out.
-        steps: In execution order.
+        task: The basic task (``move``, ``pick``, ``place``, ``wait``, ``stop``).
+        steps: Its segments and gripper events, in execution order (none for ``wait``).
     """
 
-    tasks: tuple[Task, ...]
-    steps: tuple[TrajectorySegment | GripperCommand, ...] = field(default=())
+    task: Task
+    steps: tuple[Step, ...] = ()
+
+
+@dataclass(frozen=True)
+class MotionPlan:
+    """What one task (or one expanded Pick&Place) becomes: per basic task, its steps.
+
+    Attributes:
+        motions: One :class:`TaskMotion` per basic task, in execution order.
+    """
+
+    motions: tuple[TaskMotion, ...] = ()
+
+    @classmethod
+    def of(cls, task: Task, steps: Iterable[Step] = ()) -> MotionPlan:
+        """The plan of one basic task."""
+        return cls((TaskMotion(task, tuple(steps)),))
+
+    def then(self, other: MotionPlan) -> MotionPlan:
+        """This plan followed by ``other``."""
+        return MotionPlan(self.motions + other.motions)
+
+    @property
+    def tasks(self) -> tuple[Task, ...]:
+        """The basic tasks this plan carries out."""
+        return tuple(m.task for m in self.motions)
+
+    @property
+    def steps(self) -> tuple[Step, ...]:
+        """Every step, in execution order (what a backend executes)."""
+        return tuple(s for m in self.motions for s in m.steps)
 
     @property
     def duration_s(self) -> float:

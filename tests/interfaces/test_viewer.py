@@ -43,7 +43,7 @@ def test_timeline_labels_every_step_with_its_task(plan):
 
 
 def test_timeline_of_a_plan_without_steps():
-    plan = MotionPlan(pick_place_tasks(1, 3)[:1], ())
+    plan = MotionPlan.of(pick_place_tasks(1, 3)[0])
     assert timeline(plan) == () and task_at((), 1.0) == -1
 
 

@@ -225,6 +225,6 @@ def test_every_place_in_its_most_crowded_cell(robot, example, product):
             q for q in range(1, n + 1) if q != p and prod.prerequisite_masks[q - 1] >> (p - 1) & 1
         }
         mounted = frozenset(q for q in range(1, n + 1) if q != p and q not in after)
-        pm.context.scene = Scene((p,) + (n,) * (pm.tls - 1), mounted, 0)
-        plan = pm.plan_tasks([Pick(1, p), Place(p)], pm.home_configuration_rad)
+        scene = Scene((p,) + (n,) * (pm.tls - 1), mounted, 0)
+        plan = pm.plan_tasks([Pick(1, p), Place(p)], pm.home_configuration_rad, scene)
         assert plan.tasks == (Pick(1, p), Place(p))

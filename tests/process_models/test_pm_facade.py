@@ -69,7 +69,7 @@ def test_seeded_rollout_plans_chain(pm_panda: ProcessModel):
             break
         belt = shift_belt(tuple(listed), feed.next_part())
     assert all(assembly)
-    final = pm.plan_stop(q)
+    final = pm.plan_stop((*assembly, *listed), q)
     np.testing.assert_allclose(final_configuration(final, q), pm.home_configuration_rad)
 
 

@@ -8,6 +8,7 @@ import ruckig
 from pm_test_helpers import assert_plan_continuous, assert_segment_ok, segments
 
 from process_models import ProcessModel
+from process_models.collision import Scene
 from process_models.contract import (
     TaskTransformer,
     TransformerContractError,
@@ -59,7 +60,7 @@ def test_pick_descends_grasps_and_retreats(pm: ProcessModel):
     grips = [s for s in plan.steps if isinstance(s, GripperCommand)]
     assert grips == [GripperCommand(True, 5)]
     i = plan.steps.index(grips[0])
-    q_grasp = final_configuration(MotionPlan((), plan.steps[:i]), start)
+    q_grasp = final_configuration(MotionPlan.of(Pick(2, 5), plan.steps[:i]), start)
     pos, rot = pose_error(pm.layout.tl_pose(2, 5), pm.robot.fk(q_grasp))
     assert pos <= POSITION_TOL_M and rot <= ORIENTATION_TOL_RAD
     q_end = assert_plan_continuous(plan, start)
@@ -75,7 +76,7 @@ def test_place_descends_releases_and_retreats(pm: ProcessModel):
     grips = [s for s in plan.steps if isinstance(s, GripperCommand)]
     assert grips == [GripperCommand(False, 7)]
     i = plan.steps.index(grips[0])
-    q_at = final_configuration(MotionPlan((), plan.steps[:i]), start)
+    q_at = final_configuration(MotionPlan.of(Place(7), plan.steps[:i]), start)
     pos, rot = pose_error(pm.layout.mount_pose(7), pm.robot.fk(q_at))
     assert pos <= POSITION_TOL_M and rot <= ORIENTATION_TOL_RAD
     np.testing.assert_allclose(assert_plan_continuous(plan, start), start)
@@ -97,7 +98,8 @@ def test_wait_has_no_motion_and_stop_goes_home(pm: ProcessModel):
     assert pm.plan_task(Wait(3), _away(pm)).steps == ()
     with pytest.raises(PlanningError, match="cycles"):
         pm.plan_task(Wait(0), _away(pm))
-    plan = pm.plan_stop(_away(pm))
+    finished = (*range(1, pm.product.n_parts + 1), *(0,) * pm.tls)
+    plan = pm.plan_stop(finished, _away(pm))
     assert plan.tasks == (Stop(),)
     np.testing.assert_allclose(assert_plan_continuous(plan, _away(pm)), pm.home_configuration_rad)
 
@@ -142,8 +144,10 @@ def test_ruckig_invalid_input_raises_trajectory_error(pm_panda: ProcessModel):
 class _Teleporting(MoveTransformer):
     """Broken on purpose: its first segment starts at home whatever the start is."""
 
-    def transform(self, task: Task, start_rad: np.ndarray) -> MotionPlan:
-        return super().transform(task, self.context.taught.home_rad)
+    def transform(
+        self, task: Task, start_rad: np.ndarray, scene: Scene | None = None
+    ) -> MotionPlan:
+        return super().transform(task, self.context.taught.home_rad, scene)
 
 
 class _Greedy(TaskTransformer):
@@ -151,8 +155,10 @@ class _Greedy(TaskTransformer):
 
     task_type = Move
 
-    def transform(self, task: Task, start_rad: np.ndarray) -> MotionPlan:
-        return MotionPlan((task,), ())
+    def transform(
+        self, task: Task, start_rad: np.ndarray, scene: Scene | None = None
+    ) -> MotionPlan:
+        return MotionPlan.of(task)
 
 
 def test_check_transformer_catches_violations(pm_panda: ProcessModel):
