@@ -58,6 +58,7 @@ from sbc.kernel.contracts import (
     CellSpec,
     Interface,
     JointState,
+    NotifiesSteps,
     Renders,
     ReportsCollisions,
     ReportsPartPoses,
@@ -83,7 +84,9 @@ SETTLE_MAX_S = 0.25
 REACH_TOL_RAD = 5e-3
 
 
-class PyBulletInterface(_World, _Camera, Interface, Renders, ReportsPartPoses, ReportsCollisions):
+class PyBulletInterface(
+    _World, _Camera, Interface, Renders, NotifiesSteps, ReportsPartPoses, ReportsCollisions
+):
     """The cell simulated in PyBullet.
 
     Args:

@@ -15,7 +15,8 @@ through imageio-ffmpeg, the extra ``video``; even sizes only). A GIF keeps at mo
 ``max_frames`` frames: whenever it holds more, every other frame is dropped and the
 sampling period doubled, so the frames always cover the whole run evenly.
 
-A backend can be recorded if it declares the :class:`sbc.kernel.contracts.Renders` capability.
+A backend can be recorded if it declares the :class:`sbc.kernel.contracts.Renders` and
+:class:`sbc.kernel.contracts.NotifiesSteps` capabilities.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from sbc.kernel.contracts import (
     Interface,
     JointState,
     MotionPlan,
+    NotifiesSteps,
     Renders,
     RunObserver,
     State,
@@ -214,9 +216,10 @@ class Recorder(RunObserver):
         """Refuse a backend that cannot render, before anything runs.
 
         Raises:
-            ConfigError: if the backend does not declare the :class:`Renders` capability.
+            ConfigError: if the backend does not declare the :class:`Renders` and
+                :class:`NotifiesSteps` capabilities.
         """
-        if not isinstance(backend, Renders):
+        if not (isinstance(backend, Renders) and isinstance(backend, NotifiesSteps)):
             raise ConfigError(
                 f"--record: interface {backend.name!r} cannot render frames; use pybullet"
             )
@@ -233,7 +236,8 @@ class Recorder(RunObserver):
             ConfigError: if the backend cannot render, or the camera view is unknown.
         """
         self.check(backend)
-        assert isinstance(backend, Renders)  # what check() made sure of
+        if not isinstance(backend, NotifiesSteps):  # check() refused it: for the type checker
+            return
         self._backend = backend
         self._next_t = float(backend.sim_time_s)
         backend.add_step_listener(self._on_step)

@@ -14,6 +14,15 @@ clock the caller built from the process model.
 
 from line_models.config import LineConfig, LineError, load_line
 from line_models.report import LineReport, report
-from line_models.sim import Line, Step, Task
+from line_models.sim import Line, LineStep, TaskRecord
 
-__all__ = ["Line", "LineConfig", "LineError", "LineReport", "Step", "Task", "load_line", "report"]
+__all__ = [
+    "Line",
+    "LineConfig",
+    "LineError",
+    "LineReport",
+    "LineStep",
+    "TaskRecord",
+    "load_line",
+    "report",
+]

@@ -57,7 +57,7 @@ _CHUNK = 4096
 
 
 @dataclass(frozen=True)
-class Task:
+class TaskRecord:
     """One robot task of the run (the Gantt strip).
 
     Attributes:
@@ -76,7 +76,7 @@ class Task:
 
 
 @dataclass(frozen=True)
-class Step:
+class LineStep:
     """What one decision led to (the external, step-by-step use of the line).
 
     Attributes:
@@ -189,7 +189,7 @@ class Line:
         self.clock.reset()
         self.env = simpy.Environment()
         self.record = record
-        self.tasks: list[Task] = []
+        self.tasks: list[TaskRecord] = []
         self.arrival_times: list[float] = []
         self.count = Counters(
             arrivals_by_part=[0] * (self.n + 1),
@@ -371,7 +371,7 @@ class Line:
             self.mask |= 1 << (part - 1)
             self.count.mounted += 1
             if self.record:
-                self.tasks.append(Task(start, env.now, "pick_place", action, part))
+                self.tasks.append(TaskRecord(start, env.now, "pick_place", action, part))
             if self.mask == full:
                 self.count.completions_s.append(env.now)  # the module leaves the station
                 self.mask = 0
@@ -380,7 +380,7 @@ class Line:
                 yield env.timeout(stop)
                 robot += stop
                 if self.record:
-                    self.tasks.append(Task(start, env.now, "stop", 0, part))
+                    self.tasks.append(TaskRecord(start, env.now, "stop", 0, part))
             self.count.robot_busy_s += robot
             if indexed:
                 yield env.timeout(cycle)
@@ -411,7 +411,7 @@ class Line:
         assert self._asked is not None
         return cast(State, self._asked.value)
 
-    def act(self, action: int) -> Step:
+    def act(self, action: int) -> LineStep:
         """Carry out a permitted ``action`` at the pending decision and run to the next.
 
         Raises:
@@ -427,7 +427,7 @@ class Line:
         self._asked = self.env.event()
         self._answer.succeed(int(action))
         self.env.run(until=self._asked)
-        return Step(
+        return LineStep(
             self.env.now - t0,
             self.count.robot_busy_s - busy0,
             self.count.advances - adv0,

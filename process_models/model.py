@@ -30,7 +30,7 @@ from sbc.kernel.product import Product
 from sbc.kernel.tasks import Stop, Task, action_tasks
 
 
-class ProcessModel(contracts.ProcessModel):
+class ProcessModel(contracts.AbstractProcessModel):
     """Turns learned actions and basic tasks into motion plans for one robot cell.
 
     Every taught point (home, above and at each TL, above and at each mount pose) is

@@ -12,7 +12,7 @@ from sbc.api.cell import DEFAULT_ROBOT, as_model
 if TYPE_CHECKING:
     from control_models import ControlModel
     from interfaces.recording import Recorder
-    from sbc.kernel.contracts import Interface, ProcessModel, RunObserver
+    from sbc.kernel.contracts import AbstractProcessModel, Interface, RunObserver
     from sbc.kernel.runtime import RunResult
 
 
@@ -105,7 +105,7 @@ def _recorder(record: str | Path | Recorder | None) -> Recorder | None:
 
 def run_on(
     cm: ControlModel,
-    pm: ProcessModel,
+    pm: AbstractProcessModel,
     iface: Interface,
     *,
     seed: int,

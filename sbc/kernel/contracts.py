@@ -3,20 +3,25 @@
 One control cycle of :func:`sbc.kernel.runtime.run` reads, in terms of this module only::
 
     Interface.observe() -> CellObservation
-      -> ProcessModel.state_vector() -> state [a_1..a_n, tl_1..tl_c]
-      -> ControlModel.action_for(state) -> action (0 None, k Pick&Place TL k)
-      -> ProcessModel.check_action() (the rule guard) -> ProcessModel.plan_action()
-      -> MotionPlan (TrajectorySegment + GripperCommand steps)
+      -> AbstractProcessModel.state_vector() -> state [a_1..a_n, tl_1..tl_c]
+      -> Strategy.action_for(state) -> action (0 None, k Pick&Place TL k)
+      -> AbstractProcessModel.plan_action() (the rule guard first, then the plan)
+      -> MotionPlan (per task: TrajectorySegment + GripperCommand steps)
       -> Interface.execute(plan) -> Interface.advance_belt()
-      -> ProcessModel.expected_state() (compared with the next observation)
+      -> AbstractProcessModel.expected_state() (compared with the next observation)
 
-- :class:`ControlModel` (CM layer): a strategy on state vectors.
-- :class:`ProcessModel` (PM layer): state mapping, rule guard, task transformation; it
+The contracts are named for what they are (``Strategy``, ``AbstractProcessModel``), so
+they never share a name with their implementations (``control_models.ControlModel``,
+``process_models.ProcessModel``).
+
+- :class:`Strategy` (CM layer): a strategy on state vectors.
+- :class:`AbstractProcessModel` (PM layer): state mapping, rule guard, task
+  transformation; it
   also describes the cell and the robot to backends as plain data
   (:class:`CellSpec`, :class:`RobotSpec`), so a backend never calls into the PM.
 - :class:`Interface` (IM layer): a backend that executes plans and measures the cell.
   Optional capabilities are declared by inheriting :class:`Renders` (frames for
-  recordings), :class:`ReportsPartPoses` (measured part poses, for accuracy) or
+  recordings), :class:`NotifiesSteps` (a call after every simulation step), :class:`ReportsPartPoses` (measured part poses, for accuracy) or
   :class:`ReportsCollisions` (robot contacts and the clearance kept), and tested with
   ``isinstance``.
 
@@ -69,6 +74,7 @@ from sbc.kernel.validation import (
 )
 
 __all__ = [
+    "AbstractProcessModel",
     "CAMERA_VIEWS",
     "CHECK_RATE_HZ",
     "LIMIT_TOL_RAD",
@@ -80,13 +86,12 @@ __all__ = [
     "CellObservation",
     "CellSpec",
     "CollisionReport",
-    "ControlModel",
     "GripperCommand",
     "Interface",
     "JointState",
     "MotionPlan",
     "MotionReport",
-    "ProcessModel",
+    "NotifiesSteps",
     "Renders",
     "ReportsCollisions",
     "ReportsPartPoses",
@@ -94,6 +99,7 @@ __all__ = [
     "RunObserver",
     "SampledSegment",
     "State",
+    "Strategy",
     "Step",
     "TaskMotion",
     "TrajectorySegment",
@@ -212,6 +218,11 @@ class Renders(abc.ABC):
             ConfigError: for an unknown view name.
         """
 
+
+class NotifiesSteps(abc.ABC):
+    """Capability of an :class:`Interface`: it simulates in steps and says when each
+    ends (a recorder samples frames in simulated time with it)."""
+
     @abc.abstractmethod
     def add_step_listener(self, fn: Callable[[float], None]) -> None:
         """Call ``fn(sim_time_s)`` after every simulation step."""
@@ -243,8 +254,11 @@ class ReportsCollisions(abc.ABC):
 
 # -- the control model and the process model --------------------------------------------
 @runtime_checkable
-class ControlModel(Protocol):
+class Strategy(Protocol):
     """The contract of a control model (CM layer): a strategy over state vectors.
+
+    (Named ``Strategy`` so as not to collide with its implementation
+    ``control_models.ControlModel``.)
 
     ``control_models.ControlModel`` (a learned strategy read from a file) and
     ``control_models.baseline.GreedyStrategy`` implement it.
@@ -262,7 +276,7 @@ class ControlModel(Protocol):
         ...
 
 
-class ProcessModel(abc.ABC):
+class AbstractProcessModel(abc.ABC):
     """The contract of a process model (PM layer) as the runtime uses it.
 
     It maps observations to state vectors and back, guards actions with the product's

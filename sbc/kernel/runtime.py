@@ -20,7 +20,13 @@ from dataclasses import dataclass, field
 from functools import partial
 from typing import Any
 
-from sbc.kernel.contracts import ControlModel, Interface, MotionPlan, ProcessModel, RunObserver
+from sbc.kernel.contracts import (
+    AbstractProcessModel,
+    Interface,
+    MotionPlan,
+    RunObserver,
+    Strategy,
+)
 from sbc.kernel.errors import (
     ConfigError,
     ControlModelError,
@@ -104,8 +110,8 @@ class RunResult:
 
 
 def run(
-    control_model: ControlModel,
-    process_model: ProcessModel,
+    control_model: Strategy,
+    process_model: AbstractProcessModel,
     interface: Interface,
     *,
     seed: int,

@@ -880,9 +880,9 @@ def _renderable_kinematic(**kwargs):
     import numpy as np
 
     from interfaces.kinematic import KinematicInterface
-    from sbc.kernel.contracts import Renders
+    from sbc.kernel.contracts import NotifiesSteps, Renders
 
-    class Rendering(KinematicInterface, Renders):
+    class Rendering(KinematicInterface, Renders, NotifiesSteps):
         def render_rgb(self, width, height, view="cell"):
             return np.full((height, width, 3), 128, dtype=np.uint8)
 
