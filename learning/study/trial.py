@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -108,15 +108,19 @@ def meets(ev: ExactEvaluation, optimum: float, tolerance: float) -> bool:
 #: Columns of a trial's ``curve`` (one row per checkpoint evaluated). ``sampled`` is the
 #: number of sampled episodes behind ``success`` and ``mean_cycles`` (a pre-screen that
 #: found a failure), 0 when they are exact.
-CURVE_COLUMNS = (
-    "episodes",
-    "steps",
-    "seconds",
-    "success",
-    "mean_cycles",
-    "cpu_seconds",
-    "sampled",
-)
+class CurvePoint(NamedTuple):
+    """One checkpoint of a trial (a row of its ``curve``; JSON writes it as a list)."""
+
+    episodes: int
+    steps: int
+    seconds: float
+    success: float
+    mean_cycles: float | None
+    cpu_seconds: float
+    sampled: int
+
+
+CURVE_COLUMNS = CurvePoint._fields
 
 #: Episodes of the sampled pre-screens of an evaluation (see :func:`_evaluate`).
 SCREENS = (1, 50, 400)
@@ -174,8 +178,8 @@ def _trial(task: dict[str, Any]) -> dict[str, Any]:
     optimum = float(task["optimum"])
     tol = float(task["tolerance"])
     learner = Learner.create(product, task["tls"], config)
-    curve: list[list[Any]] = []
-    hit: list[Any] | None = None
+    curve: list[CurvePoint] = []
+    hit: CurvePoint | None = None
     hit_rows: list[int] = []
     last = _LastExact()
     cpu = 0.0
@@ -191,15 +195,15 @@ def _trial(task: dict[str, Any]) -> dict[str, Any]:
         success, mean_cycles, sampled, ev = _evaluate(learner, last)
         mean = _finite(mean_cycles)
         # Rounded to what is meaningful (µs, 1e-4 cycles): keeps results.json small.
-        point = [
-            learner.episode,
-            int(learner.stats[K.ST_STEPS]),
-            round(learner.train_seconds, 6),
-            round(success, 6),
-            None if mean is None else round(mean, 4),
-            round(cpu, 6),
-            sampled,
-        ]
+        point = CurvePoint(
+            episodes=learner.episode,
+            steps=int(learner.stats[K.ST_STEPS]),
+            seconds=round(learner.train_seconds, 6),
+            success=round(success, 6),
+            mean_cycles=None if mean is None else round(mean, 4),
+            cpu_seconds=round(cpu, 6),
+            sampled=sampled,
+        )
         curve.append(point)
         if ev is not None and meets(ev, optimum, tol):
             hit = point
@@ -211,19 +215,19 @@ def _trial(task: dict[str, Any]) -> dict[str, Any]:
         "status": "ok",
         "reached": hit is not None,
         # To criterion: None when the budget ran out first (never a made-up number).
-        "episodes": hit[0] if hit else None,
-        "steps": hit[1] if hit else None,
-        "seconds": hit[2] if hit else None,
-        "cpu_seconds": hit[5] if hit else None,
-        "final_episodes": end[0],
-        "final_steps": end[1],
-        "final_seconds": end[2],
-        "final_cpu_seconds": end[5],
-        "final_success": end[3],
-        "final_mean_cycles": end[4],
-        "final_gap": (end[4] / optimum - 1.0) if end[4] is not None else None,
+        "episodes": hit.episodes if hit else None,
+        "steps": hit.steps if hit else None,
+        "seconds": hit.seconds if hit else None,
+        "cpu_seconds": hit.cpu_seconds if hit else None,
+        "final_episodes": end.episodes,
+        "final_steps": end.steps,
+        "final_seconds": end.seconds,
+        "final_cpu_seconds": end.cpu_seconds,
+        "final_success": end.success,
+        "final_mean_cycles": end.mean_cycles,
+        "final_gap": (end.mean_cycles / optimum - 1.0) if end.mean_cycles is not None else None,
         # Q-table rows explored when the criterion was met (or at the end): the paper's
         # measure of the state space a learner has to analyse.
         "explored_states": hit_rows if hit is not None else learner.explored_states,
-        "curve": curve,
+        "curve": [list(p) for p in curve],  # rows of CURVE_COLUMNS
     }

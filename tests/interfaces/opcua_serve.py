@@ -4,7 +4,7 @@
 command line, after registering :class:`Stuck` as the backend ``test-stuck`` (the same
 cell as ``kinematic`` until the file named by ``SBC_TEST_STUCK_FILE`` exists; then its
 belt hangs in ``advance_belt``, like a controller stuck in a driver call that no abort
-reaches). Its stderr is collected line by line, so a test can assert what the server
+reaches; it touches ``<file>.hanging`` when it starts to hang). Its stderr is collected line by line, so a test can assert what the server
 logged.
 """
 
@@ -29,6 +29,7 @@ class Stuck(KinematicInterface):
     def advance_belt(self) -> None:
         trigger = os.environ.get("SBC_TEST_STUCK_FILE")
         if trigger and Path(trigger).exists():
+            Path(trigger + ".hanging").touch()  # a test waits for this, not for a time
             time.sleep(60.0)
         super().advance_belt()
 

@@ -43,9 +43,22 @@ def _run(name, pm, seed):
     return result, poses, obs, loose, home_err
 
 
+class _KinematicRuns(dict):
+    """Kinematic runs by seed, each made when a test first asks for it (the quick run
+    uses 2 of the seeds, so it pays for 2)."""
+
+    def __init__(self, pm):
+        super().__init__()
+        self.pm = pm
+
+    def __missing__(self, seed):
+        self[seed] = _run("kinematic", self.pm, seed)
+        return self[seed]
+
+
 @pytest.fixture(scope="module")
 def kinematic_runs(pm):
-    return {seed: _run("kinematic", pm, seed) for seed in SEEDS}
+    return _KinematicRuns(pm)
 
 
 @pytest.mark.parametrize(

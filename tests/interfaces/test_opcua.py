@@ -32,6 +32,8 @@ from process_models import ProcessModel  # noqa: E402
 from sbc.kernel.errors import ConfigError, ConnectionLostError, InterfaceError  # noqa: E402
 from sbc.kernel.runtime import run  # noqa: E402
 
+pytestmark = pytest.mark.slow  # real servers on loopback: CI runs it, `-m "not slow"` skips it
+
 PASSWORD = secrets.token_urlsafe(12)
 LOOPBACK = "opc.tcp://127.0.0.1:0"
 
@@ -113,7 +115,6 @@ def test_conformance_over_opcua(seed, pm, kinematic_server):
     check_interface(iface, pm.product, tls=3, seed=seed, home_rad=pm.home_configuration_rad)
 
 
-@pytest.mark.slow
 def test_conformance_over_opcua_with_pybullet_behind(pm, tmp_path):
     server = _server("pybullet", pm, Credentials("sbc", PASSWORD), cert_dir=str(tmp_path))
     with server as endpoint:
@@ -249,7 +250,6 @@ def test_a_hanging_controller_times_out(pm, insecure_slow_server):
     iface.close()
 
 
-@pytest.mark.slow
 def test_server_stopped_during_a_call_is_connection_lost(pm):
     register_interface("test-opcua-slow", _Slow, replace=True)
     server = _server("test-opcua-slow", pm, None)
@@ -290,7 +290,6 @@ def _serve(*args, env_password=PASSWORD):
     raise AssertionError(f"sbc serve did not start: {''.join(seen)}")
 
 
-@pytest.mark.slow
 def test_server_killed_mid_run_stops_the_run_naming_the_cycle(pm):
     proc, endpoint = _serve("--interface", "kinematic")
     try:
@@ -311,7 +310,6 @@ def test_server_killed_mid_run_stops_the_run_naming_the_cycle(pm):
         proc.wait(10)
 
 
-@pytest.mark.slow
 def test_sbc_serve_stops_on_sigterm_and_reports(pm):
     proc, endpoint = _serve("--interface", "kinematic", "--seed", "4")
     try:

@@ -16,6 +16,8 @@ from interfaces.opcua.server import ServerThread  # noqa: E402
 from process_models import ProcessModel  # noqa: E402
 from sbc.cli import main  # noqa: E402
 
+pytestmark = pytest.mark.slow  # real servers on loopback: CI runs it, `-m "not slow"` skips it
+
 PASSWORD = secrets.token_urlsafe(12)
 
 

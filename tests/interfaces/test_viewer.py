@@ -164,6 +164,7 @@ def test_viser_stays_off_the_other_commands():
     assert "states: 144" in out.stdout
 
 
+@pytest.mark.slow  # a real OPC UA server on loopback
 def test_a_served_backend_shows_what_its_client_commands(pm):
     """``sbc serve --view``: the served kinematic cell, wrapped, follows an OPC UA run."""
     pytest.importorskip("asyncua")
