@@ -21,6 +21,7 @@ __all__ = [
     "DEFAULT_MAX_CYCLES",
     "DEFAULT_TLS",
     "Evaluation",
+    "LayoutView",
     "Run",
     "Simulation",
     "__version__",
@@ -33,6 +34,7 @@ __all__ = [
     "save",
     "simulate",
     "solve",
+    "view",
 ]
 
 

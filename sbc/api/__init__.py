@@ -13,6 +13,7 @@
     sbc.simulate([cm], strategies=["greedy"])       # the discrete-event line, side by side
     sbc.layout_init(product="P.toml", out="L.toml") # a layout for a product, checked
     sbc.layout_check("L.toml")                      # every taught point: .ok, .problems
+    with sbc.view("L.toml") as shown: ...           # the layout in the browser: shown.url
 
 A product is ``None`` (the paper's module), a TOML file or a :class:`sbc.kernel.product.Product`;
 ``tls=None`` takes the product file's ``[cell] tls``, else :data:`DEFAULT_TLS`. The
@@ -36,7 +37,7 @@ from sbc.api.cell import (
     save,
     solve,
 )
-from sbc.api.layouts import layout_check, layout_init
+from sbc.api.layouts import LayoutView, layout_check, layout_init, view
 from sbc.api.line import BUILTIN_STRATEGIES, Simulation, simulate
 from sbc.api.running import Run, run, run_on
 from sbc.kernel.mdp import DEFAULT_MAX_CYCLES
@@ -47,6 +48,7 @@ __all__ = [
     "DEFAULT_ROBOT",
     "DEFAULT_TLS",
     "Evaluation",
+    "LayoutView",
     "Run",
     "Simulation",
     "cell_timing",
@@ -64,4 +66,5 @@ __all__ = [
     "save",
     "simulate",
     "solve",
+    "view",
 ]

@@ -11,15 +11,10 @@ until Ctrl-C, then prints the layout check's figures.
 from __future__ import annotations
 
 import argparse
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from sbc.cli._common import add_product_args, product_and_tls
 from sbc.cli._view import add_view_arguments, check_view_arguments
-
-if TYPE_CHECKING:
-    from interfaces.viewer.picture import CellPicture
-    from process_models import ProcessModel
-    from process_models.layout_check import PointReport
 
 HELP = "show a layout and its taught points in a 3D view in the browser"
 
@@ -39,81 +34,25 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         SBCError subclasses for bad flags or files, a missing extra or a busy address.
     """
     check_view_arguments(args, optional=False)
-    from interfaces.viewer.picture import CellPicture
-    from interfaces.viewer.scene import TaughtPointView
-    from process_models import ProcessModel, load_layout, load_robot
-    from process_models.layout_check import check_process_model
-    from sbc.cli._view import hold, say, start_scene
+    from interfaces.viewer.scene import is_loopback
+    from sbc.api.layouts import view
+    from sbc.cli._view import hold, say
 
     product, tls = product_and_tls(args)
-    layout = load_layout(args.layout, product, tls)
-    pm = ProcessModel(product, layout, load_robot(args.robot), teach=False)
-    report = check_process_model(pm)
-    cell, robot = pm.cell_spec(), pm.robot_spec()
-    n = product.n_parts
-    title = f"{args.layout or 'built-in layout'} ({product.name}, {tls} TLs, {robot.name})"
-    scene = start_scene(args, cell, robot, n, title)
+    shown = view(args.layout, product, tls, robot=args.robot, host=args.view_host,
+                 port=args.view_port)  # fmt: skip
     try:
-        picture = CellPicture(cell, robot, n)
-        # The finished product at the station: what the layout is for.
-        picture.mounted = tuple(range(1, n + 1))
-        problems = report.problems
-        status = (
-            f"all {len(report.points)} taught points reachable and clear"
-            if not problems
-            else f"{len(problems)} of {len(report.points)} taught points not usable"
+        moved = (
+            f" (port {args.view_port} was taken)"
+            if args.view_port not in (0, shown.scene.port)
+            else ""
         )
-        panel: dict[str, Any] = {"title": title, "status": status}
-        if problems:
-            panel["note"] = f"{problems[0].name}: {problems[0].reason}"
-        points = [
-            TaughtPointView(
-                p.name,
-                None if p.q is None else tuple(float(x) for x in p.q),
-                p.pose,
-                p.ok,
-                p.reason or f"clearance {p.clearance_m * 1000:.1f} mm",
-                p.part,
-            )
-            for p in report.points
-        ]
-        where = {p.name: p for p in report.points}
-
-        def select(view: TaughtPointView) -> None:
-            _show_point(picture, pm, where[view.name], n)
-            scene.draw(picture, {**panel, "point": view.name, "note": view.note})
-
-        scene.show_taught_points(points, select)
-        scene.draw(picture, panel)
-        say(args, status)
-        hold(args, scene, "layout shown")
+        say(args, f"3D view on {shown.url}{moved}")
+        if not is_loopback(args.view_host):
+            say(args, f"warning: --view-host {args.view_host}: the view is reachable beyond "
+                "this machine")  # fmt: skip
+        say(args, shown.status)
+        hold(args, shown.scene, "layout shown")
     finally:
-        scene.close()
-    return {**report.summary(), "url": scene.url}
-
-
-def _show_point(picture: CellPicture, pm: ProcessModel, point: PointReport, n: int) -> None:
-    """The robot at ``point`` with the part it serves: on its TL, or in the gripper
-    above the parts mounted before it."""
-    import numpy as np
-
-    from interfaces._cell import pose
-
-    lay = pm.layout
-    picture.reset()
-    if point.q is not None:
-        picture.set_joints(point.q)
-    part = point.part
-    if point.tl and part:
-        picture.belt = tuple(part if k == point.tl else 0 for k in range(1, lay.tls + 1))
-        picture.mounted = ()
-    elif part:
-        order = lay.mount_order
-        picture.mounted = tuple(sorted(order[: order.index(part)]))
-        picture.held = part
-        picture.closed = True
-        picture.held_offset = np.linalg.inv(lay.mount_pose(part)) @ pose(
-            lay.mount_part_center_m(part)
-        )
-    else:
-        picture.mounted = tuple(range(1, n + 1))
+        shown.close()
+    return {**shown.report.summary(), "url": shown.url}
