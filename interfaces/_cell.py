@@ -108,3 +108,20 @@ class CellGeometry:
         """Whether the TCP position lies inside the part's box grown by the grasp margin."""
         local = part_pose[:3, :3].T @ (np.asarray(tcp[:3, 3]) - part_pose[:3, 3])
         return bool(np.all(np.abs(local) <= self.sizes[part] / 2 + GRASP_MARGIN_M))
+
+    def supports(self, part: int) -> tuple[object, ...]:
+        """What ``part`` rests on at its mount pose: ``"station"`` and/or ``("mount", q)``
+        for each mounted part ``q`` whose top it sits on (overlapping it in x and y)."""
+        tol = 1e-4  # layouts stack parts exactly; this only absorbs rounding
+        centre, size = self.mount_centres[part], self.sizes[part]
+        bottom = centre[2] - size[2] / 2
+        out: list[object] = []
+        for q in range(1, self.n_parts + 1):
+            cq, sq = self.mount_centres[q], self.sizes[q]
+            overlap = all(abs(centre[i] - cq[i]) < (size[i] + sq[i]) / 2 - 1e-9 for i in (0, 1))
+            if q != part and overlap and abs(cq[2] + sq[2] / 2 - bottom) < tol:
+                out.append(("mount", q))
+        station = self.cell.station
+        if abs(station.center_xyz_m[2] + station.size_m[2] / 2 - bottom) < tol:
+            out.append("station")
+        return tuple(out)

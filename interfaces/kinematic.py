@@ -17,6 +17,7 @@ import logging
 import numpy as np
 
 from interfaces._cell import CellGeometry
+from sbc.kernel.contacts import ContactLedger
 from sbc.kernel.contracts import (
     CellObservation,
     CellSpec,
@@ -28,6 +29,7 @@ from sbc.kernel.contracts import (
     RobotSpec,
     TrajectorySegment,
     check_segment,
+    is_contact_move,
 )
 from sbc.kernel.errors import ConfigError, InterfaceError
 from sbc.kernel.feed import PartFeed, shift_belt
@@ -87,9 +89,9 @@ class KinematicInterface(Interface, ReportsPartPoses, ReportsCollisions):
         self._held_offset = np.eye(4)  # part pose in the TCP frame while held
         self._placed: dict[int, np.ndarray] = {}  # part -> pose where released and fixed
         self.dropped: list[tuple[int, np.ndarray]] = []  # parts released outside a fixture
-        self._collisions = 0
-        self._pairs: list[tuple[str, str]] = []
+        self._ledger = ContactLedger(log)
         self._clearance = float("inf")
+        self._contact_clearance = float("inf")
         self._seeded = True
 
     def close(self) -> None:
@@ -121,23 +123,32 @@ class KinematicInterface(Interface, ReportsPartPoses, ReportsCollisions):
         self._t += float(segment.duration_s)
 
     def _measure(self, segment: TrajectorySegment) -> None:
-        """Contacts and clearance of ``segment`` in the cell as it is now."""
+        """Contacts and clearance of ``segment`` in the cell as it is now: one event per
+        contact (a pair still touching at the end of the last segment continues its
+        event), the clearance into the transit or the grasp/place figure."""
         check = self.robot.check_motion
         if check is None:
             return
         report = check(segment, self.observe())
-        for pair in report.contacts:
-            self._collisions += 1
-            if len(self._pairs) < 5:
-                self._pairs.append(pair)
-            log.warning("collision: %s - %s", *pair)
-        self._clearance = min(self._clearance, report.min_clearance_m)
+        contact = is_contact_move(segment)
+        self._ledger.begin_move("grasp/place" if contact else "transit")
+        depths = report.depths_m or (0.0,) * len(report.contacts)
+        for (a, b), depth in zip(report.contacts, depths, strict=True):
+            self._ledger.touch(a, b, depth)
+        self._ledger.end_move(set(report.at_end))
+        if contact:
+            self._contact_clearance = min(self._contact_clearance, report.min_clearance_m)
+        else:
+            self._clearance = min(self._clearance, report.min_clearance_m)
 
     def collision_report(self) -> CollisionReport:
         """Contacts and clearance since ``reset`` (none measured without a collision
         world in the robot spec)."""
         self._check()
-        return CollisionReport(self._collisions, tuple(self._pairs), self._clearance)
+        events = tuple(self._ledger.events)
+        return CollisionReport(
+            len(events), self._ledger.pairs(), self._clearance, events, self._contact_clearance
+        )
 
     def tcp_pose(self) -> np.ndarray:
         """World pose of the TCP at the current joint state."""
@@ -195,6 +206,8 @@ class KinematicInterface(Interface, ReportsPartPoses, ReportsCollisions):
         self._check()
         self._belt = shift_belt(self._belt, self._feed.next_part())
         self._t += self.belt_cycle_s
+        self._ledger.end_move()  # the cell changed: contacts are measured afresh
+        self._ledger.advance_cycle()
 
     @property
     def sim_time_s(self) -> float:

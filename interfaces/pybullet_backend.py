@@ -64,7 +64,6 @@ from sbc.kernel.contracts import (
     RobotSpec,
     TrajectorySegment,
     check_segment,
-    is_contact_move,
 )
 from sbc.kernel.errors import ConfigError, ConnectionLostError, InterfaceError
 from sbc.kernel.product import Product
@@ -212,9 +211,9 @@ class PyBulletInterface(_World, _Camera, Interface, Renders, ReportsPartPoses, R
 
     def execute_segment(self, segment: TrajectorySegment) -> None:
         self._c()
-        self._phase = "contact" if is_contact_move(segment) else "transit"
         try:
             check_segment(segment, self.robot, self._q())
+            self._begin_move(segment)
             duration = float(segment.duration_s)
             n = int(math.ceil(duration / self.dt - 1e-9))
             for i in range(1, n + 1):
@@ -236,7 +235,7 @@ class PyBulletInterface(_World, _Camera, Interface, Renders, ReportsPartPoses, R
         except pb.error as exc:
             raise InterfaceError(f"pybullet: execute_segment: {exc}") from None
         finally:
-            self._phase = "hold"
+            self._end_move()
         off = abs(float(q_end[k] - self._target[k]))
         if not off <= REACH_TOL_RAD:
             raise InterfaceError(
@@ -403,6 +402,7 @@ class PyBulletInterface(_World, _Camera, Interface, Renders, ReportsPartPoses, R
 
     def advance_belt(self) -> None:
         c = self._c()
+        self._begin_move(None)  # a grasp's rules end before the belt moves
         try:
             on_tl = self._free_parts_on_tls()
             tls = self.geometry.tls
@@ -426,6 +426,7 @@ class PyBulletInterface(_World, _Camera, Interface, Renders, ReportsPartPoses, R
             self._hold(self.belt_cycle_s)
         except pb.error as exc:
             raise InterfaceError(f"pybullet: advance_belt: {exc}") from None
+        self._ledger.advance_cycle()
 
     @property
     def physics_steps(self) -> int:

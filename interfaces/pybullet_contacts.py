@@ -1,17 +1,26 @@
-"""Robot contacts and clearance in the PyBullet backend: every contact of the robot or
-its held part other than the grasp contacts is counted once, when it starts, and during
-transit moves the smallest distance from every other body is measured every step
-(:mod:`interfaces.pybullet_backend`'s docstring). A layer of
+"""Robot contacts and clearance in the PyBullet backend, by the rules of
+:mod:`sbc.kernel.contacts`: after every physics step, every contact of the robot or its
+held part is either allowed by a named rule or fed to the run's
+:class:`~sbc.kernel.contacts.ContactLedger` (one event per contact); during every move
+the smallest distance from every body no rule allows is measured (transit moves and
+grasp/place moves kept apart). A layer of
 :class:`~interfaces.pybullet_backend.PyBulletInterface`.
+
+The per-move rules (``grasp``, ``support``) are granted when a grasp or place move
+starts, for the part that move handles (the held part, or the part whose box holds the
+TCP at the move's start or end), kept through the gripper command after it, and dropped
+when the next move or a belt advance starts.
 """
 
 from __future__ import annotations
 
 import logging
 
+import numpy as np
+
 from interfaces._quiet_pybullet import pb
 from interfaces.pybullet_state import _PyBulletState
-from sbc.kernel.contracts import CollisionReport
+from sbc.kernel.contracts import CollisionReport, TrajectorySegment, is_contact_move
 
 log = logging.getLogger("sbc.interfaces.pybullet")
 
@@ -30,66 +39,118 @@ class _Contacts(_PyBulletState):
             return f"part {self._parts[body]}" + (" (held)" if held else "")
         return self._names_of.get(body, f"body {body}")
 
-    def _allowed(self, body: int, link: int, other: int) -> bool:
-        """Whether a contact of the robot's ``link`` (or of the held part ``body``) with
-        ``other`` is a grasp contact (:mod:`interfaces.pybullet_backend`)."""
-        held = self._grasp[0] if self._grasp is not None else None
-        grasping = self._phase != "transit"
-        if body == self._robot:
-            if other == held:
-                return True
-            if other == self._table and link in self._mount_links:
-                return True
-            return grasping and other in self._parts
-        # The held part: lifted off (or set down on) the belt while grasping.
-        return other == self._robot or (grasping and other in (self._belt_body, self._table))
+    # -- the per-move rules -----------------------------------------------------------------
+    def _begin_move(self, segment: TrajectorySegment | None) -> None:
+        """A segment (or, for None, a belt advance) starts: grant the rules of a grasp or
+        place move for the part it handles, or drop those of the last one."""
+        self._handled = None
+        self._support = set()
+        if segment is not None and is_contact_move(segment):
+            self._phase = "contact"
+            self._grant(segment)
+        elif segment is not None:
+            self._phase = "transit"
+        self._ledger.begin_move(
+            {"contact": "grasp/place", "transit": "transit"}.get(self._phase, "hold")
+        )
 
+    def _grant(self, segment: TrajectorySegment) -> None:
+        """``grasp`` and ``support`` for the part ``segment`` handles (see module doc)."""
+        tcp0 = self.tcp_pose()
+        q1 = np.asarray(segment.sample(float(segment.duration_s))[0], float)
+        tcp1 = np.asarray(self.robot.tcp_pose(q1))
+        if self._grasp is not None:
+            body = self._grasp[0]
+            now = self._body_pose(body)
+            part = self._parts[body]
+            self._handled = body
+            for pose in (now, tcp1 @ np.linalg.inv(tcp0) @ now):
+                if self.geometry.tl_of(part, pose):
+                    self._support.add(self._belt_body)
+                if self.geometry.is_captured(part, pose):
+                    self._support |= self._support_bodies(part)
+            return
+        for body, part in self._parts.items():
+            pose = self._body_pose(body)
+            if any(self.geometry.tcp_in_part(part, pose, t) for t in (tcp0, tcp1)):
+                self._handled = body
+                return
+
+    def _support_bodies(self, part: int) -> set[int]:
+        """The bodies ``part`` rests on at its mount pose (the station, mounted parts)."""
+        wanted = self.geometry.supports(part)
+        out = {self._station} if "station" in wanted else set()
+        for body in self._fixed:
+            if ("mount", self._parts[body]) in wanted:
+                out.add(body)
+        return out
+
+    def _allowed(self, body: int, link: int, other: int) -> str | None:
+        """The rule (:data:`sbc.kernel.contacts.ALLOWED_CONTACTS`) that allows a contact of
+        the robot's ``link`` (or of the held part ``body``) with ``other``, or None."""
+        held = self._grasp[0] if self._grasp is not None else None
+        if body == self._robot:
+            if other == self._table and link in self._mount_links:
+                return "base-on-table"
+            if other == held and link in self._gripper_links:
+                return "held"
+            if other == self._handled and link in self._finger_links:
+                return "grasp"
+            return None
+        if other == self._robot:
+            return "robot"  # the robot's side of this contact is judged (and counted) there
+        return "support" if other in self._support else None
+
+    # -- every step -----------------------------------------------------------------------------
     def _count_contacts(self) -> None:
         c = self._cid
-        now: set[tuple[int, int, int]] = set()
-        kept: set[tuple[int, int, int]] = set()
+        touching: set[tuple[str, str]] = set()
         sources = [self._robot]
         if self._grasp is not None:
             sources.append(self._grasp[0])
         for body in sources:
             for pt in pb.getContactPoints(bodyA=body, physicsClientId=c):
                 other, link, dist = pt[2], pt[3], pt[8]
-                if dist >= 0.0:
+                if dist >= 0.0 or self._allowed(body, link, other) is not None:
                     continue
-                key = (body, link, other)
-                # A grasp contact stays one until it ends (a part lifted off the belt
-                # touches it for the first steps of the ascent, whatever the segment says).
-                if key in self._grasp_contacts or self._allowed(body, link, other):
-                    if self._phase != "transit" or key in self._grasp_contacts:
-                        kept.add(key)
-                    continue
-                now.add(key)
-                if key not in self._touching:
-                    self._collisions += 1
-                    names = (self._body_name(body, link), self._body_name(other, pt[4]))
-                    if len(self._collision_pairs) < 5:
-                        self._collision_pairs.append(names)
-                    log.warning("collision: %s - %s (%.1f mm)", *names, -1000 * dist)
-        self._touching = now
-        self._grasp_contacts = kept
+                names = (self._body_name(body, link), self._body_name(other, pt[4]))
+                touching.add(names)
+                self._ledger.touch(*names, -float(dist))
+        self._touching = touching
+
+    def _end_move(self) -> None:
+        """The move (or hold) ends: contacts apart at its last step close their events."""
+        self._ledger.end_move(self._touching)
+        self._phase = "hold"
 
     def _measure_clearance(self) -> None:
+        """Smallest distance of the robot and its held part from every body no rule lets
+        them touch, into the transit or the grasp/place figure."""
         c = self._cid
         held = self._grasp[0] if self._grasp is not None else None
         # The cell's static bodies (table, belt, station, obstacles) and every other part.
         others = [*self._names_of, *(b for b in self._parts if b != held)]
-        best = self._clearance
+        best = float("inf")
         for body in (self._robot, held):
             if body is None:
                 continue
             for other in others:
                 for pt in pb.getClosestPoints(body, other, _CLEARANCE_RANGE_M, physicsClientId=c):
-                    if body == self._robot and other == self._table and pt[3] in self._mount_links:
-                        continue
-                    best = min(best, float(pt[8]))
-        self._clearance = best
+                    if self._allowed(body, pt[3], other) is None:
+                        best = min(best, float(pt[8]))
+        if self._phase == "transit":
+            self._clearance = min(self._clearance, best)
+        else:
+            self._contact_clearance = min(self._contact_clearance, best)
 
     def collision_report(self) -> CollisionReport:
         """Robot contacts and clearance since ``reset`` (:mod:`interfaces.pybullet_backend`)."""
         self._c()
-        return CollisionReport(self._collisions, tuple(self._collision_pairs), self._clearance)
+        events = tuple(self._ledger.events)
+        return CollisionReport(
+            len(events),
+            self._ledger.pairs(),
+            self._clearance,
+            events,
+            self._contact_clearance,
+        )

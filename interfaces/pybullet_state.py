@@ -14,6 +14,7 @@ from trimesh import transformations
 
 from interfaces._cell import CellGeometry
 from interfaces._quiet_pybullet import pb
+from sbc.kernel.contacts import ContactLedger
 from sbc.kernel.contracts import CellSpec, RobotSpec
 from sbc.kernel.errors import ConnectionLostError, InterfaceError
 from sbc.kernel.feed import PartFeed
@@ -82,13 +83,18 @@ class _PyBulletState:
     _parts: dict[int, int]  # body id -> part number
     _grasp: tuple[int, int] | None  # (body, constraint) while holding
     _fixed: dict[int, int]  # body -> fixture constraint at the station
+    _body_pose: Callable[[int], np.ndarray]
+    tcp_pose: Callable[[], np.ndarray]
     _steps: int
     _physics_steps: int
-    _collisions: int
-    _collision_pairs: list[tuple[str, str]]
-    _touching: set[tuple[int, int, int]]
-    _grasp_contacts: set[tuple[int, int, int]]
+    _gripper_links: set[int]  # links rigidly attached to the TCP link, and the fingers
+    _finger_links: set[int]
+    _ledger: ContactLedger
+    _touching: set[tuple[str, str]]  # pairs in a counted contact at the last step
+    _handled: int | None  # the part the current grasp/place move handles
+    _support: set[int]  # bodies the held part may touch during this move
     _clearance: float
+    _contact_clearance: float
     _phase: str  # "transit", "contact" (grasp/place move) or "hold"
     _feed: PartFeed
     _wall0: float

@@ -1,5 +1,5 @@
 """Stepping the PyBullet backend's simulation: the motor commands, one fixed physics step
-(contacts counted, clearance measured, step listeners called, the GUI paced to real
+(contacts counted, clearance measured on every move, step listeners called, the GUI paced to real
 time), and holding still, which lets the time of a cell at rest pass without physics
 steps. A layer of :class:`~interfaces.pybullet_backend.PyBulletInterface`.
 """
@@ -55,7 +55,7 @@ class _Stepping(_Contacts):
         self._steps += 1
         self._physics_steps += 1
         self._count_contacts()
-        if self._phase == "transit":
+        if self._phase != "hold":
             self._measure_clearance()
         t = self._steps * self.dt
         for fn in tuple(self._listeners):
@@ -67,15 +67,20 @@ class _Stepping(_Contacts):
                 time.sleep(lag)
 
     def _hold(self, duration_s: float) -> None:
-        """Step for ``duration_s`` holding the current targets."""
+        """Step for ``duration_s`` holding the current targets (one move of the contact
+        accounting: the rules of the move before it still hold)."""
         self._target_vel = [0.0] * len(self._arm)
         self._command()
+        self._ledger.begin_move("hold")
         n = max(0, int(round(duration_s / self.dt)))
-        for i in range(1, n + 1):
-            self._step()
-            if self.skip_rest and i % _REST_CHECK_STEPS == 0 and i < n and self._at_rest():
-                self._pass_time(n - i)
-                return
+        try:
+            for i in range(1, n + 1):
+                self._step()
+                if self.skip_rest and i % _REST_CHECK_STEPS == 0 and i < n and self._at_rest():
+                    self._pass_time(n - i)
+                    return
+        finally:
+            self._end_move()
 
     def _at_rest(self) -> bool:
         """Whether every joint of the robot and every part is (nearly) still."""

@@ -7,6 +7,7 @@ seeded feed's first allocation. A layer of
 
 from __future__ import annotations
 
+import logging
 import time
 
 import numpy as np
@@ -14,14 +15,20 @@ import numpy as np
 from interfaces._quiet_pybullet import pb
 from interfaces.pybullet_state import _quat_from_mat
 from interfaces.pybullet_stepping import _Stepping
+from sbc.kernel.contacts import ContactLedger
 from sbc.kernel.contracts import BoxSpec
 from sbc.kernel.errors import InterfaceError
 from sbc.kernel.feed import PartFeed
 
-# Collision groups: environment (belt, table, obstacles), parts, the robot, the station
-# (the robot's only: placed parts are held by the fixture, not by contacts).
+# Collision groups: environment (belt, table, obstacles), parts, the robot, the station.
+# Everything collides with everything (parts with each other and with the station too:
+# a held part pushed into either is a contact like any other); placed parts are still
+# held by the fixture constraint, which keeps them where they were put.
 _ENV, _PART, _ROBOT, _STATION = 1, 2, 4, 8
+_ALL = _ENV | _PART | _ROBOT | _STATION
 _PART_MASS_KG = 0.05
+
+log = logging.getLogger("sbc.interfaces.pybullet")
 
 
 class _World(_Stepping):
@@ -77,6 +84,8 @@ class _World(_Stepping):
         links: dict[str, int] = {}
         efforts: dict[str, float] = {}
         robot_mask = _ENV | _PART | _STATION
+        parent_of: dict[int, int] = {}
+        fixed_joint: dict[int, bool] = {}
         # Links fixed to the base (no moving joint in between) stand on the table.
         self._mount_links = {-1}
         self._link_names = {-1: pb.getBodyInfo(self._robot, physicsClientId=c)[0].decode()}
@@ -88,6 +97,8 @@ class _World(_Stepping):
             if info[2] == pb.JOINT_FIXED and info[16] in self._mount_links:
                 self._mount_links.add(i)
             efforts[info[1].decode()] = float(info[10])
+            parent_of[i] = int(info[16])
+            fixed_joint[i] = info[2] == pb.JOINT_FIXED
             pb.setCollisionFilterGroupMask(self._robot, i, _ROBOT, robot_mask, physicsClientId=c)
             pb.changeDynamics(
                 self._robot, i, linearDamping=0.0, angularDamping=0.0, physicsClientId=c
@@ -102,6 +113,9 @@ class _World(_Stepping):
         self._fingers = [joints[n] for n in self.robot.gripper_joint_names]
         self._tcp_link = links[self.robot.tcp_link]
         self._tcp_offset = np.asarray(self.robot.tcp_offset, dtype=float)
+        self._gripper_links, self._finger_links = _gripper_links(
+            self._tcp_link, self._fingers, parent_of, fixed_joint
+        )
         self._forces = [max(efforts[n], 1.0) * self.force_scale for n in self._names]
         self._finger_forces = [max(efforts[n], 1.0) for n in self.robot.gripper_joint_names]
         self._target = self.home_rad.copy()
@@ -133,11 +147,12 @@ class _World(_Stepping):
         self._fixed: dict[int, int] = {}  # body -> fixture constraint at the station
         self._steps = 0
         self._physics_steps = 0
-        self._collisions = 0
-        self._collision_pairs: list[tuple[str, str]] = []
-        self._touching: set[tuple[int, int, int]] = set()
-        self._grasp_contacts: set[tuple[int, int, int]] = set()
+        self._ledger = ContactLedger(log)
+        self._touching: set[tuple[str, str]] = set()
+        self._handled: int | None = None
+        self._support: set[int] = set()
         self._clearance = float("inf")
+        self._contact_clearance = float("inf")
         self._phase = "hold"  # "transit", "contact" (grasp/place move) or "hold"
         self._feed = PartFeed(self.product.n_parts, self.geometry.tls, seed)
         for k, p in enumerate(self._feed.initial(), start=1):
@@ -160,8 +175,7 @@ class _World(_Stepping):
             pb.getQuaternionFromEuler(list(box.rpy_rad)),
             physicsClientId=c,
         )
-        mask = _ROBOT if group == _STATION else _PART | _ROBOT
-        pb.setCollisionFilterGroupMask(body, -1, group, mask, physicsClientId=c)
+        pb.setCollisionFilterGroupMask(body, -1, group, _PART | _ROBOT, physicsClientId=c)
         return body
 
     def _spawn(self, part: int, tl: int) -> int:
@@ -169,7 +183,7 @@ class _World(_Stepping):
         col, vis = self._shapes[part]
         centre = self.geometry.tl_part_pose(tl, part)[:3, 3]
         body = pb.createMultiBody(_PART_MASS_KG, col, vis, centre.tolist(), physicsClientId=c)
-        pb.setCollisionFilterGroupMask(body, -1, _PART, _ENV | _ROBOT, physicsClientId=c)
+        pb.setCollisionFilterGroupMask(body, -1, _PART, _ALL, physicsClientId=c)
         # Resting parts may sleep: a part asleep on the belt costs (almost) nothing per step.
         pb.changeDynamics(
             body,
@@ -185,3 +199,29 @@ class _World(_Stepping):
         pb.changeDynamics(
             body, -1, activationState=pb.ACTIVATION_STATE_WAKE_UP, physicsClientId=self._cid
         )
+
+
+def _gripper_links(
+    tcp_link: int, fingers: list[int], parent_of: dict[int, int], fixed: dict[int, bool]
+) -> tuple[set[int], set[int]]:
+    """The gripper (the links rigidly attached to the TCP link, and the finger links with
+    everything fixed to them) and its fingers (the gripper itself for a robot without
+    finger joints). Link ``i`` is the child of joint ``i`` (PyBullet's numbering)."""
+    root = tcp_link
+    while root >= 0 and fixed.get(root, False):
+        root = parent_of[root]
+
+    def rigid_below(start: int) -> set[int]:
+        out = {start}
+        grew = True
+        while grew:
+            new = {i for i, p in parent_of.items() if p in out and fixed[i]} - out
+            out |= new
+            grew = bool(new)
+        return out
+
+    finger_links: set[int] = set()
+    for j in fingers:
+        finger_links |= rigid_below(j)
+    gripper = rigid_below(root) | finger_links
+    return gripper, finger_links or gripper

@@ -36,11 +36,18 @@ def collision_report(iface: Interface, cell: CellSpec) -> dict[str, Any]:
         return {}
     report = iface.collision_report()
     out: dict[str, Any] = {"collisions": report.collisions}
-    if report.pairs:
+    if report.events:
+        # Pair, depth, cycle and move of the first few (the log has every one).
+        out["collision_pairs"] = "; ".join(str(e) for e in report.events[:5])
+    elif report.pairs:
         out["collision_pairs"] = "; ".join(f"{a} - {b}" for a, b in report.pairs)
     measured = report.min_clearance_m
     out["min_clearance_mm"] = round(1000 * measured, 2) if math.isfinite(measured) else "n/a"
     out["layout_clearance_mm"] = round(1000 * float(cell.clearance_m), 2)
+    grasp = report.min_contact_clearance_m
+    if math.isfinite(grasp):
+        # Grasp and place moves, against every body their rules do not allow.
+        out["min_grasp_clearance_mm"] = round(1000 * grasp, 2)
     return out
 
 

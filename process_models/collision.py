@@ -138,7 +138,12 @@ def pair_mask(
         mask[index["cell"]] = True
     for slot in scene.slots():
         if want(slot):
-            key = ("arm", slot) if slot in allowance.gripper else slot
+            if slot in allowance.gripper:
+                key: object = ("arm", slot)
+            elif slot in allowance.fingers:
+                key = ("nofinger", slot)
+            else:
+                key = slot
             mask[index[key]] = True
     if scene.held:
         h = scene.held

@@ -76,9 +76,9 @@ def build_world(
     """
     geometry, names, self_pairs = _robot_geometry(kin, srdf_path)
     n_robot = len(names)
-    moving, gripper = _robot_bodies(kin, geometry, n_robot)
+    moving, gripper, fingers = _robot_bodies(kin, geometry, n_robot)
     bodies = _cell_bodies(kin, geometry, names, layout, grasp_offsets)
-    pairs = _collision_pairs(geometry, self_pairs, moving, gripper, bodies, n_robot)
+    pairs = _collision_pairs(geometry, self_pairs, moving, gripper, fingers, bodies, n_robot)
     radii = _joint_radii(kin, geometry)
     opened, closes = _finger_positions(layout, finger_open, finger_closed)
     corners, movers, subtree_rows = _moving_corners(kin, geometry)
@@ -134,14 +134,19 @@ def _robot_geometry(
 
 def _robot_bodies(
     kin: Kinematics, geometry: pin.GeometryModel, n_robot: int
-) -> tuple[list[int], set[int]]:
+) -> tuple[list[int], set[int], set[int]]:
     """The robot geometries that move (those fixed to the base stand on the table and are
-    never checked against the cell), and those of them that move with the last arm joint
-    or a finger (the gripper)."""
-    subtree = set(kin.model.subtrees[kin.last_joint])
+    never checked against the cell), those of them that move with the last arm joint
+    or a finger (the gripper), and the fingers (the geometries a finger joint moves; the
+    whole gripper for a robot without finger joints)."""
+    model = kin.model
+    subtree = set(model.subtrees[kin.last_joint])
     moving = [i for i in range(n_robot) if geometry.geometryObjects[i].parentJoint != 0]
     gripper = {i for i in moving if geometry.geometryObjects[i].parentJoint in subtree}
-    return moving, gripper
+    finger_q = {int(v) for v in kin.finger_q}
+    finger_joints = {j for j in range(1, model.njoints) if model.joints[j].idx_q in finger_q}
+    fingers = {i for i in gripper if geometry.geometryObjects[i].parentJoint in finger_joints}
+    return moving, gripper, fingers or set(gripper)
 
 
 @dataclass
@@ -206,14 +211,15 @@ def _cell_bodies(
 @dataclass
 class _Pairs:
     """The collision pairs as they are added: per pair its two geometries (ascending), its
-    group key, its kind (``"self"``: both bodies move, ``"cell"``) and whether its robot
-    body moves with the gripper."""
+    group key, its kind (``"self"``: both bodies move, ``"cell"``), whether its robot
+    body moves with the gripper and whether it is a finger."""
 
     firsts: list[int] = field(default_factory=list)
     seconds: list[int] = field(default_factory=list)
     groups: list[PairGroup] = field(default_factory=list)
     kinds: list[str] = field(default_factory=list)
     grips: list[bool] = field(default_factory=list)
+    fingers: list[bool] = field(default_factory=list)
 
 
 def _collision_pairs(
@@ -221,6 +227,7 @@ def _collision_pairs(
     self_pairs: list[tuple[int, int]],
     moving: list[int],
     gripper: set[int],
+    fingers: set[int],
     bodies: _Bodies,
     n_robot: int,
 ) -> _Pairs:
@@ -230,6 +237,7 @@ def _collision_pairs(
     pairs = _Pairs()
 
     def pair(a: int, b: int, group: PairGroup, kind: str, grip: bool) -> None:
+        pairs.fingers.append(grip and (a in fingers or b in fingers))
         lo, hi = min(a, b), max(a, b)
         geometry.addCollisionPair(pin.CollisionPair(lo, hi))
         pairs.firsts.append(lo)
@@ -301,7 +309,8 @@ def _finger_positions(
 
 def _group_index(pairs: _Pairs, slots: Iterable[Slot]) -> dict[object, np.ndarray]:
     """Pair indices per group: ``"self"``, ``"cell"``, each slot, each slot without the
-    gripper's pairs (``("arm", slot)``), and per held part ``("held", part, other)``."""
+    gripper's pairs (``("arm", slot)``) and without the fingers' (``("nofinger", slot)``),
+    and per held part ``("held", part, other)``."""
     index: dict[object, list[int]] = {}
     for k, group in enumerate(pairs.groups):
         if group == "self":
@@ -314,8 +323,11 @@ def _group_index(pairs: _Pairs, slots: Iterable[Slot]) -> dict[object, np.ndarra
             index.setdefault(group, []).append(k)
             if not pairs.grips[k]:
                 index.setdefault(("arm", group), []).append(k)
+            if not pairs.fingers[k]:
+                index.setdefault(("nofinger", group), []).append(k)
     for slot in slots:
         index.setdefault(("arm", slot), [])
+        index.setdefault(("nofinger", slot), [])
     return {k: np.array(v, dtype=int) for k, v in index.items()}
 
 

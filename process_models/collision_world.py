@@ -61,10 +61,14 @@ class Allowance:
             released).
         held: Bodies the held part may touch: ``"belt"``, ``"station"`` or slots (the
             support it is lifted from or set down on).
+        fingers: Slots only the fingers may touch (the narrower form of ``gripper`` the
+            measuring instrument uses: the ``grasp`` rule of
+            :data:`sbc.kernel.contacts.ALLOWED_CONTACTS`).
     """
 
     gripper: frozenset[Slot] = frozenset()
     held: frozenset[object] = frozenset()
+    fingers: frozenset[Slot] = frozenset()
 
 
 NO_ALLOWANCE = Allowance()
@@ -105,8 +109,8 @@ class CollisionWorld:
         pair_kind: Per pair, ``"self"`` (both bodies move) or ``"cell"``.
         pair_gripper: Per pair, whether its robot body moves with the gripper.
         group_index: Pair indices per group: ``"self"``, ``"cell"``, each slot, each
-            slot without the gripper's pairs (``("arm", slot)``), and per held part
-            ``("held", part, other)``.
+            slot without the gripper's pairs (``("arm", slot)``) or the fingers'
+            (``("nofinger", slot)``), and per held part ``("held", part, other)``.
         pair_scene_group: Per pair, the group a query restricted by ``groups`` counts it
             in (``"self"``, ``"cell"`` or a slot).
         corners: Bounding-box corners (local) of every moving geometry, (k, 8, 3).

@@ -13,7 +13,7 @@ from typing import ClassVar, NoReturn
 
 import numpy as np
 
-from process_models.motion import MotionMeter
+from process_models.meter import MotionMeter
 from process_models.planning import PlanningContext, scene_after, scene_before
 from sbc.kernel.contracts import (
     CellObservation,
@@ -98,7 +98,7 @@ def check_transformer(
     """Check ``transformer`` against the contract on ``task``; return its plan.
 
     The collision clause is measured independently of the planner's checks: every
-    segment is sampled in time (:class:`process_models.motion.MotionMeter`) in the
+    segment is sampled in time (:class:`process_models.meter.MotionMeter`) in the
     scene it runs in, which changes at the plan's gripper commands.
 
     Raises:
@@ -176,7 +176,7 @@ def check_transformer(
 def _check_collisions(transformer: TaskTransformer, task: Task, plan: MotionPlan, fail) -> None:
     """The plan's collision clause, measured segment by segment."""
     ctx = transformer.context
-    meter = MotionMeter(ctx.world)
+    meter = MotionMeter(ctx.world, ctx.layout)
     scene = scene_before(task, ctx.scene)
     clearance = ctx.layout.clearance_m
     for i, step in enumerate(plan.steps):

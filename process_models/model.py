@@ -12,7 +12,7 @@ from process_models.cell import Box, rgba4, vec3
 from process_models.collision import Scene
 from process_models.contract import TaskTransformer, final_configuration
 from process_models.layout import CellLayout, load_layout
-from process_models.motion import MotionMeter
+from process_models.meter import MotionMeter
 from process_models.planning import PlanningContext, scene_after
 from process_models.robot import RobotModel, load_robot
 from process_models.tasks import build_transformers
@@ -177,7 +177,7 @@ class ProcessModel(contracts.ProcessModel):
         """The collision world as a measuring function for backends (one per model, so
         its cache serves every run)."""
         if self._meter is None:
-            self._meter = MotionMeter(self.context.world)
+            self._meter = MotionMeter(self.context.world, self.layout)
         return self._meter
 
     # --- state mapping -------------------------------------------------------------

@@ -37,6 +37,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from sbc.kernel.observer import RunObserver
+from sbc.kernel.contacts import ALLOWED_CONTACTS, CollisionEvent, ContactLedger
 from sbc.kernel.product import Product
 from sbc.kernel.specs import (
     CAMERA_VIEWS,
@@ -67,6 +68,7 @@ from sbc.kernel.validation import (
 )
 
 __all__ = [
+    "ALLOWED_CONTACTS",
     "CAMERA_VIEWS",
     "CHECK_RATE_HZ",
     "LIMIT_TOL_RAD",
@@ -77,7 +79,9 @@ __all__ = [
     "Camera",
     "CellObservation",
     "CellSpec",
+    "CollisionEvent",
     "CollisionReport",
+    "ContactLedger",
     "ControlModel",
     "GripperCommand",
     "Interface",

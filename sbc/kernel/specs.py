@@ -16,6 +16,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from sbc.kernel.contacts import CollisionEvent
 from sbc.kernel.tasks import Task
 
 State = tuple[int, ...]
@@ -187,7 +188,7 @@ class CellSpec:
         tls: Transfer locations c.
         table: The table (robot, belt and station stand on it).
         belt: The belt.
-        station: The assembly station (parts are not simulated against it).
+        station: The assembly station.
         tl_positions_m: Per TL, the point on the belt surface under a part's centre.
         part_sizes_m: Per part 1..n (index p - 1), the full box size.
         part_rgba: Per part, its colour.
@@ -268,14 +269,19 @@ class MotionReport:
 
     Attributes:
         contacts: Body pairs ``(a, b)`` that touch during the segment, other than the
-            contacts a grasp or place move is for.
-        min_clearance_m: Smallest distance of the robot and its held part from every
-            other body over a transit move (``inf`` for grasp and place moves, which are
-            held to no clearance).
+            contacts the rules of :data:`sbc.kernel.contacts.ALLOWED_CONTACTS` allow.
+        min_clearance_m: Smallest distance of the robot and its held part over the move
+            from every body no rule allows it to touch (``inf``: nothing in range).
+        depths_m: Per pair of ``contacts``, its deepest penetration [m].
+        at_start: The pairs of ``contacts`` that touch at the segment's first sample.
+        at_end: ... at its last sample (a contact continuing into the next move).
     """
 
     contacts: tuple[tuple[str, str], ...] = ()
     min_clearance_m: float = float("inf")
+    depths_m: tuple[float, ...] = ()
+    at_start: frozenset[tuple[str, str]] = frozenset()
+    at_end: frozenset[tuple[str, str]] = frozenset()
 
 
 #: The camera views every :class:`~sbc.kernel.contracts.Renders` backend offers by name.
@@ -302,15 +308,19 @@ class CollisionReport:
     """Robot contacts and clearance measured since the last ``reset``.
 
     Attributes:
-        collisions: Contacts of the robot or its held part with anything, other than
-            the grasp contacts (gripper and the part it takes or leaves, that part and
-            its support, during grasp and place moves and gripper commands), and the
-            robot's base standing on the table. Each contact counts once, when it starts.
+        collisions: Contacts of the robot or its held part with anything that no rule
+            of :data:`sbc.kernel.contacts.ALLOWED_CONTACTS` allows; each contact counts
+            once (one :class:`~sbc.kernel.contacts.CollisionEvent`), not once per step.
         pairs: The body pairs of the first few of them.
         min_clearance_m: Smallest distance of the robot and its held part from every
             other body measured during transit moves (``inf`` if none was measured).
+        events: Every collision: its pair, depth and cycle.
+        min_contact_clearance_m: Smallest distance measured during grasp and place
+            moves from every body the move's rules do not allow (``inf``: none).
     """
 
     collisions: int = 0
     pairs: tuple[tuple[str, str], ...] = ()
     min_clearance_m: float = float("inf")
+    events: tuple[CollisionEvent, ...] = ()
+    min_contact_clearance_m: float = float("inf")
