@@ -94,8 +94,11 @@ class PyBulletInterface(_World, _Camera, Interface, Renders, ReportsPartPoses, R
             20 solver iterations settles the arm as fast (in simulated time) as 240 Hz
             with 10 and costs 40 % less wall time per simulated second
             (``benchmarks/bench_runtime.py --rate-hz``); the physics step is most of it.
-        solver_iterations: Constraint-solver iterations per step (fewer: the joints
-            settle more slowly on a segment's end point).
+        solver_iterations: Constraint-solver iterations per step. The joint motors
+            are constraints of one solve, coupled through the arm's dynamics: with 20
+            the TCP strays up to 2.5 mm from the commanded path on the default cell's
+            fastest moves, with 80 (default) 0.5 mm (``sbc run`` prints
+            ``max_path_deviation_mm``), at no measurable cost in wall time.
         belt_cycle_s: Simulated duration of one belt advance (parts settle meanwhile).
         gripper_s: Simulated duration of one gripper command.
         position_gain: POSITION_CONTROL gain of the arm joints.
@@ -117,7 +120,7 @@ class PyBulletInterface(_World, _Camera, Interface, Renders, ReportsPartPoses, R
         robot: RobotSpec,
         gui: bool = False,
         rate_hz: float = 120.0,
-        solver_iterations: int = 20,
+        solver_iterations: int = 80,
         belt_cycle_s: float = 0.5,
         gripper_s: float = 0.2,
         position_gain: float = 1.0,
@@ -216,12 +219,20 @@ class PyBulletInterface(_World, _Camera, Interface, Renders, ReportsPartPoses, R
             self._begin_move(segment)
             duration = float(segment.duration_s)
             n = int(math.ceil(duration / self.dt - 1e-9))
+            commanded, measured = [], []
             for i in range(1, n + 1):
                 q, dq, _ = segment.sample(min(i * self.dt, duration))
-                self._target = np.asarray(q, dtype=float)
+                # PyBullet's position motor drives a joint to the velocity
+                # kp (q* - q) / dt + kd (v* - v) + v, so with kp = kd = 1 the step ends
+                # at q* + dt v*: a target of q - dt dq with the feed-forward velocity dq
+                # ends the step on the commanded q (not one step ahead of it).
+                self._target = np.asarray(q, dtype=float) - self.dt * np.asarray(dq, dtype=float)
                 self._target_vel = [float(x) for x in dq]
                 self._command()
                 self._step()
+                commanded.append(np.asarray(self.robot.tcp_pose(q))[:3, 3])
+                measured.append(self.tcp_pose()[:3, 3])
+            self._tracking.add(np.array(commanded), np.array(measured))
             # Hold the end point until the joints have settled on it.
             self._target_vel = [0.0] * len(self._arm)
             self._command()
@@ -427,6 +438,12 @@ class PyBulletInterface(_World, _Camera, Interface, Renders, ReportsPartPoses, R
         except pb.error as exc:
             raise InterfaceError(f"pybullet: advance_belt: {exc}") from None
         self._ledger.advance_cycle()
+
+    def tracking_report(self) -> dict[str, float]:
+        """The TCP's worst tracking error since ``reset``: from the commanded point at
+        the same instant and from the commanded path (:mod:`interfaces.tracking`)."""
+        self._c()
+        return self._tracking.figures()
 
     @property
     def physics_steps(self) -> int:

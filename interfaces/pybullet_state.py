@@ -14,6 +14,7 @@ from trimesh import transformations
 
 from interfaces._cell import CellGeometry
 from interfaces._quiet_pybullet import pb
+from interfaces.tracking import Tracking
 from sbc.kernel.contacts import ContactLedger
 from sbc.kernel.contracts import CellSpec, RobotSpec
 from sbc.kernel.errors import ConnectionLostError, InterfaceError
@@ -95,6 +96,7 @@ class _PyBulletState:
     _support: set[int]  # bodies the held part may touch during this move
     _clearance: float
     _contact_clearance: float
+    _tracking: Tracking
     _phase: str  # "transit", "contact" (grasp/place move) or "hold"
     _feed: PartFeed
     _wall0: float

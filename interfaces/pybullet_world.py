@@ -15,6 +15,7 @@ import numpy as np
 from interfaces._quiet_pybullet import pb
 from interfaces.pybullet_state import _quat_from_mat
 from interfaces.pybullet_stepping import _Stepping
+from interfaces.tracking import Tracking
 from sbc.kernel.contacts import ContactLedger
 from sbc.kernel.contracts import BoxSpec
 from sbc.kernel.errors import InterfaceError
@@ -153,6 +154,7 @@ class _World(_Stepping):
         self._support: set[int] = set()
         self._clearance = float("inf")
         self._contact_clearance = float("inf")
+        self._tracking = Tracking()
         self._phase = "hold"  # "transit", "contact" (grasp/place move) or "hold"
         self._feed = PartFeed(self.product.n_parts, self.geometry.tls, seed)
         for k, p in enumerate(self._feed.initial(), start=1):

@@ -51,6 +51,13 @@ def collision_report(iface: Interface, cell: CellSpec) -> dict[str, Any]:
     return out
 
 
+def tracking_report(iface: Interface) -> dict[str, Any]:
+    """How closely the robot followed its commanded motion, if the backend measures it
+    (a backend with physics: ``tracking_report()``, see :mod:`interfaces.tracking`)."""
+    report = getattr(iface, "tracking_report", None)
+    return dict(report()) if callable(report) else {}
+
+
 def task_log_text(records: Sequence[Any]) -> str:
     """A run's task log as JSON lines: cycle, state, action, task, simulated time."""
     lines = [
