@@ -125,7 +125,9 @@ class _Contacts(_PyBulletState):
 
     def _measure_clearance(self) -> None:
         """Smallest distance of the robot and its held part from every body no rule lets
-        them touch, into the transit or the grasp/place figure."""
+        them touch, into the transit or the grasp/place figure; pairs whose distance no
+        task changes (a link only turned about the vertical, against the table) are left
+        out, as they say nothing about the task."""
         c = self._cid
         held = self._grasp[0] if self._grasp is not None else None
         # The cell's static bodies (table, belt, station, obstacles) and every other part.
@@ -136,8 +138,11 @@ class _Contacts(_PyBulletState):
                 continue
             for other in others:
                 for pt in pb.getClosestPoints(body, other, _CLEARANCE_RANGE_M, physicsClientId=c):
-                    if self._allowed(body, pt[3], other) is None:
-                        best = min(best, float(pt[8]))
+                    if self._allowed(body, pt[3], other) is not None:
+                        continue
+                    if body == self._robot and other == self._table and pt[3] in self._pan_links:
+                        continue  # a distance no task changes (see _pan_only_links)
+                    best = min(best, float(pt[8]))
         if self._phase == "transit":
             self._clearance = min(self._clearance, best)
         else:

@@ -90,6 +90,7 @@ class _PyBulletState:
     _physics_steps: int
     _gripper_links: set[int]  # links rigidly attached to the TCP link, and the fingers
     _finger_links: set[int]
+    _pan_links: set[int]  # links only vertical-axis joints move (their table gap is fixed)
     _ledger: ContactLedger
     _touching: set[tuple[str, str]]  # pairs in a counted contact at the last step
     _handled: int | None  # the part the current grasp/place move handles

@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from interfaces._quiet_pybullet import pb
-from interfaces.pybullet_state import _quat_from_mat
+from interfaces.pybullet_state import _mat_from_quat, _quat_from_mat
 from interfaces.pybullet_stepping import _Stepping
 from interfaces.tracking import Tracking
 from sbc.kernel.contacts import ContactLedger
@@ -114,6 +114,7 @@ class _World(_Stepping):
         self._fingers = [joints[n] for n in self.robot.gripper_joint_names]
         self._tcp_link = links[self.robot.tcp_link]
         self._tcp_offset = np.asarray(self.robot.tcp_offset, dtype=float)
+        self._pan_links = self._pan_only_links(parent_of, fixed_joint)
         self._gripper_links, self._finger_links = _gripper_links(
             self._tcp_link, self._fingers, parent_of, fixed_joint
         )
@@ -161,6 +162,25 @@ class _World(_Stepping):
             if p:
                 self._spawn(p, k)
         self._wall0 = time.perf_counter()
+
+    def _pan_only_links(self, parent_of: dict[int, int], fixed: dict[int, bool]) -> set[int]:
+        """The links that only joints turning about the vertical move (a UR5's shoulder):
+        their distance from the table they stand over never changes during a task, so
+        the clearance figure leaves those pairs out (their contacts still count)."""
+        c = self._cid
+        out: set[int] = set()
+        for link in parent_of:
+            chain, ok = link, True
+            while chain >= 0 and ok:
+                if not fixed[chain]:
+                    info = pb.getJointInfo(self._robot, chain, physicsClientId=c)
+                    orn = pb.getLinkState(self._robot, chain, physicsClientId=c)[5]
+                    axis = _mat_from_quat(orn) @ np.asarray(info[13], float)
+                    ok = info[2] == pb.JOINT_REVOLUTE and abs(abs(axis[2]) - 1.0) < 1e-6
+                chain = parent_of[chain]
+            if ok:
+                out.add(link)
+        return out
 
     def _static_box(self, box: BoxSpec, *, group: int) -> int:
         c = self._cid

@@ -49,6 +49,10 @@ _TL_HEIGHT_M = 0.1
 class MotionMeter:
     """Measures segments in ``world`` (see the module docstring).
 
+    The clearance leaves out the pairs whose distance no task changes: a robot body
+    that only joints turning about the vertical move (a UR5's shoulder) against the
+    table (their contacts still count).
+
     Each measurement samples the segment in time at the checks' resolution (its chord
     bound, at least 50 Hz), so any motion is measured, not only the planner's lines;
     distances are computed only where a sample could beat the smallest one so far.
@@ -65,6 +69,7 @@ class MotionMeter:
         self._probe = pin.GeometryData(world.geometry)  # margins set per measurement
         self._probe_margin = -1.0
         self._cache: dict[tuple, MotionReport] = {}
+        self._fixed_gap = _fixed_gap_pairs(world)
 
     def _set_probe(self, margin: float) -> None:
         if margin != self._probe_margin:
@@ -162,7 +167,8 @@ class MotionMeter:
                     depth[pair] = max(depth.get(pair, 0.0), -d)
                     if i in (0, n_cfg):
                         ends[0 if i == 0 else 1].add(pair)
-                best = min(best, d)
+                if not self._fixed_gap[k]:
+                    best = min(best, d)
         return MotionReport(
             tuple(depth),
             float(best),
@@ -170,3 +176,28 @@ class MotionMeter:
             frozenset(ends[0]),
             frozenset(ends[1]),
         )
+
+
+def _fixed_gap_pairs(world: CollisionWorld) -> np.ndarray:
+    """Per pair, whether it is a robot body against the table that only revolute joints
+    about the world's vertical move (its distance from the table top never changes)."""
+    model = world.kin.model
+    md = model.createData()
+    pin.forwardKinematics(model, md, world.kin.q_template)
+    pan_only = np.zeros(model.njoints, dtype=bool)
+    pan_only[0] = True
+    for j in range(1, model.njoints):
+        name = model.joints[j].shortname()
+        axis = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}.get(name)
+        vertical = axis is not None and abs(abs(md.oMi[j].rotation[2, axis]) - 1.0) < 1e-6
+        pan_only[j] = bool(pan_only[model.parents[j]] and vertical)
+    table = world.names.index("table")
+    out = np.zeros(world.n_pairs, dtype=bool)
+    for k in range(world.n_pairs):
+        a, b = int(world.pair_first[k]), int(world.pair_second[k])
+        if table in (a, b) and world.pair_kind[k] == "cell":
+            robot = b if a == table else a
+            if robot < len(world.geometry.geometryObjects):
+                joint = int(world.geometry.geometryObjects[robot].parentJoint)
+                out[k] = bool(pan_only[joint]) and world.names[robot] != "table"
+    return out
