@@ -10,16 +10,10 @@ fixed simulation step (120 Hz by default, 20 solver iterations). Observations ar
 Decisions that keep it fast and reliable (the belt and contact dynamics are not what the
 simulation is for):
 
-- The robot collides with the cell (table, belt, station, obstacles) and with the parts
-  like any body; parts collide with the belt, the table, the obstacles and the robot,
-  not with each other or the station (placed parts are held by the fixture). Robot
-  contacts are counted (:meth:`PyBulletInterface.collision_report`): every contact of
-  the robot or its held part other than the grasp contacts, which are the gripper
-  touching parts and the held part touching the belt during gripper commands and grasp
-  and place moves (``sbc.kernel.contracts.is_contact_move``) and for as long as such a contact
-  lasts, the held part touching the robot, and the robot's base standing on the table. During transit moves the
-  smallest distance of the robot and its held part from every other body is measured
-  every step.
+- Every body collides with every other (the robot, the cell, the parts, the station).
+  Contacts of the robot and its held part are accounted by the rules of
+  :mod:`sbc.kernel.contacts` (:mod:`interfaces.pybullet_contacts`): one event per
+  contact, and the clearance measured on every move.
 - The belt transports by teleporting parts to the next TL, then lets them settle.
 - Grasping is a fixed constraint to the TCP link, created when the gripper closes while
   the TCP lies inside a part's box (+5 mm); releasing removes it. The station fixture

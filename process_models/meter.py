@@ -108,7 +108,11 @@ class MotionMeter:
     def _inside(self, slot: Slot, point: np.ndarray) -> bool:
         part = int(slot[-1])
         lay = self.layout
-        centre = lay.tl_part_center_m(slot[1], part) if slot[0] == "tl" else lay.mount_part_center_m(part)
+        centre = (
+            lay.tl_part_center_m(slot[1], part)
+            if slot[0] == "tl"
+            else lay.mount_part_center_m(part)
+        )
         half = np.asarray(lay.part_geometry(part).size_m, float) / 2 + GRASP_MARGIN_M
         return bool(np.all(np.abs(point - np.asarray(centre, float)) <= half))
 

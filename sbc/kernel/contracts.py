@@ -36,8 +36,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from sbc.kernel.observer import RunObserver
 from sbc.kernel.contacts import ALLOWED_CONTACTS, CollisionEvent, ContactLedger
+from sbc.kernel.observer import RunObserver
 from sbc.kernel.product import Product
 from sbc.kernel.specs import (
     CAMERA_VIEWS,

@@ -77,7 +77,9 @@ def _report(iface: Interface):
 
 
 def _named(report, *words: str) -> bool:
-    return any(all(any(w in side for side in (e.first, e.second)) for w in words) for e in report.events)
+    return any(
+        all(any(w in side for side in (e.first, e.second)) for w in words) for e in report.events
+    )
 
 
 @pytest.mark.parametrize("name", BACKENDS)
@@ -160,3 +162,28 @@ def test_a_grasp_allowance_ends_with_its_move(name: str, pm):
     assert report.collisions >= 1
     assert _named(report, "finger", "part 8"), report.events
     assert report.events[0].move == "transit"
+
+
+def test_pybullet_tracks_the_commanded_path_within_the_snap_slack(pm: ProcessModel):
+    """The executed TCP stays on the commanded path (and on time) far closer than the
+    0.5 mm slack every checked margin carries; before the motor fix it ran 11.6 mm
+    ahead of the commanded point and 2.8 mm off the path."""
+    with running("pybullet", pm, SEED) as iface:
+        _pick(iface, pm, 1, 6)
+        figures = iface.tracking_report()  # type: ignore[attr-defined]
+    assert 0.0 < figures["max_path_deviation_mm"] <= 0.5, figures
+    assert figures["max_tracking_error_mm"] <= 1.0, figures
+
+
+def test_the_ur5_clearance_leaves_out_its_shoulder_against_the_table(product):
+    """Pairs whose distance no task changes (a body only the vertical pan joint turns,
+    against the table) are out of the clearance figure; every other pair is in."""
+    meter = ProcessModel.create(product, 3, robot="ur5").motion_meter()
+    world = meter.world
+    left_out = {
+        tuple(sorted((world.names[world.pair_first[k]], world.names[world.pair_second[k]])))
+        for k in np.flatnonzero(meter._fixed_gap)
+    }
+    assert left_out and all("table" in pair for pair in left_out), left_out
+    assert any("shoulder" in a + b for a, b in left_out), left_out
+    assert not any("wrist" in a + b or "forearm" in a + b for a, b in left_out), left_out
