@@ -10,16 +10,10 @@ fixed simulation step (120 Hz by default, 20 solver iterations). Observations ar
 Decisions that keep it fast and reliable (the belt and contact dynamics are not what the
 simulation is for):
 
-- The robot collides with the cell (table, belt, station, obstacles) and with the parts
-  like any body; parts collide with the belt, the table, the obstacles and the robot,
-  not with each other or the station (placed parts are held by the fixture). Robot
-  contacts are counted (:meth:`PyBulletInterface.collision_report`): every contact of
-  the robot or its held part other than the grasp contacts, which are the gripper
-  touching parts and the held part touching the belt during gripper commands and grasp
-  and place moves (``sbc.kernel.contracts.is_contact_move``) and for as long as such a contact
-  lasts, the held part touching the robot, and the robot's base standing on the table. During transit moves the
-  smallest distance of the robot and its held part from every other body is measured
-  every step.
+- Every body collides with every other (the robot, the cell, the parts, the station).
+  Contacts of the robot and its held part are accounted by the rules of
+  :mod:`sbc.kernel.contacts` (:mod:`interfaces.pybullet_contacts`): one event per
+  contact, and the clearance measured on every move.
 - The belt transports by teleporting parts to the next TL, then lets them settle.
 - Grasping is a fixed constraint to the TCP link, created when the gripper closes while
   the TCP lies inside a part's box (+5 mm); releasing removes it. The station fixture
@@ -65,7 +59,6 @@ from sbc.kernel.contracts import (
     RobotSpec,
     TrajectorySegment,
     check_segment,
-    is_contact_move,
 )
 from sbc.kernel.errors import ConfigError, ConnectionLostError, InterfaceError
 from sbc.kernel.product import Product
@@ -98,8 +91,11 @@ class PyBulletInterface(
             20 solver iterations settles the arm as fast (in simulated time) as 240 Hz
             with 10 and costs 40 % less wall time per simulated second
             (``benchmarks/bench_runtime.py --rate-hz``); the physics step is most of it.
-        solver_iterations: Constraint-solver iterations per step (fewer: the joints
-            settle more slowly on a segment's end point).
+        solver_iterations: Constraint-solver iterations per step. The joint motors
+            are constraints of one solve, coupled through the arm's dynamics: with 20
+            the TCP strays up to 2.5 mm from the commanded path on the default cell's
+            fastest moves, with 80 (default) 0.5 mm (``sbc run`` prints
+            ``max_path_deviation_mm``), at no measurable cost in wall time.
         belt_cycle_s: Simulated duration of one belt advance (parts settle meanwhile).
         gripper_s: Simulated duration of one gripper command.
         position_gain: POSITION_CONTROL gain of the arm joints.
@@ -121,7 +117,7 @@ class PyBulletInterface(
         robot: RobotSpec,
         gui: bool = False,
         rate_hz: float = 120.0,
-        solver_iterations: int = 20,
+        solver_iterations: int = 80,
         belt_cycle_s: float = 0.5,
         gripper_s: float = 0.2,
         position_gain: float = 1.0,
@@ -215,17 +211,25 @@ class PyBulletInterface(
 
     def execute_segment(self, segment: TrajectorySegment) -> None:
         self._c()
-        self._phase = "contact" if is_contact_move(segment) else "transit"
         try:
             check_segment(segment, self.robot, self._q())
+            self._begin_move(segment)
             duration = float(segment.duration_s)
             n = int(math.ceil(duration / self.dt - 1e-9))
+            commanded, measured = [], []
             for i in range(1, n + 1):
                 q, dq, _ = segment.sample(min(i * self.dt, duration))
-                self._target = np.asarray(q, dtype=float)
+                # PyBullet's position motor drives a joint to the velocity
+                # kp (q* - q) / dt + kd (v* - v) + v, so with kp = kd = 1 the step ends
+                # at q* + dt v*: a target of q - dt dq with the feed-forward velocity dq
+                # ends the step on the commanded q (not one step ahead of it).
+                self._target = np.asarray(q, dtype=float) - self.dt * np.asarray(dq, dtype=float)
                 self._target_vel = [float(x) for x in dq]
                 self._command()
                 self._step()
+                commanded.append(np.asarray(self.robot.tcp_pose(q))[:3, 3])
+                measured.append(self.tcp_pose()[:3, 3])
+            self._tracking.add(np.array(commanded), np.array(measured))
             # Hold the end point until the joints have settled on it.
             self._target_vel = [0.0] * len(self._arm)
             self._command()
@@ -239,7 +243,7 @@ class PyBulletInterface(
         except pb.error as exc:
             raise InterfaceError(f"pybullet: execute_segment: {exc}") from None
         finally:
-            self._phase = "hold"
+            self._end_move()
         off = abs(float(q_end[k] - self._target[k]))
         if not off <= REACH_TOL_RAD:
             raise InterfaceError(
@@ -406,6 +410,7 @@ class PyBulletInterface(
 
     def advance_belt(self) -> None:
         c = self._c()
+        self._begin_move(None)  # a grasp's rules end before the belt moves
         try:
             on_tl = self._free_parts_on_tls()
             tls = self.geometry.tls
@@ -429,6 +434,13 @@ class PyBulletInterface(
             self._hold(self.belt_cycle_s)
         except pb.error as exc:
             raise InterfaceError(f"pybullet: advance_belt: {exc}") from None
+        self._ledger.advance_cycle()
+
+    def tracking_report(self) -> dict[str, float]:
+        """The TCP's worst tracking error since ``reset``: from the commanded point at
+        the same instant and from the commanded path (:mod:`interfaces.tracking`)."""
+        self._c()
+        return self._tracking.figures()
 
     @property
     def physics_steps(self) -> int:

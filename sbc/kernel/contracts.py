@@ -41,6 +41,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from sbc.kernel.contacts import ALLOWED_CONTACTS, CollisionEvent, ContactLedger
 from sbc.kernel.observer import RunObserver
 from sbc.kernel.product import Product
 from sbc.kernel.specs import (
@@ -74,6 +75,7 @@ from sbc.kernel.validation import (
 )
 
 __all__ = [
+    "ALLOWED_CONTACTS",
     "AbstractProcessModel",
     "CAMERA_VIEWS",
     "CHECK_RATE_HZ",
@@ -85,7 +87,9 @@ __all__ = [
     "Camera",
     "CellObservation",
     "CellSpec",
+    "CollisionEvent",
     "CollisionReport",
+    "ContactLedger",
     "GripperCommand",
     "Interface",
     "JointState",
