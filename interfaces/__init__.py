@@ -30,8 +30,7 @@ Built-in backends (imported lazily, so ``kinematic`` never pays for pybullet):
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable
-from typing import Any
+from typing import Any, Protocol
 
 from interfaces.conformance import ConformanceError, check_interface
 from sbc.kernel.contracts import CellSpec, Interface, RobotSpec
@@ -47,8 +46,16 @@ __all__ = [
     "register_interface",
 ]
 
-#: ``factory(product=, cell=, robot=, **options) -> Interface``.
-InterfaceFactory = Callable[..., Interface]
+
+class InterfaceFactory(Protocol):
+    """What a backend registers: called with the product, the cell and the robot (plain
+    data from the process model) and the backend's own options, it returns an
+    :class:`~sbc.kernel.contracts.Interface`, not yet connected (a backend class is one)."""
+
+    def __call__(
+        self, *, product: Product, cell: CellSpec, robot: RobotSpec, **options: Any
+    ) -> Interface: ...
+
 
 #: Entry-point group through which installed packages contribute backends.
 ENTRY_POINT_GROUP = "sbc.interfaces"
