@@ -206,5 +206,53 @@ def load_control_model(path: str | Path) -> ControlModel:
         ControlModelError: naming the file and the field for anything invalid.
     """
     p = Path(path)
+    _refuse_other_kinds(p)
     text = read_text(p, ControlModelError, "control model", MAX_FILE_BYTES)
+    if not text.lstrip().startswith(("{", "[")):
+        kind = _kind_of_text(text)
+        if kind is not None:
+            raise ControlModelError(f"{p}: expected a control model JSON file, got {kind}")
     return from_json_dict(parse_json(text, str(p), ControlModelError), str(p))
+
+
+#: The first bytes of binary files users may give by mistake, and what they are.
+_MAGIC = (
+    (b"PK\x03\x04", "a zip archive (a learning checkpoint .npz?)"),
+    (b"\x89PNG", "a PNG picture (the learning curve?)"),
+    (b"GIF8", "a GIF film (sbc run --record?)"),
+    (b"\x93NUMPY", "a NumPy array file"),
+)
+
+
+def _refuse_other_kinds(p: Path) -> None:
+    """Name the kind of a binary file given where a control model was expected."""
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(8)
+    except OSError:
+        return  # read_text names the problem
+    for magic, kind in _MAGIC:
+        if head.startswith(magic):
+            raise ControlModelError(f"{p}: expected a control model JSON file, got {kind}")
+
+
+def _kind_of_text(text: str) -> str | None:
+    """The kind of SBC input a text that is not JSON is (a product, layout, line or
+    robot TOML), or None."""
+    from sbc.kernel.textfile import tomllib
+
+    try:
+        doc = tomllib.loads(text)
+    except ValueError:  # TOMLDecodeError is one
+        return None
+    kinds = (
+        ("parts", "a product TOML (give it as --product; 'sbc learn' writes a control model)"),
+        ("belt", "a layout TOML (give it as --layout)"),
+        ("station", "a layout TOML (give it as --layout)"),
+        ("arrivals", "a line TOML (give it as --line)"),
+        ("robot", "a robot TOML or a layout TOML (give it as --robot or --layout)"),
+    )
+    for key, kind in kinds:
+        if key in doc:
+            return kind
+    return "a TOML file" if doc else None

@@ -1,9 +1,11 @@
 """pybullet without its banner.
 
-pybullet's C code prints "pybullet build time: ..." to the process's stdout on its first
-``connect``; that would end up among the CLI's ``key: value`` result lines (and break
-``--json``). :func:`connect` points file descriptor 1 at /dev/null around the call and
-flushes C stdio before restoring it (the banner sits in C's buffer until then).
+pybullet's C code prints "pybullet build time: ..." when it is imported (to stderr, the
+wheels of 3.2.x) or on its first ``connect`` (to stdout, older builds); the one would
+clutter every PyBullet command's stderr, the other end up among the CLI's ``key:
+value`` result lines (and break ``--json``). This module imports pybullet with file
+descriptors 1 and 2 pointed at /dev/null, and :func:`connect` silences 1 around the
+call, flushing C stdio before restoring them (the banner sits in C's buffer until then).
 """
 
 from __future__ import annotations
@@ -13,26 +15,46 @@ import ctypes
 import os
 import sys
 from collections.abc import Iterator
+from types import ModuleType
 from typing import Any
-
-import pybullet as pb
 
 
 @contextlib.contextmanager
-def _stdout_silenced() -> Iterator[None]:
+def _silenced(*fds: int) -> Iterator[None]:
+    """File descriptors ``fds`` (1: stdout, 2: stderr) at /dev/null meanwhile."""
     sys.stdout.flush()
-    saved = os.dup(1)
+    sys.stderr.flush()
+    saved = [os.dup(fd) for fd in fds]
     try:
         with open(os.devnull, "wb") as devnull:
-            os.dup2(devnull.fileno(), 1)
+            for fd in fds:
+                os.dup2(devnull.fileno(), fd)
             try:
                 yield
             finally:
                 with contextlib.suppress(OSError, AttributeError):
                     ctypes.CDLL(None).fflush(None)
     finally:
-        os.dup2(saved, 1)
-        os.close(saved)
+        for fd, copy in zip(fds, saved, strict=True):
+            os.dup2(copy, fd)
+            os.close(copy)
+
+
+def _stdout_silenced() -> contextlib.AbstractContextManager[None]:
+    return _silenced(1)
+
+
+def _import_quietly() -> ModuleType:
+    """pybullet, imported without its banner (already imported: as it is)."""
+    if "pybullet" in sys.modules:
+        return sys.modules["pybullet"]
+    with _silenced(1, 2):
+        import pybullet
+
+    return pybullet
+
+
+pb: Any = _import_quietly()
 
 
 def connect(*args: Any, **kwargs: Any) -> int:

@@ -206,8 +206,11 @@ class Recorder(RunObserver):
 
     @property
     def summary_path(self) -> Path:
-        """Where :meth:`finish` writes the final-assembly PNG (``<stem>_final.png``)."""
-        return self.path.with_name(self.path.stem + "_final.png")
+        """Where :meth:`finish` writes the final-assembly PNG, named after the film:
+        ``run_final.png`` for ``run.gif``, ``run_mp4_final.png`` for ``run.mp4`` (so a
+        film in another format next to it does not replace the GIF's)."""
+        kind = "" if self.format == ".gif" else f"_{self.format[1:]}"
+        return self.path.with_name(f"{self.path.stem}{kind}_final.png")
 
     @staticmethod
     def check(backend: Interface) -> None:
@@ -322,6 +325,7 @@ class Recorder(RunObserver):
         stage = Stage() if stage is None else stage
         # The finished module stays on screen for two seconds.
         hold = max(1, int(round(2.0 * self.fps)))
+        written = len(self.frames)  # a GIF or WebP shows its last frame for 2 s
         if self.format == ".gif":
             self._write_gif(stage, hold)
         elif self.format == ".webp":
@@ -329,6 +333,7 @@ class Recorder(RunObserver):
             self._write_animation(stage, images, "WEBP", quality=80, method=4)
         else:
             self._write_mp4(stage, hold)
+            written += hold  # an MP4 repeats its last frame for 2 s
         wide = np.asarray(self._backend.render_rgb(480, 360, "cell"))[:, :, :3]
         close = np.asarray(self._backend.render_rgb(480, 360, "station"))[:, :, :3]
         summary = Image.fromarray(np.concatenate([wide, close], axis=1).astype(np.uint8))
@@ -341,7 +346,7 @@ class Recorder(RunObserver):
         return {
             "record": str(self.path),
             "record_final": str(self.summary_path),
-            "frames": len(self.frames),
+            "frames": written,
         }
 
     def _frame_ms(self) -> int:

@@ -15,6 +15,16 @@ if TYPE_CHECKING:
     from learning.time_exact import TimedEvaluation
 
 
+def gap_percent(gap: float | None) -> float | str:
+    """A gap as every command prints it: in percent of the optimum (the key says so,
+    ``gap_percent``); "n/a" for no gap (a strategy that can fail, or no optimum).
+
+    Args:
+        gap: ``mean / optimum - 1`` (a fraction), or None.
+    """
+    return "n/a" if gap is None else 100.0 * gap
+
+
 def timed_figures(ev: TimedEvaluation, optimum: float | None) -> dict[str, Any]:
     """The figures of merit of a strategy on the time-aware model (one exact evaluation)."""
     g = ev.gap(optimum)
@@ -25,7 +35,7 @@ def timed_figures(ev: TimedEvaluation, optimum: float | None) -> dict[str, Any]:
         "mean_cycles": ev.mean_cycles if finite else "n/a",
         "robot_utilisation": ev.robot_utilisation if finite else "n/a",
         "optimal_mean_seconds": "n/a" if optimum is None else optimum,
-        "gap": "n/a" if g is None else g,
+        "gap_percent": gap_percent(g),
     }
 
 
@@ -55,7 +65,7 @@ def exact_figures(ev: ExactEvaluation, optimum: float | None) -> dict[str, Any]:
         "mean_cycles": ev.mean_cycles if math.isfinite(ev.mean_cycles) else "n/a",
         "optimal_mean_cycles": "n/a" if optimum is None else optimum,
         # No gap for a strategy that can fail: its conditional mean says nothing.
-        "gap": "n/a" if g is None else g,
+        "gap_percent": gap_percent(g),
     }
 
 

@@ -131,6 +131,21 @@ def load_layout(path: str | Path | None, product: Product, tls: int) -> CellLayo
     return parse_layout(data, source, product, validate_tls(tls, f"{source}: tls"))
 
 
+def recorded_tls(path: str | Path | None) -> int | None:
+    """The TL count a layout file records (``[cell] tls``, what ``sbc layout init``
+    writes), or None: no file, a layout without the field, or one that does not parse
+    (loading it reports that)."""
+    if path is None:
+        return None
+    try:
+        data = parse_toml(read_text(path, CellError, "layout file"), str(path), CellError)
+    except InputError:
+        return None
+    cell = data.get("cell")
+    tls = cell.get("tls") if isinstance(cell, dict) else None
+    return tls if type(tls) is int else None
+
+
 def referenced_files(path: str | Path | None) -> tuple[tuple[str, Path], ...]:
     """The files a layout names (``cell.product_file``), as ``(label, path)``: inputs
     of a command that reads the layout, which no output may replace. Empty for an
@@ -220,7 +235,7 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
     if kind not in (None, "layout"):
         raise CellError(f"{source}: this is a {kind} file, not a layout file")
     check_keys(data, LAYOUT_KEYS, source, CellError)
-    _check_product(data, source, product)
+    _check_product(data, source, product, tls)
     robot, belt, motion = table("robot"), table("belt"), table("motion")
     table_box = table("table")
     tl1 = belt.vec("tl1_xyz_m", 3)
@@ -373,21 +388,30 @@ def _count(reader: _Reader, key: str, default: int) -> int:
     return int(reader.range(key).check(v, f"{reader.where}.{key}'", CellError))
 
 
-def _check_product(data: dict[str, Any], source: str, product: Product) -> None:
+def _check_product(data: dict[str, Any], source: str, product: Product, tls: int) -> None:
     """A layout made for one product refuses another: its part geometry and station
     stack would not fit. ``[cell] product = "name"`` pins the product's name;
     ``product_file = "product.toml"`` (relative to the layout) pins its whole
-    definition: parts and rules."""
+    definition: parts and rules; ``tls = c`` the TL count it was made (and checked)
+    for. A layout without these fields takes any."""
     cell = _Reader(data.get("cell", {}), f"{source}: field 'cell", "cell")
-    cell.allow("product", "product_file")
+    cell.allow("product", "product_file", "tls")
     cell.done()
+    made_for = cell.data.get("tls")
+    if made_for is not None:
+        validate_tls(made_for, f"{source}: field 'cell.tls'")
+        if made_for != tls:
+            raise CellError(
+                f"{source}: field 'cell.tls': this layout is for {made_for} TLs, not {tls} "
+                f"(write one for {tls} with: sbc layout init --tls {tls})"
+            )
     name = cell.data.get("product")
     if name is not None:
         check_name(name, f"{source}: field 'cell.product'", CellError)
         if name != product.name:
             raise CellError(
                 f"{source}: field 'cell.product': this layout is for product {name!r}, "
-                f"not {product.name!r}"
+                f"not {product.name!r} (give its product file with --product)"
             )
     ref = cell.data.get("product_file")
     if ref is None:

@@ -324,6 +324,7 @@ def layout_toml(design: LayoutDesign) -> str:
         "",
         "[cell]",
         _c(f'product = "{d.product}"', "refuse any other product's control model"),
+        _c(f"tls = {d.tls}", "the transfer locations it was made and checked for"),
         "",
         "[robot]",
         "base_xyz_m = [0.0, 0.0, 0.0]",

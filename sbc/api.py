@@ -33,8 +33,9 @@ if TYPE_CHECKING:
     from sbc.kernel.runtime import RunResult
     from sbc.kernel.timing import CellTiming
 
-#: c when neither the call nor the product file gives one (the module's file gives 3).
-DEFAULT_TLS = 1
+#: c when neither the call nor the product file gives one: the paper's cell (the
+#: module's file gives 3 too).
+DEFAULT_TLS = 3
 #: The robot of the time-aware model.
 DEFAULT_ROBOT = "panda"
 

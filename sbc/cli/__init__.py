@@ -16,11 +16,21 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import math
 import sys
+import time
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
+__all__ = ["COMMANDS", "build_parser", "format_value", "main", "one_line"]
+
+from sbc.cli._console import (
+    format_value,
+    one_line,
+    process_started,
+    suggest_in_message,
+    suggest_unknown,
+    with_wall_seconds,
+)
 from sbc.kernel.errors import SBCError
 from sbc.kernel.textfile import json_safe
 
@@ -42,10 +52,11 @@ COMMANDS: dict[str, str] = {
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse that reports bad arguments as one line with exit code 2."""
+    """argparse that reports bad arguments as one line with exit code 2 (with "did you
+    mean" for a mistyped choice)."""
 
     def error(self, message: str) -> NoReturn:
-        sys.stderr.write(f"sbc: error: {message}\n")
+        sys.stderr.write(f"sbc: error: {suggest_in_message(message)}\n")
         raise SystemExit(2)
 
 
@@ -97,28 +108,23 @@ def build_parser(
     return parser, mods
 
 
-def one_line(text: str) -> str:
-    """``text`` with its line breaks and control characters escaped (``\\n``), so a
-    value or a message is always one line and never forges another."""
-    if text.isprintable():
-        return text
-    return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in text)
-
-
-def format_value(value: Any) -> str:
-    """How one result value is printed in ``key: value`` form."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return f"{value:.6g}" if math.isfinite(value) else "n/a"
-    return one_line(str(value))
-
-
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; returns the process exit code."""
+    """Run the CLI; returns the process exit code.
+
+    ``wall_seconds`` in the results is the whole command: from the process's start for
+    the ``sbc`` program (``argv`` None: interpreter start-up and imports included), from
+    this call when ``argv`` is given (a call from Python).
+    """
+    started = process_started() if argv is None else time.time()
     parser, mods = build_parser(argv)
-    args = parser.parse_args(argv)
+    args, extras = parser.parse_known_args(argv)
+    if extras:
+        words = sys.argv[1:] if argv is None else list(argv)
+        parser.error(suggest_unknown(parser, words, extras))
     try:
+        from sbc.cli._common import check_inputs
+
+        check_inputs(args)  # a missing file is told at once, not after the slow work
         result = mods[args.command].execute(args)
     except SBCError as exc:
         if args.debug:
@@ -128,12 +134,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write(f"sbc {args.command}: interrupted\n")
         return 130
+    with_wall_seconds(result, started)
     try:
         if args.json:
             print(json.dumps(json_safe(result), allow_nan=False))
         else:
             for key, value in result.items():
-                print(f"{key}: {format_value(value)}")
+                print(f"{key}: {format_value(value, key)}")
         sys.stdout.flush()
     except BrokenPipeError:
         # The reader (e.g. `| head`) went away: not an error of ours.

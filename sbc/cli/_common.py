@@ -27,8 +27,7 @@ def add_product_args(p: argparse.ArgumentParser, tls_required: bool = False) -> 
         type=int,
         required=tls_required,
         metavar="C",
-        help="transfer locations c (default: the product file's [cell] tls, 3 for the "
-        "built-in module, else 1)",
+        help="transfer locations c (default: the product file's [cell] tls, else 3)",
     )
 
 
@@ -55,6 +54,48 @@ def timing_from_args(args: argparse.Namespace, product: Product, tls: int) -> Ce
     )  # fmt: skip
 
 
+#: Input files a command reads only after slow work (imports, the robot, planning):
+#: their absence is reported at once instead.
+_LOADED_LATE = ("--layout", "--line", "--robot")
+
+
+def check_readable(label: str, path: str | Path | None) -> None:
+    """Report a missing or unreadable input file before any slow work starts.
+
+    Raises:
+        ConfigError: naming the flag, the file and why it cannot be read.
+    """
+    import os
+    import stat
+
+    if path is None:
+        return
+    try:
+        st = os.stat(path)
+    except OSError as exc:
+        raise ConfigError(f"{label} {path}: cannot read the file ({exc.strerror or exc})") from None
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file"
+        raise ConfigError(f"{label} {path}: cannot read the file ({kind})")
+    if not os.access(path, os.R_OK):
+        raise ConfigError(f"{label} {path}: cannot read the file (permission denied)")
+
+
+def check_inputs(args: argparse.Namespace) -> None:
+    """Every command's layout, line and robot files, checked before its work starts
+    (:func:`check_readable`); ``sbc layout`` and ``sbc view`` take the layout as
+    their positional ``LAYOUT``."""
+    layout_label = "LAYOUT" if args.command in ("layout", "view") else "--layout"
+    robot = getattr(args, "robot", None)
+    for label, path in (
+        (layout_label, getattr(args, "layout", None)),
+        ("--line", getattr(args, "line", None)),
+        ("--robot", robot if isinstance(robot, str) and robot.endswith(".toml") else None),
+    ):
+        if isinstance(path, str):
+            check_readable(label, path)
+
+
 def with_references(
     inputs: Iterable[tuple[str, str | Path | None]],
 ) -> list[tuple[str, str | Path | None]]:
@@ -66,6 +107,8 @@ def with_references(
         out.append((label, path))
         if path is None:
             continue
+        if label in _LOADED_LATE:
+            check_readable(label, path)
         if label == "--line":
             from line_models.config import referenced_files as line_files
 
@@ -81,11 +124,20 @@ def with_references(
     return out
 
 
-def product_and_tls(args: argparse.Namespace) -> tuple[Product, int]:
-    """The product and c the arguments ask for (:func:`sbc.api.product_and_tls`)."""
+def product_and_tls(
+    args: argparse.Namespace, layout: str | Path | None = None
+) -> tuple[Product, int]:
+    """The product and c the arguments ask for (:func:`sbc.api.product_and_tls`);
+    without ``--tls``, a ``layout`` file's own c comes before the product's (a layout
+    records the c it was made for; given another ``--tls``, loading it refuses)."""
     from sbc.api import product_and_tls as from_api
 
-    return from_api(args.product, args.tls, "--tls")
+    tls = args.tls
+    if tls is None and layout is not None:
+        from process_models.layout import recorded_tls
+
+        tls = recorded_tls(layout)
+    return from_api(args.product, tls, "--tls")
 
 
 #: Largest counts the commands accept (far beyond use, well inside 64-bit arithmetic).
@@ -145,14 +197,51 @@ def non_negative(name: str, value: Any) -> int:
     return check_seed(value, name)
 
 
+class Stages:
+    """One line on stderr per stage of a command's work, terminal or not (a log or a
+    pipe sees the wait too): ``sbc learn: [2/3] learning 100,000,000 steps ...``.
+
+    Args:
+        command: The command's name as the user typed it (``"layout check"``).
+        total: How many stages the command has.
+    """
+
+    def __init__(self, command: str, total: int) -> None:
+        self.command = command
+        self.total = total
+        self.done = 0
+
+    def __call__(self, what: str) -> None:
+        """Announce the next stage (``what``: what it does, in a few words)."""
+        import sys
+
+        self.done = min(self.done + 1, self.total)
+        sys.stderr.write(f"sbc {self.command}: [{self.done}/{self.total}] {what}\n")
+        sys.stderr.flush()
+
+
 def progress_bar(total: int | None, desc: str, unit: str = "ep"):  # noqa: ANN201
-    """A tqdm bar on stderr (hidden when stderr is not a terminal)."""
+    """A tqdm bar on stderr with its total (hidden when stderr is not a terminal, where
+    :class:`Stages` lines say what is going on)."""
     from tqdm import tqdm
 
     return tqdm(total=total, desc=desc, unit=unit, unit_scale=True, disable=None, leave=False)
 
 
 _announced = False
+
+#: What each use compiles, as the user is told.
+_COMPILED = {
+    "learning": "the learning kernels",
+    "exact": "the exact evaluator",
+    "sampled": "the episode sampler of --sampled",
+}
+
+
+def compilation_message(use: str) -> str:
+    """The line :func:`announce_compilation` prints: what is compiled, and that it is
+    once (each kernel is compiled on its own first use, then cached on disk)."""
+    return f"compiling {_COMPILED[use]} (its first use; cached for later runs)..."
 
 
 def _default_kernels() -> tuple[Any, ...]:
@@ -178,6 +267,5 @@ def announce_compilation(use: str = "learning") -> None:
     }[use]
     if not _announced and K.cache_is_cold(*kernels):
         _announced = True
-        what = "exact evaluator" if use == "exact" else "learning kernels"
-        sys.stderr.write(f"sbc: compiling the {what} (first run after installing)...\n")
+        sys.stderr.write(f"sbc: {compilation_message(use)}\n")
         sys.stderr.flush()

@@ -14,7 +14,6 @@ from typing import Any
 from sbc.cli._common import CommandResult, non_negative
 from sbc.kernel.atomic import make_folder
 from sbc.kernel.errors import ConfigError
-from sbc.kernel.product import validate_tls
 
 HELP = "learn the 3-TL module with multiple agents, run it in PyBullet, record a GIF"
 
@@ -27,7 +26,9 @@ DEMO_CAMERA = "work"
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="sbc-demo", help="output folder (default ./sbc-demo)")
     p.add_argument("--seed", type=int, default=1, help="seed of learning and of the run")
-    p.add_argument("--tls", type=int, default=3, help="transfer locations (default 3)")
+    p.add_argument(
+        "--tls", type=int, help="transfer locations (default 3: the module file's [cell] tls)"
+    )
     p.add_argument("--interface", default="pybullet", help="backend for the run (default pybullet)")
     p.add_argument("--no-record", action="store_true", help="skip the GIF")
     p.add_argument(
@@ -46,7 +47,10 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     from sbc.cli import evaluate, layout, learn, run
 
     seed = non_negative("--seed", args.seed)
-    validate_tls(args.tls, "--tls")  # every option before the folder is made
+    from sbc.api import product_and_tls
+
+    tls = product_and_tls(None, args.tls, "--tls")[1]  # every option before the folder
+
     from interfaces.recording import parse_size
 
     parse_size(args.size)
@@ -65,7 +69,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         _args(
             learn,
             "--tls",
-            str(args.tls),
+            str(tls),
             "--agents",
             "multi",
             "--seed",
@@ -80,7 +84,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     # The cell from the product, no hand-placed coordinates (its parts are larger than the
     # built-in layout's 12 mm pins, so the film shows them).
     layout_path = out / "layout.toml"
-    layout.execute(_args(layout, "init", "--tls", str(args.tls), "--out", str(layout_path)))
+    layout.execute(_args(layout, "init", "--tls", str(tls), "--out", str(layout_path)))
     gif = None if args.no_record else out / "assembly.gif"
     record = ["--record", str(gif), "--camera", DEMO_CAMERA, "--size", args.size] if gif else []
     ran = run.execute(
@@ -99,14 +103,14 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         )  # fmt: skip
     )
     result: dict[str, Any] = {
-        "tls": args.tls,
+        "tls": tls,
         "agents": "multi",
         "episodes": learned["episodes"],
         "learn_seconds": learned["wall_seconds"],
         "success_probability": ev["success_probability"],
         "mean_cycles": ev["mean_cycles"],
         "optimal_mean_cycles": ev["optimal_mean_cycles"],
-        "gap": ev["gap"],
+        "gap_percent": ev["gap_percent"],
         "assembled": ran["assembled"],
         "cycles": ran["cycles"],
         "sim_seconds": ran["sim_seconds"],

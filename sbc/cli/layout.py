@@ -63,7 +63,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     from process_models.layout_check import check_layout
     from process_models.layout_init import table_rows
 
-    product, tls = product_and_tls(args)
+    product, tls = product_and_tls(args, layout=args.layout)
     report = check_layout(product, load_layout(args.layout, product, tls), load_robot(args.robot))
     rows = table_rows(report)
     if args.table:

@@ -196,7 +196,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         learner = _resume(args)
         product, tls, config = learner.product, learner.tls, learner.config
     else:
-        product, tls = product_and_tls(args)
+        product, tls = product_and_tls(args, layout=getattr(args, "layout", None))
         config = config_from_args(args)
         learner = Learner.create(product, tls, config, timing_from_args(args, product, tls))
     every = args.checkpoint_every

@@ -50,7 +50,7 @@ def learn_on_line(
     outs = Outputs(with_references([("--product", args.product), ("--layout", args.layout),
                                     ("--robot", robot_file), ("--line", args.line)]))  # fmt: skip
     out = outs.add("--out", args.out)
-    product, tls = product_and_tls(args)
+    product, tls = product_and_tls(args, layout=getattr(args, "layout", None))
     args.objective = "time"
     if args.episodes is None:
         args.episodes = DEFAULT_LINE_EPISODES

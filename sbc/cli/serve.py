@@ -57,7 +57,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=DEFAULT_ENDPOINT,
         help=f"opc.tcp://HOST:PORT to listen on (default {DEFAULT_ENDPOINT}; port 0: any free)",
     )
-    # c = 3 by default: the paper's cell, like 'sbc demo' and 'sbc learn --tls 3'.
+    # c: the product file's [cell] tls, else 3 (sbc.DEFAULT_TLS), as on every command.
     add_product_args(p)
     p.add_argument("--robot", default="panda", help="robot: panda, ur5 or a URDF path")
     p.add_argument("--layout", default=None, help="cell layout TOML (default: built-in)")
@@ -121,7 +121,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         raise ConfigError("--insecure accepts anyone; drop --user/--password-file")
     credentials = None if args.insecure else server_credentials(args.user, args.password_file)
 
-    product, tls = product_and_tls(args)
+    product, tls = product_and_tls(args, layout=getattr(args, "layout", None))
     pm = ProcessModel.create(product, tls, robot=args.robot, layout_path=args.layout)
     scene, wrap = _view(args, pm) if args.view else (None, None)
     try:

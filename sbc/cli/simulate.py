@@ -98,7 +98,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
             if cm.product != product or cm.tls != tls:
                 raise ConfigError(f"{f}: made for another product or cell than {args.files[0]}")
     else:
-        product, tls = product_and_tls(args)
+        product, tls = product_and_tls(args, layout=getattr(args, "layout", None))
     from line_models import load_line
 
     config = load_line(args.line, product.n_parts)

@@ -17,7 +17,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def execute(args: argparse.Namespace) -> dict[str, Any]:
-    product, tls = product_and_tls(args)
+    product, tls = product_and_tls(args, layout=getattr(args, "layout", None))
     timing = timing_from_args(args, product, tls)
     t0 = time.perf_counter()
     if timing is not None:

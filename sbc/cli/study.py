@@ -140,7 +140,9 @@ def _summary(results: dict[str, Any], files: dict[str, str]) -> dict[str, Any]:
         "not_reached": len(trials) - reached - errors,
         "errors": errors,
         "skipped": len(results["skipped"]),
-        "wall_seconds": results["wall_seconds"],
+        # The study's own time (a replot's file keeps its run's); wall_seconds, added by
+        # the command line, is this command's.
+        "study_wall_seconds": results["wall_seconds"],
     }
     if "task_cpu_seconds" in results:  # absent from results of older versions
         summary["task_cpu_seconds"] = results["task_cpu_seconds"]

@@ -45,7 +45,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     from process_models.layout_check import check_process_model
     from sbc.cli._view import hold, say, start_scene
 
-    product, tls = product_and_tls(args)
+    product, tls = product_and_tls(args, layout=args.layout)
     layout = load_layout(args.layout, product, tls)
     pm = ProcessModel(product, layout, load_robot(args.robot), teach=False)
     report = check_process_model(pm)

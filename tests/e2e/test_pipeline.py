@@ -49,7 +49,7 @@ def test_learned_strategy_is_near_optimal(capsys, learned):
     code, ev, _ = cli(capsys, "evaluate", str(learned))
     assert code == 0
     assert float(ev["success_probability"]) == 1.0
-    assert 0 <= float(ev["gap"]) <= 0.01
+    assert 0 <= float(ev["gap_percent"]) <= 1
 
 
 def _log(path: Path) -> list[tuple]:
@@ -124,7 +124,7 @@ def test_demo_writes_everything(capsys, tmp_path):
     code, res, err = cli(capsys, "demo", "--out", str(out), "--size", "240x180")
     assert code == 0, err
     assert res["assembled"] == "true" and float(res["success_probability"]) == 1.0
-    assert 0 <= float(res["gap"]) <= 0.01
+    assert 0 <= float(res["gap_percent"]) <= 1
     for name in ("control_model.json", "learning_curve.png", "assembly.gif", "task_log.jsonl"):
         assert (out / name).stat().st_size > 0, name
     from PIL import Image

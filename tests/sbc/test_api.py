@@ -46,7 +46,7 @@ def test_api_and_cli_write_the_same_bytes(tmp_path, capsys, argv, kwargs):
     cm.save(tmp_path / "api.json")
     assert (tmp_path / "api.json").read_bytes() == out.read_bytes()
     ev = sbc.evaluate(cm)
-    assert f"{ev.gap:.6g}" == printed["gap"]  # the CLI prints 6 significant digits
+    assert f"{100 * ev.gap:.4f}" == printed["gap_percent"]  # the CLI prints percent
     assert sbc.load(out).strategy == cm.strategy
 
 
@@ -58,6 +58,7 @@ def test_evaluate_matches_sbc_evaluate(tmp_path, capsys):
 
     printed = json.loads(capsys.readouterr().out)
     ev = sbc.evaluate(tmp_path / "cm.json")
+    assert printed.pop("wall_seconds") > 0  # the command's own, added by the CLI
     assert printed == ev.as_dict()
     assert ev.optimum == pytest.approx(sbc.solve(tls=2))
     assert ev.success_probability == pytest.approx(1.0)
@@ -72,12 +73,17 @@ def test_one_default_c_everywhere_the_products_own(tmp_path, capsys):
         assert main(command) == 0
         out = dict(x.split(": ", 1) for x in capsys.readouterr().out.splitlines())
         assert out["tls"] == "3" if "tls" in out else out["states"] == "11664"
-    # a product file without [cell]: one TL
+    # a product file without [cell]: the paper's three TLs, on every command too
     plain = tmp_path / "p.toml"
     plain.write_text('[product]\nname = "two"\n[[parts]]\nnumber = 1\nname = "a"\n'
                      '[[parts]]\nnumber = 2\nname = "b"\n')  # fmt: skip
-    assert sbc.DEFAULT_TLS == 1
-    assert sbc.solve(plain) == pytest.approx(sbc.solve(plain, tls=1))
+    assert sbc.DEFAULT_TLS == 3
+    assert sbc.solve(plain) == pytest.approx(sbc.solve(plain, tls=3))
+    assert sbc.solve(plain) != pytest.approx(sbc.solve(plain, tls=1))
+    for command in (["states"], ["solve"]):
+        assert main([*command, "--product", str(plain)]) == 0
+        out = dict(x.split(": ", 1) for x in capsys.readouterr().out.splitlines())
+        assert out["tls"] == "3"
 
 
 def test_bad_calls_raise_our_errors():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 
@@ -49,16 +50,17 @@ def test_learn_then_evaluate(capsys, tmp_path):
     )  # fmt: skip
     assert code == 0
     for key in ("episodes", "steps", "explored_states", "wall_seconds", "steps_per_second",
-                "success_probability", "mean_cycles", "optimal_mean_cycles", "gap"):  # fmt: skip
+                "success_probability", "mean_cycles", "optimal_mean_cycles", "gap_percent"):  # fmt: skip
         assert key in lines
     assert (tmp_path / "cm.png").stat().st_size > 1000
     # the same file shows the same figures, whichever command prints them
     code, ev, _ = run(capsys, "evaluate", str(out))
     assert code == 0 and ev["method"] == "exact"
-    for key in ("success_probability", "mean_cycles", "optimal_mean_cycles", "gap"):
+    for key in ("success_probability", "mean_cycles", "optimal_mean_cycles", "gap_percent"):
         assert ev[key] == lines[key]
     assert float(ev["success_probability"]) == 1.0
-    assert 0 <= float(ev["gap"]) <= 0.01
+    # in percent, four decimals (0.0020 for 2e-5 of the optimum)
+    assert re.fullmatch(r"\d+\.\d{4}", ev["gap_percent"]) and float(ev["gap_percent"]) <= 1
     code, sampled, _ = run(capsys, "evaluate", str(out), "--sampled", "--episodes", "5000")
     assert code == 0 and sampled["method"] == "sampled"
     half = float(sampled["mean_cycles_ci95"])

@@ -53,10 +53,10 @@ def test_learn_in_seconds_then_evaluate_either_way(capsys, tmp_path, product):
         "--objective", "time", "--episodes", "4000", "--out", str(out),
     )  # fmt: skip
     assert code == 0 and lines["objective"] == "time" and lines["management"] == "defer"
-    assert float(lines["gap"]) <= 0.01
+    assert float(lines["gap_percent"]) <= 1
     code, ev, _ = run(capsys, "evaluate", str(out))  # the recorded timing
     assert code == 0 and ev["objective"] == "time"
-    for key in ("mean_seconds", "optimal_mean_seconds", "gap", "robot_utilisation"):
+    for key in ("mean_seconds", "optimal_mean_seconds", "gap_percent", "robot_utilisation"):
         assert ev[key] == lines[key]
     code, cyc, _ = run(capsys, "evaluate", str(out), "--objective", "cycles")
     assert code == 0 and "optimal_mean_cycles" in cyc

@@ -57,8 +57,12 @@ def test_mp4_at_960x720_from_the_station_camera_shows_the_overlay(capsys, cm_fil
         assert reader.get_meta_data()["fps"] == pytest.approx(5.0)
     finally:
         reader.close()
-    # Every frame recorded, plus two seconds holding the last one.
-    assert len(frames) == out["frames"] + 10
+    # Every frame recorded, plus two seconds holding the last one: the count printed is
+    # the file's.
+    assert len(frames) == out["frames"]
+    # the final picture is named after the film: a GIF's run_final.png beside it stays
+    assert out["record_final"] == str(tmp_path / "run_mp4_final.png")
+    assert (tmp_path / "run_mp4_final.png").is_file() and not (tmp_path / "run_final.png").exists()
     assert frames[0].shape == (720, 960, 3)
     assert all(_band_has_text(f) for f in frames[:: max(1, len(frames) // 5)])
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp files
