@@ -20,8 +20,10 @@ from learning.trainer import CurvePoint
 if TYPE_CHECKING:
     from PIL import Image
 
-_W, _H = 760, 420
-_LEFT, _RIGHT, _TOP, _BOTTOM = 70, 70, 52, 56
+_W, _H = 760, 444
+#: The legend is one row below the axis label, outside the plot box, so it never covers
+#: the curve or the optimum's line (which the curve approaches from above, at the bottom).
+_LEFT, _RIGHT, _TOP, _BOTTOM = 70, 70, 52, 80
 _BLUE, _GREEN, _GREY, _BLACK = (31, 119, 180), (44, 160, 44), (150, 150, 150), (0, 0, 0)
 
 
@@ -115,7 +117,7 @@ def learning_curve_png(curve: list[CurvePoint], optimum: float | None, title: st
         y = y_prob(t)
         draw.line([x1, y, x1 + 4, y], fill=_BLACK)
         draw.text((x1 + 6, y), f"{t:g}", fill=_GREEN, font=small, anchor="lm")
-    draw.text(((x0 + x1) / 2, _H - 18), "training episodes (log scale)", fill=_BLACK, font=font,
+    draw.text(((x0 + x1) / 2, y1 + 32), "training episodes (log scale)", fill=_BLACK, font=font,
               anchor="mm")  # fmt: skip
     draw.text((x0 - 60, y0 - 8), f"mean {unit}", fill=_BLUE, font=font, anchor="ls")
     draw.text((x1 + 60, y0 - 8), "success probability", fill=_GREEN, font=font, anchor="rs")
@@ -140,13 +142,22 @@ def learning_curve_png(curve: list[CurvePoint], optimum: float | None, title: st
     legend = [(_BLUE, f"greedy strategy: mean {unit} (exact)"),
               ((150, 210, 150), "success probability (exact)")]  # fmt: skip
     if optimum is not None:
-        legend.append((_BLACK, f"exact optimum {optimum:.2f} (dashed)"))
-    ly = y1 - 16 * len(legend) - 8  # lower left: where early episodes still fail
+        legend.append((_BLACK, f"exact optimum {optimum:.2f}"))
+    lx, ly = float(x0), _H - 16  # one row under the plot box
     for colour, text in legend:
-        draw.line([x0 + 10, ly, x0 + 30, ly], fill=colour, width=3)
-        draw.text((x0 + 36, ly), text, fill=_BLACK, font=small, anchor="lm")
-        ly += 16
+        if colour == _BLACK:  # the optimum's line is dashed
+            for xs in range(int(lx), int(lx) + 20, 8):
+                draw.line([xs, ly, xs + 4, ly], fill=colour, width=2)
+        else:
+            draw.line([lx, ly, lx + 20, ly], fill=colour, width=3)
+        draw.text((lx + 26, ly), text, fill=_BLACK, font=small, anchor="lm")
+        lx += 26 + draw.textlength(text, font=small) + 24
     return _png(img)
+
+
+def plot_box() -> tuple[int, int, int, int]:
+    """The learning curve's plot box in pixels: ``(left, right, top, bottom)``."""
+    return _LEFT, _W - _RIGHT, _TOP, _H - _BOTTOM
 
 
 def _png(img: Image.Image) -> bytes:

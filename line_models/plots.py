@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import io
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -33,8 +34,54 @@ def _busy_share(line: Line, horizon_s: float) -> tuple[np.ndarray, np.ndarray]:
     return edges[:-1], busy / width
 
 
+def _buffer_panel(ax: Any, line: Line, hours: float) -> None:
+    """The upstream buffer's level over the run, drawn over its capacity line; a run
+    whose buffer never held a part says so (and why, for the paper's feed)."""
+    cap = line.buffer.capacity
+    ax.set_xlim(0, hours)
+    ax.set_ylim(-0.3, max(1, cap, line.buffer.max_level) + 0.5)
+    ax.axhline(cap, color="#d62728", linestyle="--", linewidth=0.8, zorder=2, label="capacity")
+    if line.buffer.max_level == 0:
+        why = (
+            "the paper's feed puts each part\nstraight onto TL 1"
+            if line.config.arrivals.process == "uniform"
+            else "every part went\nstraight onto TL 1"
+        )
+        ax.text(hours / 2, cap / 2, f"buffer never used:\n{why}", ha="center", va="center",
+                fontsize=9, color="#444444")  # fmt: skip
+        return
+    hist = line.buffer.history or [(0.0, 0)]
+    ts = [t / 3600.0 for t, _ in hist] + [hours]
+    levels = [lv for _, lv in hist] + [hist[-1][1]]
+    # Above the capacity line (a full buffer stays visible), thicker and darker.
+    ax.step(ts, levels, where="post", color="#1f3b73", linewidth=1.4, zorder=3, label="level")
+    ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+
+
+def _task_legend(ax: Any, tls: int, colours: Sequence[str]) -> None:
+    """What the colours of the task strip mean: the TL of each Pick&Place, stop."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    handles: list[Any] = [
+        Patch(color=colours[(k - 1) % len(colours)], label=f"TL {k}") for k in range(1, tls + 1)
+    ]
+    handles.append(Patch(color="#999999", label="stop"))
+    handles.append(Line2D([], [], color="black", linewidth=0.8, label="module done"))
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 1.22), ncol=len(handles),
+              fontsize=7, frameon=False, handlelength=1.2)  # fmt: skip
+
+
 def line_png(runs: Sequence[tuple[str, Line]], hours: float, title: str = "") -> bytes:
     """PNG bytes of the runs ``(label, line)`` (each run with ``record=True``)."""
+    fig = line_figure(runs, hours, title)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", metadata={"Software": None})
+    return buf.getvalue()
+
+
+def line_figure(runs: Sequence[tuple[str, Line]], hours: float, title: str = "") -> Any:
+    """The matplotlib figure :func:`line_png` draws (one row of three panels per run)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -56,13 +103,7 @@ def line_png(runs: Sequence[tuple[str, Line]], hours: float, title: str = "") ->
     )
     for r, (label, line) in enumerate(runs):
         ax_buf, ax_busy, ax_gantt = axes[r]
-        hist = line.buffer.history or [(0.0, 0)]
-        ts = [t / 3600.0 for t, _ in hist] + [hours]
-        levels = [lv for _, lv in hist] + [hist[-1][1]]
-        ax_buf.step(ts, levels, where="post", color="#444444", linewidth=0.8)
-        ax_buf.axhline(line.buffer.capacity, color="#d62728", linestyle="--", linewidth=0.8)
-        ax_buf.set_xlim(0, hours)
-        ax_buf.set_ylim(-0.3, max(1, line.buffer.capacity, line.buffer.max_level) + 0.5)
+        _buffer_panel(ax_buf, line, hours)
         ax_buf.set_ylabel(f"{label}\nbuffer level")
         starts, share = _busy_share(line, horizon)
         ax_busy.bar(starts / 3600.0, share, width=BUSY_WINDOW_S / 3600.0, align="edge",
@@ -86,15 +127,12 @@ def line_png(runs: Sequence[tuple[str, Line]], hours: float, title: str = "") ->
         ax_gantt.set_ylim(0, 1)
         ax_gantt.set_yticks([])
         ax_gantt.set_ylabel("tasks")
+        if r == 0:
+            _task_legend(ax_gantt, line.c, colours)
         if r == rows - 1:
             ax_buf.set_xlabel("simulated hours")
             ax_busy.set_xlabel("simulated hours")
             ax_gantt.set_xlabel("simulated seconds")
-    fig.suptitle(
-        (title or "line runs") + "   [tasks: colour = TL of the Pick&Place, grey = stop, "
-        "number = part, black tick = module done]"
-    )
+    fig.suptitle((title or "line runs") + "   [tasks: number = part]")
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", metadata={"Software": None})
-    return buf.getvalue()
+    return fig

@@ -117,7 +117,7 @@ def _explored_vs_c_panel(ax: Any, rows: list[dict[str, Any]], family: str, n: in
     styles = {
         "single": ("tab:red", "-", "o"),
         "multi": ("tab:green", "-", "s"),
-        "multi-shared": ("tab:blue", "-", "^"),
+        "multi-shared": ("tab:olive", "--", "^"),
         "sbc-single": ("tab:orange", ":", "D"),
         "sbc-multi": ("tab:purple", ":", "v"),
     }
@@ -364,13 +364,15 @@ def plot_summary(rows: list[dict[str, Any]], path: Path, family: str = "module")
     ns = sorted({r["n"] for r in fr})
     fig, axes = plt.subplots(2, 2, figsize=(13, 9.5), dpi=100)
     (ax1, ax2), (ax3, ax4) = axes
+    # Every series differs from the others in colour or marker, not in dashes alone
+    # (a legend's short sample shows "-" and "--" alike).
     styles = {
-        ("single", 1): ("one agent, c = 1", "tab:blue", "-"),
-        ("single", 3): ("one agent, c = 3", "tab:red", "-"),
-        ("multi", 3): ("3 agents", "tab:green", "-"),
-        ("multi-shared", 3): ("3 agents, shared Q", "tab:green", "--"),
-        ("sbc-single", 3): ("SBC one agent, c = 3", "tab:orange", ":"),
-        ("sbc-multi", 3): ("SBC 3 agents", "tab:purple", ":"),
+        ("single", 1): ("one agent, c = 1", "tab:blue", "-", "o"),
+        ("single", 3): ("one agent, c = 3", "tab:red", "-", "o"),
+        ("multi", 3): ("3 agents", "tab:green", "-", "o"),
+        ("multi-shared", 3): ("3 agents, shared Q", "tab:olive", "--", "^"),
+        ("sbc-single", 3): ("SBC one agent, c = 3", "tab:orange", ":", "D"),
+        ("sbc-multi", 3): ("SBC 3 agents", "tab:purple", ":", "v"),
     }
     fit_rows = {(f["learner"], f["tls"]): f for f in fits(rows) if f["family"] == family}
 
@@ -380,18 +382,17 @@ def plot_summary(rows: list[dict[str, Any]], path: Path, family: str = "module")
         pts = [(n, look[(n, c, learner)][f"{m}_median"]) for n in ns if (n, c, learner) in look]
         pts = [p for p in pts if p[1]]
         if pts:
-            ax.plot(
-                *zip(*pts, strict=True), color=color, ls=ls, marker="o", ms=4, label=label, **kw
-            )
+            kw.setdefault("marker", "o")
+            ax.plot(*zip(*pts, strict=True), color=color, ls=ls, ms=4, label=label, **kw)
 
     # Top left: explored rows against n.
-    for (learner, c), (label, color, ls) in styles.items():
+    for (learner, c), (label, color, ls, mk) in styles.items():
         f = fit_rows.get((learner, c), {})
         exp = f.get("explored_max_exponent")
         lab = label + (" (largest table)" if learner == "multi" else "")
         if exp is not None:
             lab += f": slope {exp:.2f} (table {f['explored_max_theory_exponent']:.2f})"
-        line(ax1, learner, c, "explored_max", lab, color, ls)
+        line(ax1, learner, c, "explored_max", lab, color, ls, marker=mk)
         if learner == "multi":
             line(
                 ax1,
@@ -430,33 +431,33 @@ def plot_summary(rows: list[dict[str, Any]], path: Path, family: str = "module")
         ax2.set_title(f"{family}, n = {n_fixed}: states explored against c")
 
     # Bottom left: learning time against n (the paper's measure), as CPU seconds.
-    for (learner, c), (label, color, ls) in styles.items():
+    for (learner, c), (label, color, ls, mk) in styles.items():
         f = fit_rows.get((learner, c), {})
         lab = label + (
             f" (slope {f[f'{TIME}_exponent']:.1f})" if f.get(f"{TIME}_exponent") is not None else ""
         )
-        line(ax3, learner, c, TIME, lab, color, ls)
+        line(ax3, learner, c, TIME, lab, color, ls, marker=mk)
     _log_axes(ax3, ns)
     ax3.set_ylabel("learning CPU seconds to criterion (median)")
     ax3.set_title(f"{family}: time to criterion against n")
     ax3.legend(fontsize=7, loc="upper left")
 
     # Bottom right: steps = optimal episode length x steps per optimal episode.
-    for c, ls in ((1, "-"), (3, "--")):
+    for c, ls, colour, mk in ((1, "-", "k", "s"), (3, "--", "tab:gray", "D")):
         pts = sorted({(r["n"], r["optimum"]) for r in fr if r["tls"] == c and r["optimum"]})
         if pts:
             f = fit_rows.get(("single", c), {})
             lab = f"optimal episode length, c = {c} (cycles)"
             if f.get("optimum_exponent") is not None:
                 lab += f": slope {f['optimum_exponent']:.2f}"
-            ax4.plot(*zip(*pts, strict=True), color="k", ls=ls, marker="s", ms=4, label=lab)
-    for (learner, c), (label, color, ls) in styles.items():
+            ax4.plot(*zip(*pts, strict=True), color=colour, ls=ls, marker=mk, ms=4, label=lab)
+    for (learner, c), (label, color, ls, mk) in styles.items():
         f = fit_rows.get((learner, c), {})
         exp = f.get("optimal_episodes_exponent")
         lab = f"{label}: steps / optimal episode" + (
             f" (slope {exp:.2f})" if exp is not None else ""
         )
-        line(ax4, learner, c, "optimal_episodes", lab, color, ls)
+        line(ax4, learner, c, "optimal_episodes", lab, color, ls, marker=mk)
     _log_axes(ax4, ns)
     ax4.set_ylabel("cycles, or optimal episodes (median)")
     ax4.set_title(f"{family}: steps to criterion = episode length × learner's cost")

@@ -11,7 +11,7 @@ import argparse
 import time
 from typing import Any
 
-from sbc.cli._common import CommandResult, non_negative
+from sbc.cli._common import CommandResult, Stages, non_negative
 from sbc.kernel.atomic import make_folder
 from sbc.kernel.errors import ConfigError
 
@@ -63,6 +63,8 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         )
     out = make_folder("--out", args.out)
     t0 = time.perf_counter()
+    stages = Stages("demo", 4)
+    stages(f"learning the module on {tls} TLs with {tls} agents")
     cm_path = out / "control_model.json"
     curve = out / "learning_curve.png"
     learned = learn.execute(
@@ -80,12 +82,15 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
             str(curve),
         )  # fmt: skip
     )
+    stages("evaluating the control model exactly against the optimum")
     ev = evaluate.execute(_args(evaluate, str(cm_path)))
     # The cell from the product, no hand-placed coordinates (its parts are larger than the
     # built-in layout's 12 mm pins, so the film shows them).
     layout_path = out / "layout.toml"
+    stages("writing the cell's layout (sbc layout init)")
     layout.execute(_args(layout, "init", "--tls", str(tls), "--out", str(layout_path)))
     gif = None if args.no_record else out / "assembly.gif"
+    stages(f"running it on {args.interface}" + (f", recording {gif}" if gif else ""))
     record = ["--record", str(gif), "--camera", DEMO_CAMERA, "--size", args.size] if gif else []
     ran = run.execute(
         _args(

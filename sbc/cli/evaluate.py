@@ -6,7 +6,7 @@ import argparse
 from typing import TYPE_CHECKING, Any
 
 from sbc.api import evaluate_on, evaluation_timing
-from sbc.cli._common import add_time_args, announce_compilation, in_range, non_negative
+from sbc.cli._common import Stages, add_time_args, announce_compilation, in_range, non_negative
 from sbc.kernel.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -39,13 +39,19 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     from control_models import load_control_model
 
     cm = load_control_model(args.file)
+    planned = args.layout is not None or args.robot is not None
+    stages = Stages("evaluate", 2 if planned else 1)
+    if planned:
+        stages("planning the robot's task times (robot, layout, every Pick&Place)")
     timing = evaluation_timing(cm, args.objective, args.layout, args.robot, args.file)
     if args.sampled:
         if timing is not None:
             raise ConfigError(
                 "--sampled: only for the cycles objective; sbc simulate samples seconds per module"
             )
+        stages("sampling episodes")
         return _sampled(args, cm, max_cycles)
+    stages(f"exact evaluation of {len(cm.strategy):,} states of the strategy")
     announce_compilation("exact")
     return evaluate_on(cm, timing, max_cycles).as_dict()
 

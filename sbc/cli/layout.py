@@ -18,7 +18,13 @@ import argparse
 import sys
 from typing import Any
 
-from sbc.cli._common import CommandResult, add_product_args, product_and_tls, with_references
+from sbc.cli._common import (
+    CommandResult,
+    Stages,
+    add_product_args,
+    product_and_tls,
+    with_references,
+)
 
 HELP = "write a layout for a product (init) or check a layout's taught points (check)"
 
@@ -55,6 +61,10 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         outs = Outputs(with_references([("--product", args.product), ("--robot", robot_file)]))
         out = outs.add("--out", args.out)
         product, tls = product_and_tls(args)
+        Stages("layout init", 1)(
+            f"searching a layout for {product.name!r} on {tls} TLs (every taught point by IK, "
+            "every Pick&Place planned)"
+        )
         design = design_layout(product, tls, load_robot(args.robot))
         with outs.commit() as stage:
             stage.text(out, layout_toml(design))
@@ -64,7 +74,9 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     from process_models.layout_init import table_rows
 
     product, tls = product_and_tls(args, layout=args.layout)
-    report = check_layout(product, load_layout(args.layout, product, tls), load_robot(args.robot))
+    layout = load_layout(args.layout, product, tls)
+    Stages("layout check", 1)(f"checking the taught points of {tls} TLs and the station")
+    report = check_layout(product, layout, load_robot(args.robot))
     rows = table_rows(report)
     if args.table:
         sys.stdout.write("\n".join(rows) + "\n")

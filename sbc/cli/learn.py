@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from sbc.cli._common import (
+    Stages,
     add_product_args,
     add_time_args,
     announce_compilation,
@@ -192,12 +193,18 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     check_writable(ckpt)
     from learning.trainer import Learner
 
+    stages = Stages("learn", 4)
     if args.resume:
+        stages(f"loading the checkpoint {args.resume}")
         learner = _resume(args)
         product, tls, config = learner.product, learner.tls, learner.config
     else:
         product, tls = product_and_tls(args, layout=getattr(args, "layout", None))
         config = config_from_args(args)
+        stages(
+            "setting up the learner"
+            + (" and planning the robot's task times" if args.objective == "time" else "")
+        )
         learner = Learner.create(product, tls, config, timing_from_args(args, product, tls))
     every = args.checkpoint_every
     if every is not None:
@@ -207,7 +214,9 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     made_default = not ckpt.exists() and ckpt == default_ckpt and not args.checkpoint
     announce_compilation()  # every option has been checked: the work starts
     try:
-        return _learn(args, learner, product, tls, config, outs, out, curve_path, ckpt, every)
+        return _learn(
+            args, learner, product, tls, config, outs, out, curve_path, ckpt, every, stages
+        )
     except KeyboardInterrupt:
         raise  # the checkpoint is how an interrupted run goes on
     except BaseException:
@@ -227,6 +236,7 @@ def _learn(
     curve_path: Path,
     ckpt: Path,
     every: int,
+    stages: Stages,
 ) -> dict[str, Any]:
     from control_models import control_model_text
     from learning.checkpoint import save_checkpoint
@@ -236,7 +246,9 @@ def _learn(
     from learning.plots import learning_curve_png
 
     timing = learner.timing
+    stages("the exact optimum to compare with (value iteration)")
     optimum = cell_optimum(learner)
+    stages(f"learning: {learner.budget:,} {learner.unit}, {config.agents} agent(s), c = {tls}")
     t0 = time.perf_counter()
     with (
         _sigint_flag() as interrupted,
@@ -260,6 +272,7 @@ def _learn(
             f"continue with: sbc learn --resume {ckpt} --out {out}\n"
         )
         raise KeyboardInterrupt
+    stages(f"exact evaluation of the learned strategy; writing {out} and {curve_path}")
     learned = finish(learner, optimum)
     cm, figures = learned.control_model, learned.figures
     title = f"{product.name}, c = {tls}, {config.agents} agent(s)"

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from sbc.cli._common import CommandResult, in_range, with_references
+from sbc.cli._common import CommandResult, Stages, in_range, with_references
 from sbc.cli._view import add_view_arguments, check_view_arguments
 from sbc.kernel.atomic import Outputs
 from sbc.kernel.errors import ConfigError
@@ -139,7 +139,12 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     cm = _load_control_model(args.file)
     from process_models import ProcessModel
 
+    stages = Stages("run", 2)
+    stages(f"building the cell: robot {args.robot}, {args.layout or 'built-in layout'}, "
+           f"interface {args.interface}")  # fmt: skip
     pm = ProcessModel.create(cm.product, cm.tls, robot=args.robot, layout_path=args.layout)
+    if args.layout is None:
+        _check_built_in_layout(args, cm, pm)
     cell = pm.cell_spec()
     iface = create_interface(
         args.interface, product=pm.product, cell=cell, robot=pm.robot_spec(), **options
@@ -153,6 +158,10 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         if getattr(args, "view", False):
             scene, viewer = _start_view(args, cm, pm, iface)
             observers.append(viewer)
+        stages(
+            f"running until the {cm.product.n_parts} parts are mounted (at most {max_cycles:,} "
+            "cycles)"
+        )
         result, figures = _run_and_write(
             args, cm, pm, iface, outs, recorder, max_cycles, observers, log_to_stdout
         )
@@ -233,7 +242,14 @@ def _run_and_write(
     from sbc.api import run_on
 
     with outs.commit() as stage:  # the log and the recording, all or none
-        with _progress() as bar:
+        n = cm.product.n_parts
+
+        def on_cycle(cycle: int, state: Any, action: int) -> None:
+            bar.n = sum(1 for a in state[:n] if a)  # parts mounted (of n, the total)
+            bar.set_postfix_str(f"cycle {cycle}", refresh=False)
+            bar.refresh()
+
+        with _progress(n) as bar:
             # The recorder first: it attaches when the run starts, after the reset.
             ran = run_on(
                 cm,
@@ -241,7 +257,7 @@ def _run_and_write(
                 iface,
                 seed=args.seed,
                 max_cycles=max_cycles,
-                on_cycle=lambda cycle, state, action: bar.update(1),
+                on_cycle=on_cycle,
                 observers=[recorder, *observers] if recorder is not None else observers,
                 inside=(lambda: recorder.finish(stage)) if recorder is not None else None,
             )
@@ -296,8 +312,36 @@ def _load_control_model(path: str) -> ControlModel:
     return load_control_model(path)
 
 
-def _progress() -> Any:
+def _progress(parts: int) -> Any:
+    """The run's bar: parts mounted of the product's ``parts`` (the cycle beside it)."""
     from tqdm import tqdm
 
-    # Only on a terminal: piped output stays clean key: value lines.
-    return tqdm(unit="cycle", desc="run", leave=False, disable=not sys.stderr.isatty())
+    # Only on a terminal: elsewhere the stage lines say what the run is doing.
+    return tqdm(
+        total=parts, unit="part", desc="run: parts mounted", leave=False,
+        disable=not sys.stderr.isatty(),
+    )  # fmt: skip
+
+
+def _check_built_in_layout(args: argparse.Namespace, cm: ControlModel, pm: ProcessModel) -> None:
+    """The built-in layout is made for the paper's module; for another product, plan
+    every Pick&Place in it before the run (a part that collides at the station would
+    otherwise stop the run many cycles in).
+
+    Raises:
+        ConfigError: naming the product, the first Pick&Place that fails, and the layout
+            to write instead.
+    """
+    from process_models.layout_init import dry_assembly
+    from sbc.kernel.product import load_product
+
+    if cm.product == load_product(None)[0]:
+        return
+    problem = dry_assembly(pm)
+    if problem:
+        raise ConfigError(
+            f"{args.file}: product {cm.product.name!r} has no --layout, and the built-in "
+            f"layout (the paper's module) does not fit it ({problem}); write one with: "
+            f"sbc layout init --product PRODUCT.toml --tls {cm.tls} --out LAYOUT.toml, then "
+            "sbc run ... --layout LAYOUT.toml"
+        )

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from sbc.cli._common import (
+    Stages,
     add_product_args,
     in_range,
     non_negative,
@@ -163,8 +164,11 @@ def _simulate(
     from process_models.timing import PlannedClock, cell_timing
     from sbc.kernel.mdp import state_space
 
+    stages = Stages("simulate", 2 + len(labels) + (plot is not None))
+    stages("planning the robot's task times (robot, layout, every Pick&Place)")
     pm = ProcessModel.create(product, tls, robot=args.robot or "panda", layout_path=args.layout)
     timing = cell_timing(pm)
+    stages("preparing the strategies" + (" (exact solvers)" if args.strategy else ""))
     policies = _policies(product, tls, timing, cms, list(args.strategy or []))
     space = state_space(product, tls)
     result: dict[str, Any] = {
@@ -180,6 +184,7 @@ def _simulate(
     runs = []
     prefix = len(labels) > 1
     for label, (policy, actions) in zip(labels, policies, strict=True):
+        stages(f"simulating {hours:g} h of the line with {label}")
         clock = PlannedClock(pm) if config.durations == "planned" else None
         line = Line(product, tls, timing, config, seed, clock, record=plot is not None)
         line.run(policy, hours)
@@ -189,15 +194,39 @@ def _simulate(
         rep.update(_model_figures(space, actions, timing, config))
         result.update({(f"{label}.{k}" if prefix else k): v for k, v in rep.items()})
         runs.append((label, line))
+    result["summary"] = summary_line(
+        [(label, report(line, hours).as_dict()) for label, line in runs]
+    )
     if plot is not None:
         from line_models.plots import line_png
 
+        stages(f"drawing {plot}")
         title = f"{config.name}: {product.name}, c = {tls}, {result['belt']}, seed {seed}"
         png = line_png(runs, hours, title)
         with outs.commit() as stage:
             stage.write(plot, lambda fh: fh.write(png))
         result["plot"] = str(plot)
     return result
+
+
+def summary_line(reports: list[tuple[str, dict[str, Any]]]) -> str:
+    """The runs in one line, best first: modules per hour, seconds per module and the
+    robot's busy share of each, and whether the upstream buffer was ever used.
+
+    Args:
+        reports: ``(label, line report)`` per run (:func:`line_models.report`).
+    """
+    ranked = sorted(reports, key=lambda lr: -float(lr[1]["modules_per_hour"]))
+    parts = [
+        f"{label} {float(r['modules_per_hour']):.2f} modules/h "
+        f"({float(r['seconds_per_module']):.1f} s per module, robot "
+        f"{100 * float(r['robot_utilisation']):.0f} % busy)"
+        for label, r in ranked
+    ]
+    text = ("best: " if len(parts) > 1 else "") + "; ".join(parts)
+    if all(int(r["buffer_max_level"]) == 0 for _, r in reports):
+        text += "; the upstream buffer was never used"
+    return text
 
 
 def _model_figures(

@@ -6,7 +6,13 @@ import argparse
 import time
 from typing import Any
 
-from sbc.cli._common import add_product_args, add_time_args, product_and_tls, timing_from_args
+from sbc.cli._common import (
+    Stages,
+    add_product_args,
+    add_time_args,
+    product_and_tls,
+    timing_from_args,
+)
 
 HELP = "compute the optimal expected cycles (or seconds) per assembly by value iteration"
 
@@ -18,7 +24,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def execute(args: argparse.Namespace) -> dict[str, Any]:
     product, tls = product_and_tls(args, layout=getattr(args, "layout", None))
+    from learning.counting import count_states
+
+    stages = Stages("solve", 2 if args.objective == "time" else 1)
+    if args.objective == "time":
+        stages("planning the robot's task times (robot, layout, every Pick&Place)")
     timing = timing_from_args(args, product, tls)
+    stages(f"value iteration over {count_states(product, tls):,} states")
     t0 = time.perf_counter()
     if timing is not None:
         from learning.time_solver import solve_time

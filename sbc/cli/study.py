@@ -6,7 +6,7 @@ import argparse
 import dataclasses
 from typing import Any
 
-from sbc.cli._common import in_range
+from sbc.cli._common import Stages, in_range
 from sbc.kernel.atomic import make_folder
 from sbc.kernel.errors import ConfigError
 
@@ -112,6 +112,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     def on_total(total: int) -> None:
         bar.total = total
         bar.refresh()
+        Stages(f"study {grid.name}", 1)(f"running {total:,} tasks (trials and solves)")
 
     try:
         timeout = {} if args.connect_timeout is None else {"connect_timeout": args.connect_timeout}
