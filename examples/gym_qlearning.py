@@ -185,10 +185,11 @@ def main(
     if verbose:
         for key in (
             "episodes", "steps", "train_seconds", "states", "success", "mean_cycles",
-            "optimal_mean_cycles", "gap",
+            "optimal_mean_cycles",
         ):  # fmt: skip
             value = getattr(result, key)
             print(f"{key}: {value:.4f}" if isinstance(value, float) else f"{key}: {value}")
+        print(f"gap_percent: {100 * result.gap:.4f}")  # as the sbc commands print it
     return result
 
 

@@ -113,15 +113,16 @@ def _box_wxyz(box: BoxSpec) -> tuple[float, float, float, float]:
 
 
 def camera_view(cell: CellSpec, robot: RobotSpec) -> tuple[np.ndarray, np.ndarray]:
-    """Eye and look-at point of the initial camera: the whole cell, from the front
-    right and above (the robot's base, the belt and the station in the picture)."""
-    pts = [np.asarray(robot.base_pose)[:3, 3], np.asarray(cell.station.center_xyz_m)]
-    pts += [np.asarray(p) for p in cell.tl_positions_m]
-    target = np.mean(pts, axis=0) + np.array([0.0, 0.0, 0.25])
-    # As far away as the table is large (the default table: 1.9 m), front right, above.
+    """Eye and look-at point of the initial camera: the robot's work, from the front
+    right and above -- the belt, the station and the module being built large, the
+    robot beside them."""
+    work = [np.asarray(cell.station.center_xyz_m)] + [np.asarray(p) for p in cell.tl_positions_m]
+    base = np.asarray(robot.base_pose)[:3, 3]
+    target = 0.75 * np.mean(work, axis=0) + 0.25 * base + np.array([0.0, 0.0, 0.15])
+    # About half as far away as the table is large (the default table: 1.9 m).
     table = np.asarray(cell.table.size_m[:2], dtype=float)
     direction = np.array([1.6, -0.6, 0.75]) / np.linalg.norm([1.6, -0.6, 0.75])
-    return target + direction * max(1.2, float(np.linalg.norm(table))), target
+    return target + direction * max(0.8, 0.6 * float(np.linalg.norm(table))), target
 
 
 class CellScene:
@@ -205,13 +206,11 @@ class CellScene:
         cell = self.cell
         for name, box in (("table", cell.table), ("belt", cell.belt), ("station", cell.station)):
             self._static_box(f"/cell/{name}", box)
+        labels: list[tuple[str, str, tuple[float, float, float]]] = []
         for i, box in enumerate(cell.obstacles):
             self._static_box(f"/cell/obstacles/{i}", box)
-            server.scene.add_label(
-                f"/cell/obstacles/{i}/label",
-                box.name or f"obstacle {i + 1}",
-                position=(0.0, 0.0, box.size_m[2] / 2 + 0.02),  # in the box's frame
-            )
+            top = np.asarray(box.center_xyz_m, dtype=float) + (0.0, 0.0, box.size_m[2] / 2 + 0.02)
+            labels.append((f"/labels/obstacle{i}", box.name or f"obstacle {i + 1}", _xyz(top)))
         for k, p in enumerate(cell.tl_positions_m, start=1):
             # A thin light square under each TL, and its name beside the belt.
             server.scene.add_box(
@@ -221,11 +220,17 @@ class CellScene:
                 position=(p[0], p[1], p[2] + 0.0006),
                 cast_shadow=False,
             )
-            server.scene.add_label(
-                f"/cell/tl{k}/label",
-                f"TL {k}",
-                position=(0.0, cell.belt.size_m[1] / 2 + 0.03, 0.0),  # beside the belt
-            )
+            beside = (p[0], p[1] + cell.belt.size_m[1] / 2 + 0.03, p[2])  # beside the belt
+            labels.append((f"/labels/tl{k}", f"TL {k}", _xyz(beside)))
+
+        def add_labels(target: Any) -> None:
+            for name, text, where in labels:
+                target.add_label(name, text, position=where)
+
+        # Top-level labels at world positions, sent again to every page that connects:
+        # labels nested in other nodes did not show on every page load.
+        add_labels(server.scene)
+        server.on_client_connect(lambda client: add_labels(getattr(client, "scene", server.scene)))
         self._robot_root = server.scene.add_frame(
             "/robot",
             show_axes=False,
@@ -326,7 +331,9 @@ class CellScene:
             rgba = self.cell.part_rgba[shown.part - 1]
             colour = _xyz(rgba[:3])
             size = _xyz(self.cell.part_sizes_m[shown.part - 1])
-            opacity = None if rgba[3] >= 1.0 else float(rgba[3])
+            # Opaque, whatever the layout's alpha (a translucent cover made the finished
+            # module look faded).
+            opacity = None
             if old is not None:
                 handle = old[1]
                 if old[0] != shown.part:
@@ -352,30 +359,13 @@ class CellScene:
     def show_taught_points(
         self, points: Sequence[TaughtPointView], on_select: Callable[[TaughtPointView], None]
     ) -> None:
-        """Mark ``points`` (a small frame each, red where not ``ok``) and offer a list
-        that calls ``on_select`` with the chosen one."""
-        scene = self.server.scene
-        for i, pt in enumerate(points):
-            colour = (40, 170, 60) if pt.ok else (220, 30, 30)
-            scene.add_frame(
-                f"/taught/{i}",
-                axes_length=0.03,
-                axes_radius=0.0015,
-                origin_radius=0.004,
-                origin_color=colour,
-                position=_xyz(pt.pose[:3, 3]),
-                wxyz=_wxyz(pt.pose),
-            )
-            if not pt.ok:
-                scene.add_label(
-                    f"/taught/{i}/label", pt.name, position=(0.0, 0.0, 0.02), anchor="bottom-left"
-                )
-        names = [pt.name for pt in points]
-        dropdown = self.server.gui.add_dropdown("taught point", names, initial_value=names[0])
+        """Mark ``points`` (a green dot each, a red sphere where not ``ok``, the names
+        of close unusable points under one label) and offer a picker, grouped by TL and
+        station, that calls ``on_select`` with the chosen one
+        (:mod:`interfaces.viewer.taught`)."""
+        from interfaces.viewer.taught import mark_taught_points
 
-        @dropdown.on_update
-        def _(_: Any) -> None:
-            on_select(points[names.index(dropdown.value)])
+        mark_taught_points(self.server, points, on_select, _xyz, _wxyz)
 
     def close(self) -> None:
         """Stop serving (idempotent)."""
