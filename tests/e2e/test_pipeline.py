@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from sbc.cli import main
+from tests.cli_output import error_lines
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "gearbox"
 
@@ -102,7 +103,7 @@ def test_run_matches_the_files_sequence_for_the_learner_seed(capsys, learned, tm
 def test_bad_run_input_is_one_line(capsys, learned, extra, needle):
     code, _, err = cli(capsys, "run", str(learned), *extra)
     assert code == 2
-    assert needle in err and len(err.strip().splitlines()) == 1
+    assert needle in err and len(error_lines(err)) == 1
 
 
 def test_layout_of_another_product_is_refused(capsys, tmp_path):

@@ -65,7 +65,9 @@ def test_learn_in_seconds_then_evaluate_either_way(capsys, tmp_path, product):
 
 
 def test_time_options_need_the_time_objective(capsys, tmp_path):
-    code, _, err = run(capsys, "solve", "--layout", "x.toml")
+    layout = tmp_path / "x.toml"
+    layout.write_text("")  # there (a missing one is reported first, before anything)
+    code, _, err = run(capsys, "solve", "--layout", str(layout))
     assert code == 2 and "--layout: only with --objective time" in err
     code, _, err = run(capsys, "learn", "--management", "value", "--out", str(tmp_path / "a.json"))
     assert code == 2 and "--management: only valid with --agents multi" in err
@@ -90,7 +92,8 @@ def test_simulate_compares_strategies(capsys, tmp_path, product):
         "--strategy", "greedy", "--strategy", "time-optimal", "--plot", "none",
     )  # fmt: skip
     assert code == 0 and "plot" not in again
-    assert {k: v for k, v in again.items()} == {k: v for k, v in lines.items() if k != "plot"}
+    same = lambda d: {k: v for k, v in d.items() if k not in ("plot", "wall_seconds")}  # noqa: E731
+    assert same(again) == same(lines)
 
 
 def test_simulate_a_line_file_and_its_errors(capsys, tmp_path, product):

@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from sbc.cli import main
+from tests.cli_output import error_lines
 
 PRODUCT = """
 [product]
@@ -404,7 +405,7 @@ def test_hostile_input_is_refused_cleanly(
     before = _snapshot(tmp_path)
     got = main([a.replace("{d}", str(tmp_path)) for a in argv])
     out, err = capsys.readouterr()
-    lines = [ln for ln in err.strip().splitlines() if not ln.startswith("sbc: compiling")]
+    lines = error_lines(err)
     assert got == code, (name, err)
     assert len(lines) == 1 and "Traceback" not in err, err
     assert needle in lines[0], lines[0]
@@ -414,14 +415,14 @@ def test_hostile_input_is_refused_cleanly(
 def test_a_utf8_bom_is_accepted(tmp_path, capsys):
     path = tmp_path / "p.toml"
     path.write_bytes(b"\xef\xbb\xbf" + PRODUCT.encode())
-    assert main(["states", "--product", str(path)]) == 0
+    assert main(["states", "--product", str(path), "--tls", "1"]) == 0
     assert "states: 20" in capsys.readouterr().out  # 5 feasible assemblies x 4 belt values
 
 
 def test_24_parts_without_rules_are_counted_at_once(tmp_path, capsys):
     path = tmp_path / "p.toml"
     path.write_text('[product]\nname = "free"\n' + _parts(24))
-    assert main(["states", "--product", str(path)]) == 0
+    assert main(["states", "--product", str(path), "--tls", "1"]) == 0
     assert f"states: {2**24 * 25}" in capsys.readouterr().out
 
 
@@ -452,7 +453,9 @@ def test_json_output_never_holds_non_finite_numbers(capsys, monkeypatch):
 
     monkeypatch.setattr(cli, "_available", lambda *only: {"fake": Fake})
     assert main(["--json", "fake"]) == 0
-    assert json.loads(capsys.readouterr().out) == {"mean_cycles": None, "nested": [None]}
+    printed = json.loads(capsys.readouterr().out)
+    assert printed.pop("wall_seconds") >= 0  # every command's, added by the command line
+    assert printed == {"mean_cycles": None, "nested": [None]}
     assert main(["fake"]) == 0
     assert "mean_cycles: n/a" in capsys.readouterr().out
 
@@ -468,7 +471,7 @@ def test_writing_to_a_full_disk_is_one_line_and_leaves_nothing(tmp_path, capsys,
     path.write_text(PRODUCT)
     code = main(["learn", "--product", str(path), "--episodes", "200", "--out",
                  str(tmp_path / "cm.json")])  # fmt: skip
-    err = capsys.readouterr().err.strip().splitlines()
+    err = error_lines(capsys.readouterr().err)
     assert code == 2 and len(err) == 1 and "No space left on device" in err[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["p.toml"]
 
@@ -795,7 +798,7 @@ def _refused(tmp_path, capsys, cm_text, files, argv, needles) -> None:
     before = _contents(tmp_path)
     got = main([a.replace("{d}", str(tmp_path)) for a in argv])
     err = capsys.readouterr().err
-    lines = [ln for ln in err.strip().splitlines() if not ln.startswith("sbc: compiling")]
+    lines = error_lines(err)
     assert got == 2, err
     assert len(lines) == 1 and "Traceback" not in err, err
     for needle in needles:
@@ -922,7 +925,7 @@ def test_a_full_disk_while_writing_is_one_line_and_leaves_no_partial_file(
     before = _contents(tmp_path)
     got = main([a.replace("{d}", str(tmp_path)) for a in argv])
     err = capsys.readouterr().err
-    lines = [ln for ln in err.strip().splitlines() if not ln.startswith("sbc: compiling")]
+    lines = error_lines(err)
     assert got == 2, err
     assert len(lines) == 1 and "Traceback" not in err, err
     assert output in lines[0] and "No space left on device" in lines[0], lines[0]
@@ -952,6 +955,6 @@ def test_a_value_or_message_with_a_newline_stays_one_line(capsys, monkeypatch):
 
     monkeypatch.setattr(cli, "_available", lambda *only: {"fake": Fake})
     assert main(["fake"]) == 0
-    assert capsys.readouterr().out == "out: a\\nb: c\n"
+    assert capsys.readouterr().out.startswith("out: a\\nb: c\nwall_seconds: ")
     assert main(["fake", "--fail"]) == 2
     assert capsys.readouterr().err == "sbc fake: error: x.toml: bad\\nforged: line\n"

@@ -26,6 +26,7 @@ from sbc.kernel.mdp import is_target
 from sbc.kernel.product import default_product
 from sbc.kernel.runtime import STOP_ACTION
 from sbc.kernel.tasks import Move, Pick, Place, Stop, Wait
+from tests.cli_output import error_lines
 
 
 class Spy(KinematicInterface):
@@ -288,7 +289,8 @@ def test_cli_run_bad_input_is_one_line(cm_file, capsys, tmp_path, monkeypatch, a
     monkeypatch.chdir(tmp_path)
     assert main(["run", str(cm_file), *argv]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and message in err and err.startswith("sbc run: error:")
+    assert len(error_lines(err)) == 1 and message in err
+    assert error_lines(err)[0].startswith("sbc run: error:")
 
 
 def test_cli_run_missing_file(capsys, tmp_path):
