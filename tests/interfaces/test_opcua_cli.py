@@ -15,6 +15,7 @@ from interfaces.opcua.security import Credentials  # noqa: E402
 from interfaces.opcua.server import ServerThread  # noqa: E402
 from process_models import ProcessModel  # noqa: E402
 from sbc.cli import main  # noqa: E402
+from tests.cli_output import error_lines
 
 PASSWORD = secrets.token_urlsafe(12)
 
@@ -158,7 +159,7 @@ def test_bad_run_options_change_nothing_on_the_controller(
         capsys, "run", cm_file, "--interface", "opcua", "--endpoint",
         controller.server.endpoint, "--user", "cell-operator", *argv,
     )  # fmt: skip
-    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert code == 2 and len(error_lines(err)) == 1, err
     assert re.search(needle, err) and "Traceback" not in err
     assert (controller.server.calls, controller.server.seed) == (calls, seed)
     assert controller.server._holder is None  # no session ever took control
@@ -186,5 +187,5 @@ def test_bad_serve_options_stop_before_anything_starts(capsys, monkeypatch, tmp_
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
     code = main(["serve", "--interface", "kinematic", "--endpoint", "opc.tcp://127.0.0.1:0", *argv])
     err = capsys.readouterr().err
-    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert code == 2 and len(error_lines(err)) == 1, err
     assert re.search(needle, err) and "pw@" not in err

@@ -16,6 +16,7 @@ from interfaces.viewer.player import Player, check_speed
 from sbc.kernel.contracts import CellObservation, GripperCommand, MotionPlan, SampledSegment
 from sbc.kernel.errors import ConfigError
 from sbc.kernel.tasks import pick_place_tasks
+from tests.cli_output import error_lines
 
 
 @pytest.fixture(scope="module")
@@ -149,7 +150,7 @@ def test_view_flags_are_checked_first(capsys, tmp_path, argv, needle):
     code = main(["run", str(tmp_path / "missing.json"), *argv])
     assert code == 2
     err = capsys.readouterr().err
-    assert needle in err and len(err.strip().splitlines()) == 1
+    assert needle in err and len(error_lines(err)) == 1
 
 
 def test_viser_stays_off_the_other_commands():
