@@ -17,6 +17,16 @@ from typing import Any, ClassVar
 SUCCESS_TOLERANCE = 1e-9
 
 
+def gap_percent(gap: float | None) -> float | str:
+    """A gap as every command prints it: in percent of the optimum (the key says so,
+    ``gap_percent``); "n/a" for no gap (a strategy that can fail, or no optimum).
+
+    Args:
+        gap: ``mean / optimum - 1`` (a fraction), or None.
+    """
+    return "n/a" if gap is None else 100.0 * gap
+
+
 @dataclass(frozen=True)
 class StrategyEvaluation:
     """A strategy's exact figures of merit from the episode-start distribution.
@@ -68,7 +78,7 @@ class StrategyEvaluation:
             "mean_cycles": self.mean_cycles if math.isfinite(self.mean_cycles) else "n/a",
             "optimal_mean_cycles": "n/a" if optimum is None else optimum,
             # No gap for a strategy that can fail: its conditional mean says nothing.
-            "gap": "n/a" if g is None else g,
+            "gap_percent": gap_percent(g),
         }
 
     def record(self) -> dict[str, Any]:
@@ -128,7 +138,7 @@ class TimedEvaluation(StrategyEvaluation):
             "mean_cycles": self.mean_cycles if finite else "n/a",
             "robot_utilisation": self.robot_utilisation if finite else "n/a",
             "optimal_mean_seconds": "n/a" if optimum is None else optimum,
-            "gap": "n/a" if g is None else g,
+            "gap_percent": gap_percent(g),
         }
 
     def record(self) -> dict[str, Any]:

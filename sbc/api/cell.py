@@ -15,24 +15,35 @@ if TYPE_CHECKING:
     from sbc.kernel.product import Product
     from sbc.kernel.timing import CellTiming
 
-#: c when neither the call nor the product file gives one (the module's file gives 3).
-DEFAULT_TLS = 1
+#: c when neither the call nor the product file gives one: the paper's cell (the
+#: module's file gives 3 too).
+DEFAULT_TLS = 3
 #: The robot of the time-aware model.
 DEFAULT_ROBOT = "panda"
 
 
 def product_and_tls(
-    product: str | Path | Product | None, tls: int | None, name: str = "tls"
+    product: str | Path | Product | None,
+    tls: int | None,
+    name: str = "tls",
+    layout: str | Path | None = None,
 ) -> tuple[Product, int]:
-    """The product and c a call asks for: ``tls`` if given, else the product file's own
-    ``[cell] tls`` (the built-in module's is 3), else :data:`DEFAULT_TLS`.
+    """The product and c a call asks for: ``tls`` if given, else the ``layout`` file's
+    own c (``sbc layout init`` records it), else the product file's ``[cell] tls`` (the
+    built-in module's is 3), else :data:`DEFAULT_TLS`.
 
     Args:
         product: None (the paper's module), a TOML file or a Product.
-        tls: c, or None for the product's.
+        tls: c, or None for the layout's or the product's.
         name: How errors name ``tls`` (``--tls`` on the command line).
+        layout: A layout file the call uses (its recorded c; loading it refuses another).
     """
     from sbc.kernel.product import Product, load_product, validate_tls
+
+    if tls is None and layout is not None:
+        from process_models.layout import recorded_tls
+
+        tls = recorded_tls(layout)
 
     cell = None
     if isinstance(product, Product):
@@ -152,7 +163,9 @@ def learn(
         from tqdm import tqdm
 
         unit = "ep" if learner.unit == "episodes" else "step"
-        with tqdm(total=learner.budget, unit=unit, unit_scale=True, leave=False) as bar:
+        with tqdm(
+            total=learner.budget, unit=unit, unit_scale=True, leave=False, disable=None
+        ) as bar:
             learner.train(progress=bar.update)
     else:
         learner.train()

@@ -13,6 +13,7 @@ if TYPE_CHECKING:
     from interfaces.viewer.picture import CellPicture
     from interfaces.viewer.scene import CellScene
     from process_models import ProcessModel
+    from process_models.layout import CellLayout
     from process_models.layout_check import LayoutReport, PointReport
     from process_models.layout_init import LayoutDesign
     from sbc.kernel.product import Product
@@ -55,7 +56,7 @@ def layout_init(
 
 
 def layout_check(
-    layout: str | Path | None,
+    layout: str | Path | CellLayout | None,
     product: str | Path | Product | None = None,
     tls: int | None = None,
     *,
@@ -65,18 +66,22 @@ def layout_check(
     margin the planner applies, and every approach move free.
 
     Args:
-        layout: The layout TOML (None: the built-in layout).
+        layout: The layout TOML (None: the built-in layout) or a loaded layout.
         product: The product (None: the paper's module; a TOML file; a Product).
-        tls: Transfer locations c (None: the product file's).
+        tls: Transfer locations c (None: the layout's, else the product file's).
         robot: ``"panda"``, ``"ur5"`` or a robot TOML.
 
     Returns:
         The report: ``.ok``, ``.problems``, ``.points``, ``.summary()``.
     """
     from process_models import load_layout, load_robot
+    from process_models.layout import CellLayout
     from process_models.layout_check import check_layout
 
-    prod, c = product_and_tls(product, tls)
+    if isinstance(layout, CellLayout):
+        prod, _ = product_and_tls(product, layout.tls)
+        return check_layout(prod, layout, load_robot(robot))
+    prod, c = product_and_tls(product, tls, layout=layout)
     return check_layout(prod, load_layout(layout, prod, c), load_robot(robot))
 
 
@@ -141,7 +146,7 @@ def view(
     require_viser()
     host = check_host(DEFAULT_HOST if host is None else host, "host")
     port = check_port(DEFAULT_PORT if port is None else port, "port")
-    prod, c = product_and_tls(product, tls)
+    prod, c = product_and_tls(product, tls, layout=layout)
     pm = ProcessModel(prod, load_layout(layout, prod, c), load_robot(robot), teach=False)
     report = check_process_model(pm)
     cell, robot_spec = pm.cell_spec(), pm.robot_spec()

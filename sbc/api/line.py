@@ -92,6 +92,7 @@ def simulate(
     tls: int | None = None,
     record: bool = False,
     labels: Sequence[str] | None = None,
+    on_stage: Callable[[str], None] | None = None,
 ) -> Simulation:
     """Run control models and built-in strategies in the discrete-event line.
 
@@ -108,6 +109,8 @@ def simulate(
         tls: Without models: c (None: the product file's).
         record: Keep the runs' records (for :meth:`Simulation.png`).
         labels: One label per strategy (None: see :func:`labels_of`).
+        on_stage: Called with a few words as each stage of the work starts (planning,
+            the strategies, each run): the command line prints them.
 
     Raises:
         ConfigError: for nothing to simulate, or models of different cells.
@@ -133,7 +136,7 @@ def simulate(
         prod, c = product_and_tls(product, tls)
     config = load_line(None if line is None else str(line), prod.n_parts)
     return _simulate(prod, c, config, cms, list(strategies), names, hours, seed, layout, robot,
-                     record)  # fmt: skip
+                     record, on_stage or (lambda what: None))  # fmt: skip
 
 
 def _simulate(
@@ -148,6 +151,7 @@ def _simulate(
     layout: str | Path | None,
     robot: str,
     record: bool,
+    stage: Callable[[str], None],
 ) -> Simulation:
     from line_models import Line, report
     from process_models import ProcessModel
@@ -156,8 +160,10 @@ def _simulate(
     from sbc.kernel.mdp import state_space
 
     check_seed(seed, "--seed")
+    stage("planning the robot's task times (robot, layout, every Pick&Place)")
     pm = ProcessModel.create(product, tls, robot=robot, layout_path=layout)
     timing = cell_timing(pm)
+    stage("preparing the strategies" + (" (exact solvers)" if strategies else ""))
     policies = _policies(product, tls, timing, cms, strategies)
     space = state_space(product, tls)
     belt = f"{timing.belt.mode}, {timing.belt.cycle_s:g} s per cycle"
@@ -174,6 +180,7 @@ def _simulate(
     runs = []
     prefix = len(labels) > 1
     for label, (policy, actions) in zip(labels, policies, strict=True):
+        stage(f"simulating {hours:g} h of the line with {label}")
         clock = PlannedClock(pm) if config.durations == "planned" else None
         ln = Line(product, tls, timing, config, seed, clock, record=record)
         ln.run(policy, hours)
@@ -183,6 +190,7 @@ def _simulate(
         rep.update(_model_figures(space, actions, timing, config))
         figures.update({(f"{label}.{k}" if prefix else k): v for k, v in rep.items()})
         runs.append((label, ln))
+    figures["summary"] = summary_line([(label, report(ln, hours).as_dict()) for label, ln in runs])
     title = f"{config.name}: {product.name}, c = {tls}, {belt}, seed {seed}"
     return Simulation(figures, tuple(runs), title, hours)
 
@@ -245,3 +253,23 @@ def _model_figures(
         "model_seconds_per_module": lr.mean_seconds,
         "model_modules_per_hour": lr.modules_per_hour,
     }
+
+
+def summary_line(reports: list[tuple[str, dict[str, Any]]]) -> str:
+    """The runs in one line, best first: modules per hour, seconds per module and the
+    robot's busy share of each, and whether the upstream buffer was ever used.
+
+    Args:
+        reports: ``(label, line report)`` per run (:func:`line_models.report`).
+    """
+    ranked = sorted(reports, key=lambda lr: -float(lr[1]["modules_per_hour"]))
+    parts = [
+        f"{label} {float(r['modules_per_hour']):.2f} modules/h "
+        f"({float(r['seconds_per_module']):.1f} s per module, robot "
+        f"{100 * float(r['robot_utilisation']):.0f} % busy)"
+        for label, r in ranked
+    ]
+    text = ("best: " if len(parts) > 1 else "") + "; ".join(parts)
+    if all(int(r["buffer_max_level"]) == 0 for _, r in reports):
+        text += "; the upstream buffer was never used"
+    return text

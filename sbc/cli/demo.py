@@ -11,10 +11,9 @@ import argparse
 import time
 from typing import Any
 
-from sbc.cli._common import CommandResult, announce_compilation, non_negative, progress_bar
+from sbc.cli._common import CommandResult, Stages, announce_compilation, non_negative
 from sbc.kernel.atomic import atomic_write_text, make_folder
 from sbc.kernel.errors import ConfigError
-from sbc.kernel.product import validate_tls
 
 HELP = "learn the 3-TL module with multiple agents, run it in PyBullet, record a GIF"
 
@@ -27,7 +26,9 @@ DEMO_CAMERA = "work"
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="sbc-demo", help="output folder (default ./sbc-demo)")
     p.add_argument("--seed", type=int, default=1, help="seed of learning and of the run")
-    p.add_argument("--tls", type=int, default=3, help="transfer locations (default 3)")
+    p.add_argument(
+        "--tls", type=int, help="transfer locations (default 3: the module file's [cell] tls)"
+    )
     p.add_argument("--interface", default="pybullet", help="backend for the run (default pybullet)")
     p.add_argument("--no-record", action="store_true", help="skip the GIF")
     p.add_argument(
@@ -40,9 +41,10 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     import sbc
     from interfaces import available_interfaces
     from interfaces.recording import Recorder, parse_size
+    from sbc.api import product_and_tls
 
     seed = non_negative("--seed", args.seed)
-    validate_tls(args.tls, "--tls")  # every option before the folder is made
+    tls = product_and_tls(None, args.tls, "--tls")[1]  # every option before the folder
     width, height = parse_size(args.size)
     if args.interface not in available_interfaces():
         raise ConfigError(
@@ -50,36 +52,47 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
             f"{', '.join(available_interfaces())}"
         )
     out = make_folder("--out", args.out)
-    t0 = time.perf_counter()
     cm_path, curve = out / "control_model.json", out / "learning_curve.png"
     layout_path, log_path = out / "layout.toml", out / "task_log.jsonl"
+    stages = Stages("demo", 4)
+    stages(f"learning the module on {tls} TLs with {tls} agents")
     announce_compilation()
     t_learn = time.perf_counter()
-    cm = sbc.learn(tls=args.tls, agents="multi", seed=seed, progress=True, curve=curve)
+    cm = sbc.learn(tls=tls, agents="multi", seed=seed, progress=True, curve=curve)
     learn_seconds = time.perf_counter() - t_learn
     sbc.save(cm, cm_path)
+    stages("evaluating the control model exactly against the optimum")
     ev = sbc.evaluate(cm).as_dict()
     # The cell from the product, no hand-placed coordinates (its parts are larger than the
     # built-in layout's 12 mm pins, so the film shows them).
-    sbc.layout_init(tls=args.tls, out=layout_path)
+    stages("writing the cell's layout (sbc layout init)")
+    sbc.layout_init(tls=tls, out=layout_path)
     gif = None if args.no_record else out / "assembly.gif"
+    stages(f"running it on {args.interface}" + (f", recording {gif}" if gif else ""))
     recorder = (
         None if gif is None else Recorder(gif, width=width, height=height, camera=DEMO_CAMERA)
     )
-    with progress_bar(None, "run", "cycle") as bar:
+    n = cm.product.n_parts
+    with _progress(n) as bar:
+
+        def on_cycle(cycle: int, state: Any, action: int) -> None:
+            bar.n = sum(1 for a in state[:n] if a)  # parts mounted (of n, the total)
+            bar.set_postfix_str(f"cycle {cycle}", refresh=False)
+            bar.refresh()
+
         ran = sbc.run(cm, interface=args.interface, layout=layout_path, seed=seed,
-                      record=recorder, on_cycle=lambda *_: bar.update(1))  # fmt: skip
+                      record=recorder, on_cycle=on_cycle)  # fmt: skip
     atomic_write_text(log_path, ran.log_text())
     figures = ran.figures
     result: dict[str, Any] = {
-        "tls": args.tls,
+        "tls": tls,
         "agents": "multi",
         "episodes": cm.learner.get("episodes"),
         "learn_seconds": learn_seconds,
         "success_probability": ev["success_probability"],
         "mean_cycles": ev["mean_cycles"],
         "optimal_mean_cycles": ev["optimal_mean_cycles"],
-        "gap": ev["gap"],
+        "gap_percent": ev["gap_percent"],
         "assembled": ran.assembled,
         "cycles": figures["cycles"],
         "sim_seconds": figures["sim_seconds"],
@@ -92,5 +105,15 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     for key in ("record", "record_final"):
         if key in figures:
             result[key] = figures[key]
-    result["wall_seconds"] = time.perf_counter() - t0
     return CommandResult(result, exit_code=0 if ran.assembled else 3)
+
+
+def _progress(parts: int) -> Any:
+    """The run's bar: parts mounted of the product's ``parts`` (only on a terminal;
+    elsewhere the stage lines say what the demo is doing)."""
+    import sys
+
+    from tqdm import tqdm
+
+    return tqdm(total=parts, unit="part", desc="run: parts mounted", leave=False,
+                disable=not sys.stderr.isatty())  # fmt: skip

@@ -8,6 +8,7 @@ from typing import Any
 from sbc.api.cell import DEFAULT_ROBOT
 from sbc.api.line import BUILTIN_STRATEGIES as BUILTIN
 from sbc.cli._common import (
+    Stages,
     add_product_args,
     in_range,
     non_negative,
@@ -59,7 +60,10 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     )
     plot = None if args.plot == "none" else outs.add("--plot", args.plot or "line.png")
     labels = labels_of(args.files, args.strategy or [])
-    product, tls = (args.product, args.tls) if args.files else product_and_tls(args)
+    product, tls = (
+        (args.product, args.tls) if args.files else product_and_tls(args, layout=args.layout)
+    )
+    stages = Stages("simulate", 2 + len(labels) + (plot is not None))
     sim = simulate(
         args.files,
         strategies=args.strategy or [],
@@ -72,9 +76,11 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         tls=tls,
         record=plot is not None,
         labels=labels,
+        on_stage=stages,
     )
     result = dict(sim.figures)
     if plot is not None:
+        stages(f"drawing {plot}")
         png = sim.png()
         with outs.commit() as stage:
             stage.write(plot, lambda fh: fh.write(png))

@@ -38,7 +38,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     from sbc.api.layouts import view
     from sbc.cli._view import hold, say
 
-    product, tls = product_and_tls(args)
+    product, tls = product_and_tls(args, layout=args.layout)
     shown = view(args.layout, product, tls, robot=args.robot, host=args.view_host,
                  port=args.view_port)  # fmt: skip
     try:

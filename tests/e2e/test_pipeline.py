@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from sbc.cli import main
+from tests.cli_output import error_lines
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "gearbox"
 
@@ -49,7 +50,7 @@ def test_learned_strategy_is_near_optimal(capsys, learned):
     code, ev, _ = cli(capsys, "evaluate", str(learned))
     assert code == 0
     assert float(ev["success_probability"]) == 1.0
-    assert 0 <= float(ev["gap"]) <= 0.01
+    assert 0 <= float(ev["gap_percent"]) <= 1
 
 
 def _log(path: Path) -> list[tuple]:
@@ -102,7 +103,7 @@ def test_run_matches_the_files_sequence_for_the_learner_seed(capsys, learned, tm
 def test_bad_run_input_is_one_line(capsys, learned, extra, needle):
     code, _, err = cli(capsys, "run", str(learned), *extra)
     assert code == 2
-    assert needle in err and len(err.strip().splitlines()) == 1
+    assert needle in err and len(error_lines(err)) == 1
 
 
 def test_layout_of_another_product_is_refused(capsys, tmp_path):
@@ -124,7 +125,7 @@ def test_demo_writes_everything(capsys, tmp_path):
     code, res, err = cli(capsys, "demo", "--out", str(out), "--size", "240x180")
     assert code == 0, err
     assert res["assembled"] == "true" and float(res["success_probability"]) == 1.0
-    assert 0 <= float(res["gap"]) <= 0.01
+    assert 0 <= float(res["gap_percent"]) <= 1
     for name in ("control_model.json", "learning_curve.png", "assembly.gif", "task_log.jsonl"):
         assert (out / name).stat().st_size > 0, name
     from PIL import Image

@@ -53,10 +53,10 @@ def test_learn_in_seconds_then_evaluate_either_way(capsys, tmp_path, product):
         "--objective", "time", "--episodes", "4000", "--out", str(out),
     )  # fmt: skip
     assert code == 0 and lines["objective"] == "time" and lines["management"] == "defer"
-    assert float(lines["gap"]) <= 0.01
+    assert float(lines["gap_percent"]) <= 1
     code, ev, _ = run(capsys, "evaluate", str(out))  # the recorded timing
     assert code == 0 and ev["objective"] == "time"
-    for key in ("mean_seconds", "optimal_mean_seconds", "gap", "robot_utilisation"):
+    for key in ("mean_seconds", "optimal_mean_seconds", "gap_percent", "robot_utilisation"):
         assert ev[key] == lines[key]
     code, cyc, _ = run(capsys, "evaluate", str(out), "--objective", "cycles")
     assert code == 0 and "optimal_mean_cycles" in cyc
@@ -65,7 +65,9 @@ def test_learn_in_seconds_then_evaluate_either_way(capsys, tmp_path, product):
 
 
 def test_time_options_need_the_time_objective(capsys, tmp_path):
-    code, _, err = run(capsys, "solve", "--layout", "x.toml")
+    layout = tmp_path / "x.toml"
+    layout.write_text("")  # there (a missing one is reported first, before anything)
+    code, _, err = run(capsys, "solve", "--layout", str(layout))
     assert code == 2 and "--layout: only with --objective time" in err
     code, _, err = run(capsys, "learn", "--management", "value", "--out", str(tmp_path / "a.json"))
     assert code == 2 and "--management: only valid with --agents multi" in err
@@ -90,7 +92,8 @@ def test_simulate_compares_strategies(capsys, tmp_path, product):
         "--strategy", "greedy", "--strategy", "time-optimal", "--plot", "none",
     )  # fmt: skip
     assert code == 0 and "plot" not in again
-    assert {k: v for k, v in again.items()} == {k: v for k, v in lines.items() if k != "plot"}
+    same = lambda d: {k: v for k, v in d.items() if k not in ("plot", "wall_seconds")}  # noqa: E731
+    assert same(again) == same(lines)
 
 
 def test_simulate_a_line_file_and_its_errors(capsys, tmp_path, product):
