@@ -67,7 +67,11 @@ def main() -> None:
         cycles = requests = 0
         for seed in range(args.seeds):
             direct = create_interface(
-                args.backend, product=product, cell=pm.cell_spec(), robot=pm.robot_spec()
+                args.backend,
+                product=product,
+                cell=pm.cell_spec(),
+                robot=pm.robot_spec(),
+                motion=pm.motion_model(),
             )
             with direct:
                 res_d = run(cm, pm, direct, seed=seed)
@@ -76,6 +80,7 @@ def main() -> None:
                 product=product,
                 cell=pm.cell_spec(),
                 robot=pm.robot_spec(),
+                motion=pm.motion_model(),
                 endpoint=endpoint,
                 password=password,
                 security=args.security,

@@ -53,6 +53,7 @@ def main() -> None:
             product=product,
             cell=pm.cell_spec(),
             robot=pm.robot_spec(),
+            motion=pm.motion_model(),
             **options,
         )
         with iface:

@@ -47,7 +47,11 @@ def main() -> None:
     rss_start = None
     for seed in range(args.episodes):
         iface = create_interface(
-            "pybullet", product=product, cell=pm.cell_spec(), robot=pm.robot_spec()
+            "pybullet",
+            product=product,
+            cell=pm.cell_spec(),
+            robot=pm.robot_spec(),
+            motion=pm.motion_model(),
         )
         with iface:
             result = run(cm, pm, iface, seed=seed)

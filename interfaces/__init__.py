@@ -8,10 +8,13 @@ model, the process model or the runtime::
 
     register_interface("myrobot", MyRobotInterface)          # any callable factory
     iface = create_interface("myrobot", product=p, cell=cell, robot=robot, host="10.0.0.2")
+    # a factory accepts product=, cell=, robot=, motion= (None or the process model's)
 
-A factory is called as ``factory(product=..., cell=..., robot=..., **options)`` with the
-plain-data :class:`~sbc.kernel.contracts.CellSpec` and :class:`~sbc.kernel.contracts.RobotSpec` (from
-``ProcessModel.cell_spec()`` / ``robot_spec()``) and must return an
+A factory is called as ``factory(product=..., cell=..., robot=..., motion=..., **options)``
+with the plain-data :class:`~sbc.kernel.contracts.CellSpec` and
+:class:`~sbc.kernel.contracts.RobotSpec` (from ``ProcessModel.cell_spec()`` /
+``robot_spec()``), the process model's :class:`~sbc.kernel.contracts.MotionModel` (or
+None) and must return an
 :class:`~sbc.kernel.contracts.Interface`; the run's seed reaches it through ``reset(seed)``. Third-party packages can also
 register a backend without any import here, through the entry-point group
 ``sbc.interfaces`` (``name = "package.module:Factory"``).
@@ -33,7 +36,7 @@ import importlib
 from typing import Any, Protocol
 
 from interfaces.conformance import ConformanceError, check_interface
-from sbc.kernel.contracts import CellSpec, Interface, RobotSpec
+from sbc.kernel.contracts import CellSpec, Interface, MotionModel, RobotSpec
 from sbc.kernel.errors import ConfigError, InterfaceError
 from sbc.kernel.product import Product
 
@@ -53,7 +56,13 @@ class InterfaceFactory(Protocol):
     :class:`~sbc.kernel.contracts.Interface`, not yet connected (a backend class is one)."""
 
     def __call__(
-        self, *, product: Product, cell: CellSpec, robot: RobotSpec, **options: Any
+        self,
+        *,
+        product: Product,
+        cell: CellSpec,
+        robot: RobotSpec,
+        motion: MotionModel | None = None,
+        **options: Any,
     ) -> Interface: ...
 
 
@@ -102,7 +111,13 @@ def available_interfaces() -> tuple[str, ...]:
 
 
 def create_interface(
-    name: str, *, product: Product, cell: CellSpec, robot: RobotSpec, **options: Any
+    name: str,
+    *,
+    product: Product,
+    cell: CellSpec,
+    robot: RobotSpec,
+    motion: MotionModel | None = None,
+    **options: Any,
 ) -> Interface:
     """Construct the backend registered as ``name`` (not yet connected).
 
@@ -111,6 +126,9 @@ def create_interface(
         product: The product.
         cell: The cell the backend builds (``ProcessModel.cell_spec()``).
         robot: The robot it drives (``ProcessModel.robot_spec()``).
+        motion: The process model's kinematics and collision world
+            (``ProcessModel.motion_model()``): the kinematic backend needs it, PyBullet
+            uses it for its tracking figures, a controller ignores it.
         **options: Backend-specific options (e.g. ``gui=True`` for pybullet).
 
     Raises:
@@ -119,7 +137,7 @@ def create_interface(
     """
     factory = _resolve(name)
     try:
-        iface = factory(product=product, cell=cell, robot=robot, **options)
+        iface = factory(product=product, cell=cell, robot=robot, motion=motion, **options)
     except TypeError as exc:
         # Unknown keyword options surface as TypeError from the constructor.
         raise ConfigError(f"interface {name!r}: bad options {sorted(options)}: {exc}") from None

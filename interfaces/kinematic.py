@@ -5,7 +5,7 @@ the same geometric rules as in the simulation: the gripper takes the part whose 
 contains the TCP (forward kinematics of the commanded joints), a released part stays at
 the pose the TCP carried it to, and it counts as mounted only within 5 mm / 3 degrees of
 its mount pose. Contacts and clearance come from the process model's collision world
-(``RobotSpec.check_motion``), measured on every segment in the cell's state while it
+(``MotionModel.check_motion``), measured on every segment in the cell's state while it
 runs, so a dry run reports the same collisions a simulation would. It is therefore a
 fast but honest dry run of a process model's plans.
 """
@@ -24,6 +24,7 @@ from sbc.kernel.contracts import (
     CollisionReport,
     Interface,
     JointState,
+    MotionModel,
     ReportsCollisions,
     ReportsPartPoses,
     RobotSpec,
@@ -45,7 +46,9 @@ class KinematicInterface(Interface, ReportsPartPoses, ReportsCollisions):
     Args:
         product: The product.
         cell: The cell description.
-        robot: The robot, mounted in the cell (its ``tcp_pose`` locates the gripper).
+        robot: The robot, mounted in the cell.
+        motion: The process model's forward kinematics (locates the gripper) and
+            collision world (measures contacts and clearance); required.
         belt_cycle_s: Simulated duration of one belt advance.
         gripper_s: Simulated duration of one gripper command.
     """
@@ -58,14 +61,21 @@ class KinematicInterface(Interface, ReportsPartPoses, ReportsCollisions):
         product: Product,
         cell: CellSpec,
         robot: RobotSpec,
+        motion: MotionModel | None = None,
         belt_cycle_s: float = 0.5,
         gripper_s: float = 0.2,
     ) -> None:
+        if motion is None:
+            raise ConfigError(
+                "kinematic interface: needs the process model's motion model (its forward "
+                "kinematics and collision world): pass motion=ProcessModel.motion_model()"
+            )
         if not belt_cycle_s > 0 or not gripper_s >= 0:
             raise ConfigError("kinematic interface: belt_cycle_s must be > 0 and gripper_s >= 0")
         self.product = product
         self.geometry = CellGeometry(cell, product.n_parts)
         self.robot = robot
+        self.motion = motion
         self.home_rad = np.array(robot.home_rad, dtype=float)
         self.belt_cycle_s = float(belt_cycle_s)
         self.gripper_s = float(gripper_s)
@@ -126,10 +136,7 @@ class KinematicInterface(Interface, ReportsPartPoses, ReportsCollisions):
         """Contacts and clearance of ``segment`` in the cell as it is now: one event per
         contact (a pair still touching at the end of the last segment continues its
         event), the clearance into the transit or the grasp/place figure."""
-        check = self.robot.check_motion
-        if check is None:
-            return
-        report = check(segment, self.observe())
+        report = self.motion.check_motion(segment, self.observe())
         contact = is_contact_move(segment)
         self._ledger.begin_move("grasp/place" if contact else "transit")
         depths = report.depths_m or (0.0,) * len(report.contacts)
@@ -142,8 +149,7 @@ class KinematicInterface(Interface, ReportsPartPoses, ReportsCollisions):
             self._clearance = min(self._clearance, report.min_clearance_m)
 
     def collision_report(self) -> CollisionReport:
-        """Contacts and clearance since ``reset`` (none measured without a collision
-        world in the robot spec)."""
+        """Contacts and clearance since ``reset``."""
         self._check()
         events = tuple(self._ledger.events)
         return CollisionReport(
@@ -152,7 +158,7 @@ class KinematicInterface(Interface, ReportsPartPoses, ReportsCollisions):
 
     def tcp_pose(self) -> np.ndarray:
         """World pose of the TCP at the current joint state."""
-        return np.asarray(self.robot.tcp_pose(self._q))
+        return np.asarray(self.motion.tcp_pose(self._q))
 
     def close_gripper(self, part: int) -> None:
         self._check()

@@ -52,6 +52,7 @@ from sbc.kernel.contracts import (
     CellSpec,
     Interface,
     JointState,
+    MotionModel,
     NotifiesSteps,
     Renders,
     ReportsCollisions,
@@ -115,6 +116,7 @@ class PyBulletInterface(
         product: Product,
         cell: CellSpec,
         robot: RobotSpec,
+        motion: MotionModel | None = None,
         gui: bool = False,
         rate_hz: float = 120.0,
         solver_iterations: int = 80,
@@ -124,6 +126,12 @@ class PyBulletInterface(
         force_scale: float = 2.0,
         skip_rest: bool = True,
     ) -> None:
+        if motion is None:
+            raise ConfigError(
+                "pybullet interface: needs the process model's motion model (its forward "
+                "kinematics: where the commanded path puts the TCP): pass "
+                "motion=ProcessModel.motion_model()"
+            )
         if not 30.0 <= rate_hz <= 10000.0:
             raise ConfigError(f"pybullet interface: rate_hz must lie in 30..10000, got {rate_hz}")
         if not 1 <= solver_iterations <= 1000:
@@ -136,6 +144,7 @@ class PyBulletInterface(
         self.cell = cell
         self.geometry = CellGeometry(cell, product.n_parts)
         self.robot = robot
+        self.motion = motion
         self.home_rad = np.array(robot.home_rad, dtype=float)
         self.gui = bool(gui)
         self.dt = 1.0 / float(rate_hz)
@@ -227,7 +236,7 @@ class PyBulletInterface(
                 self._target_vel = [float(x) for x in dq]
                 self._command()
                 self._step()
-                commanded.append(np.asarray(self.robot.tcp_pose(q))[:3, 3])
+                commanded.append(np.asarray(self.motion.tcp_pose(q))[:3, 3])
                 measured.append(self.tcp_pose()[:3, 3])
             self._tracking.add(np.array(commanded), np.array(measured))
             # Hold the end point until the joints have settled on it.

@@ -58,7 +58,7 @@ class _Contacts(_PyBulletState):
         """``grasp`` and ``support`` for the part ``segment`` handles (see module doc)."""
         tcp0 = self.tcp_pose()
         q1 = np.asarray(segment.sample(float(segment.duration_s))[0], float)
-        tcp1 = np.asarray(self.robot.tcp_pose(q1))
+        tcp1 = np.asarray(self.motion.tcp_pose(q1))
         if self._grasp is not None:
             body = self._grasp[0]
             now = self._body_pose(body)

@@ -16,7 +16,7 @@ from interfaces._cell import CellGeometry
 from interfaces._quiet_pybullet import pb
 from interfaces.tracking import Tracking
 from sbc.kernel.contacts import ContactLedger
-from sbc.kernel.contracts import CellSpec, RobotSpec
+from sbc.kernel.contracts import CellSpec, MotionModel, RobotSpec
 from sbc.kernel.errors import ConnectionLostError, InterfaceError
 from sbc.kernel.feed import PartFeed
 from sbc.kernel.product import Product
@@ -49,6 +49,7 @@ class _PyBulletState:
     cell: CellSpec
     geometry: CellGeometry
     robot: RobotSpec
+    motion: MotionModel
     home_rad: np.ndarray
     gui: bool
     dt: float

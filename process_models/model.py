@@ -23,7 +23,9 @@ from sbc.kernel.contracts import (
     CellSpec,
     JointState,
     MotionPlan,
+    MotionReport,
     RobotSpec,
+    TrajectorySegment,
 )
 from sbc.kernel.errors import CellError, PlanningError
 from sbc.kernel.product import Product
@@ -168,9 +170,12 @@ class ProcessModel(contracts.AbstractProcessModel):
             gripper_closed_positions=tuple(r.gripper_closed_positions),
             base_pose=np.asarray(r.base_pose, dtype=float),
             home_rad=tuple(map(float, self.home_configuration_rad)),
-            tcp_pose=r.fk,
-            check_motion=self.motion_meter(),
         )
+
+    def motion_model(self) -> _MotionModel:
+        """Forward kinematics and the collision world (its meter), for backends and
+        viewers that have neither (see :class:`sbc.kernel.contracts.MotionModel`)."""
+        return _MotionModel(self.robot, self.motion_meter())
 
     def motion_meter(self) -> MotionMeter:
         """The collision world as a measuring function for backends (one per model, so
@@ -297,3 +302,18 @@ class ProcessModel(contracts.AbstractProcessModel):
 
 def _box(box: Box) -> BoxSpec:
     return BoxSpec(vec3(box.center_xyz_m), vec3(box.size_m), float(box.yaw_rad), rgba4(box.rgba))
+
+
+class _MotionModel:
+    """:class:`sbc.kernel.contracts.MotionModel` of a process model: the robot's forward
+    kinematics and the meter of its collision world."""
+
+    def __init__(self, robot: RobotModel, meter: MotionMeter) -> None:
+        self._robot = robot
+        self._meter = meter
+
+    def tcp_pose(self, q_rad: np.ndarray) -> np.ndarray:
+        return self._robot.fk(q_rad)
+
+    def check_motion(self, segment: TrajectorySegment, cell: CellObservation) -> MotionReport:
+        return self._meter(segment, cell)

@@ -97,6 +97,7 @@ class OpcUaInterface(_ClientConnect, Interface):
         product: Any,
         cell: Any,
         robot: Any,
+        motion: Any = None,  # a controller has its own kinematics: not used
         endpoint: str = m.DEFAULT_ENDPOINT,
         user: str | None = None,
         password: str | None = None,

@@ -111,6 +111,8 @@ class CellServer(_Methods):
         cell: The cell (:class:`~sbc.kernel.contracts.CellSpec`).
         robot: The robot (:class:`~sbc.kernel.contracts.RobotSpec`: its name names the motion
             device, its joints the axes, its limits bound every trajectory).
+        motion: The process model's motion model, for the backend it serves
+            (``ProcessModel.motion_model()``; the kinematic and PyBullet backends need it).
         seed: Seed of the belt's part feed at start (a client's ``Reset`` replaces it).
         endpoint: ``opc.tcp://HOST:PORT`` to listen on (port 0: any free port).
         credentials: The one user accepted; None accepts anyone, anonymous included
@@ -134,6 +136,7 @@ class CellServer(_Methods):
         product: Any,
         cell: Any,
         robot: Any,
+        motion: Any = None,
         seed: int,
         endpoint: str = m.DEFAULT_ENDPOINT,
         credentials: Credentials | None,
@@ -156,6 +159,7 @@ class CellServer(_Methods):
         self.product = product
         self.cell = cell
         self.robot = robot
+        self.motion = motion
         self.credentials = credentials
         self.backend_options = dict(backend_options or {})
         self.wrap_backend = wrap_backend

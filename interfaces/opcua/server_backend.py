@@ -35,6 +35,7 @@ class _BackendHost:
     product: Any
     cell: Any
     robot: Any
+    motion: Any
     seed: int
     trust: TrustList | None
     backend_options: dict[str, Any]
@@ -85,7 +86,7 @@ class _BackendHost:
 
         backend = create_interface(
             self.interface, product=self.product, cell=self.cell, robot=self.robot,
-            **self.backend_options,
+            motion=self.motion, **self.backend_options,
         )  # fmt: skip
         if self.wrap_backend is not None:
             backend = self.wrap_backend(backend)

@@ -66,7 +66,7 @@ class ViewObserver(RunObserver):
     def __init__(self, scene: CellScene, n_parts: int, speed: float = 1.0, title: str = "") -> None:
         self.scene = scene
         self.n_parts = n_parts
-        self.picture = CellPicture(scene.cell, scene.robot, n_parts)
+        self.picture = CellPicture(scene.cell, scene.robot, n_parts, scene.motion)
         self.player = _player(scene, self.picture, speed)
         self.title = title
 
@@ -142,7 +142,7 @@ class ViewedInterface(Interface):
         self.inner = inner
         self.name = inner.name
         self.scene = scene
-        self.picture = CellPicture(scene.cell, scene.robot, n_parts)
+        self.picture = CellPicture(scene.cell, scene.robot, n_parts, scene.motion)
         self.player = _player(scene, self.picture, speed)
         self.state_of = state_of
         self.cycle = 0

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from interfaces._cell import CAPTURE_TOL_M, CellGeometry, pose
-from sbc.kernel.contracts import CellObservation, CellSpec, RobotSpec
+from sbc.kernel.contracts import CellObservation, CellSpec, MotionModel, RobotSpec
 
 #: A closing gripper takes a part whose centre lies this close (horizontally) to the TCP.
 GRASP_REACH_M = 0.03
@@ -42,13 +42,16 @@ class CellPicture:
 
     Args:
         cell: The cell.
-        robot: The robot (its ``tcp_pose`` places the held part).
+        robot: The robot.
         n_parts: Parts n of the product.
+        motion: The process model's motion model (its forward kinematics places the
+            held part).
     """
 
-    def __init__(self, cell: CellSpec, robot: RobotSpec, n_parts: int) -> None:
+    def __init__(self, cell: CellSpec, robot: RobotSpec, n_parts: int, motion: MotionModel) -> None:
         self.cell = cell
         self.robot = robot
+        self.motion = motion
         self.geometry = CellGeometry(cell, n_parts)
         self.reset()
 
@@ -70,7 +73,7 @@ class CellPicture:
 
     def tcp(self) -> np.ndarray:
         """World TCP pose at the shown joints."""
-        return np.asarray(self.robot.tcp_pose(self.q), dtype=float)
+        return np.asarray(self.motion.tcp_pose(self.q), dtype=float)
 
     def set_joints(self, q: np.ndarray | tuple[float, ...]) -> None:
         """Show the arm at ``q``."""

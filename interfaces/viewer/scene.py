@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from interfaces.viewer import DEFAULT_HOST, DEFAULT_PORT
 from interfaces.viewer.picture import CellPicture
-from sbc.kernel.contracts import BoxSpec, CellSpec, RobotSpec
+from sbc.kernel.contracts import BoxSpec, CellSpec, MotionModel, RobotSpec
 from sbc.kernel.errors import ConfigError, InterfaceError
 
 #: Vertical field of view of the initial camera [rad] (tests project the robot with it).
@@ -132,6 +132,7 @@ class CellScene:
         cell: The cell.
         robot: The robot, mounted in the cell.
         n_parts: Parts n of the product.
+        motion: The process model's motion model (forward kinematics for the pictures).
         host: Address to serve on (default loopback).
         port: Port (0: any free one). viser moves to the next free port when this one
             is taken; :attr:`port` is the one it serves on.
@@ -147,6 +148,7 @@ class CellScene:
         cell: CellSpec,
         robot: RobotSpec,
         n_parts: int,
+        motion: MotionModel,
         *,
         host: str = DEFAULT_HOST,
         port: int = DEFAULT_PORT,
@@ -156,6 +158,7 @@ class CellScene:
 
         self.cell = cell
         self.robot = robot
+        self.motion = motion
         self.host = check_host(host)
         self.requested_port = check_port(port)
         # No banner on standard output (results go there); later status lines of viser

@@ -152,9 +152,10 @@ def view(
     cell, robot_spec = pm.cell_spec(), pm.robot_spec()
     n = prod.n_parts
     title = f"{layout or 'built-in layout'} ({prod.name}, {c} TLs, {robot_spec.name})"
-    scene = CellScene(cell, robot_spec, n, host=host, port=port, title=title)
+    motion = pm.motion_model()
+    scene = CellScene(cell, robot_spec, n, motion, host=host, port=port, title=title)
     try:
-        picture = CellPicture(cell, robot_spec, n)
+        picture = CellPicture(cell, robot_spec, n, motion)
         picture.mounted = tuple(range(1, n + 1))  # the finished product: what it is for
         problems = report.problems
         status = (

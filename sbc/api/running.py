@@ -83,7 +83,12 @@ def run(
     pm = ProcessModel.create(cm.product, cm.tls, robot=robot, layout_path=layout)
     cell = pm.cell_spec()
     iface = create_interface(
-        interface, product=pm.product, cell=cell, robot=pm.robot_spec(), **options
+        interface,
+        product=pm.product,
+        cell=cell,
+        robot=pm.robot_spec(),
+        motion=pm.motion_model(),
+        **options,
     )
     recorder = _recorder(record)
     if recorder is not None:

@@ -20,7 +20,7 @@ from interfaces.viewer import DEFAULT_HOST, DEFAULT_PORT
 
 if TYPE_CHECKING:
     from interfaces.viewer.scene import CellScene
-    from sbc.kernel.contracts import CellSpec, RobotSpec
+    from sbc.kernel.contracts import CellSpec, MotionModel, RobotSpec
 
 
 def add_view_arguments(p: argparse.ArgumentParser, *, optional: bool = True) -> None:
@@ -91,12 +91,19 @@ def check_view_arguments(args: argparse.Namespace, *, optional: bool = True) -> 
 
 
 def start_scene(
-    args: argparse.Namespace, cell: CellSpec, robot: RobotSpec, n_parts: int, title: str
+    args: argparse.Namespace,
+    cell: CellSpec,
+    robot: RobotSpec,
+    motion: MotionModel,
+    n_parts: int,
+    title: str,
 ) -> CellScene:
     """Start the viser server and build the cell; tells the user where it is."""
     from interfaces.viewer.scene import CellScene, is_loopback
 
-    scene = CellScene(cell, robot, n_parts, host=args.view_host, port=args.view_port, title=title)
+    scene = CellScene(
+        cell, robot, n_parts, motion, host=args.view_host, port=args.view_port, title=title
+    )
     moved = f" (port {args.view_port} was taken)" if args.view_port not in (0, scene.port) else ""
     say(args, f"3D view on {scene.url}{moved}")
     if not is_loopback(args.view_host):

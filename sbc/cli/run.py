@@ -147,7 +147,12 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         _check_built_in_layout(args, cm, pm)
     cell = pm.cell_spec()
     iface = create_interface(
-        args.interface, product=pm.product, cell=cell, robot=pm.robot_spec(), **options
+        args.interface,
+        product=pm.product,
+        cell=cell,
+        robot=pm.robot_spec(),
+        motion=pm.motion_model(),
+        **options,
     )
     if recorder is not None:
         recorder.check(iface)  # before anything runs
@@ -219,7 +224,7 @@ def _start_view(
 
     n = cm.product.n_parts
     title = f"{cm.product.name}: {Path(args.file).name}"
-    scene = start_scene(args, pm.cell_spec(), pm.robot_spec(), n, title)
+    scene = start_scene(args, pm.cell_spec(), pm.robot_spec(), pm.motion_model(), n, title)
     viewer = ViewObserver(scene, n, args.view_speed, title=title)
     say(args, f"waiting for a browser on {scene.url} to start the run (Ctrl-C stops)")
     with interruptible():

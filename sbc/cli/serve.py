@@ -141,7 +141,7 @@ def _view(
     n = pm.product.n_parts
     cell, robot = pm.cell_spec(), pm.robot_spec()
     title = f"{pm.product.name}: served {args.interface} cell"
-    scene = start_scene(args, cell, robot, n, title)
+    scene = start_scene(args, cell, robot, pm.motion_model(), n, title)
 
     def wrap(backend: Interface) -> Interface:
         return ViewedInterface(backend, scene, n, args.view_speed, state_of=pm.state_vector)
@@ -167,6 +167,7 @@ def _serve(
         product=pm.product,
         cell=pm.cell_spec(),
         robot=pm.robot_spec(),
+        motion=pm.motion_model(),
         seed=seed,
         endpoint=args.endpoint,
         credentials=credentials,

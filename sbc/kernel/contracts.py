@@ -53,6 +53,7 @@ from sbc.kernel.specs import (
     CollisionReport,
     GripperCommand,
     JointState,
+    MotionModel,
     MotionPlan,
     MotionReport,
     RobotSpec,
@@ -93,6 +94,7 @@ __all__ = [
     "GripperCommand",
     "Interface",
     "JointState",
+    "MotionModel",
     "MotionPlan",
     "MotionReport",
     "NotifiesSteps",
@@ -348,3 +350,7 @@ class AbstractProcessModel(abc.ABC):
     @abc.abstractmethod
     def robot_spec(self) -> RobotSpec:
         """The robot, mounted in the cell, as a backend drives it."""
+
+    @abc.abstractmethod
+    def motion_model(self) -> MotionModel:
+        """Its kinematics and collision world, for backends without their own."""

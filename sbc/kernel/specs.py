@@ -10,7 +10,7 @@ name defined here.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -270,12 +270,9 @@ class RobotSpec:
         gripper_closed_positions: Finger positions when fully closed.
         base_pose: 4x4 world pose of the URDF root link.
         home_rad: Where the robot starts and ends.
-        tcp_pose: Forward kinematics: arm joint positions [rad] -> 4x4 world TCP pose
-            (a backend without its own physics uses it to know where the gripper is).
-        check_motion: The process model's collision world as a function: a segment and
-            the cell's contents while it runs -> :class:`MotionReport` (a backend
-            without its own geometry measures contacts and clearance with it; None if
-            the process model has no collision world).
+
+    Plain data only: what computes (forward kinematics, the collision world) is the
+    process model's :class:`MotionModel`, handed to a backend next to this.
     """
 
     name: str
@@ -291,15 +288,27 @@ class RobotSpec:
     gripper_closed_positions: tuple[float, ...]
     base_pose: np.ndarray
     home_rad: tuple[float, ...]
-    tcp_pose: Callable[[np.ndarray], np.ndarray] = field(repr=False)
-    check_motion: Callable[[TrajectorySegment, CellObservation], MotionReport] | None = field(
-        default=None, repr=False
-    )
+
+
+@runtime_checkable
+class MotionModel(Protocol):
+    """The process model's geometry of the robot in its cell, for backends and viewers
+    that have none of their own (``AbstractProcessModel.motion_model()``; passed
+    explicitly, next to the plain-data :class:`RobotSpec`)."""
+
+    def tcp_pose(self, q_rad: np.ndarray) -> np.ndarray:
+        """Forward kinematics: arm joint positions [rad] -> the 4x4 world TCP pose."""
+        ...
+
+    def check_motion(self, segment: TrajectorySegment, cell: CellObservation) -> MotionReport:
+        """The collision world as a measuring instrument: what ``segment`` touches and
+        the clearance it keeps, with the cell's contents ``cell`` while it runs."""
+        ...
 
 
 @dataclass(frozen=True)
 class MotionReport:
-    """What a segment does in the collision world (:attr:`RobotSpec.check_motion`).
+    """What a segment does in the collision world (:meth:`MotionModel.check_motion`).
 
     Attributes:
         contacts: Body pairs ``(a, b)`` that touch during the segment, other than the

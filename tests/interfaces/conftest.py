@@ -36,15 +36,35 @@ def panda(pm):
 
 
 @pytest.fixture(scope="session")
-def ur5(product):
-    return ProcessModel.create(product, 3, robot="ur5").robot_spec()
+def panda_motion(pm):
+    return pm.motion_model()
+
+
+@pytest.fixture(scope="session")
+def ur5_pm(product):
+    return ProcessModel.create(product, 3, robot="ur5")
+
+
+@pytest.fixture(scope="session")
+def ur5(ur5_pm):
+    return ur5_pm.robot_spec()
+
+
+@pytest.fixture(scope="session")
+def ur5_motion(ur5_pm):
+    return ur5_pm.motion_model()
 
 
 @contextlib.contextmanager
 def running(name: str, pm: ProcessModel, seed: int, **options: Any) -> Iterator[Interface]:
     """A backend for ``pm``'s cell, connected and reset with ``seed``."""
     iface = create_interface(
-        name, product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(), **options
+        name,
+        product=pm.product,
+        cell=pm.cell_spec(),
+        robot=pm.robot_spec(),
+        motion=pm.motion_model(),
+        **options,
     )
     with iface:
         iface.reset(seed)

@@ -14,8 +14,9 @@ from interfaces.kinematic import KinematicInterface
 @pytest.mark.parametrize("robot_name", ["panda", "ur5"])
 def test_builtin_backends_conform(backend, robot_name, product, cell, request):
     robot = request.getfixturevalue(robot_name)
+    motion = request.getfixturevalue(robot_name + "_motion")
     for seed in (0, 7):
-        iface = create_interface(backend, product=product, cell=cell, robot=robot)
+        iface = create_interface(backend, product=product, cell=cell, robot=robot, motion=motion)
         check_interface(iface, product, tls=3, seed=seed, home_rad=robot.home_rad)
 
 
@@ -91,7 +92,9 @@ class _CloseTwiceFails(KinematicInterface):
         (_CellBeforeReset, "before reset"),
     ],
 )
-def test_broken_backends_fail_with_a_clear_message(cls, message, product, cell, panda):
-    iface = cls(product=product, cell=cell, robot=panda)
+def test_broken_backends_fail_with_a_clear_message(
+    cls, message, product, cell, panda, panda_motion
+):
+    iface = cls(product=product, cell=cell, robot=panda, motion=panda_motion)
     with pytest.raises(ConformanceError, match=message):
         check_interface(iface, product, tls=3, seed=5)

@@ -27,7 +27,13 @@ def pm(product):
 
 
 def _run(name, pm, seed):
-    iface = create_interface(name, product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec())
+    iface = create_interface(
+        name,
+        product=pm.product,
+        cell=pm.cell_spec(),
+        robot=pm.robot_spec(),
+        motion=pm.motion_model(),
+    )
     with iface:
         result = run(Greedy(pm.product, 3), pm, iface, seed=seed, max_cycles=400)
         poses = iface.part_poses()

@@ -56,6 +56,7 @@ def _server(name, pm, credentials, **kwargs):
         product=pm.product,
         cell=pm.cell_spec(),
         robot=pm.robot_spec(),
+        motion=pm.motion_model(),
         seed=0,
         endpoint=LOOPBACK,
         credentials=credentials,
@@ -95,6 +96,7 @@ def _client(pm, endpoint, **options):
         product=pm.product,
         cell=pm.cell_spec(),
         robot=pm.robot_spec(),
+        motion=pm.motion_model(),
         endpoint=endpoint,
         **options,
     )
@@ -127,7 +129,11 @@ def test_conformance_over_opcua_with_pybullet_behind(pm, tmp_path):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_same_task_log_as_the_direct_kinematic_backend(seed, pm, kinematic_server):
     direct = create_interface(
-        "kinematic", product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec()
+        "kinematic",
+        product=pm.product,
+        cell=pm.cell_spec(),
+        robot=pm.robot_spec(),
+        motion=pm.motion_model(),
     )
     with direct:
         expected = run(Greedy(pm.product, 3), pm, direct, seed=seed, max_cycles=400)

@@ -52,6 +52,7 @@ def controller(product, tmp_path_factory):
         product=pm.product,
         cell=pm.cell_spec(),
         robot=pm.robot_spec(),
+        motion=pm.motion_model(),
         seed=0,
         endpoint="opc.tcp://127.0.0.1:0",
         credentials=Credentials("cell-operator", PASSWORD),

@@ -86,7 +86,7 @@ def _no_credentials_in_env(monkeypatch):
 def _client(pm, endpoint, **options):
     options.setdefault("password", PASSWORD)
     return create_interface(
-        "opcua", product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(),
+        "opcua", product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(), motion=pm.motion_model(),
         endpoint=endpoint, **options,
     )  # fmt: skip
 
@@ -257,7 +257,7 @@ def test_targets_beyond_the_joint_limits_are_refused(name, target, servers, pm):
 def test_pybullet_target_not_reached_is_an_error_not_good(pm):
     # Motors too weak to hold the arm: the joints sag off their target.
     server = ServerThread(
-        "pybullet", product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(), seed=0,
+        "pybullet", product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(), motion=pm.motion_model(), seed=0,
         endpoint="opc.tcp://127.0.0.1:0", credentials=Credentials("sbc", PASSWORD),
         backend_options={"force_scale": 1e-3},
     )  # fmt: skip

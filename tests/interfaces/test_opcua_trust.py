@@ -52,7 +52,7 @@ def server(pki):
 
 def _client(pm, endpoint, **options):
     return create_interface(
-        "opcua", product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(),
+        "opcua", product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(), motion=pm.motion_model(),
         endpoint=endpoint, password=PASSWORD, **options,
     )  # fmt: skip
 

@@ -144,7 +144,12 @@ def test_a_cell_at_rest_passes_its_time_without_physics_steps(pm):
 def test_gui_without_display_fails_cleanly(pm, monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     iface = create_interface(
-        "pybullet", product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(), gui=True
+        "pybullet",
+        product=pm.product,
+        cell=pm.cell_spec(),
+        robot=pm.robot_spec(),
+        motion=pm.motion_model(),
+        gui=True,
     )
     with pytest.raises(InterfaceError, match="needs a display"):
         iface.connect()

@@ -15,7 +15,11 @@ from sbc.kernel.runtime import run
 def test_server_lost_mid_run(product):
     pm = ProcessModel.create(product, 3, robot="panda")
     iface = create_interface(
-        "pybullet", product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec()
+        "pybullet",
+        product=pm.product,
+        cell=pm.cell_spec(),
+        robot=pm.robot_spec(),
+        motion=pm.motion_model(),
     )
 
     def kill_at_cycle_4(cycle, state, action):
@@ -33,7 +37,11 @@ def test_failed_connect_releases_the_client(product, monkeypatch):
 
     pm = ProcessModel.create(product, 3, robot="panda")
     iface = create_interface(
-        "pybullet", product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec()
+        "pybullet",
+        product=pm.product,
+        cell=pm.cell_spec(),
+        robot=pm.robot_spec(),
+        motion=pm.motion_model(),
     )
 
     seen = []

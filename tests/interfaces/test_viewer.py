@@ -49,7 +49,7 @@ def test_timeline_of_a_plan_without_steps():
 
 
 def test_picture_follows_a_pick_and_place(pm, plan, cell, panda):
-    pic = CellPicture(cell, panda, 8)
+    pic = CellPicture(cell, panda, 8, pm.motion_model())
     pic.observe(CellObservation((0, 1, 0), ()))
     assert [(s.key, s.part) for s in pic.parts()] == [("tl2", 1)]
     for ts in timeline(plan):
@@ -69,8 +69,8 @@ def test_picture_follows_a_pick_and_place(pm, plan, cell, panda):
     assert [(s.key, s.part) for s in pic.parts()] == [("tl1", 2)]
 
 
-def test_picture_releases_away_from_the_station_as_loose(cell, panda):
-    pic = CellPicture(cell, panda, 8)
+def test_picture_releases_away_from_the_station_as_loose(pm, cell, panda):
+    pic = CellPicture(cell, panda, 8, pm.motion_model())
     pic.observe(CellObservation((0, 0, 0), (), held_part=3))
     assert pic.closed and pic.gripper_positions() == (pytest.approx(0.015),) * 2
     pic.grip(False)
@@ -96,7 +96,7 @@ class _Robot:
 
 def test_player_paces_segments_and_reports_its_lag(cell):
     drawn: list[float] = []
-    pic = CellPicture(cell, _Robot(), 8)  # type: ignore[arg-type]
+    pic = CellPicture(cell, _Robot(), 8, _Robot())  # type: ignore[arg-type]
     player = Player(pic, lambda p, panel: drawn.append(float(p.q[0])), speed=10.0)
     try:
         player.segment(_segment(2.0), 0.0)  # 0.2 s of wall time at 10x
@@ -118,7 +118,7 @@ def test_player_reports_a_drawing_error_to_the_producer(cell):
     def broken(p, panel):
         raise RuntimeError("no scene")
 
-    player = Player(CellPicture(cell, _Robot(), 8), broken)  # type: ignore[arg-type]
+    player = Player(CellPicture(cell, _Robot(), 8, _Robot()), broken)  # type: ignore[arg-type]
     try:
         player.set_panel(cycle=1)
         deadline = time.monotonic() + 5
@@ -178,7 +178,7 @@ def test_a_served_backend_shows_what_its_client_commands(pm):
     from sbc.kernel.runtime import run
     from tests.browser import free_port
 
-    scene = CellScene(pm.cell_spec(), pm.robot_spec(), 8, port=free_port())
+    scene = CellScene(pm.cell_spec(), pm.robot_spec(), 8, pm.motion_model(), port=free_port())
     wrapped: list[ViewedInterface] = []
 
     def wrap(backend):
@@ -186,13 +186,13 @@ def test_a_served_backend_shows_what_its_client_commands(pm):
         return wrapped[-1]
 
     server = ServerThread(
-        "kinematic", product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(), seed=0,
+        "kinematic", product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(), motion=pm.motion_model(), seed=0,
         endpoint="opc.tcp://127.0.0.1:0", credentials=None, wrap_backend=wrap,
     )  # fmt: skip
     try:
         endpoint = server.start()
         client = create_interface(
-            "opcua", product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(),
+            "opcua", product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(), motion=pm.motion_model(),
             endpoint=endpoint,
         )  # fmt: skip
         with client:

@@ -35,7 +35,6 @@ def _robot() -> RobotSpec:
         gripper_closed_positions=(),
         base_pose=np.eye(4),
         home_rad=(0.0, 0.0),
-        tcp_pose=lambda q: np.eye(4),
     )
 
 

@@ -132,7 +132,9 @@ def test_the_demo_film_shows_every_part_at_20_px_or_more(tmp_path):
     pm = ProcessModel.create(product, 3, layout_path=layout)
     cell = pm.cell_spec()
     width, height = parse_size(DEMO_SIZE)
-    iface = create_interface("pybullet", product=product, cell=cell, robot=pm.robot_spec())
+    iface = create_interface(
+        "pybullet", product=product, cell=cell, robot=pm.robot_spec(), motion=pm.motion_model()
+    )
     with iface:
         iface.reset(1)
         eye, target, fov = (np.asarray(v) for v in iface.camera(DEMO_CAMERA, width / height))

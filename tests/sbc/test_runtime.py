@@ -67,7 +67,14 @@ def pm(product):
 
 
 def _spy(pm, seed=0, **kw):
-    return Spy(product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(), seed=seed, **kw)
+    return Spy(
+        product=pm.product,
+        cell=pm.cell_spec(),
+        robot=pm.robot_spec(),
+        motion=pm.motion_model(),
+        seed=seed,
+        **kw,
+    )
 
 
 def run(cm, pm, iface, **kw):
@@ -217,7 +224,13 @@ def test_failed_grasp_is_seen_as_a_deviation_and_recovered(pm, product, caplog):
                 self.dropped_once = True
                 self._held = 0  # the part slips out: it is gone
 
-    iface = Butterfingers(product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec(), seed=3)
+    iface = Butterfingers(
+        product=pm.product,
+        cell=pm.cell_spec(),
+        robot=pm.robot_spec(),
+        motion=pm.motion_model(),
+        seed=3,
+    )
     with caplog.at_level(logging.WARNING, logger="sbc.kernel.runtime"), iface:
         result = run(Greedy(product, 3), pm, iface)
     assert result.assembled  # part 1 comes again on the belt and is picked then
