@@ -122,7 +122,8 @@ class CellLayout:
         clearance_m: Minimum distance the robot and the part it holds keep from every
             other body during transit moves (grasp and place moves: see
             :mod:`process_models.collision`).
-        planning_budget_s: Time one sampling-based detour may take before planning fails.
+        planning_iterations: RRT-Connect iterations one detour may take before planning
+            fails (a count, never a time: plans do not depend on the clock).
         sibling_gap_m: Gap between parts laid side by side on a common support.
         belt_mode: How the belt moves: ``"indexed"`` (it waits for the robot, the
             paper's belt) or ``"continuous"`` (its own clock); see :mod:`sbc.kernel.timing`.
@@ -148,7 +149,7 @@ class CellLayout:
     home_overrides: tuple[tuple[str, tuple[float, ...]], ...] = ()
     obstacles: tuple[Obstacle, ...] = ()
     clearance_m: float = 0.005
-    planning_budget_s: float = 5.0
+    planning_iterations: int = 5000
     sibling_gap_m: float = 0.012
     belt_mode: str = "indexed"
     belt_cycle_s: float = 1.0

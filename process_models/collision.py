@@ -64,6 +64,7 @@ from process_models.collision_world import (
     Scene,
     Slot,
 )
+from process_models.segment import scan_segment
 
 __all__ = [
     "CONTACT_STEP_M",
@@ -81,12 +82,14 @@ __all__ = [
     "check_configuration",
     "check_line",
     "create_data",
+    "joint_travel",
     "line_samples",
     "min_distance",
     "pair_mask",
     "pair_names",
     "query",
     "scan_line",
+    "scan_line_every_sample",
 ]
 
 
@@ -266,12 +269,21 @@ def line_samples(
     """Intervals the line ``qa -> qb`` is split into so that no point of a moving body
     (``q``'s held part and finger positions) travels more than ``step`` between two
     samples (the tight bound of the module docstring)."""
+    bound = float(np.sum(joint_travel(world, data, qa, qb, q)))
+    return max(1, math.ceil(bound / step - 1e-12))
+
+
+def joint_travel(
+    world: CollisionWorld, data: CollisionData, qa: np.ndarray, qb: np.ndarray, q: Query
+) -> np.ndarray:
+    """Per arm joint ``j``, ``|dq_j| * min(r_j + sum_{i>j} R_i |dq_i|, R_j)``: a bound of how
+    far joint ``j`` alone moves any point it carries along the line (the terms of the
+    module docstring's ``L``)."""
     dq = np.abs(np.asarray(qb, float) - np.asarray(qa, float))
     # sum_{i>j} R_i |dq_i|: what the distal joints add to r_j along the line.
     distal = np.concatenate([np.cumsum((world.radii * dq)[::-1])[::-1][1:], [0.0]])
     r = np.minimum(_reach(world, data, q, qa), _reach(world, data, q, qb))
-    bound = float(np.dot(dq, np.minimum(r + distal, world.radii)))
-    return max(1, math.ceil(bound / step - 1e-12))
+    return np.asarray(dq * np.minimum(r + distal, world.radii), dtype=float)
 
 
 def scan_line(
@@ -283,7 +295,30 @@ def scan_line(
     start: int = 0,
 ) -> tuple[int, int] | None:
     """The first sample index ``i >= start`` (of ``n`` intervals) at which the line
-    ``qa -> qb`` collides, as ``(i, n)``; None if it is free from ``start`` on."""
+    ``qa -> qb`` collides, as ``(i, n)``; None if it is free from ``start`` on.
+
+    Visits only the samples a pair could collide at (conservative advancement on the
+    grid, :mod:`process_models.segment`); the answer is that of checking every sample
+    (:func:`scan_line_every_sample`)."""
+    qa = np.asarray(qa, float)
+    qb = np.asarray(qb, float)
+    travel = joint_travel(world, data, qa, qb, q)
+    step = CONTACT_STEP_M if q.contact else STEP_M
+    n = max(1, math.ceil(float(np.sum(travel)) / step - 1e-12))
+    gd = _geometry_data(data, world, q)
+    i = scan_segment(world, data, gd, q.mask, q.fingers, qa, qb, n, travel, start)
+    return None if i is None else (i, n)
+
+
+def scan_line_every_sample(
+    world: CollisionWorld,
+    data: CollisionData,
+    qa: np.ndarray,
+    qb: np.ndarray,
+    q: Query,
+    start: int = 0,
+) -> tuple[int, int] | None:
+    """:func:`scan_line` by checking every sample (the reference it must agree with)."""
     qa = np.asarray(qa, float)
     qb = np.asarray(qb, float)
     n = line_samples(world, data, qa, qb, q, CONTACT_STEP_M if q.contact else STEP_M)

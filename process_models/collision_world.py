@@ -40,16 +40,29 @@ class Scene:
         belt: Part on each TL 1..c (0 = empty).
         mounted: Parts mounted at the station.
         held: The part in the gripper (0 = none).
+        crowd: Further TL slots ``("tl", k, part)`` counted as occupied: several parts
+            on one TL at once, the *envelope* a detour is planned in (every part any TL
+            may hold; :meth:`process_models.planning.PlanningContext.envelope`).
     """
 
     belt: tuple[int, ...]
     mounted: frozenset[int] = frozenset()
     held: int = 0
+    crowd: frozenset[Slot] = frozenset()
 
     def slots(self) -> tuple[Slot, ...]:
         """The occupied slots, in a fixed order."""
         tl = tuple(("tl", k, p) for k, p in enumerate(self.belt, start=1) if p > 0)
+        if self.crowd:
+            tl = tuple(sorted(set(tl) | self.crowd))
         return tl + tuple(("mount", p) for p in sorted(self.mounted))
+
+    def without_tl(self, tl: int) -> Scene:
+        """This scene with none of :attr:`crowd`'s parts on TL ``tl``."""
+        if not self.crowd:
+            return self
+        crowd = frozenset(s for s in self.crowd if s[1] != tl)
+        return Scene(self.belt, self.mounted, self.held, crowd)
 
 
 @dataclass(frozen=True)

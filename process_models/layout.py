@@ -8,6 +8,7 @@ poses with the tool pointing down (TCP z axis = -world z). See ``data/README.md`
 from __future__ import annotations
 
 import math
+import warnings
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -91,7 +92,8 @@ RANGES: dict[str, Range] = {
     "motion.grasp_yaw_rad": _ANGLE,
     "motion.approach_waypoints": Range(0, 10, integer=True),
     "motion.clearance_m": Range(0.0, 0.2, "m"),
-    "motion.planning_budget_s": Range(0.01, 600.0, "s"),
+    "motion.planning_budget_s": Range(0.01, 600.0, "s"),  # deprecated, ignored
+    "motion.planning_iterations": Range(10, 1_000_000, integer=True),
     "part_defaults.size_m": _PART_SIZE,
     "parts.number": Range(1, MAX_PARTS, integer=True),
     "parts.size_m": _PART_SIZE,
@@ -276,11 +278,19 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
         home_overrides=tuple((k, tuple(float(x) for x in v)) for k, v in homes.items()),
         obstacles=_obstacles(data, source),
         clearance_m=motion.num("clearance_m", 0.005),
-        planning_budget_s=motion.num("planning_budget_s", 5.0),
+        planning_iterations=_count(motion, "planning_iterations", 5000),
         sibling_gap_m=sibling_gap,
         belt_mode=belt_mode,
         belt_cycle_s=belt_cycle_s,
     )
+    if "planning_budget_s" in motion.data:
+        motion.num("planning_budget_s")  # still range-checked, then ignored
+        warnings.warn(
+            f"{source}: motion.planning_budget_s is deprecated and ignored (plans must not "
+            f"depend on the clock); set motion.planning_iterations instead",
+            FutureWarning,
+            stacklevel=2,
+        )
     for reader in (robot, belt, motion, station_table, table_box):
         reader.done()  # every key of every table was asked for: none is a typo
     _check_geometry(layout, source)

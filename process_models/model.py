@@ -92,6 +92,12 @@ class ProcessModel(contracts.ProcessModel):
         self.home_configuration_rad = home
         self.joint_names: tuple[str, ...] = self.robot.joint_names
         self.context = PlanningContext(self.robot, layout, home, speed_scale)
+        pre = product.prerequisite_masks
+        n = product.n_parts
+        self.context.detours.may_mount = {
+            p: frozenset(q for q in range(1, n + 1) if q != p and not (pre[q - 1] >> (p - 1)) & 1)
+            for p in range(1, n + 1)
+        }
         self.transformers: dict[str, TaskTransformer] = build_transformers(self.context)
         if teach:
             self.context.taught.teach_all()

@@ -1,26 +1,15 @@
-"""Collision-checked joint-space paths: a cached line checker and an RRT-Connect planner.
+"""Collision-checked joint-space paths: a cached line checker and the motion meter.
 
 :class:`PathChecker` checks joint-space lines against a :class:`~process_models.collision.Scene`
 and caches the answer per line and per *group* of the scene (the robot against itself,
 the static cell, each occupied slot): those answers do not change between cycles, only
 which slots are occupied does, so after the first cycles a plan only looks results up.
 
-:func:`plan_detour` is used when the direct line collides: first through a taught point
-(home), then a bidirectional RRT (RRT-Connect, Kuffner and LaValle 2000) on the same
-collision checks, followed by shortcutting. It is seeded from the query, so the same
-query gives the same path; it stops after :data:`MAX_SAMPLES` samples or the time
-budget, whichever comes first.
-
-Decision: OMPL has Python wheels (``ompl`` 2.x), but its global RNG cannot be reseeded
-per query, and the transformers must be deterministic; a ~100-line RRT-Connect on the
-same checks is enough for a cell with a few boxes.
+Detours around a colliding line are planned by :mod:`process_models.detour` (OMPL's
+RRT-Connect on the same checks, :mod:`process_models.ompl_planner`).
 """
 
 from __future__ import annotations
-
-import time
-import zlib
-from collections.abc import Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -35,7 +24,6 @@ from process_models.collision import (
     Contact,
     Scene,
     check_configuration,
-    check_line,
     create_data,
     pair_names,
     query,
@@ -43,12 +31,6 @@ from process_models.collision import (
 )
 from sbc.kernel.contracts import CellObservation, MotionReport, TrajectorySegment, is_contact_move
 
-#: Samples after which RRT-Connect gives up (keeps failures deterministic).
-MAX_SAMPLES = 3000
-#: Largest joint step [rad] of one RRT extension.
-RRT_STEP_RAD = 0.25
-#: Random shortcut attempts after a path is found.
-SHORTCUTS = 60
 #: Distances [m] beyond this are not measured as clearance (reported as this value).
 CLEARANCE_RANGE_M = 0.1
 
@@ -144,122 +126,6 @@ class PathChecker:
         return check_configuration(
             self.world, self.data, q, query(self.world, scene, contact, allowance)
         )
-
-
-def _seed(*arrays: np.ndarray, extra: int = 0) -> int:
-    crc = 0
-    for a in arrays:
-        crc = zlib.crc32(np.ascontiguousarray(a, dtype=float).tobytes(), crc)
-    return (crc << 8) ^ extra
-
-
-def plan_detour(
-    checker: PathChecker,
-    start: np.ndarray,
-    goal: np.ndarray,
-    scene: Scene,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    budget_s: float,
-    vias: Sequence[np.ndarray] = (),
-) -> list[np.ndarray] | None:
-    """A collision-free path of joint-space lines from ``start`` to ``goal``.
-
-    Args:
-        checker: The collision checks.
-        start: Start configuration (free).
-        goal: Goal configuration (free).
-        scene: The cell's movable contents.
-        lower: Joint lower limits.
-        upper: Joint upper limits.
-        budget_s: Wall-time budget of the sampling-based search.
-        vias: Taught points to try as a single intermediate point first.
-
-    Returns:
-        The waypoints after ``start`` (``goal`` last), or None if none was found.
-    """
-    world, data = checker.world, checker.data
-    q = query(world, scene)
-
-    def free(a: np.ndarray, b: np.ndarray) -> bool:
-        return check_line(world, data, a, b, q) is None
-
-    for via in vias:
-        if checker.line(start, via, scene) is None and checker.line(via, goal, scene) is None:
-            return [np.asarray(via, float), np.asarray(goal, float)]
-    rng = np.random.default_rng(_seed(start, goal, extra=scene.held))
-    lo = np.maximum(lower, np.minimum(start, goal) - 1.5)
-    hi = np.minimum(upper, np.maximum(start, goal) + 1.5)
-    trees: list[list[np.ndarray]] = [[np.asarray(start, float)], [np.asarray(goal, float)]]
-    parents: list[list[int]] = [[-1], [-1]]
-    deadline = time.perf_counter() + budget_s
-
-    def extend(t: int, target: np.ndarray) -> tuple[int, bool]:
-        """Step tree ``t`` from its nearest node towards ``target``; (node, reached)."""
-        nodes = np.asarray(trees[t])
-        near = int(np.argmin(np.max(np.abs(nodes - target), axis=1)))
-        delta = target - nodes[near]
-        dist = float(np.max(np.abs(delta)))
-        reached = dist <= RRT_STEP_RAD
-        new = target if reached else nodes[near] + delta * (RRT_STEP_RAD / dist)
-        if not free(nodes[near], new):
-            return -1, False
-        trees[t].append(new)
-        parents[t].append(near)
-        return len(trees[t]) - 1, reached
-
-    def branch(t: int, i: int) -> list[np.ndarray]:
-        out = []
-        while i >= 0:
-            out.append(trees[t][i])
-            i = parents[t][i]
-        return out
-
-    path: list[np.ndarray] | None = None
-    for n in range(MAX_SAMPLES):
-        if time.perf_counter() > deadline:
-            break
-        a, b = n % 2, 1 - n % 2
-        target = rng.uniform(lo, hi)
-        i, _ = extend(a, target)
-        if i < 0:
-            continue
-        # Connect: the other tree steps towards the new node until it arrives or hits.
-        while True:
-            j, reached = extend(b, trees[a][i])
-            if j < 0:
-                break
-            if reached:
-                ends = (branch(a, i), branch(b, j))
-                fwd, back = (ends[0], ends[1]) if a == 0 else (ends[1], ends[0])
-                path = fwd[::-1] + back[1:]
-                break
-        if path is not None:
-            break
-    if path is None:
-        return None
-    return _shortcut(path, free, rng)[1:]
-
-
-def _shortcut(path: list[np.ndarray], free, rng: np.random.Generator) -> list[np.ndarray]:
-    """Drop waypoints a direct line can skip: random pairs first, then greedy from the
-    start (each waypoint connects to the farthest one it sees)."""
-    path = list(path)
-    for _ in range(SHORTCUTS):
-        if len(path) <= 2:
-            break
-        i, j = sorted(rng.choice(len(path), size=2, replace=False))
-        if j - i > 1 and free(path[i], path[j]):
-            path = path[: i + 1] + path[j:]
-    out = [path[0]]
-    i = 0
-    while i < len(path) - 1:
-        j = len(path) - 1
-        while j > i + 1 and not free(path[i], path[j]):
-            j -= 1
-        out.append(path[j])
-        i = j
-    return out
 
 
 class MotionMeter:

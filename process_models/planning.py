@@ -13,11 +13,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from process_models import motion
 from process_models.collision import NO_ALLOWANCE, SNAP_TOL_RAD, Allowance, Scene, build_world
+from process_models.detour import DetourPlanner
 from process_models.ik import solve_ik
 from process_models.layout import CellLayout
-from process_models.motion import PathChecker, plan_detour
+from process_models.motion import PathChecker
 from process_models.robot import RobotModel
 from process_models.trajectory import STILL_RAD, TrajectoryGenerator
 from sbc.kernel.contracts import GripperCommand, TrajectorySegment
@@ -171,9 +171,9 @@ def scene_before(task: Task, scene: Scene) -> Scene:
     empty gripper, a ``place`` holds its part (whatever ``scene`` said)."""
     if isinstance(task, Pick):
         belt = tuple(task.part if k == task.tl else p for k, p in enumerate(scene.belt, start=1))
-        return Scene(belt, scene.mounted, 0)
+        return Scene(belt, scene.mounted, 0, scene.without_tl(task.tl).crowd)
     if isinstance(task, Place):
-        return Scene(scene.belt, scene.mounted - {task.part}, task.part)
+        return Scene(scene.belt, scene.mounted - {task.part}, task.part, scene.crowd)
     return scene
 
 
@@ -181,9 +181,9 @@ def scene_after(task: Task, scene: Scene) -> Scene:
     """The cell's movable contents after ``task`` (what the next task is checked in)."""
     if isinstance(task, Pick):
         belt = tuple(0 if k == task.tl else p for k, p in enumerate(scene.belt, start=1))
-        return Scene(belt, scene.mounted, task.part)
+        return Scene(belt, scene.mounted, task.part, scene.without_tl(task.tl).crowd)
     if isinstance(task, Place):
-        return Scene(scene.belt, scene.mounted | {task.part}, 0)
+        return Scene(scene.belt, scene.mounted | {task.part}, 0, scene.crowd)
     return scene
 
 
@@ -192,7 +192,7 @@ class PlanningContext:
 
     Every move is checked against the collision world before it becomes a segment (see
     :mod:`process_models.collision` for the guarantee); a transit move that collides is
-    planned around the obstacle (:func:`process_models.motion.plan_detour`), a grasp or
+    planned around the obstacle (:class:`process_models.detour.DetourPlanner`), a grasp or
     place move that collides is an error.
 
     Attributes:
@@ -231,8 +231,27 @@ class PlanningContext:
         )
         self.checker = PathChecker(self.world)
         self.scene = Scene((0,) * layout.tls)
-        self._detours: dict[tuple, list[np.ndarray]] = {}
-        self._known: np.ndarray | None = None
+        self.detours = DetourPlanner(
+            self.world,
+            self.checker,
+            self.taught.home_rad,
+            self._endpoints,
+            {},
+            len(layout.parts),
+            layout.tls,
+            np.asarray(robot.lower_rad),
+            np.asarray(robot.upper_rad),
+            layout.planning_iterations,
+            lambda a, b: float(self.generator.segment(a, b).duration_s),
+        )
+
+    def _endpoints(self) -> list[tuple[object, np.ndarray]]:
+        """The taught points a transit move starts or ends at, by name."""
+        t = self.taught
+        out: list[tuple[object, np.ndarray]] = [("home", t.home_rad)]
+        out += [(("tl", k), t.tl_above(k)) for k in range(1, self.layout.tls + 1)]
+        out += [(("station", p), t.station_above(p)) for p in range(1, len(self.layout.parts) + 1)]
+        return out
 
     def start_configuration(self, joint_state: Sequence[float] | np.ndarray) -> np.ndarray:
         """Validate a start configuration (plans start at rest; velocities are not used).
@@ -317,42 +336,19 @@ class PlanningContext:
             raise PlanningError(
                 f"{what}: the move {where} a collision ({hit}; layout {self.layout.source})"
             )
-        key = (start.tobytes(), goal.tobytes(), scene.held)
-        detour = self._detours.get(key)
-        if detour is not None and not self._free(start, detour, scene):
-            detour = None
+        detour = self.detours.plan(start, goal, scene)
         if detour is None:
-            detour = plan_detour(
-                self.checker,
-                start,
-                goal,
-                scene,
-                np.asarray(self.robot.lower_rad),
-                np.asarray(self.robot.upper_rad),
-                self.layout.planning_budget_s,
-                vias=(self.taught.home_rad,),
+            raise PlanningError(
+                f"{what}: the direct move hits {hit} and no collision-free detour was found "
+                f"in {self.layout.planning_iterations} RRT-Connect iterations "
+                f"(layout {self.layout.source})"
             )
-            if detour is None:
-                raise PlanningError(
-                    f"{what}: the direct move hits {hit} and no collision-free detour was "
-                    f"found within {self.layout.planning_budget_s:g} s or "
-                    f"{motion.MAX_SAMPLES} samples (layout {self.layout.source})"
-                )
-            self._detours[key] = detour
         out = []
         a = q
         for b in detour:
             out.append((a, b))
             a = b
         return out
-
-    def _free(self, start: np.ndarray, detour: list[np.ndarray], scene: Scene) -> bool:
-        a = start
-        for b in detour:
-            if self.checker.line(a, b, scene) is not None:
-                return False
-            a = b
-        return True
 
     def dip(
         self,

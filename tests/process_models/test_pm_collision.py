@@ -187,16 +187,13 @@ def test_obstacle_over_a_tl_fails_before_anything_moves(product):
     assert "TL 2" in msg and "obstacle 'bracket'" in msg and "\n" not in msg
 
 
-def test_no_detour_in_the_budget_is_a_planning_error(product, tmp_path: Path, monkeypatch):
-    import process_models.motion
-
-    # Few samples: the search gives up on its own seeded samples, whatever the clock.
-    monkeypatch.setattr(process_models.motion, "MAX_SAMPLES", 10)
+def test_no_detour_in_the_budget_is_a_planning_error(product, tmp_path: Path):
+    # A wall far higher than the robot reaches, and a small iteration budget: the search
+    # gives up on its own seeded samples, whatever the clock.
     text = (EXAMPLES / "wall.toml").read_text()
-    # A wall far higher than the robot reaches, and a short budget.
     text = text.replace("size_m = [0.40, 0.02, 0.25]", "size_m = [0.40, 0.02, 2.5]")
     text = text.replace("center_xyz_m = [0.55, 0.10, 0.125]", "center_xyz_m = [0.55, 0.10, 1.25]")
-    text = text.replace("clearance_m = 0.005", "clearance_m = 0.005\nplanning_budget_s = 30")
+    text = text.replace("clearance_m = 0.005", "clearance_m = 0.005\nplanning_iterations = 50")
     path = tmp_path / "fortress.toml"
     path.write_text(text)
     pm = ProcessModel.create(product, 3, "panda", path)
@@ -204,7 +201,27 @@ def test_no_detour_in_the_budget_is_a_planning_error(product, tmp_path: Path, mo
         pm.plan_action(1, (0,) * 8 + (1, 0, 0), pm.home_configuration_rad)
     msg = str(err.value)
     assert "obstacle 'wall'" in msg and "detour" in msg and "\n" not in msg
+    assert "50 RRT-Connect iterations" in msg
     assert msg.startswith("move(tl:1): the direct move hits ")  # home -> TL 1 is cut off
+
+
+def test_a_seconds_budget_is_deprecated_and_ignored(product, tmp_path: Path):
+    text = (EXAMPLES / "wall.toml").read_text()
+    path = tmp_path / "old.toml"
+    path.write_text(
+        text.replace("clearance_m = 0.005", "clearance_m = 0.005\nplanning_budget_s = 0.01")
+    )
+    with pytest.warns(FutureWarning, match="planning_budget_s is deprecated and ignored"):
+        old = ProcessModel.create(product, 3, "panda", path)
+    new = ProcessModel.create(product, 3, "panda", EXAMPLES / "wall.toml")
+    state = (1, 0, 0, 0, 0, 0, 0, 0, 2, 0, 0)
+    a = old.plan_action(1, state, old.home_configuration_rad)
+    b = new.plan_action(1, state, new.home_configuration_rad)
+    assert len(a.steps) == len(b.steps)  # the 10 ms budget changed nothing
+    for x, y in zip(a.steps, b.steps, strict=True):
+        assert type(x) is type(y)
+        if not isinstance(x, GripperCommand):
+            assert np.array_equal(x.sample(x.duration_s)[0], y.sample(y.duration_s)[0])
 
 
 GEARBOX = Path(__file__).parents[2] / "examples" / "gearbox"
