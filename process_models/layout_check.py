@@ -11,20 +11,38 @@ and its clearance: the smallest distance of the robot from the cell and from its
 A grasp or place pose (and its approach waypoints) comes close to the belt or the
 stack by design; it is checked without the layout's clearance, like the planner's grasp
 and place moves.
+
+The margins are the planner's (:func:`applied_margins`): a point above the cell must be
+``clearance_m + STEP_M / 2 + snap slack`` from everything (10.5 mm with the default 5 mm
+clearance: the line checks keep ``clearance_m`` between samples 1 cm apart, from starts
+within :data:`~process_models.collision.SNAP_TOL_RAD` of the point), a grasp or place pose
+``CONTACT_STEP_M / 2 + snap slack``; messages and figures state those numbers.
+
+When every taught point is usable, :func:`check_layout` then plans every move a run can
+need (:mod:`process_models.move_check`), so a layout that passes does not fail mid-run.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 
 import numpy as np
 
-from process_models.collision import Scene, min_distance, pair_names, query
+from process_models.collision import (
+    CONTACT_STEP_M,
+    STEP_M,
+    CollisionWorld,
+    Scene,
+    min_distance,
+    pair_names,
+    query,
+)
 from process_models.layout import CellLayout
 from process_models.model import ProcessModel
+from process_models.move_check import MoveReport, check_moves
 from process_models.robot import RobotModel
 from sbc.kernel.errors import PlanningError
 from sbc.kernel.product import Product
@@ -86,11 +104,13 @@ class LayoutReport:
     tls: int
     clearance_m: float
     points: tuple[PointReport, ...]
+    margins_m: tuple[float, float] = (math.nan, math.nan)
+    moves: tuple[MoveReport, ...] = ()
 
     @property
     def ok(self) -> bool:
-        """Whether every taught point is usable."""
-        return all(p.ok for p in self.points)
+        """Whether every taught point is usable and every checked move plans."""
+        return all(p.ok for p in self.points) and all(m.ok for m in self.moves)
 
     @property
     def problems(self) -> tuple[PointReport, ...]:
@@ -120,10 +140,18 @@ class LayoutReport:
             "min_clearance_mm": _mm(self.min_clearance_m()),
             "min_grasp_clearance_mm": _mm(self.min_clearance_m(near_surface=True)),
             "layout_clearance_mm": round(1000 * self.clearance_m, 2),
+            "taught_point_margin_mm": round(1000 * self.margins_m[0], 2),
+            "grasp_point_margin_mm": round(1000 * self.margins_m[1], 2),
+            "moves_planned": len(self.moves),
+            "moves_with_detour": sum(m.detour > 0 for m in self.moves if m.ok),
+            "moves_failing": sum(not m.ok for m in self.moves),
             "ok": self.ok,
         }
+        failing = [m for m in self.moves if not m.ok]
         if first is not None:
             out["first_problem"] = f"{first.name}: {first.reason}"
+        elif failing:
+            out["first_problem"] = f"{failing[0].name}: {failing[0].reason}"
         return out
 
 
@@ -139,7 +167,18 @@ def check_layout(product: Product, layout: CellLayout, robot: RobotModel) -> Lay
     Raises:
         CellError: if the layout does not fit the product, or the robot's home does not.
     """
-    return check_process_model(ProcessModel(product, layout, robot, teach=False))
+    pm = ProcessModel(product, layout, robot, teach=False)
+    report = check_process_model(pm)
+    if not report.ok:
+        return report
+    return replace(report, moves=check_moves(pm))
+
+
+def applied_margins(world: CollisionWorld) -> tuple[float, float]:
+    """The margins [m] the planner keeps at a taught point above the cell and at a grasp
+    or place pose (module docstring)."""
+    slack = world.snap_slack_m
+    return world.clearance_m + STEP_M / 2 + slack, CONTACT_STEP_M / 2 + slack
 
 
 class _Points:
@@ -183,10 +222,16 @@ class _Points:
                 depth = f"{-distance * 1000:.1f} mm deep"
                 reason = f"collides with {hit} ({closest[0]} - {closest[1]} {depth})"
             else:
+                margin = applied_margins(ctx.world)[1 if near else 0]
+                why = (
+                    "the grasp/place margin: half the 4 mm check step"
+                    if near
+                    else f"clearance_m {lay.clearance_m * 1000:g} mm + half the 10 mm check step"
+                )
                 reason = (
                     f"too close to {hit} ({closest[0]} - {closest[1]} "
-                    f"{distance * 1000:.1f} mm apart; the layout asks for "
-                    f"{lay.clearance_m * 1000:g} mm)"
+                    f"{distance * 1000:.1f} mm apart; the planner keeps {margin * 1000:.1f} mm "
+                    f"here: {why} + {ctx.world.snap_slack_m * 1000:.1f} mm start slack)"
                 )
         return self._keep(
             PointReport(
@@ -258,7 +303,12 @@ def check_process_model(pm: ProcessModel) -> LayoutReport:
             0, part, "" if above.reachable else f"its approach point {name!r} is unreachable"
         )
     return LayoutReport(
-        str(lay.source), pm.robot.name, lay.tls, float(lay.clearance_m), tuple(pts.points)
+        str(lay.source),
+        pm.robot.name,
+        lay.tls,
+        float(lay.clearance_m),
+        tuple(pts.points),
+        applied_margins(pm.context.world),
     )
 
 

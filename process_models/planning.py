@@ -235,7 +235,7 @@ class PlanningContext:
             self.world,
             self.checker,
             self.taught.home_rad,
-            self._endpoints,
+            self.endpoints,
             {},
             len(layout.parts),
             layout.tls,
@@ -245,7 +245,7 @@ class PlanningContext:
             lambda a, b: float(self.generator.segment(a, b).duration_s),
         )
 
-    def _endpoints(self) -> list[tuple[object, np.ndarray]]:
+    def endpoints(self) -> list[tuple[object, np.ndarray]]:
         """The taught points a transit move starts or ends at, by name."""
         t = self.taught
         out: list[tuple[object, np.ndarray]] = [("home", t.home_rad)]
