@@ -1,0 +1,58 @@
+"""One layout with obstacles (a pillar between belt and station) on the kinematic and the
+PyBullet backend: the same control model and seed give the same task log, the detours
+are the same paths (planned by iteration count and seeded by the query, never by the
+clock), and neither run collides."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from control_models.baseline import GreedyStrategy as Greedy
+from interfaces import create_interface
+from process_models import ProcessModel
+from sbc.kernel.contracts import GripperCommand
+from sbc.kernel.runtime import run
+
+PILLAR = Path(__file__).parents[2] / "examples" / "obstacles" / "pillar.toml"
+
+
+def _run(name: str, product, seed: int):
+    pm = ProcessModel.create(product, 3, "panda", PILLAR)
+    plans: list = []
+    original = pm.plan_action
+
+    def recording(*args, **kwargs):
+        plan = original(*args, **kwargs)
+        plans.append(plan)
+        return plan
+
+    pm.plan_action = recording  # type: ignore[method-assign]
+    iface = create_interface(name, product=pm.product, cell=pm.cell_spec(), robot=pm.robot_spec())
+    with iface:
+        result = run(Greedy(pm.product, 3), pm, iface, seed=seed, max_cycles=400)
+        report = iface.collision_report()
+    return result, report, plans, pm
+
+
+def _ends(plans) -> list[bytes]:
+    return [
+        np.asarray(s.sample(s.duration_s)[0], float).round(9).tobytes()
+        for p in plans
+        for s in p.steps
+        if not isinstance(s, GripperCommand)
+    ]
+
+
+@pytest.mark.slow
+def test_pillar_runs_give_the_same_task_log_on_both_backends(product):
+    k_result, k_report, k_plans, k_pm = _run("kinematic", product, 0)
+    p_result, p_report, p_plans, _ = _run("pybullet", product, 0)
+    assert k_result.assembled and p_result.assembled
+    assert k_pm.context.detours.searches > 0  # the pillar was planned around
+    assert [r.key() for r in p_result.log] == [r.key() for r in k_result.log]
+    assert p_result.cycles == k_result.cycles
+    assert _ends(p_plans) == _ends(k_plans)  # the same paths, waypoint by waypoint
+    assert k_report.collisions == 0 and p_report.collisions == 0
