@@ -1,0 +1,179 @@
+"""Detour planning on obstacle layouts: ours against plain OMPL, and per Pick&Place.
+
+``python benchmarks/bench_planning.py [--seeds N]`` prints, for the wall, beam, pillar and
+window layouts of ``examples/obstacles/``:
+
+1. Per detour problem (a transit move whose straight line collides in its envelope):
+   problem, planner, success, planning time, TCP path length, joint path length.
+   ``ours`` is the process model's detour planner (envelope, via home or OMPL RRT-Connect
+   with OMPL's simplification and a greedy pass, the shorter in robot time); ``ompl`` is
+   OMPL's RRT-Connect with ``PathSimplifier.simplifyMax`` on the same collision world,
+   the same validity checks, the same seed and iteration budget.
+2. Per layout, kinematic runs of the greedy strategy on seeds 0..N-1 (default 5): whether
+   each assembled, collisions, and the planning time per Pick&Place (median, worst), each
+   run with a fresh process model (cold caches).
+
+Times are wall-clock seconds of this machine (they are measured, never used by a plan).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from control_models.baseline import GreedyStrategy
+from interfaces import create_interface
+from process_models import ProcessModel
+from process_models.collision import Scene, check_configuration, check_line, query
+from process_models.move_check import transit_moves
+from process_models.ompl_planner import BOX_RAD, RANGE_RAD, query_seed
+from sbc.kernel.product import default_product
+from sbc.kernel.runtime import run
+
+LAYOUTS = ("wall", "beam", "pillar", "window")
+HERE = Path(__file__).parents[1] / "examples" / "obstacles"
+
+
+def tcp_length(pm: ProcessModel, start: np.ndarray, lines: list[np.ndarray]) -> float:
+    pts, a = [], start
+    for b in lines:
+        pts += [pm.robot.fk(a + (b - a) * s)[:3, 3] for s in np.linspace(0, 1, 25)]
+        a = b
+    return float(sum(np.linalg.norm(np.diff(np.array(pts), axis=0), axis=1)))
+
+
+def joint_length(start: np.ndarray, lines: list[np.ndarray]) -> float:
+    pts = np.array([start, *lines])
+    return float(sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+
+
+def plain_ompl(pm: ProcessModel, start, goal, scene) -> list[np.ndarray] | None:
+    """OMPL RRT-Connect + simplifyMax, our checks as validity and motion validator."""
+    ctx = pm.context
+    world, data = ctx.world, ctx.detours.data
+    q = query(world, scene)
+    dof = len(start)
+    ou.RNG.setSeed(query_seed(start, goal, scene.held))
+    space = ob.RealVectorStateSpace(dof)
+    bounds = ob.RealVectorBounds(dof)
+    lo = np.maximum(ctx.detours.lower, np.minimum(start, goal) - BOX_RAD)
+    hi = np.minimum(ctx.detours.upper, np.maximum(start, goal) + BOX_RAD)
+    for j in range(dof):
+        bounds.setLow(j, float(lo[j]))
+        bounds.setHigh(j, float(hi[j]))
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+
+    def arr(s):
+        return np.array([s[i] for i in range(dof)])
+
+    si.setStateValidityChecker(lambda s: check_configuration(world, data, arr(s), q) is None)
+
+    class Motion(ob.MotionValidator):
+        def checkMotion(self, s1, s2, *rest):  # noqa: N802
+            return check_line(world, data, arr(s1), arr(s2), q) is None
+
+    mv = Motion(si)
+    si.setMotionValidator(mv)
+    si.setup()
+    a, b = space.allocState(), space.allocState()
+    for j in range(dof):
+        a[j], b[j] = float(start[j]), float(goal[j])
+    pdef = ob.ProblemDefinition(si)
+    pdef.setStartAndGoalStates(a, b)
+    planner = og.RRTConnect(si)
+    planner.setRange(RANGE_RAD)
+    planner.setProblemDefinition(pdef)
+    planner.setup()
+    n = [0]
+
+    def stop():
+        n[0] += 1
+        return n[0] > pm.layout.planning_iterations
+
+    planner.solve(ob.PlannerTerminationCondition(stop))
+    if not pdef.hasExactSolution():
+        return None
+    path = pdef.getSolutionPath()
+    og.PathSimplifier(si).simplifyMax(path)
+    return [arr(path.getState(i)) for i in range(1, path.getStateCount())]
+
+
+def problems(pm: ProcessModel, limit: int = 3):
+    """The first ``limit`` transit moves whose straight line collides in its envelope."""
+    named = dict(pm.context.endpoints())
+    out = []
+    for task, a, b, held in transit_moves(pm):
+        start, goal = np.asarray(named[a]), np.asarray(named[b])
+        env = pm.context.detours.envelope(start, goal, Scene((0,) * pm.tls, frozenset(), held))
+        if pm.context.checker.line(start, goal, env) is not None:
+            out.append((f"{task}: {a}->{b}", start, goal, env))
+        if len(out) == limit:
+            break
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--problems", type=int, default=2)
+    args = ap.parse_args()
+    product = default_product()
+    print("| layout | problem | planner | success | time s | TCP path m | joint path rad |")
+    print("|---|---|---|---|---|---|---|")
+    for name in LAYOUTS:
+        for label, start, goal, env in problems(
+            ProcessModel.create(product, 3, "panda", HERE / f"{name}.toml"), args.problems
+        ):
+            for planner in ("ours", "ompl"):
+                pm = ProcessModel.create(product, 3, "panda", HERE / f"{name}.toml")
+                t = time.perf_counter()
+                if planner == "ours":
+                    lines = pm.context.detours.plan(start, goal, env)
+                else:
+                    lines = plain_ompl(pm, start, goal, env)
+                dt = time.perf_counter() - t
+                ok = lines is not None
+                tcp = f"{tcp_length(pm, start, lines):.3f}" if ok else "-"
+                joint = f"{joint_length(start, lines):.3f}" if ok else "-"
+                print(f"| {name} | {label} | {planner} | {ok} | {dt:.2f} | {tcp} | {joint} |")
+    print()
+    print("| layout | seeds assembled | collisions | Pick&Place planning median s | worst s |")
+    print("|---|---|---|---|---|")
+    for name in LAYOUTS:
+        times: list[float] = []
+        done = collisions = 0
+        for seed in range(args.seeds):
+            pm = ProcessModel.create(product, 3, "panda", HERE / f"{name}.toml")
+            original = pm.plan_action
+
+            def timed(*a, _o=original, _t=times, **k):
+                t = time.perf_counter()
+                plan = _o(*a, **k)
+                if a[0] != 0:
+                    _t.append(time.perf_counter() - t)
+                return plan
+
+            pm.plan_action = timed  # type: ignore[method-assign]
+            iface = create_interface(
+                "kinematic", product=product, cell=pm.cell_spec(), robot=pm.robot_spec()
+            )
+            with iface:
+                result = run(GreedyStrategy(product, 3), pm, iface, seed=seed, max_cycles=400)
+                collisions += iface.collision_report().collisions
+            done += bool(result.assembled)
+        print(
+            f"| {name} | {done}/{args.seeds} | {collisions} | "
+            f"{statistics.median(times):.2f} | {max(times):.2f} |"
+        )
+
+
+if __name__ == "__main__":
+    main()
