@@ -28,7 +28,7 @@ import zlib
 from collections.abc import Callable
 
 import numpy as np
-from ompl import base as ob  # type: ignore[import-untyped]
+from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
