@@ -26,10 +26,6 @@ from process_models.collision import (
     scan_line,
 )
 
-#: Distances [m] beyond this are not measured as clearance (reported as this value).
-CLEARANCE_RANGE_M = 0.1
-
-
 class PathChecker:
     """Collision checks of joint-space lines, cached per line and scene group.
 
