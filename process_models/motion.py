@@ -26,6 +26,7 @@ from process_models.collision import (
     scan_line,
 )
 
+
 class PathChecker:
     """Collision checks of joint-space lines, cached per line and scene group.
 
