@@ -212,6 +212,12 @@ class Evaluation:
     reachable_states: int
     figures: dict[str, Any]
 
+    @property
+    def gap_percent(self) -> float | None:
+        """:attr:`gap` in percent of the optimum, as every command prints it
+        (``gap_percent``)."""
+        return None if self.gap is None else 100.0 * self.gap
+
     def as_dict(self) -> dict[str, Any]:
         """What ``sbc evaluate`` prints."""
         head: dict[str, Any] = {"method": "exact"}

@@ -47,6 +47,7 @@ def test_api_and_cli_write_the_same_bytes(tmp_path, capsys, argv, kwargs):
     assert (tmp_path / "api.json").read_bytes() == out.read_bytes()
     ev = sbc.evaluate(cm)
     assert f"{100 * ev.gap:.4f}" == printed["gap_percent"]  # the CLI prints percent
+    assert ev.gap_percent == pytest.approx(100 * ev.gap)
     assert sbc.load(out).strategy == cm.strategy
 
 
