@@ -24,7 +24,7 @@ import colorsys
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -255,13 +255,26 @@ class CellEpisode:
 
 
 # -- rendering -----------------------------------------------------------------------------
+class EpisodeView(Protocol):
+    """What the renderers read of a running episode (:class:`CellEpisode` or the Gymnasium
+    adapter's :class:`learning.fast_episode.FastEpisode`)."""
+
+    model: CellModel
+    cycles: int
+    end: str | None
+    last: tuple[int, float] | None
+
+    @property
+    def state(self) -> tuple[int, ...] | None: ...
+
+
 def _require_state(state: tuple[int, ...] | None) -> tuple[int, ...]:
     if state is None:
         raise InputError("render(): call reset() first")
     return state
 
 
-def render_ansi(episode: CellEpisode, max_cycles: int) -> str:
+def render_ansi(episode: EpisodeView, max_cycles: int) -> str:
     """A text picture of the assembly station and the belt.
 
     Example (8 parts, 3 TLs)::
@@ -313,7 +326,7 @@ def part_colour(part: int, n_parts: int) -> tuple[int, int, int]:
     return (int(r * 255), int(g * 255), int(b * 255))
 
 
-def render_rgb(episode: CellEpisode) -> np.ndarray:
+def render_rgb(episode: EpisodeView) -> np.ndarray:
     """A small ``(H, W, 3)`` uint8 picture, drawn with Pillow (no display).
 
     Top row: the assembly station, one slot per part 1..n — the part's colour and
@@ -357,7 +370,7 @@ def render_rgb(episode: CellEpisode) -> np.ndarray:
     return np.asarray(img, dtype=np.uint8).copy()
 
 
-def render(episode: CellEpisode, render_mode: str | None, max_cycles: int) -> Any:
+def render(episode: EpisodeView, render_mode: str | None, max_cycles: int) -> Any:
     """Render in ``render_mode``; None when no render mode was chosen."""
     if render_mode == "ansi":
         return render_ansi(episode, max_cycles)

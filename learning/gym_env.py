@@ -25,7 +25,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from learning.envs import RENDER_MODES, CellEpisode, cell_settings, register, render
+from learning.envs import RENDER_MODES, cell_settings, register, render
+from learning.fast_episode import FastEpisode
 from learning.model import DEFAULT_MAX_CYCLES, FORBIDDEN_REWARD, CellModel
 from sbc.kernel.errors import InputError
 from sbc.kernel.product import Product
@@ -66,7 +67,8 @@ class AssemblyCellEnv(gym.Env[np.ndarray, np.int64]):
         n, c = self.model.n_parts, self.model.tls
         self.observation_space = spaces.MultiDiscrete([n + 1] * (n + c), dtype=np.int64)
         self.action_space = spaces.Discrete(c + 1)
-        self._episode = CellEpisode(self.model)
+        self._episode = FastEpisode(self.model)
+        self._tls = c
 
     # -- Gymnasium API -----------------------------------------------------------------
     def reset(
@@ -80,8 +82,9 @@ class AssemblyCellEnv(gym.Env[np.ndarray, np.int64]):
             options: Accepted for API compatibility; unused.
         """
         super().reset(seed=seed)
-        state = self._episode.reset(self.np_random)
-        return self._obs(state), self._info()
+        if seed is not None:
+            self._episode.draws.clear()  # a new generator: forget the values drawn ahead
+        return self._episode.reset(self.np_random)
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         """Apply one action, then (if permitted) the belt shifts and a part arrives.
@@ -90,18 +93,12 @@ class AssemblyCellEnv(gym.Env[np.ndarray, np.int64]):
             InputError: for an action outside ``Discrete(c + 1)``, or when stepping
                 before :meth:`reset` or after the episode ended.
         """
-        if not self.action_space.contains(action):
-            raise InputError(f"step(): expected an action in 0..{self.model.tls}, got {action!r}")
-        out = self._episode.step(
-            int(action), self.np_random, self.max_cycles, self.forbidden_reward
-        )
-        info = self._info()
-        info["forbidden"] = out.result.forbidden
-        info["new_part"] = out.new_part
-        if out.reason is not None:
-            info["reason"] = out.reason
-        obs = self._obs(out.result.state)
-        return obs, out.reward, out.result.terminated, out.truncated, info
+        if type(action) is not int or not 0 <= action <= self._tls:  # the fast path: an int
+            if not self.action_space.contains(action):
+                raise InputError(f"step(): expected an action in 0..{self._tls}, got {action!r}")
+            action = int(action)
+        rng = self._np_random  # set by reset(); the episode refuses a step before it
+        return self._episode.step(action, rng, self.max_cycles, self.forbidden_reward)  # type: ignore[arg-type]
 
     def render(self) -> str | np.ndarray | None:
         """The current state as text (``"ansi"``) or an RGB image (``"rgb_array"``).
@@ -125,12 +122,15 @@ class AssemblyCellEnv(gym.Env[np.ndarray, np.int64]):
         """The permitted actions of the current state (int8; the ``MaskablePPO`` hook)."""
         return self._episode.action_mask()
 
-    def _obs(self, state: tuple[int, ...]) -> np.ndarray:
-        # a fresh array every call: callers keep observations (Gymnasium's checker tests it)
-        return np.array(state, dtype=np.int64)
+    @property  # type: ignore[override]
+    def np_random(self) -> np.random.Generator:
+        """The environment's generator (Gymnasium's; seeded by ``reset(seed=...)``)."""
+        return gym.Env.np_random.fget(self)  # type: ignore[attr-defined,no-any-return]
 
-    def _info(self) -> dict[str, Any]:
-        return {"action_mask": self._episode.action_mask(), "cycles": self._episode.cycles}
+    @np_random.setter
+    def np_random(self, value: np.random.Generator) -> None:
+        gym.Env.np_random.fset(self, value)  # type: ignore[attr-defined]
+        self._episode.draws.clear()  # the values drawn ahead came from the old generator
 
 
 register()  # importing the adapter makes gymnasium.make("sbc/AssemblyCell-v0") work

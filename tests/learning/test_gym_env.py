@@ -300,3 +300,35 @@ def test_vector_env_autoresets():
         assert set(reward.tolist()) <= {0.0, 1.0}
     envs.close()
     assert ended > 0
+
+
+# -- the fast path: chunked draws, cached arrays ---------------------------------------------
+@pytest.mark.parametrize("high", [2, 9, 17])
+def test_chunked_draws_equal_one_draw_per_step(high):
+    from learning.cell_tables import DRAW_CHUNK, DrawBuffer
+
+    buf, rng, mirror = DrawBuffer(high), np.random.default_rng(5), np.random.default_rng(5)
+    got = [buf.next(rng) for _ in range(3 * DRAW_CHUNK + 7)]
+    assert got == [int(mirror.integers(0, high)) for _ in got]
+
+
+def test_replacing_np_random_drops_the_values_drawn_ahead():
+    env = AssemblyCellEnv(tls=3)
+    env.reset(seed=0)
+    env.step(0)
+    env.np_random = np.random.default_rng(42)
+    obs, *_ = env.step(0)
+    assert obs[8] == np.random.default_rng(42).integers(0, 9)
+    env.reset(seed=3)  # a seeded reset starts the documented stream again
+    assert env.reset(seed=3)[0][8:].tolist() == np.random.default_rng(3).integers(0, 9, 3).tolist()
+
+
+def test_returned_arrays_are_fresh_and_writable():
+    env = AssemblyCellEnv(tls=2, product=small4())
+    obs, info = env.reset(seed=1)
+    kept = obs.copy()
+    obs[:] = 99
+    info["action_mask"][:] = 0
+    again, info2 = env.reset(seed=1)  # the same state: the cached arrays are untouched
+    assert again.tolist() == kept.tolist() and info2["action_mask"][0] == 1
+    assert env.action_masks() is not info2["action_mask"]
