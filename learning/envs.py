@@ -36,6 +36,9 @@ from sbc.kernel.product import Product, load_product
 ENV_ID = "sbc/AssemblyCell-v0"
 #: Entry point of :data:`ENV_ID` (a string, so registering imports nothing).
 ENTRY_POINT = "learning.gym_env:AssemblyCellEnv"
+#: Vector entry point of :data:`ENV_ID`: ``gymnasium.make_vec(ENV_ID, num_envs=...)`` builds
+#: the compiled :class:`learning.vector_env.AssemblyCellVectorEnv`.
+VECTOR_ENTRY_POINT = "learning.vector_env:AssemblyCellVectorEnv"
 #: Gymnasium id and entry point of the line's environment (:mod:`learning.line_env`).
 LINE_ENV_ID = "sbc/AssemblyLine-v0"
 LINE_ENTRY_POINT = "learning.line_env:AssemblyLineEnv"
@@ -52,7 +55,9 @@ def register() -> None:
     import gymnasium
 
     if ENV_ID not in gymnasium.registry:
-        gymnasium.register(id=ENV_ID, entry_point=ENTRY_POINT)
+        gymnasium.register(
+            id=ENV_ID, entry_point=ENTRY_POINT, vector_entry_point=VECTOR_ENTRY_POINT
+        )
     # the line's environment, imported only when made (learning.line_env)
     if LINE_ENV_ID not in gymnasium.registry:
         gymnasium.register(id=LINE_ENV_ID, entry_point=LINE_ENTRY_POINT)

@@ -1,0 +1,119 @@
+"""The compiled step of :class:`learning.vector_env.AssemblyCellVectorEnv`: every
+sub-environment in one numba loop.
+
+A sub-environment's state is its state vector and the index of its assembly mask in
+:attr:`learning.cell_tables.CellTables.up`; its random values come from its own row of a buffer that
+the Python side fills from the sub-environment's generator (so the kernel itself draws
+nothing and is deterministic). One call applies one action per sub-environment with
+Gymnasium's next-step autoreset: a sub-environment whose episode ended in the previous
+call is reset instead (its action ignored, reward 0, neither terminated nor truncated).
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+
+@njit(cache=True)
+def reset_all(mi, sv, cycles, pending, draws, pos, n, c):  # noqa: ANN001
+    """Start an episode in every sub-environment: empty assembly, TLs from the draws."""
+    for e in range(mi.shape[0]):
+        for p in range(n):
+            sv[e, p] = 0
+        for k in range(c):  # tl_1 first
+            sv[e, n + k] = draws[e, pos[e]]
+            pos[e] += 1
+        mi[e] = 0
+        cycles[e] = 0
+        pending[e] = False
+
+
+@njit(cache=True)
+def write_views(mi, sv, up, n, c, obs, amask):  # noqa: ANN001
+    """Copy the state vectors to ``obs`` and write every action mask."""
+    for e in range(mi.shape[0]):
+        i = mi[e]
+        for p in range(n + c):
+            obs[e, p] = sv[e, p]
+        amask[e, 0] = 1
+        for k in range(c):
+            amask[e, k + 1] = 1 if up[i, sv[e, n + k]] >= 0 else 0
+
+
+@njit(cache=True)
+def step_all(  # noqa: PLR0913
+    actions,  # noqa: ANN001
+    mi,  # noqa: ANN001
+    sv,  # noqa: ANN001
+    cycles,  # noqa: ANN001
+    pending,  # noqa: ANN001
+    draws,  # noqa: ANN001
+    pos,  # noqa: ANN001
+    up,  # noqa: ANN001
+    n,  # noqa: ANN001
+    c,  # noqa: ANN001
+    full,  # noqa: ANN001
+    max_cycles,  # noqa: ANN001
+    forbidden_reward,  # noqa: ANN001
+    obs,  # noqa: ANN001
+    rew,  # noqa: ANN001
+    term,  # noqa: ANN001
+    trunc,  # noqa: ANN001
+    amask,  # noqa: ANN001
+    new_part,  # noqa: ANN001
+    forbidden,  # noqa: ANN001
+    stepped,  # noqa: ANN001
+):  # noqa: ANN202
+    """One step of every sub-environment (see the module doc); fills the output arrays.
+
+    ``sv[e]`` is sub-environment e's state vector ``[a_1..a_n, tl_1..tl_c]``, ``mi[e]``
+    the index of its assembly mask in ``up``'s rows.
+    """
+    for e in range(actions.shape[0]):
+        rew[e] = 0.0
+        term[e] = False
+        trunc[e] = False
+        forbidden[e] = False
+        if pending[e]:  # next-step autoreset: the action is ignored
+            for p in range(n):
+                sv[e, p] = 0
+            for k in range(c):
+                sv[e, n + k] = draws[e, pos[e]]
+                pos[e] += 1
+            mi[e] = 0
+            cycles[e] = 0
+            pending[e] = False
+            stepped[e] = False
+            new_part[e] = 0
+            continue
+        new = draws[e, pos[e]]  # drawn first, forbidden action or not
+        pos[e] += 1
+        stepped[e] = True
+        new_part[e] = new
+        cycles[e] += 1
+        a = actions[e]
+        i = mi[e]
+        if a > 0:
+            part = sv[e, n + a - 1]
+            j = up[i, part]
+            if j < 0:
+                rew[e] = forbidden_reward
+                term[e] = True
+                forbidden[e] = True
+                pending[e] = True
+                continue
+            sv[e, part - 1] = part
+            sv[e, n + a - 1] = 0
+            i = j
+            mi[e] = i
+        for k in range(c - 1, 0, -1):  # the belt shifts; tl_c leaves the cell
+            sv[e, n + k] = sv[e, n + k - 1]
+        sv[e, n] = new
+        if i == full:
+            rew[e] = 1.0
+            term[e] = True
+            pending[e] = True
+        elif cycles[e] >= max_cycles:
+            trunc[e] = True
+            pending[e] = True
+    write_views(mi, sv, up, n, c, obs, amask)
