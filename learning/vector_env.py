@@ -17,7 +17,8 @@ actions, rewards, terminations, truncations — and the batch behaves as Gymnasi
   :data:`BUFFER` at a time, which leaves the sequence unchanged.
 - **info**: ``action_mask`` ``(num_envs, c + 1)`` int8 and ``cycles``; after a step also
   ``forbidden`` and ``new_part`` — each with its ``_key`` mask of the sub-environments that
-  report it (``forbidden`` and ``new_part`` are absent for those just reset), as
+  report it (``forbidden`` and ``new_part`` are absent for those just reset, and the
+  keys are missing when every sub-environment was reset), as
   ``SyncVectorEnv`` assembles them. Not reported: the scalar environment's ``reason``
   text (ask :meth:`learning.model.CellModel.forbidden_reason`); no rendering.
 """
@@ -180,8 +181,9 @@ class AssemblyCellVectorEnv(VectorEnv):  # type: ignore[type-arg]
             obs, rew, term, trunc, amask, new_part, forbidden, stepped,
         )  # fmt: skip
         info = self._info(amask)
-        info["forbidden"], info["_forbidden"] = forbidden, stepped
-        info["new_part"], info["_new_part"] = new_part, stepped.copy()
+        if stepped.any():  # as SyncVectorEnv: no key when every sub-environment was reset
+            info["forbidden"], info["_forbidden"] = forbidden, stepped
+            info["new_part"], info["_new_part"] = new_part, stepped.copy()
         return obs, rew, term, trunc, info
 
     def _views(self) -> tuple[np.ndarray, np.ndarray]:
