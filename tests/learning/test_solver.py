@@ -87,3 +87,24 @@ def test_vectorised_and_compiled_solvers_agree(rules, tls):
     for policy in (p1, p2):
         ev = evaluate_actions(space, policy.ravel())
         assert ev.always_succeeds and abs(ev.mean_cycles - v1[0].mean()) < 1e-8
+
+
+@pytest.mark.parametrize(("family", "n", "tls"), [("module", 12, 2), ("chain", 9, 3), ("loose", 7, 2)])
+def test_compiled_solver_agrees_on_slowly_converging_masks(family, n, tls):
+    """Long chains: within a mask one part in n + 1 is mountable, so the wait values
+    converge slowly and the compiled solver's extrapolation steps are taken."""
+    from learning.families import make_family
+    from learning.solver import _solve_numpy
+    from learning.solver_kernel import solve_compiled
+    from sbc.kernel.mdp import state_space
+
+    product = make_family(family, n)
+    space = state_space(product, tls)
+    v1, _ = _solve_numpy(space, 1e-13, 100_000)
+    prereq = np.array(product.prerequisite_masks, dtype=np.int64)
+    v2, p2 = solve_compiled(space.masks, space.masks, prereq, n, tls, 1e-13, 100_000)
+    assert np.allclose(v1, v2, rtol=1e-12, atol=1e-9)
+    from learning.exact import evaluate_actions
+
+    ev = evaluate_actions(space, p2.ravel())
+    assert ev.always_succeeds and ev.mean_cycles == pytest.approx(v1[0].mean(), rel=1e-10)
