@@ -110,6 +110,12 @@ def cell_tables(product: Product, tls: int) -> CellTables:
     return CellTables(n, c, masks, up, heads, rows)
 
 
+@lru_cache(maxsize=32)
+def state_cache(product: Product, tls: int) -> StateCache:
+    """The :class:`StateCache` shared by every environment of a product on ``tls`` TLs."""
+    return StateCache(cell_tables(product, tls))
+
+
 class StateCache:
     """Read-only observation and action-mask arrays of the states met so far.
 

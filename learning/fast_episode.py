@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from learning.cell_tables import DrawBuffer, StateCache, cell_tables
+from learning.cell_tables import DrawBuffer, cell_tables, state_cache
 from learning.model import CellModel
 from sbc.kernel.errors import InputError
 from sbc.kernel.mdp import mount_violation
@@ -31,7 +31,7 @@ class FastEpisode:
     def __init__(self, model: CellModel) -> None:
         self.model = model
         self.tables = cell_tables(model.product, model.tls)
-        self.cache = StateCache(self.tables)
+        self.cache = state_cache(model.product, model.tls)  # shared by the product's envs
         self.draws = DrawBuffer(model.n_parts + 1)
         self.cycles = 0
         self.over = True

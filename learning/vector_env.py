@@ -40,8 +40,9 @@ from learning.vector_kernel import reset_all, step_all, write_views
 from sbc.kernel.errors import ConfigError, InputError
 from sbc.kernel.product import Product
 
-#: Random values buffered per sub-environment (refilled when fewer than c + 1 are left).
-BUFFER = 512
+#: Random values buffered per sub-environment (one byte each; refilled when fewer than c
+#: are left, so that a generator is called once per ~2,000 steps of its sub-environment).
+BUFFER = 2048
 
 
 class AssemblyCellVectorEnv(VectorEnv):  # type: ignore[type-arg]
@@ -94,10 +95,11 @@ class AssemblyCellVectorEnv(VectorEnv):  # type: ignore[type-arg]
         self._sv = np.zeros((e, n + c), dtype=np.int64)  # the state vectors
         self._cycles = np.zeros(e, dtype=np.int64)
         self._pending = np.zeros(e, dtype=np.bool_)
-        self._draws = np.zeros((e, BUFFER), dtype=np.int64)
+        self._draws = np.zeros((e, BUFFER), dtype=np.int8)  # parts <= 24: compact rows
         self._pos = np.full(e, BUFFER, dtype=np.int64)  # empty until the first reset
         self._rngs: list[np.random.Generator] | None = None
         self._started = False
+        self._low = True  # some buffer may hold fewer than c values
 
     # -- random values ---------------------------------------------------------------------
     def _seed(self, seed: int | list[int] | None) -> None:
@@ -113,6 +115,7 @@ class AssemblyCellVectorEnv(VectorEnv):  # type: ignore[type-arg]
             raise InputError(f"reset(): seed must be None, an int or {self.num_envs} ints")
         self._rngs = [seeding.np_random(s)[0] for s in seeds]
         self._pos[:] = BUFFER  # forget values drawn from the old generators
+        self._low = True
 
     def _refill(self, need: int) -> None:
         """Top up every buffer holding fewer than ``need`` values (order kept)."""
@@ -121,8 +124,10 @@ class AssemblyCellVectorEnv(VectorEnv):  # type: ignore[type-arg]
         for e in np.flatnonzero(self._pos > BUFFER - need).tolist():
             left = BUFFER - int(self._pos[e])
             self._draws[e, :left] = self._draws[e, BUFFER - left :]
+            # drawn as int64 (the dtype decides NumPy's algorithm: the scalar env's stream)
             self._draws[e, left:] = self._rngs[e].integers(0, high, size=BUFFER - left)
             self._pos[e] = 0
+        self._low = False
 
     # -- Gymnasium API -------------------------------------------------------------------------
     def reset(
@@ -146,6 +151,7 @@ class AssemblyCellVectorEnv(VectorEnv):  # type: ignore[type-arg]
         self._refill(c)
         reset_all(self._mi, self._sv, self._cycles, self._pending, self._draws, self._pos, n, c)
         self._started = True
+        self._low = True  # the start belts took c values: check before the next step
         obs, amask = self._views()
         return obs, self._info(amask)
 
@@ -162,10 +168,12 @@ class AssemblyCellVectorEnv(VectorEnv):  # type: ignore[type-arg]
             raise InputError("step(): call reset() first")
         acts = np.asarray(actions)
         e, n, c = self.num_envs, self.model.n_parts, self.model.tls
-        if acts.shape != (e,) or acts.dtype.kind not in "iu" or acts.min() < 0 or acts.max() > c:
+        if acts.shape != (e,) or acts.dtype.kind not in "iu":
             raise InputError(f"step(): expected {e} integer actions in 0..{c}")
-        acts = acts.astype(np.int64, copy=False)
-        self._refill(c)
+        if acts.dtype != np.int64:
+            acts = acts.astype(np.int64)
+        if self._low:
+            self._refill(c)
         obs = np.empty((e, n + c), dtype=np.int64)
         amask = np.empty((e, c + 1), dtype=np.int8)
         rew = np.empty(e)
@@ -175,11 +183,14 @@ class AssemblyCellVectorEnv(VectorEnv):  # type: ignore[type-arg]
         forbidden = np.empty(e, dtype=np.bool_)
         stepped = np.empty(e, dtype=np.bool_)
         t = self.tables
-        step_all(
+        code = step_all(
             acts, self._mi, self._sv, self._cycles, self._pending, self._draws, self._pos,
             t.up, n, c, t.full, self.max_cycles, self.forbidden_reward,
             obs, rew, term, trunc, amask, new_part, forbidden, stepped,
         )  # fmt: skip
+        if code >= 0:
+            raise InputError(f"step(): expected {e} integer actions in 0..{c}, got {acts[code]}")
+        self._low = code == -2
         info = self._info(amask)
         if stepped.any():  # as SyncVectorEnv: no key when every sub-environment was reset
             info["forbidden"], info["_forbidden"] = forbidden, stepped

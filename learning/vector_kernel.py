@@ -68,7 +68,16 @@ def step_all(  # noqa: PLR0913
 
     ``sv[e]`` is sub-environment e's state vector ``[a_1..a_n, tl_1..tl_c]``, ``mi[e]``
     the index of its assembly mask in ``up``'s rows.
+
+    Returns:
+        The index of the first action outside 0..c (then nothing was stepped), else -1,
+        or -2 when some draw buffer holds fewer than c values afterwards (refill it).
     """
+    for e in range(actions.shape[0]):
+        if actions[e] < 0 or actions[e] > c:
+            return e
+    room = draws.shape[1] - c
+    low = False
     for e in range(actions.shape[0]):
         rew[e] = 0.0
         term[e] = False
@@ -85,9 +94,11 @@ def step_all(  # noqa: PLR0913
             pending[e] = False
             stepped[e] = False
             new_part[e] = 0
+            low |= pos[e] > room
             continue
         new = draws[e, pos[e]]  # drawn first, forbidden action or not
         pos[e] += 1
+        low |= pos[e] > room
         stepped[e] = True
         new_part[e] = new
         cycles[e] += 1
@@ -117,3 +128,4 @@ def step_all(  # noqa: PLR0913
             trunc[e] = True
             pending[e] = True
     write_views(mi, sv, up, n, c, obs, amask)
+    return -2 if low else -1

@@ -9,7 +9,7 @@ gym = pytest.importorskip("gymnasium")
 
 import learning  # noqa: E402,F401  (registers the id)
 from learning.envs import ENV_ID  # noqa: E402
-from learning.vector_env import BUFFER, AssemblyCellVectorEnv  # noqa: E402
+from learning.vector_env import AssemblyCellVectorEnv  # noqa: E402
 from sbc.kernel.errors import CellError, ConfigError, InputError  # noqa: E402
 from tests.conftest import make_product  # noqa: E402
 
@@ -35,9 +35,12 @@ def test_make_vec_uses_the_vector_entry_point():
     ("product_fn", "tls", "max_cycles", "steps"),
     [(None, 3, 1000, 700), (small4, 2, 9, 700), (small4, 1, 5, 300)],
 )
-def test_same_steps_as_sync_vector_env(product_fn, tls, max_cycles, steps):
+def test_same_steps_as_sync_vector_env(product_fn, tls, max_cycles, steps, monkeypatch):
     """Value for value: observations, rewards, flags, info (masks and _masks), with
     actions that are mostly permitted, sometimes forbidden, over many buffer refills."""
+    import learning.vector_env as V
+
+    monkeypatch.setattr(V, "BUFFER", 16)  # refill every few steps
     kw = {"tls": tls, "product": product_fn() if product_fn else None, "max_cycles": max_cycles}
     num = 7
     fast = AssemblyCellVectorEnv(num_envs=num, forbidden_reward=-3.0, **kw)
@@ -67,7 +70,7 @@ def test_same_steps_as_sync_vector_env(product_fn, tls, max_cycles, steps):
         wild = chooser.random(num) < 0.03
         acts[wild] = chooser.integers(0, tls + 1, size=int(wild.sum()))
         out_f, out_s = fast.step(acts), sync.step(acts)
-    assert steps * num > 2 * BUFFER  # the draw buffers were refilled
+    assert steps > 10 * V.BUFFER  # every sub-environment's buffer was refilled many times
     if product_fn is not None:
         assert all(ends.values()), ends
 
@@ -104,6 +107,11 @@ def test_bad_input_is_a_one_line_error():
             envs.step(np.array(bad))
     with pytest.raises(InputError, match="seed"):
         envs.reset(seed=[1, 2, 3])
+    # a refused step changed nothing: the next one is the first step of the episode
+    obs, *_ = envs.step(np.zeros(2, dtype=np.int64))
+    fresh = AssemblyCellVectorEnv(num_envs=2, tls=2)
+    fresh.reset(seed=0)
+    assert np.array_equal(obs, fresh.step(np.zeros(2, dtype=np.int64))[0])
 
 
 def test_outputs_are_fresh_arrays():

@@ -1,0 +1,244 @@
+"""Speed of the cell's hot paths (issue 26's targets), with the machine's load.
+
+Prints, for the paper's module unless stated otherwise:
+
+- ``env_steps_per_s``: ``AssemblyCellEnv(tls=3).step`` from a Python loop (target >= 100k),
+  with action 0 (None) and with uniform random actions (most are forbidden: episodes of a
+  step or two, so this loop is dominated by ``reset``); also through ``gymnasium.make``
+  (its checker and order-enforcing wrappers);
+- ``vector_steps_per_s``: ``AssemblyCellVectorEnv(num_envs=1024, tls=3)`` stepping every
+  sub-environment in compiled code (target >= 5 M), random and None actions;
+- ``solver_states_per_s``: ``learning.solver.solve`` on the module at n = 16, c = 4
+  (2,672,672 states; target >= 1 M), compiled code loaded beforehand, and ``sbc solve``
+  end to end in a fresh process (imports and numba's cache loading included);
+- ``kernel_steps_per_s`` against a plain standalone numba tabular Q-learner on the same
+  cell (3 TLs, one agent, the paper preset's schedule; dense Q array indexed by state,
+  argmax greedy, numba's own generator): the issue asks the kernel for >= 1.2x.
+
+Every rate is given per wall second and per CPU second of this process: on a shared
+machine the wall figure falls with the load, the CPU figure much less (it still counts
+cache and hyper-thread contention). The load average is printed before and after.
+
+    python benchmarks/bench_kernel.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def timed(fn: Callable[[], int]) -> tuple[float, float]:
+    """(per wall second, per CPU second) of the count ``fn`` returns."""
+    t, c = time.perf_counter(), time.process_time()
+    count = fn()
+    return count / (time.perf_counter() - t), count / max(time.process_time() - c, 1e-9)
+
+
+def show(key: str, rates: tuple[float, float], note: str = "") -> None:
+    wall, cpu = rates
+    print(f"{key}: {wall:,.0f} per wall s, {cpu:,.0f} per CPU s{note}")
+
+
+# -- 1. the scalar environment ------------------------------------------------------------------
+def bench_env(steps: int) -> None:
+    import gymnasium as gym
+
+    import learning  # noqa: F401  (registers the id)
+    from learning.gym_env import AssemblyCellEnv
+
+    rng = np.random.default_rng(0)
+    loops = {"none": [0] * steps, "random": rng.integers(0, 4, size=steps).tolist()}
+    for label, make in (
+        ("AssemblyCellEnv", lambda: AssemblyCellEnv(tls=3)),
+        ("gymnasium.make", lambda: gym.make("sbc/AssemblyCell-v0", tls=3)),
+    ):
+        for name, actions in loops.items():
+            env = make()
+            env.reset(seed=0)
+
+            def run(env=env, actions=actions) -> int:
+                step, reset = env.step, env.reset
+                for a in actions:
+                    _, _, term, trunc, _ = step(a)
+                    if term or trunc:
+                        reset()
+                return len(actions)
+
+            show(f"env_steps_per_s ({label}, {name} actions)", timed(run))
+
+
+# -- 2. the vector environment ------------------------------------------------------------------
+def bench_vector(calls: int, num_envs: int = 1024) -> None:
+    from learning.vector_env import AssemblyCellVectorEnv
+
+    envs = AssemblyCellVectorEnv(num_envs=num_envs, tls=3)
+    envs.reset(seed=0)
+    envs.step(np.zeros(num_envs, dtype=np.int64))  # compile or load the kernel
+    rng = np.random.default_rng(0)
+    pool = {
+        "random": [rng.integers(0, 4, size=num_envs) for _ in range(16)],
+        "none": [np.zeros(num_envs, dtype=np.int64)],
+    }
+    for name, actions in pool.items():
+
+        def run(actions=actions) -> int:
+            for i in range(calls):
+                envs.step(actions[i % len(actions)])
+            return calls * num_envs
+
+        show(f"vector_steps_per_s ({num_envs} envs, {name} actions)", timed(run))
+
+
+# -- 3. the exact solver ------------------------------------------------------------------------
+def bench_solver() -> None:
+    from learning.families import _module_rules, make_family
+    from learning.solver import solve
+    from sbc.kernel.mdp import state_count
+
+    solve(make_family("module", 8), 5)  # compiled path: load the cache outside the timing
+    product = make_family("module", 16)
+    states = state_count(product, 4)
+    holder: list[float] = []
+
+    def run() -> int:
+        holder.append(solve(product, 4).optimal_mean_cycles)
+        return states
+
+    show(f"solver_states_per_s (module n=16 c=4, {states:,} states)", timed(run))
+    print(f"solver_optimal_mean_cycles (n=16 c=4): {holder[0]:.6f}")
+    rules, names = _module_rules(16)
+    text = ['[product]\nname = "module-16"\nrules = [' + ", ".join(f'"{r}"' for r in rules) + "]"]
+    text += [f'[[parts]]\nnumber = {i}\nname = "{nm}"' for i, nm in enumerate(names, 1)]
+    with tempfile.TemporaryDirectory() as tmp:
+        toml = Path(tmp) / "module16.toml"
+        toml.write_text("\n".join(text) + "\n", encoding="utf-8")
+        cmd = [sys.executable, "-c", "from sbc.cli import main; main()", "solve"]
+        cmd += ["--product", str(toml), "--tls", "4"]
+        t = time.perf_counter()
+        out = subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=ROOT)
+        wall = time.perf_counter() - t
+    line = next(x for x in out.stdout.splitlines() if x.startswith("optimal_mean_cycles"))
+    print(f"sbc_solve_end_to_end (n=16 c=4): {wall:.2f} s, {states / wall:,.0f} states/s; {line}")
+
+
+# -- 4. the learning kernel against a plain Q-learner -------------------------------------------
+@njit(cache=False)
+def plain_q_learning(up, n, c, full, episodes, sched, max_cycles, forbidden_reward, seed):  # noqa: ANN001, ANN201
+    """Textbook tabular Q-learning on dense state indices ``mask index * (n+1)^c + belt``."""
+    np.random.seed(seed)
+    m = n + 1
+    belts = m**c
+    shift = belts // m
+    q = np.zeros((up.shape[0] * belts, c + 1))
+    eps0, eps1, eps_decay, alpha0, alpha1, a_start, a_len, gamma = sched
+    steps = 0
+    for ep in range(episodes):
+        eps = max(eps1, eps0 - (eps0 - eps1) * ep / eps_decay) if eps_decay > 0 else eps1
+        frac = (ep - a_start) / a_len if a_len > 0 else 0.0
+        alpha = alpha0 if ep <= a_start else max(alpha1, alpha0 - (alpha0 - alpha1) * frac)
+        mi = 0
+        belt = np.random.randint(0, belts)
+        for cycle in range(max_cycles):
+            s = mi * belts + belt
+            if np.random.random() < eps:
+                a = np.random.randint(0, c + 1)
+            else:  # greedy, ties broken uniformly (as the kernel's single agent does)
+                a, ties = 0, 1
+                for k in range(1, c + 1):
+                    if q[s, k] > q[s, a]:
+                        a, ties = k, 1
+                    elif q[s, k] == q[s, a]:
+                        ties += 1
+                        if np.random.randint(0, ties) == 0:
+                            a = k
+            new = np.random.randint(0, m)
+            steps += 1
+            b = belt
+            if a > 0:
+                w = m ** (a - 1)
+                part = (b // w) % m
+                j = up[mi, part]
+                if j < 0:
+                    q[s, a] += alpha * (forbidden_reward - q[s, a])
+                    break
+                b -= part * w
+                mi = j
+            belt = new + m * (b % shift)
+            if mi == full:
+                q[s, a] += alpha * (1.0 - q[s, a])
+                break
+            q[s, a] += alpha * (gamma * q[mi * belts + belt].max() - q[s, a])
+    return steps
+
+
+def bench_kernel(episodes: int) -> None:
+    from learning.cell_tables import cell_tables
+    from learning.config import LearnerConfig
+    from learning.kernel import ST_EPISODES, ST_STEPS
+    from learning.trainer import Learner
+    from sbc.kernel.product import default_product
+
+    product, tls = default_product(), 3
+    cfg = LearnerConfig(preset="paper", episodes=episodes, curve_points=1, seed=1)
+    Learner.create(product, tls, LearnerConfig(preset="paper", episodes=100)).train()  # warm-up
+    learner = Learner.create(product, tls, cfg)
+    learner.train()
+    kernel = learner.stats[ST_STEPS] / learner.train_seconds
+    kernel_len = learner.stats[ST_STEPS] / learner.stats[ST_EPISODES]
+    t = cell_tables(product, tls)
+    sched = np.array(
+        [
+            cfg.epsilon_start, cfg.epsilon_final, cfg.decay_fraction * episodes, cfg.alpha,
+            cfg.final_alpha, cfg.alpha_decay_start * episodes,
+            (1.0 - cfg.alpha_decay_start) * episodes, cfg.gamma,
+        ]
+    )  # fmt: skip
+    args = (t.up, t.n_parts, tls, t.full, episodes, sched, cfg.max_cycles, cfg.forbidden_reward)
+    plain_q_learning(*args[:4], 10, *args[5:], 1)  # compile outside the timing
+    t0 = time.perf_counter()
+    plain_steps = plain_q_learning(*args, 1)
+    plain = plain_steps / (time.perf_counter() - t0)
+    print(
+        f"kernel_steps_per_s (paper preset, 3 TLs, {episodes:,} episodes): {kernel:,.0f}"
+        f"  ({kernel_len:.1f} steps per episode)"
+    )
+    print(
+        f"plain_q_steps_per_s (same cell and schedule): {plain:,.0f}"
+        f"  ({plain_steps / episodes:.1f} steps per episode)"
+    )
+    print(f"kernel_over_plain: {kernel / plain:.2f}  (issue 26 asks >= 1.2)")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer steps (noisier)")
+    args = ap.parse_args()
+    scale = 1 if args.quick else 4
+    t0 = time.perf_counter()
+    print(f"machine: {os.cpu_count()} CPUs, load average before: {load()}")
+    bench_env(50_000 * scale)
+    bench_vector(150 * scale)
+    bench_solver()
+    bench_kernel(100_000 * scale)
+    print(f"load average after: {load()}")
+    print(f"wall_seconds: {time.perf_counter() - t0:.1f}")
+
+
+if __name__ == "__main__":
+    main()
