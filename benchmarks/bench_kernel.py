@@ -154,7 +154,7 @@ def plain_q_learning(up, n, c, full, episodes, sched, max_cycles, forbidden_rewa
         alpha = alpha0 if ep <= a_start else max(alpha1, alpha0 - (alpha0 - alpha1) * frac)
         mi = 0
         belt = np.random.randint(0, belts)
-        for cycle in range(max_cycles):
+        for _ in range(max_cycles):
             s = mi * belts + belt
             if np.random.random() < eps:
                 a = np.random.randint(0, c + 1)

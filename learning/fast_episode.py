@@ -111,8 +111,8 @@ class FastEpisode:
         if part == 0:
             reason = f"TL {action} is empty (rule 6)"
         else:
-            mask = int(self.tables.masks[self._mi])
-            reason = mount_violation(self.model.product, part, mask) or "forbidden"
+            mounted = int(self.tables.masks[self._mi])
+            reason = mount_violation(self.model.product, part, mounted) or "forbidden"
         self.cycles += 1
         self.over, self.end, self.last = True, "forbidden", (action, forbidden_reward)
         obs, mask = self.cache.get(self._mi, self._belt)

@@ -14,6 +14,11 @@ as the compiled kernel); see ``docs/gymnasium.md``.
 - ``info``: ``action_mask`` (int8 over the c + 1 actions, 1 = permitted), ``cycles``
   (steps so far); after a step also ``forbidden`` (bool), ``new_part`` (the part drawn
   for TL 1) and, for a forbidden action, ``reason`` (which rule it broke).
+- Speed: the episode is stepped on integer codes by :class:`learning.fast_episode.
+  FastEpisode` (the rules of :class:`learning.envs.CellEpisode`, per-mask tables, cached
+  arrays, the new parts drawn from ``np_random`` 256 at a time — the same values as one
+  draw per step). ``gymnasium.make_vec`` gives the compiled vector environment,
+  :class:`learning.vector_env.AssemblyCellVectorEnv`.
 """
 
 from __future__ import annotations
@@ -122,10 +127,10 @@ class AssemblyCellEnv(gym.Env[np.ndarray, np.int64]):
         """The permitted actions of the current state (int8; the ``MaskablePPO`` hook)."""
         return self._episode.action_mask()
 
-    @property  # type: ignore[override]
+    @property
     def np_random(self) -> np.random.Generator:
         """The environment's generator (Gymnasium's; seeded by ``reset(seed=...)``)."""
-        return gym.Env.np_random.fget(self)  # type: ignore[attr-defined,no-any-return]
+        return gym.Env.np_random.fget(self)  # type: ignore[attr-defined]
 
     @np_random.setter
     def np_random(self, value: np.random.Generator) -> None:

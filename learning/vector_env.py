@@ -45,7 +45,7 @@ from sbc.kernel.product import Product
 BUFFER = 2048
 
 
-class AssemblyCellVectorEnv(VectorEnv):  # type: ignore[type-arg]
+class AssemblyCellVectorEnv(VectorEnv):
     """``num_envs`` independent cells stepped together (see the module doc).
 
     Args:

@@ -89,7 +89,9 @@ def test_vectorised_and_compiled_solvers_agree(rules, tls):
         assert ev.always_succeeds and abs(ev.mean_cycles - v1[0].mean()) < 1e-8
 
 
-@pytest.mark.parametrize(("family", "n", "tls"), [("module", 12, 2), ("chain", 9, 3), ("loose", 7, 2)])
+@pytest.mark.parametrize(
+    ("family", "n", "tls"), [("module", 12, 2), ("chain", 9, 3), ("loose", 7, 2)]
+)
 def test_compiled_solver_agrees_on_slowly_converging_masks(family, n, tls):
     """Long chains: within a mask one part in n + 1 is mountable, so the wait values
     converge slowly and the compiled solver's extrapolation steps are taken."""

@@ -44,7 +44,9 @@ def test_same_steps_as_sync_vector_env(product_fn, tls, max_cycles, steps, monke
     kw = {"tls": tls, "product": product_fn() if product_fn else None, "max_cycles": max_cycles}
     num = 7
     fast = AssemblyCellVectorEnv(num_envs=num, forbidden_reward=-3.0, **kw)
-    sync = gym.make_vec(ENV_ID, num_envs=num, vectorization_mode="sync", forbidden_reward=-3.0, **kw)
+    sync = gym.make_vec(
+        ENV_ID, num_envs=num, vectorization_mode="sync", forbidden_reward=-3.0, **kw
+    )
     chooser = np.random.default_rng(5)
     out_f, out_s = fast.reset(seed=123), sync.reset(seed=123)
     ends = {"term": 0, "trunc": 0, "forbidden": 0}
