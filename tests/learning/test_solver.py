@@ -110,3 +110,19 @@ def test_compiled_solver_agrees_on_slowly_converging_masks(family, n, tls):
 
     ev = evaluate_actions(space, p2.ravel())
     assert ev.always_succeeds and ev.mean_cycles == pytest.approx(v1[0].mean(), rel=1e-10)
+
+
+@pytest.mark.slow
+def test_module_16_parts_4_tls_policy_attains_the_value():
+    """The issue's case (2,672,672 states): the solver's strategy, evaluated exactly by
+    the independent policy evaluation, attains the solver's optimum."""
+    from learning.exact import evaluate_actions
+    from learning.families import make_family
+    from sbc.kernel.mdp import state_space
+
+    product = make_family("module", 16)
+    sol = solve(product, 4)
+    assert sol.values.size == 2_672_672
+    ev = evaluate_actions(state_space(product, 4), sol.policy.ravel())
+    assert ev.always_succeeds
+    assert ev.mean_cycles == pytest.approx(sol.optimal_mean_cycles, rel=1e-10)
