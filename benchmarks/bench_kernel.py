@@ -15,9 +15,11 @@ Prints, for the paper's module unless stated otherwise:
   cell (3 TLs, one agent, the paper preset's schedule; dense Q array indexed by state,
   argmax greedy, numba's own generator): the issue asks the kernel for >= 1.2x.
 
-Every rate is given per wall second and per CPU second of this process: on a shared
-machine the wall figure falls with the load, the CPU figure much less (it still counts
-cache and hyper-thread contention). The load average is printed before and after.
+Every measurement is repeated (:data:`ROUNDS`; kernel and plain learner interleaved, one
+seed each) and given as the median and the best per wall second, and the median per CPU
+second of this process: on a shared machine the wall figure falls with the load, the CPU
+figure less (it still counts cache contention and a virtual machine's stolen time). The
+load average is printed before and after.
 
     python benchmarks/bench_kernel.py [--quick]
 """
@@ -25,7 +27,9 @@ cache and hyper-thread contention). The load average is printed before and after
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -43,16 +47,27 @@ def load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def timed(fn: Callable[[], int]) -> tuple[float, float]:
-    """(per wall second, per CPU second) of the count ``fn`` returns."""
-    t, c = time.perf_counter(), time.process_time()
-    count = fn()
-    return count / (time.perf_counter() - t), count / max(time.process_time() - c, 1e-9)
+#: Repetitions of every measurement (the median and the best are printed).
+ROUNDS = 3
 
 
-def show(key: str, rates: tuple[float, float], note: str = "") -> None:
+def timed(fn: Callable[[], int], rounds: int | None = None) -> tuple[list[float], list[float]]:
+    """Rates per wall second and per CPU second of the count ``fn`` returns, one per round."""
+    wall, cpu = [], []
+    for _ in range(rounds or ROUNDS):
+        t, c = time.perf_counter(), time.process_time()
+        count = fn()
+        wall.append(count / (time.perf_counter() - t))
+        cpu.append(count / max(time.process_time() - c, 1e-9))
+    return wall, cpu
+
+
+def show(key: str, rates: tuple[list[float], list[float]]) -> None:
     wall, cpu = rates
-    print(f"{key}: {wall:,.0f} per wall s, {cpu:,.0f} per CPU s{note}")
+    print(
+        f"{key}: median {statistics.median(wall):,.0f} per wall s (best {max(wall):,.0f}), "
+        f"median {statistics.median(cpu):,.0f} per CPU s"
+    )
 
 
 # -- 1. the scalar environment ------------------------------------------------------------------
@@ -139,8 +154,9 @@ def bench_solver() -> None:
 
 # -- 4. the learning kernel against a plain Q-learner -------------------------------------------
 @njit(cache=False)
-def plain_q_learning(up, n, c, full, episodes, sched, max_cycles, forbidden_reward, seed):  # noqa: ANN001, ANN201
-    """Textbook tabular Q-learning on dense state indices ``mask index * (n+1)^c + belt``."""
+def plain_q_learning(up, n, c, full, episodes, sched, max_cycles, forbidden_reward, seed, ties):  # noqa: ANN001, ANN201
+    """Textbook tabular Q-learning on dense state indices ``mask index * (n+1)^c + belt``;
+    greedy ties broken at random when ``ties``, else to the first maximum (``argmax``)."""
     np.random.seed(seed)
     m = n + 1
     belts = m**c
@@ -158,6 +174,8 @@ def plain_q_learning(up, n, c, full, episodes, sched, max_cycles, forbidden_rewa
             s = mi * belts + belt
             if np.random.random() < eps:
                 a = np.random.randint(0, c + 1)
+            elif not ties:
+                a = np.argmax(q[s])
             else:  # greedy, ties broken uniformly (as the kernel's single agent does)
                 a, ties = 0, 1
                 for k in range(1, c + 1):
@@ -197,10 +215,6 @@ def bench_kernel(episodes: int) -> None:
     product, tls = default_product(), 3
     cfg = LearnerConfig(preset="paper", episodes=episodes, curve_points=1, seed=1)
     Learner.create(product, tls, LearnerConfig(preset="paper", episodes=100)).train()  # warm-up
-    learner = Learner.create(product, tls, cfg)
-    learner.train()
-    kernel = learner.stats[ST_STEPS] / learner.train_seconds
-    kernel_len = learner.stats[ST_STEPS] / learner.stats[ST_EPISODES]
     t = cell_tables(product, tls)
     sched = np.array(
         [
@@ -210,19 +224,38 @@ def bench_kernel(episodes: int) -> None:
         ]
     )  # fmt: skip
     args = (t.up, t.n_parts, tls, t.full, episodes, sched, cfg.max_cycles, cfg.forbidden_reward)
-    plain_q_learning(*args[:4], 10, *args[5:], 1)  # compile outside the timing
-    t0 = time.perf_counter()
-    plain_steps = plain_q_learning(*args, 1)
-    plain = plain_steps / (time.perf_counter() - t0)
+    plain_q_learning(*args[:4], 10, *args[5:], 1, True)  # compile outside the timing
+    kernel, plain, argmax, kernel_len, plain_len = [], [], [], 0.0, 0.0
+    for seed in range(1, 2 * ROUNDS):  # interleaved, so that both see the same load
+        learner = Learner.create(product, tls, dataclasses.replace(cfg, seed=seed))
+        learner.train()
+        kernel.append(learner.stats[ST_STEPS] / learner.train_seconds)
+        kernel_len = learner.stats[ST_STEPS] / learner.stats[ST_EPISODES]
+        t0 = time.perf_counter()
+        plain_steps = plain_q_learning(*args, seed, True)
+        plain.append(plain_steps / (time.perf_counter() - t0))
+        plain_len = plain_steps / episodes
+        t0 = time.perf_counter()
+        argmax.append(plain_q_learning(*args, seed, False) / (time.perf_counter() - t0))
+    k, p = statistics.median(kernel), statistics.median(plain)
     print(
-        f"kernel_steps_per_s (paper preset, 3 TLs, {episodes:,} episodes): {kernel:,.0f}"
-        f"  ({kernel_len:.1f} steps per episode)"
+        f"kernel_steps_per_s (paper preset, 3 TLs, {episodes:,} episodes, {len(kernel)} seeds): "
+        f"median {k:,.0f} (best {max(kernel):,.0f}; {kernel_len:.1f} steps per episode)"
     )
     print(
-        f"plain_q_steps_per_s (same cell and schedule): {plain:,.0f}"
-        f"  ({plain_steps / episodes:.1f} steps per episode)"
+        f"plain_q_steps_per_s (same cell, schedule and seeds): median {p:,.0f} "
+        f"(best {max(plain):,.0f}; {plain_len:.1f} steps per episode)"
     )
-    print(f"kernel_over_plain: {kernel / plain:.2f}  (issue 26 asks >= 1.2)")
+    ratios = sorted(a / b for a, b in zip(kernel, plain, strict=True))
+    print(
+        f"kernel_over_plain: {k / p:.2f} (ratio of medians; per seed {ratios[0]:.2f}.."
+        f"{ratios[-1]:.2f}; issue 26 asks >= 1.2)"
+    )
+    g = statistics.median(argmax)
+    print(
+        f"kernel_over_plain_argmax: {k / g:.2f} (the plain learner with np.argmax, ties to "
+        f"the lowest action, median {g:,.0f} steps/s: a different, wait-first exploration)"
+    )
 
 
 def main() -> None:
@@ -235,7 +268,7 @@ def main() -> None:
     bench_env(50_000 * scale)
     bench_vector(150 * scale)
     bench_solver()
-    bench_kernel(100_000 * scale)
+    bench_kernel(50_000 * scale)
     print(f"load average after: {load()}")
     print(f"wall_seconds: {time.perf_counter() - t0:.1f}")
 
