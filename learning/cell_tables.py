@@ -71,13 +71,6 @@ class CellTables:
             out.append(d)
         return out
 
-    def belt_index(self, parts: list[int]) -> int:
-        """The belt index of ``[tl_1 .. tl_c]``."""
-        m, b = self.n_parts + 1, 0
-        for d in reversed(parts):
-            b = b * m + int(d)
-        return b
-
     def state(self, mask_index: int, belt: int) -> tuple[int, ...]:
         """The state vector ``(a_1 .. a_n, tl_1 .. tl_c)``."""
         return tuple(self.heads[mask_index].tolist()) + tuple(self.digits(belt))

@@ -332,3 +332,20 @@ def test_returned_arrays_are_fresh_and_writable():
     again, info2 = env.reset(seed=1)  # the same state: the cached arrays are untouched
     assert again.tolist() == kept.tolist() and info2["action_mask"][0] == 1
     assert env.action_masks() is not info2["action_mask"]
+
+
+def test_forbidden_reasons_are_the_models():
+    env = AssemblyCellEnv(tls=3)
+    chooser = np.random.default_rng(0)
+    obs, _ = env.reset(seed=0)
+    seen = set()
+    for _ in range(400):
+        a = int(chooser.integers(0, 4))
+        before = tuple(obs.tolist())
+        obs, _, term, trunc, info = env.step(a)
+        if info["forbidden"]:
+            assert info["reason"] == env.model.forbidden_reason(before, a)
+            seen.add(info["reason"].split("(")[-1])
+        if term or trunc:
+            obs, _ = env.reset()
+    assert {"rule 6)", "precedence, rules 1-4)"} <= seen, seen
