@@ -206,16 +206,19 @@ def plain_q_learning(up, n, c, full, episodes, sched, max_cycles, forbidden_rewa
 
 
 def bench_kernel(episodes: int) -> None:
-    from learning.cell_tables import cell_tables
     from learning.config import LearnerConfig
     from learning.kernel import ST_EPISODES, ST_STEPS
     from learning.trainer import Learner
+    from sbc.kernel.mdp import state_space
     from sbc.kernel.product import default_product
 
     product, tls = default_product(), 3
     cfg = LearnerConfig(preset="paper", episodes=episodes, curve_points=1, seed=1)
     Learner.create(product, tls, LearnerConfig(preset="paper", episodes=100)).train()  # warm-up
-    t = cell_tables(product, tls)
+    space = state_space(product, tls)
+    # up[i, p]: index of the mask after mounting part p on mask i, -1 where forbidden
+    up = np.concatenate([np.full((len(space.masks), 1), -1), space.up], axis=1)
+    full = len(space.masks) - 1
     sched = np.array(
         [
             cfg.epsilon_start, cfg.epsilon_final, cfg.decay_fraction * episodes, cfg.alpha,
@@ -223,7 +226,7 @@ def bench_kernel(episodes: int) -> None:
             (1.0 - cfg.alpha_decay_start) * episodes, cfg.gamma,
         ]
     )  # fmt: skip
-    args = (t.up, t.n_parts, tls, t.full, episodes, sched, cfg.max_cycles, cfg.forbidden_reward)
+    args = (up, product.n_parts, tls, full, episodes, sched, cfg.max_cycles, cfg.forbidden_reward)
     plain_q_learning(*args[:4], 10, *args[5:], 1, True)  # compile outside the timing
     kernel, plain, argmax, kernel_len, plain_len = [], [], [], 0.0, 0.0
     for seed in range(1, 2 * ROUNDS):  # interleaved, so that both see the same load

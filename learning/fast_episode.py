@@ -2,8 +2,8 @@
 
 :class:`FastEpisode` has the rules and random draws of :class:`learning.envs.CellEpisode`
 (the readable reference, which the PettingZoo view uses) but keeps the state as
-``(mask index, belt index)`` and steps it with a few integer operations on
-:class:`learning.cell_tables.CellTables`, returning cached read-only arrays. The adapter's
+``(assembly bit mask, belt index)`` and steps it with a few integer operations on
+:class:`learning.cell_tables.CellCode`, returning copies of cached arrays. The adapter's
 tests drive it against the compiled kernel step by step.
 """
 
@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from learning.cell_tables import DrawBuffer, cell_tables, state_cache
+from learning.cell_tables import DrawBuffer, state_cache
 from learning.model import CellModel
 from sbc.kernel.errors import InputError
 from sbc.kernel.mdp import mount_violation
@@ -30,8 +30,8 @@ class FastEpisode:
 
     def __init__(self, model: CellModel) -> None:
         self.model = model
-        self.tables = cell_tables(model.product, model.tls)
         self.cache = state_cache(model.product, model.tls)  # shared by the product's envs
+        self.code = code = self.cache.code
         self.draws = DrawBuffer(model.n_parts + 1)
         self.cycles = 0
         self.over = True
@@ -40,20 +40,21 @@ class FastEpisode:
         #: (environment action, reward) of the last step, for rendering.
         self.last: tuple[int, float] | None = None
         self._started = False
-        self._mi = 0
+        self._mask = 0  # bit mask of the mounted parts
         self._belt = 0
         m = model.n_parts + 1
         self._m = m
-        self._shift = self.tables.belts // m  # belt index of tl_1 .. tl_{c-1}
+        self._shift = code.belts // m  # belt index of tl_1 .. tl_{c-1}
         self._weight = [m**k for k in range(model.tls)]
-        self._belts = self.tables.belts
-        self._full = self.tables.full
+        self._belts = code.belts
+        self._full = code.full
+        self._rows = code.rows
         self._entries = self.cache.entries  # the hot path looks states up itself
 
     @property
     def state(self) -> tuple[int, ...] | None:
         """The current state vector (None before the first reset)."""
-        return self.tables.state(self._mi, self._belt) if self._started else None
+        return self.code.state(self._mask, self._belt) if self._started else None
 
     def reset(self, rng: np.random.Generator) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode: empty assembly, every TL uniform in 0..n (``tl_1`` first)."""
@@ -61,14 +62,14 @@ class FastEpisode:
         for weight in self._weight:  # tl_1 first
             belt += draws.next(rng) * weight
         self._belt = belt
-        self._mi = 0
+        self._mask = 0
         self._started = True
         self.cycles = 0
         self.over = False
         self.end = None
         self.last = None
-        obs, mask = self.cache.get(0, self._belt)
-        return obs.copy(), {"action_mask": mask.copy(), "cycles": 0}
+        obs, amask = self.cache.get(0, self._belt)
+        return obs.copy(), {"action_mask": amask.copy(), "cycles": 0}
 
     def step(
         self, action: int, rng: np.random.Generator, max_cycles: int, forbidden_reward: float
@@ -83,22 +84,23 @@ class FastEpisode:
             raise InputError("step(): the episode is over (or never started); call reset() first")
         values = self.draws.values
         new = values.pop() if values else self.draws.next(rng)
-        mi, belt = self._mi, self._belt
+        mask, belt = self._mask, self._belt
         if action:
             weight = self._weight[action - 1]
             part = belt // weight % self._m
-            nxt = self.tables.up_rows[mi][part]
+            row = self._rows.get(mask)
+            nxt = (self.code.row(mask) if row is None else row)[part]
             if nxt < 0:
                 return self._forbidden(action, part, new, forbidden_reward)
             belt -= part * weight
-            mi = nxt
+            mask = nxt
         belt = new + self._m * (belt % self._shift)
-        self._mi, self._belt = mi, belt
+        self._mask, self._belt = mask, belt
         self.cycles = cycles = self.cycles + 1
-        entry = self._entries.get(mi * self._belts + belt)
-        obs, mask = self.cache.get(mi, belt) if entry is None else entry
-        info = {"action_mask": mask.copy(), "cycles": cycles, "forbidden": False, "new_part": new}
-        if mi == self._full:
+        entry = self._entries.get(mask * self._belts + belt)
+        obs, amask = self.cache.get(mask, belt) if entry is None else entry
+        info = {"action_mask": amask.copy(), "cycles": cycles, "forbidden": False, "new_part": new}
+        if mask == self._full:
             self.over, self.end, self.last = True, "complete", (action, 1.0)
             return obs.copy(), 1.0, True, False, info
         truncated = cycles >= max_cycles
@@ -111,13 +113,12 @@ class FastEpisode:
         if part == 0:
             reason = f"TL {action} is empty (rule 6)"
         else:
-            mounted = int(self.tables.masks[self._mi])
-            reason = mount_violation(self.model.product, part, mounted) or "forbidden"
+            reason = mount_violation(self.model.product, part, self._mask) or "forbidden"
         self.cycles += 1
         self.over, self.end, self.last = True, "forbidden", (action, forbidden_reward)
-        obs, mask = self.cache.get(self._mi, self._belt)
+        obs, amask = self.cache.get(self._mask, self._belt)
         info = {
-            "action_mask": mask.copy(),
+            "action_mask": amask.copy(),
             "cycles": self.cycles,
             "forbidden": True,
             "new_part": new,
@@ -129,4 +130,4 @@ class FastEpisode:
         """int8 mask over the ``c + 1`` environment actions (1 = permitted), a fresh copy."""
         if not self._started:
             raise InputError("action_mask(): call reset() first")
-        return self.cache.get(self._mi, self._belt)[1].copy()
+        return self.cache.get(self._mask, self._belt)[1].copy()

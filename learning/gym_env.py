@@ -15,7 +15,7 @@ as the compiled kernel); see ``docs/gymnasium.md``.
   (steps so far); after a step also ``forbidden`` (bool), ``new_part`` (the part drawn
   for TL 1) and, for a forbidden action, ``reason`` (which rule it broke).
 - Speed: the episode is stepped on integer codes by :class:`learning.fast_episode.
-  FastEpisode` (the rules of :class:`learning.envs.CellEpisode`, per-mask tables, cached
+  FastEpisode` (the rules of :class:`learning.envs.CellEpisode`, per-mask rows, cached
   arrays, the new parts drawn from ``np_random`` 256 at a time — the same values as one
   draw per step). ``gymnasium.make_vec`` gives the compiled vector environment,
   :class:`learning.vector_env.AssemblyCellVectorEnv`.

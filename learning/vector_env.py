@@ -33,7 +33,6 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from learning.cell_tables import cell_tables
 from learning.envs import cell_settings
 from learning.model import DEFAULT_MAX_CYCLES, FORBIDDEN_REWARD, CellModel
 from learning.vector_kernel import reset_all, step_all, write_views
@@ -83,7 +82,8 @@ class AssemblyCellVectorEnv(VectorEnv):
         self.render_mode = None
         self.num_envs = num_envs
         n, c = self.model.n_parts, self.model.tls
-        self.tables = cell_tables(self.model.product, c)
+        self._prereq = np.array(self.model.product.prerequisite_masks, dtype=np.int64)
+        self._full = (1 << n) - 1
         self.single_observation_space = spaces.MultiDiscrete([n + 1] * (n + c), dtype=np.int64)
         self.single_action_space = spaces.Discrete(c + 1)
         self.observation_space = spaces.MultiDiscrete(
@@ -91,7 +91,7 @@ class AssemblyCellVectorEnv(VectorEnv):
         )
         self.action_space = spaces.MultiDiscrete(np.full(num_envs, c + 1), dtype=np.int64)
         e = num_envs
-        self._mi = np.zeros(e, dtype=np.int64)
+        self._mi = np.zeros(e, dtype=np.int64)  # bit masks of the mounted parts
         self._sv = np.zeros((e, n + c), dtype=np.int64)  # the state vectors
         self._cycles = np.zeros(e, dtype=np.int64)
         self._pending = np.zeros(e, dtype=np.bool_)
@@ -182,10 +182,9 @@ class AssemblyCellVectorEnv(VectorEnv):
         new_part = np.empty(e, dtype=np.int64)
         forbidden = np.empty(e, dtype=np.bool_)
         stepped = np.empty(e, dtype=np.bool_)
-        t = self.tables
         code = step_all(
             acts, self._mi, self._sv, self._cycles, self._pending, self._draws, self._pos,
-            t.up, n, c, t.full, self.max_cycles, self.forbidden_reward,
+            self._prereq, n, c, self._full, self.max_cycles, self.forbidden_reward,
             obs, rew, term, trunc, amask, new_part, forbidden, stepped,
         )  # fmt: skip
         if code >= 0:
@@ -201,8 +200,7 @@ class AssemblyCellVectorEnv(VectorEnv):
         e, n, c = self.num_envs, self.model.n_parts, self.model.tls
         obs = np.empty((e, n + c), dtype=np.int64)
         amask = np.empty((e, c + 1), dtype=np.int8)
-        t = self.tables
-        write_views(self._mi, self._sv, t.up, n, c, obs, amask)
+        write_views(self._mi, self._sv, self._prereq, n, c, obs, amask)
         return obs, amask
 
     def _info(self, amask: np.ndarray) -> dict[str, Any]:

@@ -1,8 +1,9 @@
 """The compiled step of :class:`learning.vector_env.AssemblyCellVectorEnv`: every
 sub-environment in one numba loop.
 
-A sub-environment's state is its state vector and the index of its assembly mask in
-:attr:`learning.cell_tables.CellTables.up`; its random values come from its own row of a buffer that
+A sub-environment's state is its state vector and the bit mask of its mounted parts
+(a part p may be mounted when its bit is clear and its precedence mask ``prereq[p-1]`` is
+mounted, as :meth:`sbc.kernel.product.Product.can_mount` decides); its random values come from its own row of a buffer that
 the Python side fills from the sub-environment's generator (so the kernel itself draws
 nothing and is deterministic). One call applies one action per sub-environment with
 Gymnasium's next-step autoreset: a sub-environment whose episode ended in the previous
@@ -12,6 +13,18 @@ call is reset instead (its action ignored, reward 0, neither terminated nor trun
 from __future__ import annotations
 
 from numba import njit
+
+
+@njit(cache=True, inline="always")
+def _after(mask, part, prereq):  # noqa: ANN001, ANN202
+    """The mask after mounting ``part`` (0 = an empty TL), or -1 where it is forbidden."""
+    if part == 0:
+        return -1
+    bit = 1 << (part - 1)
+    need = prereq[part - 1]
+    if mask & bit or (mask & need) != need:
+        return -1
+    return mask | bit
 
 
 @njit(cache=True)
@@ -29,15 +42,15 @@ def reset_all(mi, sv, cycles, pending, draws, pos, n, c):  # noqa: ANN001
 
 
 @njit(cache=True)
-def write_views(mi, sv, up, n, c, obs, amask):  # noqa: ANN001
+def write_views(mi, sv, prereq, n, c, obs, amask):  # noqa: ANN001
     """Copy the state vectors to ``obs`` and write every action mask."""
     for e in range(mi.shape[0]):
-        i = mi[e]
+        mask = mi[e]
         for p in range(n + c):
             obs[e, p] = sv[e, p]
         amask[e, 0] = 1
         for k in range(c):
-            amask[e, k + 1] = 1 if up[i, sv[e, n + k]] >= 0 else 0
+            amask[e, k + 1] = 1 if _after(mask, sv[e, n + k], prereq) >= 0 else 0
 
 
 @njit(cache=True)
@@ -49,7 +62,7 @@ def step_all(  # noqa: PLR0913
     pending,  # noqa: ANN001
     draws,  # noqa: ANN001
     pos,  # noqa: ANN001
-    up,  # noqa: ANN001
+    prereq,  # noqa: ANN001
     n,  # noqa: ANN001
     c,  # noqa: ANN001
     full,  # noqa: ANN001
@@ -67,7 +80,7 @@ def step_all(  # noqa: PLR0913
     """One step of every sub-environment (see the module doc); fills the output arrays.
 
     ``sv[e]`` is sub-environment e's state vector ``[a_1..a_n, tl_1..tl_c]``, ``mi[e]``
-    the index of its assembly mask in ``up``'s rows.
+    the bit mask of its mounted parts (``full`` when complete).
 
     Returns:
         The index of the first action outside 0..c (then nothing was stepped), else -1,
@@ -106,7 +119,7 @@ def step_all(  # noqa: PLR0913
         i = mi[e]
         if a > 0:
             part = sv[e, n + a - 1]
-            j = up[i, part]
+            j = _after(i, part, prereq)
             if j < 0:
                 rew[e] = forbidden_reward
                 term[e] = True
@@ -127,5 +140,5 @@ def step_all(  # noqa: PLR0913
         elif cycles[e] >= max_cycles:
             trunc[e] = True
             pending[e] = True
-    write_views(mi, sv, up, n, c, obs, amask)
+    write_views(mi, sv, prereq, n, c, obs, amask)
     return -2 if low else -1

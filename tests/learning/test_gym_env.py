@@ -349,3 +349,32 @@ def test_forbidden_reasons_are_the_models():
         if term or trunc:
             obs, _ = env.reset()
     assert {"rule 6)", "precedence, rules 1-4)"} <= seen, seen
+
+
+def test_products_too_large_to_enumerate_step_like_the_model():
+    """24 loosely ruled parts: more feasible assemblies than can be enumerated; the
+    environment builds nothing per assembly up front and steps as CellModel does."""
+    from learning.families import make_family
+    from learning.vector_env import AssemblyCellVectorEnv
+
+    product = make_family("loose", 24)
+    env = AssemblyCellEnv(tls=4, product=product)
+    model, mirror, chooser = env.model, np.random.default_rng(8), np.random.default_rng(1)
+    obs, info = env.reset(seed=8)
+    state = model.make_state(0, mirror.integers(0, 25, size=4))
+    for _ in range(300):
+        assert tuple(obs.tolist()) == state
+        assert info["action_mask"].tolist() == model.permitted_actions(state).tolist()
+        a = int(chooser.choice(np.flatnonzero(info["action_mask"])))
+        obs, reward, term, trunc, info = env.step(a)
+        result = model.step(state, a, int(mirror.integers(0, 25)))
+        state = result.state
+        assert (reward, term) == (1.0 if result.completed else 0.0, result.terminated)
+        if term or trunc:
+            obs, info = env.reset()
+            state = model.make_state(0, mirror.integers(0, 25, size=4))
+    vec = AssemblyCellVectorEnv(num_envs=2, tls=4, product=product)
+    first, vinfo = vec.reset(seed=[8, 8])
+    env.reset(seed=8)
+    assert first[1].tolist() == env.reset(seed=8)[0].tolist()
+    assert vinfo["action_mask"][0].tolist() == env.action_masks().tolist()
