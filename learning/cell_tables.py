@@ -22,6 +22,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from sbc.kernel.mdp import mount_violation
 from sbc.kernel.product import Product, validate_tls
 
 #: Values drawn from the generator at a time (the generator runs ahead by at most this).
@@ -48,6 +49,8 @@ class CellCode:
         self.full = (1 << n) - 1
         self.belts = (n + 1) ** self.tls
         self.rows: dict[int, list[int]] = {}
+        self.product = product
+        self._reasons: dict[int, str] = {}
 
     def row(self, mask: int) -> list[int]:
         """``row[p]``: the mask after mounting part p on ``mask``; -1 where p may not be
@@ -61,6 +64,15 @@ class CellCode:
                     row[p] = mask | bit
             self.rows[mask] = row
         return row
+
+    def reason(self, mask: int, part: int) -> str:
+        """Why ``part`` (1..n) may not be mounted on ``mask`` (the model's words, cached)."""
+        key = mask * (self.n_parts + 1) + part
+        text = self._reasons.get(key)
+        if text is None:
+            text = mount_violation(self.product, part, mask) or "forbidden"
+            self._reasons[key] = text
+        return text
 
     def digits(self, belt: int) -> list[int]:
         """``[tl_1 .. tl_c]`` of a belt index."""

@@ -16,7 +16,6 @@ import numpy as np
 from learning.cell_tables import DrawBuffer, state_cache
 from learning.model import CellModel
 from sbc.kernel.errors import InputError
-from sbc.kernel.mdp import mount_violation
 
 StepTuple = tuple[np.ndarray, float, bool, bool, dict[str, Any]]
 
@@ -59,8 +58,9 @@ class FastEpisode:
     def reset(self, rng: np.random.Generator) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode: empty assembly, every TL uniform in 0..n (``tl_1`` first)."""
         draws, belt = self.draws, 0
+        values = draws.values
         for weight in self._weight:  # tl_1 first
-            belt += draws.next(rng) * weight
+            belt += (values.pop() if values else draws.next(rng)) * weight
         self._belt = belt
         self._mask = 0
         self._started = True
@@ -68,7 +68,8 @@ class FastEpisode:
         self.over = False
         self.end = None
         self.last = None
-        obs, amask = self.cache.get(0, self._belt)
+        entry = self._entries.get(belt)  # the empty assembly: key = belt
+        obs, amask = self.cache.get(0, belt) if entry is None else entry
         return obs.copy(), {"action_mask": amask.copy(), "cycles": 0}
 
     def step(
@@ -113,7 +114,7 @@ class FastEpisode:
         if part == 0:
             reason = f"TL {action} is empty (rule 6)"
         else:
-            reason = mount_violation(self.model.product, part, self._mask) or "forbidden"
+            reason = self.code.reason(self._mask, part)
         self.cycles += 1
         self.over, self.end, self.last = True, "forbidden", (action, forbidden_reward)
         obs, amask = self.cache.get(self._mask, self._belt)
