@@ -92,6 +92,7 @@ class AssemblyCellVectorEnv(VectorEnv):
         self.action_space = spaces.MultiDiscrete(np.full(num_envs, c + 1), dtype=np.int64)
         e = num_envs
         self._mi = np.zeros(e, dtype=np.int64)  # bit masks of the mounted parts
+        self._ok = np.zeros(e, dtype=np.int64)  # bit p: part p may be mounted
         self._sv = np.zeros((e, n + c), dtype=np.int64)  # the state vectors
         self._cycles = np.zeros(e, dtype=np.int64)
         self._pending = np.zeros(e, dtype=np.bool_)
@@ -149,7 +150,10 @@ class AssemblyCellVectorEnv(VectorEnv):
             )
         n, c = self.model.n_parts, self.model.tls
         self._refill(c)
-        reset_all(self._mi, self._sv, self._cycles, self._pending, self._draws, self._pos, n, c)
+        reset_all(
+            self._mi, self._ok, self._sv, self._cycles, self._pending, self._draws, self._pos,
+            self._prereq, n, c,
+        )  # fmt: skip
         self._started = True
         self._low = True  # the start belts took c values: check before the next step
         obs, amask = self._views()
@@ -183,7 +187,7 @@ class AssemblyCellVectorEnv(VectorEnv):
         forbidden = np.empty(e, dtype=np.bool_)
         stepped = np.empty(e, dtype=np.bool_)
         code = step_all(
-            acts, self._mi, self._sv, self._cycles, self._pending, self._draws, self._pos,
+            acts, self._mi, self._ok, self._sv, self._cycles, self._pending, self._draws, self._pos,
             self._prereq, n, c, self._full, self.max_cycles, self.forbidden_reward,
             obs, rew, term, trunc, amask, new_part, forbidden, stepped,
         )  # fmt: skip
@@ -200,7 +204,7 @@ class AssemblyCellVectorEnv(VectorEnv):
         e, n, c = self.num_envs, self.model.n_parts, self.model.tls
         obs = np.empty((e, n + c), dtype=np.int64)
         amask = np.empty((e, c + 1), dtype=np.int8)
-        write_views(self._mi, self._sv, self._prereq, n, c, obs, amask)
+        write_views(self._ok, self._sv, n, c, obs, amask)
         return obs, amask
 
     def _info(self, amask: np.ndarray) -> dict[str, Any]:

@@ -16,20 +16,22 @@ from numba import njit
 
 
 @njit(cache=True, inline="always")
-def _after(mask, part, prereq):  # noqa: ANN001, ANN202
-    """The mask after mounting ``part`` (0 = an empty TL), or -1 where it is forbidden."""
-    if part == 0:
-        return -1
-    bit = 1 << (part - 1)
-    need = prereq[part - 1]
-    if mask & bit or (mask & need) != need:
-        return -1
-    return mask | bit
+def _mountable(mask, prereq, n):  # noqa: ANN001, ANN202
+    """Bit p (1..n) set for every part p that may be mounted on ``mask``; bit 0 (an empty
+    TL) never."""
+    ok = 0
+    for p in range(1, n + 1):
+        bit = 1 << (p - 1)
+        need = prereq[p - 1]
+        if not mask & bit and (mask & need) == need:
+            ok |= 1 << p
+    return ok
 
 
 @njit(cache=True)
-def reset_all(mi, sv, cycles, pending, draws, pos, n, c):  # noqa: ANN001
+def reset_all(mi, ok, sv, cycles, pending, draws, pos, prereq, n, c):  # noqa: ANN001
     """Start an episode in every sub-environment: empty assembly, TLs from the draws."""
+    start = _mountable(0, prereq, n)
     for e in range(mi.shape[0]):
         for p in range(n):
             sv[e, p] = 0
@@ -37,26 +39,27 @@ def reset_all(mi, sv, cycles, pending, draws, pos, n, c):  # noqa: ANN001
             sv[e, n + k] = draws[e, pos[e]]
             pos[e] += 1
         mi[e] = 0
+        ok[e] = start
         cycles[e] = 0
         pending[e] = False
 
 
 @njit(cache=True)
-def write_views(mi, sv, prereq, n, c, obs, amask):  # noqa: ANN001
+def write_views(ok, sv, n, c, obs, amask):  # noqa: ANN001
     """Copy the state vectors to ``obs`` and write every action mask."""
-    for e in range(mi.shape[0]):
-        mask = mi[e]
+    for e in range(ok.shape[0]):
         for p in range(n + c):
             obs[e, p] = sv[e, p]
         amask[e, 0] = 1
         for k in range(c):
-            amask[e, k + 1] = 1 if _after(mask, sv[e, n + k], prereq) >= 0 else 0
+            amask[e, k + 1] = (ok[e] >> sv[e, n + k]) & 1
 
 
 @njit(cache=True)
 def step_all(  # noqa: PLR0913
     actions,  # noqa: ANN001
     mi,  # noqa: ANN001
+    ok,  # noqa: ANN001
     sv,  # noqa: ANN001
     cycles,  # noqa: ANN001
     pending,  # noqa: ANN001
@@ -80,7 +83,8 @@ def step_all(  # noqa: PLR0913
     """One step of every sub-environment (see the module doc); fills the output arrays.
 
     ``sv[e]`` is sub-environment e's state vector ``[a_1..a_n, tl_1..tl_c]``, ``mi[e]``
-    the bit mask of its mounted parts (``full`` when complete).
+    the bit mask of its mounted parts (``full`` when complete), ``ok[e]`` the parts that
+    may be mounted on it (:func:`_mountable`, updated when a part is mounted).
 
     Returns:
         The index of the first action outside 0..c (then nothing was stepped), else -1,
@@ -91,6 +95,7 @@ def step_all(  # noqa: PLR0913
             return e
     room = draws.shape[1] - c
     low = False
+    start = _mountable(0, prereq, n)
     for e in range(actions.shape[0]):
         rew[e] = 0.0
         term[e] = False
@@ -103,6 +108,7 @@ def step_all(  # noqa: PLR0913
                 sv[e, n + k] = draws[e, pos[e]]
                 pos[e] += 1
             mi[e] = 0
+            ok[e] = start
             cycles[e] = 0
             pending[e] = False
             stepped[e] = False
@@ -119,8 +125,7 @@ def step_all(  # noqa: PLR0913
         i = mi[e]
         if a > 0:
             part = sv[e, n + a - 1]
-            j = _after(i, part, prereq)
-            if j < 0:
+            if not (ok[e] >> part) & 1:  # an empty TL (bit 0) or a part it may not take
                 rew[e] = forbidden_reward
                 term[e] = True
                 forbidden[e] = True
@@ -128,8 +133,9 @@ def step_all(  # noqa: PLR0913
                 continue
             sv[e, part - 1] = part
             sv[e, n + a - 1] = 0
-            i = j
+            i |= 1 << (part - 1)
             mi[e] = i
+            ok[e] = _mountable(i, prereq, n)
         for k in range(c - 1, 0, -1):  # the belt shifts; tl_c leaves the cell
             sv[e, n + k] = sv[e, n + k - 1]
         sv[e, n] = new
@@ -140,5 +146,5 @@ def step_all(  # noqa: PLR0913
         elif cycles[e] >= max_cycles:
             trunc[e] = True
             pending[e] = True
-    write_views(mi, sv, prereq, n, c, obs, amask)
+    write_views(ok, sv, n, c, obs, amask)
     return -2 if low else -1
