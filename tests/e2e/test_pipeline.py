@@ -58,7 +58,7 @@ def _log(path: Path) -> list[tuple]:
     return [(r["cycle"], tuple(r["state"]), r["action"], json.dumps(r["task"])) for r in rows]
 
 
-@pytest.mark.parametrize("seed", [0, 7])
+@pytest.mark.parametrize("seed", [0, pytest.param(7, marks=pytest.mark.slow)])
 def test_same_task_log_on_kinematic_and_pybullet(capsys, learned, tmp_path, seed):
     logs = {}
     for backend in ("kinematic", "pybullet"):

@@ -67,9 +67,8 @@ def kinematic_runs(pm):
     return _KinematicRuns(pm)
 
 
-@pytest.mark.parametrize(
-    "seed", [s if s < 2 else pytest.param(s, marks=pytest.mark.slow) for s in SEEDS]
-)
+@pytest.mark.slow  # full PyBullet assemblies (6 s each); the quick run compares task logs
+@pytest.mark.parametrize("seed", SEEDS)
 def test_pybullet_assembles_like_kinematic(seed, pm, kinematic_runs):
     result, poses, obs, loose, home_err = _run("pybullet", pm, seed)
     n = pm.product.n_parts

@@ -178,6 +178,7 @@ def test_errors_inside_a_task_are_recorded_not_raised():
 
 
 # -- runner and report --------------------------------------------------------------------
+@pytest.mark.slow  # a long run (> 2.5 s): CI runs it, the quick run skips it
 def test_serial_study_runs_every_task(serial_results):
     r = serial_results
     assert r["format"] == FORMAT
@@ -216,6 +217,7 @@ def test_local_backend_stops_running_tasks_on_an_error():
     assert procs and not any(p.is_alive() for p in procs)
 
 
+@pytest.mark.slow  # a long run (> 2.5 s): CI runs it, the quick run skips it
 def test_aggregate_fits_and_markdown(serial_results):
     rows = aggregate(serial_results)
     assert len(rows) == 6 * len(G.LEARNERS)
@@ -242,6 +244,7 @@ def _only(results: dict, family: str) -> dict:
     }
 
 
+@pytest.mark.slow  # a long run (> 2.5 s): CI runs it, the quick run skips it
 def test_write_report_writes_table_plots_and_json(serial_results, tmp_path):
     files = write_report(_only(serial_results, "module"), tmp_path)
     assert set(files) == {

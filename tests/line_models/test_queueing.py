@@ -37,7 +37,12 @@ def test_a_blocked_upstream_is_one_more_place():
 
 @pytest.mark.parametrize(
     "case",
-    [c for c in CASES if c.name in ("M/M/1, B = 0, block", "M/D/1, B = 2, lose")],
+    [
+        # the long one (6 s) in CI only; the quick run keeps the other
+        pytest.param(c, marks=pytest.mark.slow) if c.name.startswith("M/M/1") else c
+        for c in CASES
+        if c.name in ("M/M/1, B = 0, block", "M/D/1, B = 2, lose")
+    ],
     ids=lambda c: c.name,
 )
 def test_the_line_is_the_queue_theory_says(case: QueueCase):

@@ -98,6 +98,7 @@ def test_bad_calls_raise_our_errors():
         sbc.learn(tls=2, agents="many", steps=1000)
 
 
+@pytest.mark.slow  # a long run (> 2.5 s): CI runs it, the quick run skips it
 def test_run_from_python_logs_what_sbc_run_logs(tmp_path, capsys):
     cm = sbc.learn(tls=2, agents="multi", steps=200_000, seed=1)
     cm.save(tmp_path / "cm.json")
@@ -111,6 +112,7 @@ def test_run_from_python_logs_what_sbc_run_logs(tmp_path, capsys):
     assert str(ran.figures["cycles"]) == printed["cycles"]
 
 
+@pytest.mark.slow  # a long run (> 2.5 s): CI runs it, the quick run skips it
 def test_simulate_from_python_prints_what_sbc_simulate_prints(tmp_path, capsys):
     argv = ["--json", "simulate", "--strategy", "greedy", "--strategy", "cycle-optimal"]
     argv += ["--tls", "2", "--hours", "0.5", "--seed", "7", "--plot", str(tmp_path / "l.png")]

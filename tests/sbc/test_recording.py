@@ -42,6 +42,7 @@ def _band_has_text(frame: np.ndarray) -> bool:
     return bool(dark > 0.6 and white > 50)
 
 
+@pytest.mark.slow  # a long run (> 2.5 s): CI runs it, the quick run skips it
 def test_mp4_at_960x720_from_the_station_camera_shows_the_overlay(capsys, cm_file, tmp_path):
     imageio = pytest.importorskip("imageio.v2")
     pytest.importorskip("imageio_ffmpeg")
@@ -68,6 +69,7 @@ def test_mp4_at_960x720_from_the_station_camera_shows_the_overlay(capsys, cm_fil
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp files
 
 
+@pytest.mark.slow  # a long run (> 1.5 s): CI runs it, the quick run skips it
 def test_webp_with_an_explicit_camera_and_no_overlay(capsys, cm_file, tmp_path):
     film = tmp_path / "run.webp"
     out = _run(

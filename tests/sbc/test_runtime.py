@@ -238,6 +238,7 @@ def test_failed_grasp_is_seen_as_a_deviation_and_recovered(pm, product, caplog):
     assert any("expected" in m for m in caplog.messages)
 
 
+@pytest.mark.slow  # a long run (> 2.5 s): CI runs it, the quick run skips it
 def test_same_seed_same_log(pm, product):
     logs = []
     for _ in range(2):
@@ -260,6 +261,7 @@ def cm_file(tmp_path_factory, product):
     return path
 
 
+@pytest.mark.slow  # a long run (> 2.5 s): CI runs it, the quick run skips it
 def test_cli_run_kinematic(cm_file, capsys, tmp_path):
     log = tmp_path / "tasks.jsonl"
     assert (
@@ -336,6 +338,7 @@ def test_cli_record_writes_small_gif_and_png(cm_file, capsys, tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp files left
 
 
+@pytest.mark.slow  # a long run (> 2.5 s): CI runs it, the quick run skips it
 def test_observers_see_every_cycle_in_order(pm, product):
     from sbc.kernel.contracts import RunObserver
 

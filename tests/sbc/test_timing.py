@@ -94,7 +94,9 @@ def test_a_timing_for_another_cell_is_refused(chain3):
 
 
 @pytest.mark.parametrize(("mode", "cycle"), [("indexed", 1.0), ("continuous", 1.0),
-                                             ("continuous", 0.6), ("continuous", 3.0)])  # fmt: skip
+                                             pytest.param("continuous", 0.6,
+                                                          marks=pytest.mark.slow),
+                                             ("continuous", 3.0)])  # fmt: skip
 def test_dense_successor_blocks_match_the_one_state_model(mode, cycle):
     """Every state, a random permitted action: the dense block is exactly the multiset
     of successors over every tuple of new parts (a block of (n+1)^min(s, c) states)."""
