@@ -245,3 +245,28 @@ def test_every_place_in_its_most_crowded_cell(robot, example, product):
         scene = Scene((p,) + (n,) * (pm.tls - 1), mounted, 0)
         plan = pm.plan_tasks([Pick(1, p), Place(p)], pm.home_configuration_rad, scene)
         assert plan.tasks == (Pick(1, p), Place(p))
+
+
+@pytest.mark.slow  # plans the run's 83 moves, the failing ones to their budget: minutes
+def test_layout_check_fails_naming_the_move_that_cannot_be_planned(tmp_path: Path, capsys):
+    """Every taught point of the fortress is reachable and clear, but the wall cuts off
+    TL 1 from home: the check plans the run's moves, so it fails (exit 3) naming one."""
+    from sbc.cli import main
+
+    text = (EXAMPLES / "wall.toml").read_text()
+    text = text.replace("size_m = [0.40, 0.02, 0.25]", "size_m = [0.40, 0.02, 2.5]")
+    text = text.replace("center_xyz_m = [0.55, 0.10, 0.125]", "center_xyz_m = [0.55, 0.10, 1.25]")
+    text = text.replace("clearance_m = 0.005", "clearance_m = 0.005\nplanning_iterations = 50")
+    path = tmp_path / "fortress.toml"
+    path.write_text(text)
+    assert main(["--json", "layout", "check", str(path), "--tls", "3"]) == 3
+    import json
+
+    printed = capsys.readouterr().out
+    out = json.loads(
+        printed[printed.index("\n{") + 1 :] if not printed.startswith("{") else printed
+    )
+    assert out["unreachable"] == 0 and out["colliding"] == 0  # the points are fine
+    assert out["moves_failing"] >= 1 and out["ok"] is False
+    problem = out["first_problem"]
+    assert "move" in problem and "obstacle 'wall'" in problem and "50 RRT-Connect" in problem
