@@ -24,16 +24,14 @@ import time
 from pathlib import Path
 
 import numpy as np
-from ompl import base as ob
 from ompl import geometric as og
-from ompl import util as ou
 
 from control_models.baseline import GreedyStrategy
 from interfaces import create_interface
 from process_models import ProcessModel
 from process_models.collision import Scene, check_configuration, check_line, query
 from process_models.move_check import transit_moves
-from process_models.ompl_planner import BOX_RAD, RANGE_RAD, query_seed
+from process_models.ompl_planner import query_seed, rrt_connect_problem
 from sbc.kernel.product import default_product
 from sbc.kernel.runtime import run
 
@@ -59,51 +57,23 @@ def plain_ompl(pm: ProcessModel, start, goal, scene) -> list[np.ndarray] | None:
     ctx = pm.context
     world, data = ctx.world, ctx.detours.data
     q = query(world, scene)
-    dof = len(start)
-    ou.RNG.setSeed(query_seed(start, goal, scene.held))
-    space = ob.RealVectorStateSpace(dof)
-    bounds = ob.RealVectorBounds(dof)
-    lo = np.maximum(ctx.detours.lower, np.minimum(start, goal) - BOX_RAD)
-    hi = np.minimum(ctx.detours.upper, np.maximum(start, goal) + BOX_RAD)
-    for j in range(dof):
-        bounds.setLow(j, float(lo[j]))
-        bounds.setHigh(j, float(hi[j]))
-    space.setBounds(bounds)
-    si = ob.SpaceInformation(space)
-
-    def arr(s):
-        return np.array([s[i] for i in range(dof)])
-
-    si.setStateValidityChecker(lambda s: check_configuration(world, data, arr(s), q) is None)
-
-    class Motion(ob.MotionValidator):
-        def checkMotion(self, s1, s2, *rest):  # noqa: N802
-            return check_line(world, data, arr(s1), arr(s2), q) is None
-
-    mv = Motion(si)
-    si.setMotionValidator(mv)
-    si.setup()
-    a, b = space.allocState(), space.allocState()
-    for j in range(dof):
-        a[j], b[j] = float(start[j]), float(goal[j])
-    pdef = ob.ProblemDefinition(si)
-    pdef.setStartAndGoalStates(a, b)
-    planner = og.RRTConnect(si)
-    planner.setRange(RANGE_RAD)
-    planner.setProblemDefinition(pdef)
-    planner.setup()
-    n = [0]
-
-    def stop():
-        n[0] += 1
-        return n[0] > pm.layout.planning_iterations
-
-    planner.solve(ob.PlannerTerminationCondition(stop))
-    if not pdef.hasExactSolution():
+    problem = rrt_connect_problem(
+        start,
+        goal,
+        ctx.detours.lower,
+        ctx.detours.upper,
+        lambda x: check_configuration(world, data, x, q) is None,
+        lambda a, b: check_line(world, data, a, b, q) is None,
+        query_seed(start, goal, scene.held),
+    )
+    if not problem.solve(pm.layout.planning_iterations):
         return None
-    path = pdef.getSolutionPath()
-    og.PathSimplifier(si).simplifyMax(path)
-    return [arr(path.getState(i)) for i in range(1, path.getStateCount())]
+    path = problem.pdef.getSolutionPath()
+    og.PathSimplifier(problem.si).simplifyMax(path)
+    dof = len(start)
+    return [
+        np.array([path.getState(i)[j] for j in range(dof)]) for i in range(1, path.getStateCount())
+    ]
 
 
 def problems(pm: ProcessModel, limit: int = 3):
@@ -163,7 +133,8 @@ def main() -> None:
 
             pm.plan_action = timed  # type: ignore[method-assign]
             iface = create_interface(
-                "kinematic", product=product, cell=pm.cell_spec(), robot=pm.robot_spec()
+                "kinematic", product=product, cell=pm.cell_spec(), robot=pm.robot_spec(),
+                motion=pm.motion_model(),
             )
             with iface:
                 result = run(GreedyStrategy(product, 3), pm, iface, seed=seed, max_cycles=400)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import zlib
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 from ompl import base as ob
@@ -97,6 +98,36 @@ def plan_rrt_connect(
     """
     start = np.asarray(start, float)
     goal = np.asarray(goal, float)
+    problem = rrt_connect_problem(start, goal, lower, upper, valid, free, seed)
+    # Made before the search, as it always was: OMPL seeds each RNG from the seed
+    # generator in order of creation, so the order is part of the path.
+    simplifier = og.PathSimplifier(problem.si)
+    if not problem.solve(iterations):
+        return None
+    dof = len(start)
+    path = problem.pdef.getSolutionPath()
+    for _ in range(SIMPLIFY_ROUNDS):
+        simplifier.reduceVertices(path)
+        simplifier.ropeShortcutPath(path)
+        simplifier.partialShortcutPath(path)
+        simplifier.collapseCloseVertices(path)
+    points = [_array(path.getState(i), dof) for i in range(path.getStateCount())]
+    points[0], points[-1] = start, goal
+    return greedy_shortcut(points, free)[1:]
+
+
+def rrt_connect_problem(
+    start: np.ndarray,
+    goal: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    valid: Valid,
+    free: Free,
+    seed: int,
+) -> Problem:
+    """OMPL's RRT-Connect set up for one query (arguments as :func:`plan_rrt_connect`):
+    the joint space within :data:`BOX_RAD` of start and goal, our checks as its state
+    and motion validators, OMPL's generator reseeded with ``seed`` first."""
     dof = len(start)
     ou.RNG.setSeed(int(seed))
     space = ob.RealVectorStateSpace(dof)
@@ -121,25 +152,29 @@ def plan_rrt_connect(
     planner.setRange(RANGE_RAD)
     planner.setProblemDefinition(pdef)
     planner.setup()
-    simplifier = og.PathSimplifier(si)
-    count = [0]
+    return Problem(si, pdef, planner, motion)
 
-    def stop() -> bool:
-        count[0] += 1
-        return count[0] > iterations
 
-    planner.solve(ob.PlannerTerminationCondition(stop))
-    if not pdef.hasExactSolution():
-        return None
-    path = pdef.getSolutionPath()
-    for _ in range(SIMPLIFY_ROUNDS):
-        simplifier.reduceVertices(path)
-        simplifier.ropeShortcutPath(path)
-        simplifier.partialShortcutPath(path)
-        simplifier.collapseCloseVertices(path)
-    points = [_array(path.getState(i), dof) for i in range(path.getStateCount())]
-    points[0], points[-1] = start, goal
-    return greedy_shortcut(points, free)[1:]
+class Problem(NamedTuple):
+    """One query set up for RRT-Connect (:func:`rrt_connect_problem`)."""
+
+    si: ob.SpaceInformation
+    pdef: ob.ProblemDefinition
+    planner: og.RRTConnect
+    #: Held here: OMPL keeps only a C++ reference to the Python validator.
+    motion: ob.MotionValidator
+
+    def solve(self, iterations: int) -> bool:
+        """Search for at most ``iterations`` iterations (never a time); whether an exact
+        solution was found (``pdef.getSolutionPath()``)."""
+        count = [0]
+
+        def stop() -> bool:
+            count[0] += 1
+            return count[0] > iterations
+
+        self.planner.solve(ob.PlannerTerminationCondition(stop))
+        return bool(self.pdef.hasExactSolution())
 
 
 def greedy_shortcut(path: list[np.ndarray], free: Free) -> list[np.ndarray]:
