@@ -133,7 +133,10 @@ def main() -> None:
 
             pm.plan_action = timed  # type: ignore[method-assign]
             iface = create_interface(
-                "kinematic", product=product, cell=pm.cell_spec(), robot=pm.robot_spec(),
+                "kinematic",
+                product=product,
+                cell=pm.cell_spec(),
+                robot=pm.robot_spec(),
                 motion=pm.motion_model(),
             )
             with iface:

@@ -274,8 +274,12 @@ def line_samples(
     """Intervals the line ``qa -> qb`` is split into so that no point of a moving body
     (``q``'s held part and finger positions) travels more than ``step`` between two
     samples (the tight bound of the module docstring)."""
-    bound = float(np.sum(joint_travel(world, data, qa, qb, q)))
-    return max(1, math.ceil(bound / step - 1e-12))
+    return _intervals(joint_travel(world, data, qa, qb, q), step)
+
+
+def _intervals(travel: np.ndarray, step: float) -> int:
+    """Intervals for a line whose per-joint travel bounds are ``travel``."""
+    return max(1, math.ceil(float(np.sum(travel)) / step - 1e-12))
 
 
 def joint_travel(
@@ -308,8 +312,7 @@ def scan_line(
     qa = np.asarray(qa, float)
     qb = np.asarray(qb, float)
     travel = joint_travel(world, data, qa, qb, q)
-    step = CONTACT_STEP_M if q.contact else STEP_M
-    n = max(1, math.ceil(float(np.sum(travel)) / step - 1e-12))
+    n = _intervals(travel, CONTACT_STEP_M if q.contact else STEP_M)
     gd = _geometry_data(data, world, q)
     i = scan_segment(world, data, gd, q.mask, q.fingers, qa, qb, n, travel, start)
     return None if i is None else (i, n)

@@ -115,15 +115,13 @@ def simulate(
     Raises:
         ConfigError: for nothing to simulate, or models of different cells.
     """
-    from control_models import ControlModel
     from line_models import load_line
 
     if not models and not strategies:
         raise ConfigError("nothing to simulate: give control-model files or --strategy NAME")
     hours = float(HOURS.check(hours, "hours", ConfigError))
     names = labels_of(models, strategies) if labels is None else list(labels)
-    pairs = [as_model(m) if not isinstance(m, ControlModel) else (m, "control model")
-             for m in models]  # fmt: skip
+    pairs = [as_model(m) for m in models]
     cms = [cm for cm, _ in pairs]
     if cms:
         if product is not None or tls is not None:
@@ -178,6 +176,7 @@ def _simulate(
         "durations": config.durations,
     }
     runs = []
+    reports = []
     prefix = len(labels) > 1
     for label, (policy, actions) in zip(labels, policies, strict=True):
         stage(f"simulating {hours:g} h of the line with {label}")
@@ -185,12 +184,13 @@ def _simulate(
         ln = Line(product, tls, timing, config, seed, clock, record=record)
         ln.run(policy, hours)
         rep = report(ln, hours).as_dict()
+        reports.append((label, dict(rep)))
         for key in ("line", "hours", "seed", "belt", "durations", "buffer_capacity"):
             rep.pop(key)
         rep.update(_model_figures(space, actions, timing, config))
         figures.update({(f"{label}.{k}" if prefix else k): v for k, v in rep.items()})
         runs.append((label, ln))
-    figures["summary"] = summary_line([(label, report(ln, hours).as_dict()) for label, ln in runs])
+    figures["summary"] = summary_line(reports)
     title = f"{config.name}: {product.name}, c = {tls}, {belt}, seed {seed}"
     return Simulation(figures, tuple(runs), title, hours)
 

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from collections.abc import Iterable
+import contextlib
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -260,3 +261,23 @@ def announce_compilation(use: str = "learning") -> None:
         _announced = True
         sys.stderr.write(f"sbc: {compilation_message(use)}\n")
         sys.stderr.flush()
+
+
+@contextlib.contextmanager
+def parts_progress(parts: int) -> Iterator[Callable[[int, Any, int], None]]:
+    """A run's bar on stderr, parts mounted of ``parts`` with the cycle beside it (only
+    on a terminal: elsewhere the stage lines say what the run is doing); yields the
+    runtime's ``on_cycle`` callback that moves it."""
+    import sys
+
+    from tqdm import tqdm
+
+    with tqdm(total=parts, unit="part", desc="run: parts mounted", leave=False,
+              disable=not sys.stderr.isatty()) as bar:  # fmt: skip
+
+        def on_cycle(cycle: int, state: Any, action: int) -> None:
+            bar.n = sum(1 for a in state[:parts] if a)  # parts mounted (of n, the total)
+            bar.set_postfix_str(f"cycle {cycle}", refresh=False)
+            bar.refresh()
+
+        yield on_cycle

@@ -11,7 +11,13 @@ import argparse
 import time
 from typing import Any
 
-from sbc.cli._common import CommandResult, Stages, announce_compilation, non_negative
+from sbc.cli._common import (
+    CommandResult,
+    Stages,
+    announce_compilation,
+    non_negative,
+    parts_progress,
+)
 from sbc.kernel.atomic import atomic_write_text, make_folder
 from sbc.kernel.errors import ConfigError
 
@@ -72,14 +78,7 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     recorder = (
         None if gif is None else Recorder(gif, width=width, height=height, camera=DEMO_CAMERA)
     )
-    n = cm.product.n_parts
-    with _progress(n) as bar:
-
-        def on_cycle(cycle: int, state: Any, action: int) -> None:
-            bar.n = sum(1 for a in state[:n] if a)  # parts mounted (of n, the total)
-            bar.set_postfix_str(f"cycle {cycle}", refresh=False)
-            bar.refresh()
-
+    with parts_progress(cm.product.n_parts) as on_cycle:
         ran = sbc.run(cm, interface=args.interface, layout=layout_path, seed=seed,
                       record=recorder, on_cycle=on_cycle)  # fmt: skip
     atomic_write_text(log_path, ran.log_text())
@@ -106,14 +105,3 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         if key in figures:
             result[key] = figures[key]
     return CommandResult(result, exit_code=0 if ran.assembled else 3)
-
-
-def _progress(parts: int) -> Any:
-    """The run's bar: parts mounted of the product's ``parts`` (only on a terminal;
-    elsewhere the stage lines say what the demo is doing)."""
-    import sys
-
-    from tqdm import tqdm
-
-    return tqdm(total=parts, unit="part", desc="run: parts mounted", leave=False,
-                disable=not sys.stderr.isatty())  # fmt: skip

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from sbc.cli._common import CommandResult, Stages, in_range, with_references
+from sbc.cli._common import CommandResult, Stages, in_range, parts_progress, with_references
 from sbc.cli._view import add_view_arguments, check_view_arguments
 from sbc.kernel.atomic import Outputs
 from sbc.kernel.errors import ConfigError
@@ -247,14 +247,7 @@ def _run_and_write(
     from sbc.api import run_on
 
     with outs.commit() as stage:  # the log and the recording, all or none
-        n = cm.product.n_parts
-
-        def on_cycle(cycle: int, state: Any, action: int) -> None:
-            bar.n = sum(1 for a in state[:n] if a)  # parts mounted (of n, the total)
-            bar.set_postfix_str(f"cycle {cycle}", refresh=False)
-            bar.refresh()
-
-        with _progress(n) as bar:
+        with parts_progress(cm.product.n_parts) as on_cycle:
             # The recorder first: it attaches when the run starts, after the reset.
             ran = run_on(
                 cm,
@@ -315,17 +308,6 @@ def _load_control_model(path: str) -> ControlModel:
     from control_models import load_control_model
 
     return load_control_model(path)
-
-
-def _progress(parts: int) -> Any:
-    """The run's bar: parts mounted of the product's ``parts`` (the cycle beside it)."""
-    from tqdm import tqdm
-
-    # Only on a terminal: elsewhere the stage lines say what the run is doing.
-    return tqdm(
-        total=parts, unit="part", desc="run: parts mounted", leave=False,
-        disable=not sys.stderr.isatty(),
-    )  # fmt: skip
 
 
 def _check_built_in_layout(args: argparse.Namespace, cm: ControlModel, pm: ProcessModel) -> None:

@@ -40,7 +40,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def execute(args: argparse.Namespace) -> dict[str, Any]:
-    from sbc.api.line import labels_of, simulate
+    from sbc.api.line import simulate
 
     if not args.files and not args.strategy:
         raise ConfigError("nothing to simulate: give control-model files or --strategy NAME")
@@ -59,11 +59,11 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         )
     )
     plot = None if args.plot == "none" else outs.add("--plot", args.plot or "line.png")
-    labels = labels_of(args.files, args.strategy or [])
     product, tls = (
         (args.product, args.tls) if args.files else product_and_tls(args, layout=args.layout)
     )
-    stages = Stages("simulate", 2 + len(labels) + (plot is not None))
+    runs = len(args.files) + len(args.strategy or [])
+    stages = Stages("simulate", 2 + runs + (plot is not None))
     sim = simulate(
         args.files,
         strategies=args.strategy or [],
@@ -75,7 +75,6 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         product=product,
         tls=tls,
         record=plot is not None,
-        labels=labels,
         on_stage=stages,
     )
     result = dict(sim.figures)
