@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -160,12 +161,14 @@ class MotionPlan:
         """This plan followed by ``other``."""
         return MotionPlan(self.motions + other.motions)
 
-    @property
+    # Cached: a plan is frozen, and the runtime, the backends and the observers read these
+    # several times per cycle.
+    @cached_property
     def tasks(self) -> tuple[Task, ...]:
         """The basic tasks this plan carries out."""
         return tuple(m.task for m in self.motions)
 
-    @property
+    @cached_property
     def steps(self) -> tuple[Step, ...]:
         """Every step, in execution order (what a backend executes)."""
         return tuple(s for m in self.motions for s in m.steps)
