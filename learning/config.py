@@ -25,6 +25,9 @@ DEFAULT_EPISODES: _Episodes = {
 #: a step down the belt one decision at a time, so the budget falls with c beyond 3.
 #: Chosen on seeds 101-103 of the problem suite (benchmarks/suite.py), never on 1-10.
 DEFAULT_STEPS = {"single": 10_000_000, "multi": 300_000_000}
+#: One agent on the time objective: a continuous belt gives a (state, action) dozens of
+#: successors, whose frequencies take more samples to settle (seeds 101-103 again).
+SINGLE_TIME_STEPS = 15_000_000
 #: Who learns from a step where no agent proposed Pick&Place (the kernel's codes).
 NONE_STEP_CODES = {"all": 0, "nobody": 1, "last": 2, "random": 3}
 NoneStep = Literal["nobody", "all", "last", "random"]
@@ -111,11 +114,12 @@ class LearnerConfig:
             cycles objective and ``"value"`` with the time objective (:attr:`arbiter`).
         preset: ``"sbc"`` (default) or ``"paper"`` (see above).
         steps: *sbc*: training budget in environment steps; None:
-            ``DEFAULT_STEPS`` (for c agents divided by c / 3 beyond three TLs).
+            ``DEFAULT_STEPS`` (for c agents divided by c / 3 beyond three TLs; one
+            agent on the time objective: ``SINGLE_TIME_STEPS``).
         bonus: *sbc*, one agent: exploration bonus ``bonus / sqrt(tries)`` in units of
             a None's cost (one cycle, or one belt cycle of seconds).
         evidence_z: *sbc*: how many standard errors an action must be better by to
-            replace the management's preferred one (:mod:`learning.costs`); None: 2
+            replace the management's preferred one (:mod:`learning.costs`); None: 3
             (one agent, cycles), 1 (one agent, time), 1.5 (c agents, cycles), 0.5 (c
             agents, time).
         rate_exponent: *sbc*, c agents: each estimate is a running mean with step size
@@ -255,6 +259,8 @@ class LearnerConfig:
             return self.steps
         if self.agents == "multi":
             return int(DEFAULT_STEPS["multi"] // max(3, tls))
+        if self.objective == "time":
+            return SINGLE_TIME_STEPS
         return int(DEFAULT_STEPS["single"])
 
     @property
@@ -278,7 +284,7 @@ class LearnerConfig:
             return float(self.evidence_z)
         if self.agents == "multi":
             return 0.5 if self.objective == "time" else 1.5
-        return 1.0 if self.objective == "time" else 2.0
+        return 1.0 if self.objective == "time" else 3.0
 
     @property
     def arbiter(self) -> str:

@@ -320,7 +320,10 @@ def standard_errors(q, n, cost, blk, succ, cnt, nxt, v, n_rows, n_actions, min_t
     their squared frequencies (a few well-known successors pass theirs on, hundreds of
     equally likely ones average them out). The second is propagated from the finished
     module outwards in ``passes`` sweeps. An estimate from fewer than ``min_tries`` tries
-    gets an infinite error: it is no evidence.
+    gets an infinite error: it is no evidence. What a successor passes on is capped at
+    the size of the estimate itself (``|Q(s, a)|``): a rarely met successor once made
+    every state upstream of it look infinitely uncertain, and a fitting part that clearly
+    paid off (4.0 against 6.5 cycles after 300 tries) was still left to the default.
     """
     se = np.zeros((n_rows, n_actions))
     local = np.zeros((n_rows, n_actions))
@@ -340,6 +343,7 @@ def standard_errors(q, n, cost, blk, succ, cnt, nxt, v, n_rows, n_actions, min_t
                     se[r, a] = np.inf
                     continue
                 mean_cost = cost[r, a] / tot
+                scale = abs(q[r, a])  # see the docstring: the cap of inherited errors
                 m1 = 0.0
                 m2 = 0.0
                 inherited = 0.0
@@ -354,7 +358,7 @@ def standard_errors(q, n, cost, blk, succ, cnt, nxt, v, n_rows, n_actions, min_t
                         m2 += cnt[b, k] * x * x
                         if p > 0 and s >= 0:
                             w = cnt[b, k] / tot
-                            inherited += w * w * min(ev[s], 1e6) ** 2
+                            inherited += w * w * min(ev[s], scale) ** 2
                     b = nxt[b]
                 if p == 0:
                     m1 /= tot
