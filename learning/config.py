@@ -120,8 +120,9 @@ class LearnerConfig:
             a None's cost (one cycle, or one belt cycle of seconds).
         evidence_z: *sbc*: how many standard errors an action must be better by to
             replace the management's preferred one (:mod:`learning.costs`); None: 3
-            (one agent, cycles), 1 (one agent, time), 1.5 (c agents, cycles), 0.5 (c
-            agents, time).
+            (one agent, cycles), 1 (one agent, time), 1.5 (c agents on a belt that moves
+            one TL per decision: cycles, or an indexed belt), 0.25 (c agents on a belt
+            that moves several TLs during a Pick&Place).
         rate_exponent: *sbc*, c agents: each estimate is a running mean with step size
             ``tries ** -rate_exponent``.
         min_tries: *sbc*, one agent: an estimate from fewer tries is no evidence.
@@ -282,8 +283,8 @@ class LearnerConfig:
         """``evidence_z`` or the default learner's (see the attribute)."""
         if self.evidence_z is not None:
             return float(self.evidence_z)
-        if self.agents == "multi":
-            return 0.5 if self.objective == "time" else 1.5
+        if self.agents == "multi":  # the belt decides (engines.DeferralEngine.z)
+            return 1.5 if self.objective == "cycles" else 0.25
         return 1.0 if self.objective == "time" else 3.0
 
     @property

@@ -38,11 +38,12 @@ def count_agent_states(product: Product, rules: bool = True) -> int:
     return count_states(product, 1, rules)
 
 
-def deferral_agent_states(product: Product, tls: int) -> list[int]:
-    """States each of c deferral agents can see (``[a, tl_i, U_i, W_i]``), from
+def deferral_agent_states(product: Product, tls: int, near: bool = True) -> list[int]:
+    """States each of c deferral agents can see (``[a, tl_i, U_i, W_i, N_i]``; without
+    ``N_i`` on the time objective, ``near`` False), from
     :func:`learning.deferral.per_agent_states`."""
     from learning.deferral import per_agent_states
     from sbc.kernel.mdp import feasible_masks
 
     masks = list(feasible_masks(product))
-    return [per_agent_states(masks, product.n_parts, i, tls) for i in range(1, tls + 1)]
+    return [per_agent_states(masks, product.n_parts, i, tls, near) for i in range(1, tls + 1)]

@@ -9,11 +9,16 @@ would let a part further along the belt be mounted before it leaves.
 Here the management is the same, but an agent may *pass* a part that fits, so that the
 lower TLs are asked. To decide that it needs to know what it would pass to, and what
 will still be on the belt after this cycle, so agent i sees ``[a_1..a_n, tl_i, U_i,
-W_i]``: ``U_i`` the set of part types not yet mounted that lie on the TLs below it
-(1..i-1), ``W_i`` the same set for the TLs above it that stay on the belt (i+1..c-1;
-TL c leaves). Sets, not positions: at most ``F (n+1) 4^n`` states per agent, never
-growing with ``(n+1)^c`` (see :func:`per_agent_states`); with c <= 2, agent 1 sees the
-paper's ``F (n+1)``. Agent i also keeps the paper's ``[a_1..a_n, tl_i]`` table of what it has
+W_i, N_i]``: ``U_i`` the set of part types not yet mounted that lie on the TLs below
+it (1..i-1), ``W_i`` the same set for the TLs above it that stay on the belt (i+1..c-1;
+TL c leaves), and ``N_i`` the part on TL i - 1 if it is not mounted yet: the one that
+reaches TL i next. Without ``N_i`` an agent on TL 5 could not tell a part it waits for
+one TL below from the same part four TLs below, and on a 4-part cell at c = 5 one seed
+in ten stayed 0.14 % off for it. The time objective leaves ``N_i`` out: its belt moves
+several TLs during one Pick&Place, so the part below is not the one that comes next,
+and the larger table only learns slower. Sets, not positions: at most ``F (n+1)^2 4^n``
+states per agent, never growing with ``(n+1)^c`` (see :func:`per_agent_states`); with
+c <= 2, agent 1 sees the paper's ``F (n+1)``. Agent i also keeps the paper's ``[a_1..a_n, tl_i]`` table of what it has
 learned about the rules (this part cannot be mounted now: the paper's -inf), shared by
 all its contexts, so a rule is learned once per agent, not once per context.
 
@@ -58,8 +63,9 @@ PICK, PASS = 0, 1
 
 
 @njit(cache=True, inline="always")
-def context_key(mask, tls, i, n, bits):  # noqa: ANN001
-    """Agent ``i``'s (0-based) state ``[a, tl_i, U_i]`` as one integer key."""
+def context_key(mask, tls, i, n, bits, near):  # noqa: ANN001
+    """Agent ``i``'s (0-based) state ``[a, tl_i, U_i, W_i]`` (and, with ``near``, ``N_i``) as
+    one integer key."""
     below = np.int64(0)
     for j in range(i):
         p = tls[j]
@@ -70,11 +76,17 @@ def context_key(mask, tls, i, n, bits):  # noqa: ANN001
         p = tls[j]
         if p > 0 and not (mask >> (p - 1)) & 1:
             above |= np.int64(1) << np.int64(p - 1)
+    nxt = np.int64(0)
+    if near and i > 0:
+        p = tls[i - 1]
+        if p > 0 and not (mask >> (p - 1)) & 1:
+            nxt = np.int64(p)
     return (
         np.int64(mask)
         | (np.int64(tls[i]) << np.int64(n))
         | (below << np.int64(n + bits))
         | (above << np.int64(2 * n + bits))
+        | (nxt << np.int64(3 * n + bits))
     )
 
 
@@ -113,6 +125,7 @@ def train_deferral(
     rates,
     buf,
     tbuf,
+    near,
 ):  # noqa: ANN001
     """Episodes until ``stats[ST_STEPS]`` reaches ``step_limit`` or ``stats[ST_EPISODES]``
     ``episode_limit`` (0), or a table must grow first (1); the draws do not depend on
@@ -151,7 +164,7 @@ def train_deferral(
                 rr = get_row(rkeys, rrows, rn_rows, i, rule_key(mask, p, nn), rshift)
                 if rule[i, rr] == RULE_FORBIDDEN:
                     continue
-                r = get_row(keys, rows, n_rows, i, context_key(mask, tls, i, nn, bits), shift)
+                r = get_row(keys, rows, n_rows, i, context_key(mask, tls, i, nn, bits, near), shift)
                 if rand_float(rng) < eps:
                     a = rand_int(rng, 2)
                 elif n[i, r, PICK] == 0:
@@ -233,7 +246,7 @@ def _takes(q, n, s2, i, r, omega, z):  # noqa: ANN001
 
 @njit(cache=True, inline="always")
 def deferral_action(
-    keys, rows, q, n, s2, rkeys, rrows, rule, shift, rshift, mask, tls, nn, bits, omega, z
+    keys, rows, q, n, s2, rkeys, rrows, rule, shift, rshift, mask, tls, nn, bits, omega, z, near
 ):  # noqa: ANN001
     """The derived strategy's action in one full state (0 None, k Pick&Place of TL k)."""
     c = tls.shape[0]
@@ -244,7 +257,7 @@ def deferral_action(
         rr = find_row(rkeys, rrows, i, rule_key(mask, p, nn), rshift)
         if rr < 0 or rule[i, rr] != RULE_PERMITTED:
             continue  # not known to be permitted: the agent does not offer it
-        r = find_row(keys, rows, i, context_key(mask, tls, i, nn, bits), shift)
+        r = find_row(keys, rows, i, context_key(mask, tls, i, nn, bits, near), shift)
         if _takes(q, n, s2, i, r, omega, z):
             return i + 1
     return 0
@@ -252,7 +265,7 @@ def deferral_action(
 
 @njit(cache=True)
 def deferral_actions(
-    keys, rows, q, n, s2, rkeys, rrows, rule, shift, rshift, masks, nn, c, bits, omega, z
+    keys, rows, q, n, s2, rkeys, rrows, rule, shift, rshift, masks, nn, c, bits, omega, z, near
 ):  # noqa: ANN001
     """The derived strategy in every dense state (:func:`sbc.kernel.mdp.state_space` order)."""
     digits = belt_digits(nn, c)
@@ -263,25 +276,35 @@ def deferral_actions(
             tls = digits[b]
             out[i * belts + b] = deferral_action(
                 keys, rows, q, n, s2, rkeys, rrows, rule, shift, rshift, masks[i], tls, nn,
-                bits, omega, z,
+                bits, omega, z, near,
             )  # fmt: skip
     return out
 
 
-def per_agent_states(feasible: list[int], n_parts: int, agent: int, tls: int) -> int:
-    """States agent ``agent`` (1-based) of ``tls`` can see: ``[a, tl_i, U_i, W_i]`` over
-    the feasible assemblies, ``U_i`` a set of at most ``agent - 1`` and ``W_i`` one of at
-    most ``tls - 1 - agent`` of the parts not yet mounted.
+def per_agent_states(
+    feasible: list[int], n_parts: int, agent: int, tls: int, near: bool = True
+) -> int:
+    """States agent ``agent`` (1-based) of ``tls`` can see: ``[a, tl_i, U_i, W_i, N_i]``
+    over the feasible assemblies, ``U_i`` a set of at most ``agent - 1`` and ``W_i`` one of
+    at most ``tls - 1 - agent`` of the parts not yet mounted, ``N_i`` (with ``near``) the
+    part of ``U_i`` on TL i - 1, or none.
 
-    With c = 1 or 2, agent 1 sees the paper's ``F (n+1)``. It is at most ``F (n+1) 4^n``
+    With c = 1 or 2, agent 1 sees the paper's ``F (n+1)``. It is at most ``F (n+1)^2 4^n``
     whatever c is, and never grows with ``(n+1)^c``.
     """
 
     def sets(free: int, most: int) -> int:
         return sum(comb(free, j) for j in range(min(max(most, 0), free) + 1))
 
+    def below(free: int, lower: int) -> int:
+        """``(U_i, N_i)`` pairs from ``lower`` TLs: N none and U from the TLs under
+        TL i - 1, or N one of the parts of U."""
+        if not near or lower == 0:
+            return sets(free, lower)
+        return sets(free, lower - 1) + sum(j * comb(free, j) for j in range(1, min(lower, free) + 1))
+
     total = 0
     for mask in feasible:
         free = n_parts - bin(mask).count("1")
-        total += (n_parts + 1) * sets(free, agent - 1) * sets(free, tls - 1 - agent)
+        total += (n_parts + 1) * below(free, agent - 1) * sets(free, tls - 1 - agent)
     return total

@@ -262,9 +262,28 @@ class DeferralEngine:
                 self.s2, self.rules.keys, self.rules.rows, self.rules.n_rows, self.rule,
                 self.ds.shift, self.rules.shift, learner.stats, steps, episodes, schedule,
                 learner.budget, cfg.epsilon_start, cfg.epsilon_final, cfg.decay_fraction, cfg.rate_exponent,
-                rates, buf, tbuf,
+                rates, buf, tbuf, self.near(learner),
             )  # fmt: skip
         learner.episode = int(learner.stats[K.ST_EPISODES])
+
+    @staticmethod
+    def near(learner: Learner) -> int:
+        """1 where agent i also sees the part that reaches its TL next (``N_i``, the part on
+        TL i - 1): on a belt that moves one TL per decision (the paper's, and an indexed
+        belt that waits for the robot). A continuous belt moves several TLs during one
+        Pick&Place, and the part below is not the one that comes next."""
+        if learner.timing is None:
+            return 1
+        return int(learner.timing.tables()[1].max() == 1)
+
+    @classmethod
+    def z(cls, learner: Learner) -> float:
+        """``evidence_z``, or 1.5 where the agents see ``N_i`` (:meth:`near`) and 0.25 on a
+        belt that moves several TLs per Pick&Place: there the preferred action is a worse
+        default and the agents see less (both chosen on seeds 101-110)."""
+        if learner.config.evidence_z is not None:
+            return float(learner.config.evidence_z)
+        return 1.5 if cls.near(learner) else 0.25
 
     def _args(self, learner: Learner) -> tuple[
         np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
@@ -277,14 +296,14 @@ class DeferralEngine:
         cfg = learner.config
         return DF.deferral_actions(
             *self._args(learner), space.masks.astype(np.int64), learner.n_parts, learner.tls,
-            learner.bits, cfg.rate_exponent, cfg.z,
+            learner.bits, cfg.rate_exponent, self.z(learner), self.near(learner),
         )  # fmt: skip
 
     def action(self, learner: Learner, mask: int, tls: np.ndarray) -> int:
         cfg = learner.config
         return int(DF.deferral_action(
             *self._args(learner), np.int64(mask), tls, learner.n_parts, learner.bits,
-            cfg.rate_exponent, cfg.z,
+            cfg.rate_exponent, self.z(learner), self.near(learner),
         ))  # fmt: skip
 
     def explored_states(self) -> list[int]:

@@ -307,7 +307,10 @@ def _learn(
         result["agent_states"] = (
             count_agent_states(product)
             if config.arbiter != "defer"
-            else ",".join(str(x) for x in deferral_agent_states(product, tls))
+            else ",".join(
+                str(x)
+                for x in deferral_agent_states(product, tls, near=config.objective == "cycles")
+            )
         )
         result["agent_explored_states"] = ",".join(str(x) for x in learner.explored_states)
     result["out"] = str(out)

@@ -126,15 +126,16 @@ def test_time_objective_semi_mdp(chain3):
 
 def test_per_agent_states_counts_what_an_agent_can_see():
     product = make_product(4, ["2 after 1", "4 after 3"])
-    c = 3
-    seen: list[set] = [set() for _ in range(c)]
     masks = feasible_masks(product)
-    for mask in masks:
-        for belt in itertools.product(range(5), repeat=c):
-            tls = np.array(belt, dtype=np.int64)
-            for i in range(c):
-                seen[i].add(int(deferral.context_key(mask, tls, i, 4, 3)))
-    assert deferral_agent_states(product, c) == [len(s) for s in seen]
+    for c in (3, 4):
+        for near in (True, False):
+            seen: list[set] = [set() for _ in range(c)]
+            for mask in masks:
+                for belt in itertools.product(range(5), repeat=c):
+                    tls = np.array(belt, dtype=np.int64)
+                    for i in range(c):
+                        seen[i].add(int(deferral.context_key(mask, tls, i, 4, 3, int(near))))
+            assert deferral_agent_states(product, c, near) == [len(s) for s in seen]
     assert deferral_agent_states(product, 2)[0] == len(masks) * 5  # the paper's F (n+1)
 
 

@@ -83,10 +83,11 @@ def test_budget_grows_with_the_state_space_within_bounds():
     # c agents learn c tables of F (n+1) rows; shared, one table whatever c is
     assert G.budget(grid, "multi", 16, 8, 3) == 3 * 14_400
     assert G.budget(grid, "multi-shared", 16, 8, 3) == G.budget(grid, "multi", 16, 8, 1)
-    # SBC's c agents see [a, tl_i, U_i, W_i]: sets of parts below and above (not TL c)
+    # SBC's c agents see [a, tl_i, U_i, W_i, N_i]: sets of parts below and above (not
+    # TL c), and the part that comes next
     assert G.deferral_states("module", 8, 2) == (144, 693)
-    assert G.deferral_states("module", 8, 3) == (693, 693, 1800)
-    assert G.table_states("sbc-multi", 16, 8, 3) == 1800
+    assert G.deferral_states("module", 8, 3) == (693, 693, 3456)
+    assert G.table_states("sbc-multi", 16, 8, 3) == 3456
     assert G.budget(grid, "sbc-multi", 16, 8, 3) == 50_000  # capped
 
 
