@@ -301,7 +301,9 @@ def per_agent_states(
         TL i - 1, or N one of the parts of U."""
         if not near or lower == 0:
             return sets(free, lower)
-        return sets(free, lower - 1) + sum(j * comb(free, j) for j in range(1, min(lower, free) + 1))
+        return sets(free, lower - 1) + sum(
+            j * comb(free, j) for j in range(1, min(lower, free) + 1)
+        )
 
     total = 0
     for mask in feasible:
