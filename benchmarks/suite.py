@@ -16,6 +16,7 @@ from the process model's plans).
     python benchmarks/suite.py                     # the whole table (about 40 min, 2 cores)
     python benchmarks/suite.py --seeds 3 --cells module-3,three-1after2-c4
     python benchmarks/suite.py --learners sbc-single,sbc-multi --json suite.json
+    python benchmarks/suite.py --from-json suite.json   # the table again, no runs
 
 Seeds 1-10 are the reported ones; the defaults were chosen on seeds 101-103
 (``--first-seed 101 --seeds 3``).
@@ -184,12 +185,18 @@ def main() -> None:
     ap.add_argument("--learners", help="comma-separated learners (default: all)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", help="also write every result to this file")
+    ap.add_argument("--from-json", help="no runs: print the table of a --json file")
     args = ap.parse_args()
     cells = CELLS
     if args.cells:
         wanted = args.cells.split(",")
         cells = [c for c in CELLS if c.name in wanted]
     learners = args.learners.split(",") if args.learners else list(LEARNERS)
+    if args.from_json:
+        saved = json.loads(Path(args.from_json).read_text())
+        names = {r["cell"] for r in saved["results"]}
+        table([c for c in cells if c.name in names], learners, saved["base"], saved["results"])
+        return
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     print(f"# problem suite: seeds {seeds[0]}..{seeds[-1]}, learners {', '.join(learners)}",
           flush=True)  # fmt: skip
@@ -207,11 +214,21 @@ def main() -> None:
                   f"{_gap(r['mean'], base[r['cell']][0])}  {r['train_seconds']:.1f} s",
                   file=sys.stderr, flush=True)  # fmt: skip
     print(f"# {len(jobs)} runs in {time.perf_counter() - t0:.0f} s on {args.workers} workers\n")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"base": base, "results": results}, indent=1))
+    table(cells, learners, base, results)
+
+
+def table(cells: list[Cell], learners: list[str], base: dict, results: list[dict]) -> None:
+    """The suite's table, then per learner: the cells within 0.1 % on every seed, whether
+    it beat greedy on every seed of every cell where greedy is 0.5 % or more off, and its
+    longest training run."""
     header = "| cell | states | optimum | greedy | " + " | ".join(
-        f"{ln}: worst / median gap, train s" for ln in learners
+        f"{ln}: worst / median gap, median / max train s" for ln in learners
     )
     print(header + " |")
     print("|" + "---|" * (4 + len(learners)))
+    summary = {ln: {"within": 0, "beats": True, "max_s": 0.0} for ln in learners}
     for cell in cells:
         optimum, greedy, states = base[cell.name]
         unit = "s" if cell.objective == "time" else "cycles"
@@ -221,11 +238,20 @@ def main() -> None:
             gaps = [math.inf if r["mean"] is None else r["mean"] / optimum - 1 for r in rs]
             worst = max(gaps)
             med = statistics.median(gaps)
-            secs = statistics.median(r["train_seconds"] for r in rs)
-            row.append(f"{_pct(worst)} / {_pct(med)}, {secs:.1f}")
+            secs = [r["train_seconds"] for r in rs]
+            row.append(
+                f"{_pct(worst)} / {_pct(med)}, {statistics.median(secs):.1f} / {max(secs):.1f}"
+            )
+            summary[ln]["within"] += worst <= 0.001
+            if greedy / optimum - 1 >= 0.005:
+                summary[ln]["beats"] &= all(optimum * (1 + g) < greedy for g in gaps)
+            summary[ln]["max_s"] = max(summary[ln]["max_s"], max(secs))
         print("| " + " | ".join(row) + " |")
-    if args.json:
-        Path(args.json).write_text(json.dumps({"base": base, "results": results}, indent=1))
+    print()
+    for ln, sm in summary.items():
+        print(f"# {ln}: within 0.1 % on every seed on {sm['within']} of {len(cells)} cells; "
+              f"beats greedy on every seed where greedy is >= 0.5 % off: "
+              f"{'yes' if sm['beats'] else 'no'}; longest training {sm['max_s']:.1f} s")  # fmt: skip
 
 
 def _pct(g: float) -> str:

@@ -151,6 +151,7 @@ RANGES: dict[str, Range] = {
     "simulate --hours": Range(0, MAX_HOURS, "h", open_low=True),
     "study --seeds": Range(1, 1000, integer=True),
     "study --workers": Range(1, 1024, integer=True),
+    "study --max-parts": Range(1, 64, integer=True),
 }
 
 

@@ -44,6 +44,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="A,B",
         help="product families to run (default: the grid's; known: module, chain, loose)",
     )
+    p.add_argument(
+        "--learners",
+        metavar="A,B",
+        help="learners to run (default: the grid's; known: single, multi, multi-shared, "
+        "sbc-single, sbc-multi)",
+    )
+    p.add_argument("--belt-sizes", metavar="C,D", help="TL counts c to run (default: 1..5)")
+    p.add_argument("--max-parts", type=int, metavar="N", help="only products of at most N parts")
     p.add_argument("--epsilon", type=float, help="constant exploration rate (default 0.02)")
     p.add_argument(
         "--replot",
@@ -70,6 +78,38 @@ def _grid(args: argparse.Namespace):  # noqa: ANN202
                 )
         full = full_grid().parts
         changes["parts"] = {name: grid.parts.get(name, full[name]) for name in names}
+    if args.learners:
+        from learning.study.grid import LEARNERS
+
+        chosen = tuple(x.strip() for x in args.learners.split(",") if x.strip())
+        for name in chosen:
+            if name not in LEARNERS:
+                raise ConfigError(
+                    f"--learners: unknown learner {name!r} (known: {', '.join(LEARNERS)})"
+                )
+        changes["learners"] = chosen
+    if args.belt_sizes:
+        try:
+            tls = tuple(int(x) for x in args.belt_sizes.split(","))
+        except ValueError:
+            raise ConfigError(
+                f"--belt-sizes: expected comma-separated integers 1..8, got {args.belt_sizes!r}"
+            ) from None
+        if not tls or any(not 1 <= c <= 8 for c in tls):
+            raise ConfigError(
+                f"--belt-sizes: expected comma-separated integers 1..8, got {args.belt_sizes!r}"
+            )
+        changes["tls"] = tls
+    if args.max_parts is not None:
+        in_range("--max-parts", args.max_parts, "study --max-parts")
+        parts = changes.get("parts", grid.parts)
+        kept = {f: tuple(n for n in ns if n <= args.max_parts) for f, ns in parts.items()}
+        if not any(kept.values()):
+            raise ConfigError(
+                f"--max-parts {args.max_parts}: no product of the grid is that small "
+                f"(smallest: {min(min(ns) for ns in parts.values())} parts)"
+            )
+        changes["parts"] = {f: ns for f, ns in kept.items() if ns}
     if args.epsilon is not None:
         changes["epsilon"] = args.epsilon
     return dataclasses.replace(grid, **changes) if changes else grid

@@ -477,6 +477,9 @@ def test_cli_quick_on_a_tiny_grid(monkeypatch, tmp_path, capsys):
         (["--workers", "0"], "--workers"),
         (["--seeds", "0"], "--seeds"),
         (["--families", "gearbox"], "unknown family"),
+        (["--learners", "dqn"], "--learners: unknown learner 'dqn'"),
+        (["--belt-sizes", "1,9"], "--belt-sizes: expected comma-separated integers 1..8"),
+        (["--max-parts", "3"], "--max-parts 3: no product of the grid is that small"),
         (["--replot", "missing.json"], "cannot read"),
         (["--connect-timeout", "2"], "--connect-timeout: only valid with --backend ray"),
         (
@@ -489,6 +492,20 @@ def test_cli_errors_are_one_line(tmp_path, capsys, argv, message):
     code = main(["study", "complexity", "--quick", "--out", str(tmp_path), *argv])
     err = capsys.readouterr().err
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+
+
+def test_cli_narrows_the_grid():
+    from sbc.cli import build_parser
+    from sbc.cli.study import _grid
+
+    parser, _ = build_parser(None)
+    args = parser.parse_args(
+        ["study", "complexity", "--quick", "--families", "module", "--learners",
+         "multi,sbc-multi", "--belt-sizes", "1,3", "--max-parts", "8"]
+    )  # fmt: skip
+    grid = _grid(args)
+    assert grid.parts == {"module": (4, 6, 8)}
+    assert grid.learners == ("multi", "sbc-multi") and grid.tls == (1, 3)
 
 
 def test_cli_out_must_be_a_folder(tmp_path, capsys):
