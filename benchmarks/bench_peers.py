@@ -11,6 +11,7 @@ that can fail (it never completes from some start state, or picks a forbidden ac
     pip install -e ".[bench]"                       # stable-baselines3, sb3-contrib, torch
     python benchmarks/bench_peers.py                # module on 3 TLs, seed 1
     python benchmarks/bench_peers.py --cell three-1after2-c4 --peer-steps 300000
+    python benchmarks/bench_peers.py --peers tabular --tabular-steps 2000000 --no-sbc
 
 The peers' settings are their libraries' defaults (MlpPolicy), the discount 0.99, the
 environment's own reward (1 on completion, -1 for a forbidden action) and, for
@@ -92,13 +93,14 @@ def tabular(product, tls: int, steps: int, seed: int) -> tuple[np.ndarray, float
 
     from sbc.kernel.mdp import state_space
 
-    episodes, t0 = 1000, time.perf_counter()
+    episodes = 1000
     while True:  # the example counts episodes: grow them until the step budget is used
+        t0 = time.perf_counter()  # the last run's seconds: the shorter tries do not count
         q, used = G.train(product, tls, episodes, seed)
+        seconds = time.perf_counter() - t0
         if used >= steps or episodes > 10**7:
             break
         episodes = int(episodes * max(1.5, steps / max(used, 1)))
-    seconds = time.perf_counter() - t0
     space = state_space(product, tls)
     obs = dense_observations(space)
     allowed = permitted(product, space)
@@ -122,7 +124,11 @@ def main() -> None:
     ap.add_argument("--cell", default="module-3", help="a cell of benchmarks/suite.py")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--peer-steps", type=int, default=200_000, help="steps of each peer")
+    ap.add_argument(
+        "--tabular-steps", type=int, help="steps of the tabular learner (default: --peer-steps)"
+    )
     ap.add_argument("--peers", default="dqn,maskable-ppo,tabular")
+    ap.add_argument("--no-sbc", action="store_true", help="the peers' rows only")
     args = ap.parse_args()
     cell = next(c for c in CELLS if c.name == args.cell)
     from learning.solver import solve
@@ -140,12 +146,12 @@ def main() -> None:
         gap = "F (can fail)" if mean is None else f"{100 * (mean / optimum - 1):.3f} %"
         print(f"| {name} | {steps:,} | {seconds:.1f} | {gap} |", flush=True)
 
-    for agents in ("single", "multi"):
+    for agents in () if args.no_sbc else ("single", "multi"):
         a, s, n = sbc_learner(agents, product, tls, args.seed)
         row(f"SBC {'one agent (Dyna-Q)' if agents == 'single' else 'c agents (deferral)'}", a, s, n)
     for peer in args.peers.split(","):
         if peer == "tabular":
-            a, s, n = tabular(product, tls, args.peer_steps, args.seed)
+            a, s, n = tabular(product, tls, args.tabular_steps or args.peer_steps, args.seed)
             row("tabular Q-learning via Gymnasium (Python)", a, s, n)
             continue
         kind = "dqn" if peer == "dqn" else "ppo"

@@ -36,7 +36,8 @@ from sbc.kernel.product import Product, validate_tls
 from sbc.kernel.textfile import parse_json
 from sbc.kernel.timing import CellTiming
 
-FORMAT = "sbc.checkpoint/3"
+#: 4: the c agents' contexts carry N_i (learning.deferral); a /3 file's keys mean other contexts.
+FORMAT = "sbc.checkpoint/4"
 #: Columns of the saved learning curve (``mean_cycles`` holds the mean seconds of a
 #: time-objective run, whose curve is in seconds).
 _CURVE_COLUMNS = ("episodes", "steps", "train_seconds", "success_probability", "mean_cycles")
