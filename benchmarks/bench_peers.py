@@ -91,6 +91,7 @@ def tabular(product, tls: int, steps: int, seed: int) -> tuple[np.ndarray, float
     """The Gymnasium tabular learner, run until ``steps`` environment steps."""
     import gym_qlearning as G
 
+    import learning.gym_env  # noqa: F401  (registers sbc/AssemblyCell-v0)
     from sbc.kernel.mdp import state_space
 
     episodes = 1000
