@@ -71,15 +71,13 @@ def approach_speeds(world: CollisionWorld, travel: np.ndarray) -> np.ndarray:
     return np.asarray(cum[hi + 1] - cum[lo + 1], dtype=float)
 
 
-_MARGINS: weakref.WeakKeyDictionary[pin.GeometryData, np.ndarray] = weakref.WeakKeyDictionary()
-
-
-def _margins(gd: pin.GeometryData) -> np.ndarray:
-    """Security margin of every pair of ``gd`` (set once by ``create_data``, cached)."""
-    out = _MARGINS.get(gd)
+def _margins(data: CollisionData, gd: pin.GeometryData) -> np.ndarray:
+    """Security margin of every pair of ``gd``, one of ``data``'s geometry data (set once
+    by ``create_data``; cached in ``data``)."""
+    out = data.margins.get(id(gd))
     if out is None:
         out = np.array([r.security_margin for r in gd.collisionRequests])
-        _MARGINS[gd] = out
+        data.margins[id(gd)] = out
     return out
 
 
@@ -105,7 +103,7 @@ def scan_segment(
     active = np.flatnonzero(mask)
     if len(active) == 0:
         return None
-    margins = _margins(gd)[active]
+    margins = _margins(data, gd)[active]
     speed = approach_speeds(world, travel)[active]
     free_until = np.full(len(active), -1.0)  # pair proven free for s < free_until
     full = world.kin.full_configuration(qa, fingers)
