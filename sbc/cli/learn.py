@@ -241,6 +241,7 @@ def _learn(
     from control_models import control_model_text
     from learning.checkpoint import save_checkpoint
     from learning.counting import count_agent_states, count_states, deferral_agent_states
+    from learning.engines import DeferralEngine
     from learning.kernel import ST_STEPS
     from learning.pipeline import cell_optimum, curve_png, finish
 
@@ -309,7 +310,9 @@ def _learn(
             if config.arbiter != "defer"
             else ",".join(
                 str(x)
-                for x in deferral_agent_states(product, tls, near=config.objective == "cycles")
+                for x in deferral_agent_states(
+                    product, tls, near=bool(DeferralEngine.near(learner))
+                )
             )
         )
         result["agent_explored_states"] = ",".join(str(x) for x in learner.explored_states)

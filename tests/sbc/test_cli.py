@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import json
 import re
+from pathlib import Path
 
 import pytest
 
 from sbc.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def run(capsys, *argv: str) -> tuple[int, dict[str, str], str]:
@@ -78,6 +81,21 @@ def test_learn_multi_prints_agent_figures(capsys, tmp_path):
     assert lines["agent_states"] == "144"
     assert lines["shared_q"] == "true"
     assert 0 < int(lines["agent_explored_states"]) <= 144
+
+
+@pytest.mark.parametrize(
+    ("layout", "expected"),
+    [(None, "693,693,3456"), ("layout_continuous.toml", "693,693,1800")],
+)
+def test_learn_prints_the_c_agents_states_of_its_belt(capsys, tmp_path, layout, expected):
+    """The c agents see N_i where the belt moves one TL per decision (an indexed belt), not
+    on a continuous belt: the printed state counts are those of the belt in use."""
+    extra = [] if layout is None else ["--layout", str(ROOT / "examples" / "line" / layout)]
+    code, lines, _ = run(
+        capsys, "learn", "--tls", "3", "--agents", "multi", "--objective", "time", "--steps",
+        "20000", "--out", str(tmp_path / "m.json"), *extra,
+    )  # fmt: skip
+    assert code == 0 and lines["agent_states"] == expected
 
 
 @pytest.mark.parametrize(
