@@ -283,7 +283,10 @@ class LearnerConfig:
         """``evidence_z`` or the default learner's (see the attribute)."""
         if self.evidence_z is not None:
             return float(self.evidence_z)
-        if self.agents == "multi":  # the belt decides (engines.DeferralEngine.z)
+        if self.agents == "multi":
+            # c agents on the time objective: the belt decides (1.5 if it moves one TL per
+            # decision, else 0.25), learning.engines.DeferralEngine.z; 0.25 is the
+            # continuous belt's
             return 1.5 if self.objective == "cycles" else 0.25
         return 1.0 if self.objective == "time" else 3.0
 

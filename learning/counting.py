@@ -39,8 +39,8 @@ def count_agent_states(product: Product, rules: bool = True) -> int:
 
 
 def deferral_agent_states(product: Product, tls: int, near: bool = True) -> list[int]:
-    """States each of c deferral agents can see (``[a, tl_i, U_i, W_i, N_i]``; without
-    ``N_i`` on the time objective, ``near`` False), from
+    """States each of c deferral agents can see (``[a, tl_i, U_i, W_i, N_i]``; ``near``
+    False: without ``N_i``, on a belt that moves several TLs per Pick&Place), from
     :func:`learning.deferral.per_agent_states`."""
     from learning.deferral import per_agent_states
     from sbc.kernel.mdp import feasible_masks

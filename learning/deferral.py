@@ -14,9 +14,9 @@ it (1..i-1), ``W_i`` the same set for the TLs above it that stay on the belt (i+
 TL c leaves), and ``N_i`` the part on TL i - 1 if it is not mounted yet: the one that
 reaches TL i next. Without ``N_i`` an agent on TL 5 could not tell a part it waits for
 one TL below from the same part four TLs below, and on a 4-part cell at c = 5 one seed
-in ten stayed 0.14 % off for it. The time objective leaves ``N_i`` out: its belt moves
-several TLs during one Pick&Place, so the part below is not the one that comes next,
-and the larger table only learns slower. Sets, not positions: at most ``F (n+1)^2 4^n``
+in ten stayed 0.14 % off for it. A belt that moves several TLs during one Pick&Place (a
+continuous belt on the time objective) leaves ``N_i`` out: the part below is not the one
+that comes next, and the larger table only learns slower. Sets, not positions: at most ``F (n+1)^2 4^n``
 states per agent, never growing with ``(n+1)^c`` (see :func:`per_agent_states`); with
 c <= 2, agent 1 sees the paper's ``F (n+1)``. Agent i also keeps the paper's ``[a_1..a_n, tl_i]`` table of what it has
 learned about the rules (this part cannot be mounted now: the paper's -inf), shared by

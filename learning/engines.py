@@ -25,11 +25,14 @@ from learning.config import ARBITER_CODES, NONE_STEP_CODES, LearnerConfig
 from learning.costs import CostRun, make_cost_run
 from learning.ds import DS, grown
 from learning.qtable import QTables
+from sbc.kernel.errors import ConfigError
 from sbc.kernel.mdp import StateSpace
 
 if TYPE_CHECKING:
     from learning.trainer import Learner
 
+#: Whether a timing moves the belt one TL per decision, by id (checked with ``is``).
+_NEAR: dict[int, tuple[object, int]] = {}
 #: Largest count with a precomputed step size of the c agents' running means.
 _RATE_TABLE = 1 << 20
 
@@ -219,7 +222,7 @@ class DynaEngine:
 
 
 class DeferralEngine:
-    """c agents' tables over ``[a, tl_i, U_i]`` and their rule tables (the arrays of
+    """c agents' tables over ``[a, tl_i, U_i, W_i, N_i]`` and their rule tables (the arrays of
     :func:`learning.deferral.train_deferral`)."""
 
     def __init__(self, agents: int) -> None:
@@ -270,11 +273,16 @@ class DeferralEngine:
     def near(learner: Learner) -> int:
         """1 where agent i also sees the part that reaches its TL next (``N_i``, the part on
         TL i - 1): on a belt that moves one TL per decision (the paper's, and an indexed
-        belt that waits for the robot). A continuous belt moves several TLs during one
-        Pick&Place, and the part below is not the one that comes next."""
-        if learner.timing is None:
+        belt that waits for the robot). A belt that moves several TLs during one
+        Pick&Place (continuous), the part below is not the one that comes next."""
+        timing = learner.timing
+        if timing is None:
             return 1
-        return int(learner.timing.tables()[1].max() == 1)
+        hit = _NEAR.get(id(timing))
+        if hit is None or hit[0] is not timing:
+            hit = (timing, int(timing.tables()[1].max() == 1))
+            _NEAR[id(timing)] = hit
+        return hit[1]
 
     @classmethod
     def z(cls, learner: Learner) -> float:
@@ -284,6 +292,18 @@ class DeferralEngine:
         if learner.config.evidence_z is not None:
             return float(learner.config.evidence_z)
         return 1.5 if cls.near(learner) else 0.25
+
+    @classmethod
+    def check_keys(cls, learner: Learner) -> None:
+        """Refuse a cell whose contexts do not fit a 63-bit key (``[a, tl_i, U_i, W_i]``
+        take ``3n + bits`` bits, ``N_i`` ``bits`` more: at most 17 parts with ``N_i``)."""
+        n, bits = learner.n_parts, learner.bits
+        need = 3 * n + bits * (1 + cls.near(learner))
+        if need > 63:
+            raise ConfigError(
+                f"{n} parts: the c agents' contexts need {need} bits, more than a key holds "
+                f"(63); use at most {17 if cls.near(learner) else 19} parts, or --agents single"
+            )
 
     def _args(self, learner: Learner) -> tuple[
         np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,

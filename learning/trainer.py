@@ -11,7 +11,7 @@ import numpy as np
 
 from learning import kernel as K
 from learning.config import LearnerConfig
-from learning.engines import Engine, PaperEngine, create_engine
+from learning.engines import DeferralEngine, Engine, PaperEngine, create_engine
 from learning.exact import ExactEvaluation, evaluate_actions
 from learning.qtable import QTables
 from learning.seeding import EVAL, TRAIN, kernel_rng
@@ -131,7 +131,12 @@ class Learner:
         validate_tls(tls)
         check_timing(product, tls, config, timing)
         engine = create_engine(config, tls)
-        return Learner(product, tls, config, engine, kernel_rng(config.seed, TRAIN), timing=timing)
+        learner = Learner(
+            product, tls, config, engine, kernel_rng(config.seed, TRAIN), timing=timing
+        )
+        if isinstance(engine, DeferralEngine):
+            engine.check_keys(learner)
+        return learner
 
     # -- derived constants ------------------------------------------------------------
     @property

@@ -189,4 +189,4 @@ class CollisionData:
     active_key: dict[str, object] = field(default_factory=dict)
     #: Security margins of every pair, per geometry data of this workspace (by ``id``:
     #: pinocchio's GeometryData hashes by content, so it cannot key a dictionary).
-    margins: dict[int, np.ndarray] = field(default_factory=dict)
+    margins: dict[int, tuple[pin.GeometryData, np.ndarray]] = field(default_factory=dict)

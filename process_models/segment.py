@@ -74,11 +74,11 @@ def approach_speeds(world: CollisionWorld, travel: np.ndarray) -> np.ndarray:
 def _margins(data: CollisionData, gd: pin.GeometryData) -> np.ndarray:
     """Security margin of every pair of ``gd``, one of ``data``'s geometry data (set once
     by ``create_data``; cached in ``data``)."""
-    out = data.margins.get(id(gd))
-    if out is None:
-        out = np.array([r.security_margin for r in gd.collisionRequests])
-        data.margins[id(gd)] = out
-    return out
+    hit = data.margins.get(id(gd))
+    if hit is None or hit[0] is not gd:  # the id of a geometry data that is gone
+        hit = (gd, np.array([r.security_margin for r in gd.collisionRequests]))
+        data.margins[id(gd)] = hit
+    return hit[1]
 
 
 def scan_segment(

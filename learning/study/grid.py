@@ -193,7 +193,7 @@ def checkpoints(first: int, ratio: float, budget: int) -> list[int]:
 
 @lru_cache(maxsize=256)
 def deferral_states(family: str, n: int, c: int) -> tuple[int, ...]:
-    """States each of the c agents of ``sbc-multi`` can see (``[a, tl_i, U_i]``)."""
+    """States each of the c agents of ``sbc-multi`` can see (``[a, tl_i, U_i, W_i, N_i]``)."""
     return tuple(deferral_agent_states(make_family(family, n), c))
 
 

@@ -166,3 +166,25 @@ def test_presets_keep_their_fields():
     assert "preset" not in paper and paper["epsilon_end"] == 0.02  # the paper's file, as before
     assert LearnerConfig.from_dict(paper).to_dict() == paper
     assert LearnerConfig.from_dict(LearnerConfig(agents="multi").to_dict()).preset == "sbc"
+
+
+def test_the_belt_decides_what_the_c_agents_see_and_their_z(chain3):
+    """N_i and z = 1.5 on a belt that moves one TL per decision; neither on a continuous
+    belt whose Pick&Place from TL 2 lasts three belt cycles."""
+    from learning.engines import DeferralEngine
+
+    pp = np.array([[[1.2, 0.8, 1.1], [2.7, 2.9, 2.6]]] * 2)
+    times = TaskTimes(pp, np.array([0, 0, 0.5]))
+    cfg = LearnerConfig(agents="multi", objective="time", curve_points=1)
+    for mode, near, z in (("indexed", 1, 1.5), ("continuous", 0, 0.25)):
+        learner = Learner.create(chain3, 2, cfg, CellTiming(BeltClock(mode, 1.0), times))
+        assert DeferralEngine.near(learner) == near and DeferralEngine.z(learner) == z
+    cycles = Learner.create(chain3, 2, LearnerConfig(agents="multi", curve_points=1))
+    assert DeferralEngine.near(cycles) == 1
+
+
+def test_c_agents_refuse_a_product_whose_contexts_do_not_fit_a_key():
+    chain = make_product(18, [f"{i + 1} after {i}" for i in range(1, 18)])
+    with pytest.raises(ConfigError, match="18 parts: the c agents' contexts need 64 bits"):
+        Learner.create(chain, 3, LearnerConfig(agents="multi"))
+    Learner.create(chain, 3, LearnerConfig(agents="single"))  # one agent: full-state keys
