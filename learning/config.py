@@ -278,16 +278,14 @@ class LearnerConfig:
             return self.exploration_fraction
         return 0.1 if self.preset == "paper" else 0.3
 
-    @property
-    def z(self) -> float:
-        """``evidence_z`` or the default learner's (see the attribute)."""
+    def z(self, one_tl_per_step: bool = True) -> float:
+        """``evidence_z`` or the default learner's (see the attribute); c agents' default
+        depends on whether the belt moves one TL per step
+        (:attr:`sbc.kernel.timing.CellTiming.one_tl_per_step`, always on cycles)."""
         if self.evidence_z is not None:
             return float(self.evidence_z)
         if self.agents == "multi":
-            # c agents on the time objective: the belt decides (1.5 if it moves one TL per
-            # decision, else 0.25), learning.engines.DeferralEngine.z; 0.25 is the
-            # continuous belt's
-            return 1.5 if self.objective == "cycles" else 0.25
+            return 1.5 if one_tl_per_step else 0.25
         return 1.0 if self.objective == "time" else 3.0
 
     @property

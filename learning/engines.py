@@ -31,8 +31,6 @@ from sbc.kernel.mdp import StateSpace
 if TYPE_CHECKING:
     from learning.trainer import Learner
 
-#: Whether a timing moves the belt one TL per decision, by id (checked with ``is``).
-_NEAR: dict[int, tuple[object, int]] = {}
 #: Largest count with a precomputed step size of the c agents' running means.
 _RATE_TABLE = 1 << 20
 
@@ -198,7 +196,7 @@ class DynaEngine:
             q, self.n, self.cost, self.blk, self.succ, self.cnt, self.nxt, v, rows,
             self.actions, learner.config.min_tries, self.ERROR_PASSES,
         )  # fmt: skip
-        self._decision = (steps, q, se * learner.config.z)
+        self._decision = (steps, q, se * learner.config.z())
         return q, self._decision[2]
 
     def dense_actions(self, learner: Learner, space: StateSpace) -> np.ndarray:
@@ -275,34 +273,31 @@ class DeferralEngine:
         TL i - 1): on a belt that moves one TL per decision (the paper's, and an indexed
         belt that waits for the robot). A belt that moves several TLs during one
         Pick&Place (continuous), the part below is not the one that comes next."""
-        timing = learner.timing
-        if timing is None:
-            return 1
-        hit = _NEAR.get(id(timing))
-        if hit is None or hit[0] is not timing:
-            hit = (timing, int(timing.tables()[1].max() == 1))
-            _NEAR[id(timing)] = hit
-        return hit[1]
+        return int(learner.timing is None or learner.timing.one_tl_per_step)
 
     @classmethod
     def z(cls, learner: Learner) -> float:
-        """``evidence_z``, or 1.5 where the agents see ``N_i`` (:meth:`near`) and 0.25 on a
-        belt that moves several TLs per Pick&Place: there the preferred action is a worse
-        default and the agents see less (both chosen on seeds 101-110)."""
-        if learner.config.evidence_z is not None:
-            return float(learner.config.evidence_z)
-        return 1.5 if cls.near(learner) else 0.25
+        """The agents' ``z`` (:meth:`learning.config.LearnerConfig.z` for this belt): 1.5
+        where they see ``N_i``, 0.25 on a belt that moves several TLs per Pick&Place,
+        where the preferred action is a worse default and the agents see less (both chosen
+        on seeds 101-110)."""
+        return learner.config.z(bool(cls.near(learner)))
 
     @classmethod
     def check_keys(cls, learner: Learner) -> None:
         """Refuse a cell whose contexts do not fit a 63-bit key (``[a, tl_i, U_i, W_i]``
         take ``3n + bits`` bits, ``N_i`` ``bits`` more: at most 17 parts with ``N_i``)."""
-        n, bits = learner.n_parts, learner.bits
-        need = 3 * n + bits * (1 + cls.near(learner))
-        if need > 63:
+        near = cls.near(learner)
+
+        def need(n: int) -> int:
+            return 3 * n + n.bit_length() * (1 + near)
+
+        n = learner.n_parts
+        if need(n) > 63:
+            most = max(k for k in range(1, n) if need(k) <= 63)
             raise ConfigError(
-                f"{n} parts: the c agents' contexts need {need} bits, more than a key holds "
-                f"(63); use at most {17 if cls.near(learner) else 19} parts, or --agents single"
+                f"{n} parts: the c agents' contexts need {need(n)} bits, more than a key holds "
+                f"(63); use at most {most} parts, or --agents single"
             )
 
     def _args(self, learner: Learner) -> tuple[

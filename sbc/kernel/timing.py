@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Protocol
 
 import numpy as np
@@ -211,6 +212,12 @@ class CellTiming:
                         seconds[f, d, a, p] = st.seconds
                         shifts[f, d, a, p] = st.shifts
         return seconds, shifts
+
+    @cached_property
+    def one_tl_per_step(self) -> bool:
+        """Whether every step moves the belt exactly one TL (an indexed belt, or a
+        continuous one no Pick&Place of which outlasts a belt cycle)."""
+        return bool(self.tables()[1].max() == 1)
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready form (recorded with a time-objective control model)."""
