@@ -95,22 +95,23 @@ __all__ = [
 
 def create_data(world: CollisionWorld) -> CollisionData:
     """A workspace with the security margins of transit and of grasp/place moves."""
-    transit = pin.GeometryData(world.geometry)
-    contact = pin.GeometryData(world.geometry)
     slack = world.snap_slack_m
-    for k, kind in enumerate(world.pair_kind):
-        if kind == "self":
-            transit.collisionRequests[k].security_margin = STEP_M + slack
-            contact.collisionRequests[k].security_margin = CONTACT_STEP_M + slack
-        else:
-            transit.collisionRequests[k].security_margin = world.clearance_m + STEP_M / 2 + slack
-            contact.collisionRequests[k].security_margin = CONTACT_STEP_M / 2 + slack
-    for gd in (transit, contact):
-        for req in gd.collisionRequests:
+    own = np.array([kind == "self" for kind in world.pair_kind], dtype=bool)
+    margins = {
+        "transit": np.where(own, STEP_M, world.clearance_m + STEP_M / 2) + slack,
+        "contact": np.where(own, CONTACT_STEP_M, CONTACT_STEP_M / 2) + slack,
+    }
+    gds = {}
+    for name, margin in margins.items():
+        gd = pin.GeometryData(world.geometry)
+        for req, m in zip(gd.collisionRequests, margin, strict=True):
+            req.security_margin = float(m)
             req.num_max_contacts = 1
+        gds[name] = gd
     return CollisionData(
-        world.kin.create_data(), transit, contact, pin.GeometryData(world.geometry)
-    )
+        world.kin.create_data(), gds["transit"], gds["contact"],
+        pin.GeometryData(world.geometry), margins=margins,
+    )  # fmt: skip
 
 
 def pair_mask(
@@ -314,7 +315,8 @@ def scan_line(
     travel = joint_travel(world, data, qa, qb, q)
     n = _intervals(travel, CONTACT_STEP_M if q.contact else STEP_M)
     gd = _geometry_data(data, world, q)
-    i = scan_segment(world, data, gd, q.mask, q.fingers, qa, qb, n, travel, start)
+    margins = data.margins["contact" if q.contact else "transit"]
+    i = scan_segment(world, data, gd, margins, q.mask, q.fingers, qa, qb, n, travel, start)
     return None if i is None else (i, n)
 
 

@@ -187,6 +187,6 @@ class CollisionData:
     contact: pin.GeometryData
     scratch: pin.GeometryData
     active_key: dict[str, object] = field(default_factory=dict)
-    #: Security margins of every pair, per geometry data of this workspace (by ``id``:
-    #: pinocchio's GeometryData hashes by content, so it cannot key a dictionary).
-    margins: dict[int, tuple[pin.GeometryData, np.ndarray]] = field(default_factory=dict)
+    #: Security margin of every pair in ``transit`` and in ``contact`` (what create_data
+    #: set them to, kept as arrays for the segment check).
+    margins: dict[str, np.ndarray] = field(default_factory=dict)

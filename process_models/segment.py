@@ -71,20 +71,11 @@ def approach_speeds(world: CollisionWorld, travel: np.ndarray) -> np.ndarray:
     return np.asarray(cum[hi + 1] - cum[lo + 1], dtype=float)
 
 
-def _margins(data: CollisionData, gd: pin.GeometryData) -> np.ndarray:
-    """Security margin of every pair of ``gd``, one of ``data``'s geometry data (set once
-    by ``create_data``; cached in ``data``)."""
-    hit = data.margins.get(id(gd))
-    if hit is None or hit[0] is not gd:  # the id of a geometry data that is gone
-        hit = (gd, np.array([r.security_margin for r in gd.collisionRequests]))
-        data.margins[id(gd)] = hit
-    return hit[1]
-
-
 def scan_segment(
     world: CollisionWorld,
     data: CollisionData,
     gd: pin.GeometryData,
+    margins_m: np.ndarray,
     mask: np.ndarray,
     fingers: np.ndarray,
     qa: np.ndarray,
@@ -94,7 +85,8 @@ def scan_segment(
     start: int = 0,
 ) -> int | None:
     """The first sample ``i >= start`` of the ``n``-interval grid on ``qa -> qb`` at which
-    an active pair of ``mask`` collides within its margin in ``gd``; None if none does.
+    an active pair of ``mask`` collides within its margin in ``gd`` (``margins_m``: every
+    pair's margin there); None if none does.
 
     Same result as checking every sample with ``pin.computeCollisions`` (module docstring);
     ``travel`` is the per-joint travel bound of the line.
@@ -103,7 +95,7 @@ def scan_segment(
     active = np.flatnonzero(mask)
     if len(active) == 0:
         return None
-    margins = _margins(data, gd)[active]
+    margins = margins_m[active]
     speed = approach_speeds(world, travel)[active]
     free_until = np.full(len(active), -1.0)  # pair proven free for s < free_until
     full = world.kin.full_configuration(qa, fingers)
