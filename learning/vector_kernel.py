@@ -28,20 +28,26 @@ def _mountable(mask, prereq, n):  # noqa: ANN001, ANN202
     return ok
 
 
+@njit(cache=True, inline="always")
+def _reset_one(e, mi, ok, sv, cycles, pending, draws, pos, start, n, c):  # noqa: ANN001
+    """Start an episode in sub-environment ``e``: empty assembly, TLs from its draws."""
+    for p in range(n):
+        sv[e, p] = 0
+    for k in range(c):  # tl_1 first
+        sv[e, n + k] = draws[e, pos[e]]
+        pos[e] += 1
+    mi[e] = 0
+    ok[e] = start
+    cycles[e] = 0
+    pending[e] = False
+
+
 @njit(cache=True)
 def reset_all(mi, ok, sv, cycles, pending, draws, pos, prereq, n, c):  # noqa: ANN001
     """Start an episode in every sub-environment: empty assembly, TLs from the draws."""
     start = _mountable(0, prereq, n)
     for e in range(mi.shape[0]):
-        for p in range(n):
-            sv[e, p] = 0
-        for k in range(c):  # tl_1 first
-            sv[e, n + k] = draws[e, pos[e]]
-            pos[e] += 1
-        mi[e] = 0
-        ok[e] = start
-        cycles[e] = 0
-        pending[e] = False
+        _reset_one(e, mi, ok, sv, cycles, pending, draws, pos, start, n, c)
 
 
 @njit(cache=True)
@@ -102,15 +108,7 @@ def step_all(  # noqa: PLR0913
         trunc[e] = False
         forbidden[e] = False
         if pending[e]:  # next-step autoreset: the action is ignored
-            for p in range(n):
-                sv[e, p] = 0
-            for k in range(c):
-                sv[e, n + k] = draws[e, pos[e]]
-                pos[e] += 1
-            mi[e] = 0
-            ok[e] = start
-            cycles[e] = 0
-            pending[e] = False
+            _reset_one(e, mi, ok, sv, cycles, pending, draws, pos, start, n, c)
             stepped[e] = False
             new_part[e] = 0
             low |= pos[e] > room

@@ -187,15 +187,22 @@ def test_obstacle_over_a_tl_fails_before_anything_moves(product):
     assert "TL 2" in msg and "obstacle 'bracket'" in msg and "\n" not in msg
 
 
-def test_no_detour_in_the_budget_is_a_planning_error(product, tmp_path: Path):
-    # A wall far higher than the robot reaches, and a small iteration budget: the search
-    # gives up on its own seeded samples, whatever the clock.
+def fortress(tmp_path: Path) -> Path:
+    """The wall layout with a wall far higher than the robot reaches, and a budget of 50
+    RRT-Connect iterations: TL 1 is cut off from home."""
     text = (EXAMPLES / "wall.toml").read_text()
     text = text.replace("size_m = [0.40, 0.02, 0.25]", "size_m = [0.40, 0.02, 2.5]")
     text = text.replace("center_xyz_m = [0.55, 0.10, 0.125]", "center_xyz_m = [0.55, 0.10, 1.25]")
     text = text.replace("clearance_m = 0.005", "clearance_m = 0.005\nplanning_iterations = 50")
     path = tmp_path / "fortress.toml"
     path.write_text(text)
+    return path
+
+
+def test_no_detour_in_the_budget_is_a_planning_error(product, tmp_path: Path):
+    # A wall far higher than the robot reaches, and a small iteration budget: the search
+    # gives up on its own seeded samples, whatever the clock.
+    path = fortress(tmp_path)
     pm = ProcessModel.create(product, 3, "panda", path)
     with pytest.raises(PlanningError) as err:
         pm.plan_action(1, (0,) * 8 + (1, 0, 0), pm.home_configuration_rad)
@@ -253,12 +260,7 @@ def test_layout_check_fails_naming_the_move_that_cannot_be_planned(tmp_path: Pat
     TL 1 from home: the check plans the run's moves, so it fails (exit 3) naming one."""
     from sbc.cli import main
 
-    text = (EXAMPLES / "wall.toml").read_text()
-    text = text.replace("size_m = [0.40, 0.02, 0.25]", "size_m = [0.40, 0.02, 2.5]")
-    text = text.replace("center_xyz_m = [0.55, 0.10, 0.125]", "center_xyz_m = [0.55, 0.10, 1.25]")
-    text = text.replace("clearance_m = 0.005", "clearance_m = 0.005\nplanning_iterations = 50")
-    path = tmp_path / "fortress.toml"
-    path.write_text(text)
+    path = fortress(tmp_path)
     assert main(["--json", "layout", "check", str(path), "--tls", "3"]) == 3
     import json
 
