@@ -14,23 +14,27 @@ hardly beat.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
+import re
 import shutil
-import statistics
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 SBC = [sys.executable, "-m", "sbc.cli"]
+#: The reference a command can hardly beat.
+FLOOR = "python -c 'import numba, numpy'"
 
 
 def commands(work: Path) -> list[tuple[str, list[str]]]:
     cm = str(work / "cm3m.json")
     return [
-        ("python -c 'import numba, numpy'", [sys.executable, "-c", "import numba, numpy"]),
+        (FLOOR, [sys.executable, "-c", "import numba, numpy"]),
         ("sbc states --tls 1", [*SBC, "states", "--tls", "1"]),
         ("sbc states --tls 3", [*SBC, "states", "--tls", "3"]),
         ("sbc solve --tls 3", [*SBC, "solve", "--tls", "3"]),
@@ -74,8 +78,18 @@ def commands(work: Path) -> list[tuple[str, list[str]]]:
     ]
 
 
-def timed(argv: list[str], env: dict[str, str]) -> tuple[float, str, float]:
-    """Wall time, first stderr line and when it appeared [s] (nan: none)."""
+class Timing(NamedTuple):
+    """One command's run: its wall time, first stderr line and when that appeared [s]
+    (nan: none), and the ``train_seconds`` it printed (nan: not a learning command)."""
+
+    wall_s: float
+    first_line: str
+    first_s: float
+    train_s: float
+
+
+def timed(argv: list[str], env: dict[str, str]) -> Timing:
+    """Run ``argv`` once in a fresh process and time it."""
     with tempfile.TemporaryFile("w+") as stdout:
         t0 = time.perf_counter()
         proc = subprocess.Popen(argv, env=env, stdout=stdout, stderr=subprocess.PIPE, text=True)
@@ -85,9 +99,12 @@ def timed(argv: list[str], env: dict[str, str]) -> tuple[float, str, float]:
         rest = proc.stderr.read()
         code = proc.wait()
         wall = time.perf_counter() - t0
+        stdout.seek(0)
+        out = stdout.read()
     if code != 0:
         raise SystemExit(f"{' '.join(argv)} failed ({code}): {(first_line + rest).strip()}")
-    return wall, first_line.strip(), first_s
+    train = re.search(r"^train_seconds: ([0-9.e+-]+)$", out, re.MULTILINE)
+    return Timing(wall, first_line.strip(), first_s, float(train[1]) if train else math.nan)
 
 
 def main() -> None:
@@ -111,17 +128,47 @@ def main() -> None:
     print(f"machine: {platform.machine()}, {os.cpu_count()} CPUs, Python "
           f"{platform.python_version()}, load average {os.getloadavg()[0]:.2f}")  # fmt: skip
     print(f"{'command':<46}{'warm s':>8}{'cold s':>8}{'line s':>8}  first stderr line (cold)")
+    rows: dict[str, tuple[Timing, Timing | None]] = {}
     for name, argv in todo:
-        warm = statistics.median(timed(argv, env)[0] for _ in range(args.repeat))
-        cold, line, first_s = (float("nan"), "", float("nan"))
+        runs = sorted((timed(argv, env) for _ in range(args.repeat)), key=lambda t: t.wall_s)
+        warm = runs[len(runs) // 2]
+        cold = None
         if not args.no_cold:
             cache = tempfile.mkdtemp(prefix="sbc-numba-cold-")
             try:
-                cold, line, first_s = timed(argv, dict(env, NUMBA_CACHE_DIR=cache))
+                cold = timed(argv, dict(env, NUMBA_CACHE_DIR=cache))
             finally:
                 shutil.rmtree(cache, ignore_errors=True)
-        print(f"{name:<46}{warm:>8.2f}{cold:>8.2f}{first_s:>8.2f}  {line[:60]}", flush=True)
+        rows[name] = (warm, cold)
+        c_wall, c_first, c_line = (
+            (cold.wall_s, cold.first_s, cold.first_line) if cold else (math.nan,) * 2 + ("",)
+        )
+        print(
+            f"{name:<46}{warm.wall_s:>8.2f}{c_wall:>8.2f}{c_first:>8.2f}  {c_line[:60]}", flush=True
+        )
+    ratios(rows)
     shutil.rmtree(work, ignore_errors=True)
+
+
+def ratios(rows: dict[str, tuple[Timing, Timing | None]]) -> None:
+    """Each learning command's time against the import floor, whole and without its
+    training (``wall - train_seconds``: the per-process cost of start-up, imports, loading
+    or compiling the kernels, the exact evaluation and the files; the training itself is
+    the learner's budget in steps, see README "Learning")."""
+    floor = rows.get(FLOOR)
+    if floor is None:
+        return
+    base = floor[0].wall_s
+    print(f"\nratios to the import floor ({base:.2f} s warm):")
+    print(f"{'command':<46}{'warm':>7}{'start-up':>10}{'cold':>7}{'start-up':>10}")
+    for name, (warm, cold) in rows.items():
+        if math.isnan(warm.train_s):
+            continue
+        cells = [warm.wall_s / base, (warm.wall_s - warm.train_s) / base]
+        cells += (
+            [cold.wall_s / base, (cold.wall_s - cold.train_s) / base] if cold else [math.nan] * 2
+        )
+        print(f"{name:<46}{cells[0]:>6.1f}x{cells[1]:>9.1f}x{cells[2]:>6.1f}x{cells[3]:>9.1f}x")
 
 
 if __name__ == "__main__":

@@ -22,8 +22,10 @@ if TYPE_CHECKING:
 #: Radius of a usable point's dot and of an unusable point's sphere [m].
 OK_RADIUS_M = 0.004
 BAD_RADIUS_M = 0.012
-#: Unusable points closer than this share one label [m].
-LABEL_CLUSTER_M = 0.08
+#: Unusable points of one group (a TL, the station) closer than this to another point of
+#: their label share it [m]: one label over a TL, not one over its approach points and
+#: another just under it at the grasp points.
+LABEL_CLUSTER_M = 0.15
 #: Names listed under a shared label.
 NAMES_PER_LABEL = 3
 
@@ -50,17 +52,24 @@ def groups(points: Sequence[TaughtPointView]) -> dict[str, list[str]]:
 
 
 def label_clusters(points: Sequence[TaughtPointView]) -> list[tuple[np.ndarray, str]]:
-    """One ``(position, text)`` label per cluster of unusable points (points within
-    :data:`LABEL_CLUSTER_M` of a cluster's first point), above its highest point."""
+    """One ``(position, text)`` label per cluster of unusable points (points of one
+    :func:`point_group` within :data:`LABEL_CLUSTER_M` of some point of the cluster),
+    above its highest point."""
     clusters: list[list[TaughtPointView]] = []
     for pt in (p for p in points if not p.ok):
         xyz = np.asarray(pt.pose)[:3, 3]
-        for cl in clusters:
-            if np.linalg.norm(np.asarray(cl[0].pose)[:3, 3] - xyz) <= LABEL_CLUSTER_M:
-                cl.append(pt)
-                break
-        else:
-            clusters.append([pt])
+        near = [
+            cl
+            for cl in clusters
+            if point_group(cl[0].name) == point_group(pt.name)
+            and min(np.linalg.norm(np.asarray(q.pose)[:3, 3] - xyz) for q in cl) <= LABEL_CLUSTER_M
+        ]
+        # the point may join clusters that were apart until now (single linkage)
+        merged = [pt] + [q for cl in near for q in cl]
+        clusters = [cl for cl in clusters if not any(cl is n for n in near)] + [merged]
+    order = {id(p): i for i, p in enumerate(points)}
+    clusters = sorted((sorted(cl, key=lambda p: order[id(p)]) for cl in clusters),
+                      key=lambda cl: order[id(cl[0])])  # fmt: skip
     out = []
     for cl in clusters:
         xyz = np.array([np.asarray(p.pose)[:3, 3] for p in cl])
@@ -109,7 +118,7 @@ def mark_taught_points(
     def add_labels(target: Any) -> None:
         for k, (pos, text) in enumerate(labels):
             target.add_label(f"/labels/taught/{k}", text, position=xyz(pos),
-                             anchor="bottom-center")  # fmt: skip
+                             anchor="bottom-right")  # fmt: skip
 
     add_labels(scene)
     # Sent again to each page that connects (a page loading while the scene is sent

@@ -322,6 +322,17 @@ def test_unusable_names_over_one_tl_share_one_label():
     assert list(groups([*over, lone])) == ["TL 2", "station"]
 
 
+def test_the_points_above_a_tl_and_at_it_share_one_label_and_tls_stay_apart():
+    from interfaces.viewer.taught import label_clusters
+
+    # the approach points 10 cm above the grasp points (two labels there overlapped)
+    above = [_point(f"above TL 2 (part {i})", (0.35, 0.4, 0.14)) for i in range(1, 9)]
+    at = [_point(f"at TL 2 (part {i})", (0.35, 0.4, 0.04)) for i in range(1, 9)]
+    other_tl = _point("at TL 3 (part 1)", (0.25, 0.4, 0.04))  # one pitch on: another label
+    labels = label_clusters([*above, *at, other_tl])
+    assert [t.splitlines()[0] for _, t in labels] == ["16 not usable: TL 2", "at TL 3 (part 1)"]
+
+
 class _FakeScene:
     def __init__(self) -> None:
         self.labels: list[str] = []
