@@ -23,12 +23,23 @@ def test_there_are_numbered_examples_using_only_the_public_api():
         assert imported <= {"sbc", "pathlib"}, f"{path.name} imports {imported}"
 
 
+#: The examples in groups that run apart (on separate workers): within a group in order,
+#: as a user runs them (03 and 05 run the control model 01 saved).
+GROUPS = [("01", "03", "05"), ("02",), ("04",)]
+
+
+def test_the_groups_hold_every_example_once():
+    assert sorted(n for g in GROUPS for n in g) == [p.name[:2] for p in EXAMPLES]
+
+
 @pytest.mark.slow
-def test_the_examples_run_in_order(tmp_path):
-    for path in EXAMPLES:
+@pytest.mark.parametrize("group", GROUPS, ids="-".join)
+def test_the_examples_run_in_order(tmp_path, group):
+    for path in (p for p in EXAMPLES if p.name[:2] in group):
         done = subprocess.run(
             [sys.executable, str(path)], cwd=tmp_path, capture_output=True, text=True, timeout=600
         )
         assert done.returncode == 0, f"{path.name}: {done.stderr[-2000:]}"
         assert done.stdout.strip(), path.name
-    assert (tmp_path / "sbc-examples" / "cm.json").exists()
+    if "01" in group:
+        assert (tmp_path / "sbc-examples" / "cm.json").exists()

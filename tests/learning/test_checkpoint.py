@@ -59,14 +59,14 @@ def _sbc(*args: str) -> list[str]:
 
 @pytest.mark.slow
 def test_sigint_then_resume_gives_the_same_file(tmp_path):
-    common = ["learn", "--tls", "3", "--agents", "single", "--episodes", "400000", "--seed", "9"]
+    common = ["learn", "--tls", "3", "--agents", "single", "--episodes", "100000", "--seed", "9"]
     ref = tmp_path / "ref.json"
     subprocess.run(_sbc(*common, "--out", str(ref)), check=True, capture_output=True)
 
     out = tmp_path / "cm.json"
     ckpt = tmp_path / "ck.npz"
     proc = subprocess.Popen(
-        _sbc(*common, "--out", str(out), "--checkpoint", str(ckpt), "--checkpoint-every", "20000"),
+        _sbc(*common, "--out", str(out), "--checkpoint", str(ckpt), "--checkpoint-every", "5000"),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -81,7 +81,7 @@ def test_sigint_then_resume_gives_the_same_file(tmp_path):
     assert "--resume" in err
     assert not out.exists()
     interrupted_at = load_checkpoint(ckpt).episode
-    assert 0 < interrupted_at < 400000
+    assert 0 < interrupted_at < 100000
 
     done = subprocess.run(
         _sbc("learn", "--resume", str(ckpt), "--out", str(out)), capture_output=True, text=True
