@@ -17,7 +17,6 @@ import argparse
 import math
 import os
 import platform
-import re
 import shutil
 import subprocess
 import sys
@@ -51,6 +50,21 @@ def commands(work: Path) -> list[tuple[str, list[str]]]:
             [*SBC, "learn", "--tls", "3", "--agents", "multi", "--out", cm],
         ),  # fmt: skip
         (
+            "sbc learn --tls 3 --agents multi --steps 100000",
+            [
+                *SBC,
+                "learn",
+                "--tls",
+                "3",
+                "--agents",
+                "multi",
+                "--steps",
+                "100000",
+                "--out",
+                str(work / "tiny.json"),
+            ],
+        ),  # fmt: skip
+        (
             "sbc learn --tls 3 --agents multi --shared-q",
             [
                 *SBC,
@@ -80,12 +94,11 @@ def commands(work: Path) -> list[tuple[str, list[str]]]:
 
 class Timing(NamedTuple):
     """One command's run: its wall time, first stderr line and when that appeared [s]
-    (nan: none), and the ``train_seconds`` it printed (nan: not a learning command)."""
+    (nan: none)."""
 
     wall_s: float
     first_line: str
     first_s: float
-    train_s: float
 
 
 def timed(argv: list[str], env: dict[str, str]) -> Timing:
@@ -99,12 +112,9 @@ def timed(argv: list[str], env: dict[str, str]) -> Timing:
         rest = proc.stderr.read()
         code = proc.wait()
         wall = time.perf_counter() - t0
-        stdout.seek(0)
-        out = stdout.read()
     if code != 0:
         raise SystemExit(f"{' '.join(argv)} failed ({code}): {(first_line + rest).strip()}")
-    train = re.search(r"^train_seconds: ([0-9.e+-]+)$", out, re.MULTILINE)
-    return Timing(wall, first_line.strip(), first_s, float(train[1]) if train else math.nan)
+    return Timing(wall, first_line.strip(), first_s)
 
 
 def main() -> None:
@@ -151,24 +161,20 @@ def main() -> None:
 
 
 def ratios(rows: dict[str, tuple[Timing, Timing | None]]) -> None:
-    """Each learning command's time against the import floor, whole and without its
-    training (``wall - train_seconds``: the per-process cost of start-up, imports, loading
-    or compiling the kernels, the exact evaluation and the files; the training itself is
-    the learner's budget in steps, see README "Learning")."""
+    """Each learning command's time over the import floor, warm and cold. The row with a
+    100,000-step budget (10 ms of training) is the per-process cost of ``sbc learn`` (start-up, imports, loading
+    or compiling the kernels, the exact optimum and evaluation, the files) without the
+    training, which is the learner's budget in steps (README "Learning")."""
     floor = rows.get(FLOOR)
     if floor is None:
         return
     base = floor[0].wall_s
     print(f"\nratios to the import floor ({base:.2f} s warm):")
-    print(f"{'command':<46}{'warm':>7}{'start-up':>10}{'cold':>7}{'start-up':>10}")
+    print(f"{'command':<46}{'warm':>7}{'cold':>7}")
     for name, (warm, cold) in rows.items():
-        if math.isnan(warm.train_s):
-            continue
-        cells = [warm.wall_s / base, (warm.wall_s - warm.train_s) / base]
-        cells += (
-            [cold.wall_s / base, (cold.wall_s - cold.train_s) / base] if cold else [math.nan] * 2
-        )
-        print(f"{name:<46}{cells[0]:>6.1f}x{cells[1]:>9.1f}x{cells[2]:>6.1f}x{cells[3]:>9.1f}x")
+        if " learn " in name:
+            cold_x = cold.wall_s / base if cold else math.nan
+            print(f"{name:<46}{warm.wall_s / base:>6.1f}x{cold_x:>6.1f}x")
 
 
 if __name__ == "__main__":
