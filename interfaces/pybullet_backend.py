@@ -16,7 +16,9 @@ simulation is for):
   contact, and the clearance measured on every move.
 - The belt transports by teleporting parts to the next TL, then lets them settle.
 - Grasping is a fixed constraint to the TCP link, created when the gripper closes while
-  the TCP lies inside a part's box (+5 mm); releasing removes it. The station fixture
+  the TCP lies inside a part's box (+5 mm) and, on a robot with finger joints, every
+  finger stopped on the part (within 0.5 mm: ``grasp_report()`` counts them); releasing
+  removes it. The station fixture
   takes hold of a part released within 10 mm / 5 degrees of its mount pose by a fixed
   constraint at the pose where it was released, so placed parts stay where they were
   put (mounting is then *measured*: within 5 mm / 3 degrees of the mount pose).
@@ -45,7 +47,7 @@ from interfaces._cell import CellGeometry
 from interfaces._quiet_pybullet import connect as quiet_connect
 from interfaces._quiet_pybullet import pb
 from interfaces.pybullet_camera import _Camera, fit_camera
-from interfaces.pybullet_state import _pose, _quat_from_mat
+from interfaces.pybullet_state import FINGER_TOUCH_M, FingerGrasp, _pose, _quat_from_mat
 from interfaces.pybullet_world import _World
 from sbc.kernel.contracts import (
     CellObservation,
@@ -302,6 +304,19 @@ class PyBulletInterface(
                 return
             if part and self._parts[found] != part:
                 log.warning("close_gripper(%d): grasped part %d instead", part, self._parts[found])
+            # The part is taken only when the fingers are on it (the constraint stands in
+            # for their friction): a finger that stopped short leaves it where it is.
+            gaps = self._finger_gaps(found) if self._fingers else ()
+            grasp = FingerGrasp(self._parts[found], gaps, not gaps or max(gaps) <= FINGER_TOUCH_M)
+            self._grasp_gaps.append(grasp)
+            if not grasp.taken:
+                log.warning(
+                    "close_gripper(%d): the fingers stopped %s mm from part %d; not grasped",
+                    part,
+                    ", ".join(f"{1000 * g:.1f}" for g in gaps),
+                    grasp.part,
+                )
+                return
             # Fixed constraint in the TCP link's inertial frame, at the current relative pose.
             st = pb.getLinkState(
                 self._robot, self._tcp_link, computeForwardKinematics=True, physicsClientId=c

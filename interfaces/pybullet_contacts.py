@@ -26,6 +26,9 @@ log = logging.getLogger("sbc.interfaces.pybullet")
 
 #: Distances [m] beyond this are not measured as clearance (nothing is that close).
 _CLEARANCE_RANGE_M = 0.1
+#: A link counts against the table when this much closer than at home (the collision
+#: world's rule: :data:`process_models.meter.STANDING_TOL_M`).
+_STANDING_TOL_M = 1e-3
 
 
 class _Contacts(_PyBulletState):
@@ -125,9 +128,9 @@ class _Contacts(_PyBulletState):
 
     def _measure_clearance(self) -> None:
         """Smallest distance of the robot and its held part from every body no rule lets
-        them touch, into the transit or the grasp/place figure; pairs whose distance no
-        task changes (a link only turned about the vertical, against the table) are left
-        out, as they say nothing about the task."""
+        them touch, into the transit or the grasp/place figure; a robot link against the
+        table counts only where it is closer than at home (``_standing``): the standing
+        pose decides that distance, not the task (a UR5's shoulder and upper arm)."""
         c = self._cid
         held = self._grasp[0] if self._grasp is not None else None
         # The cell's static bodies (table, belt, station, obstacles) and every other part.
@@ -140,13 +143,40 @@ class _Contacts(_PyBulletState):
                 for pt in pb.getClosestPoints(body, other, _CLEARANCE_RANGE_M, physicsClientId=c):
                     if self._allowed(body, pt[3], other) is not None:
                         continue
-                    if body == self._robot and other == self._table and pt[3] in self._pan_links:
-                        continue  # a distance no task changes (see _pan_only_links)
-                    best = min(best, float(pt[8]))
+                    d = float(pt[8])
+                    standing = self._standing.get(pt[3], np.inf) if other == self._table else np.inf
+                    if body == self._robot and d >= standing - _STANDING_TOL_M:
+                        continue  # no closer to the table than the standing pose has it
+                    best = min(best, d)
         if self._phase == "transit":
             self._clearance = min(self._clearance, best)
         else:
             self._contact_clearance = min(self._contact_clearance, best)
+
+    # -- grasps ---------------------------------------------------------------------------------
+    def _finger_gaps(self, body: int) -> tuple[float, ...]:
+        """Per finger, its distance [m] from ``body`` (negative: pressed into it)."""
+        out = []
+        for link in self._fingers:
+            pts = pb.getClosestPoints(
+                self._robot, body, _CLEARANCE_RANGE_M, linkIndexA=link, physicsClientId=self._cid
+            )
+            out.append(min((float(pt[8]) for pt in pts), default=float("inf")))
+        return tuple(out)
+
+    def grasp_report(self) -> dict[str, float | int]:
+        """The grasps since ``reset``: how many closes took hold of a part and, for a
+        robot with finger joints, on how many every finger touched it (a grasp needs
+        that: without it the part is not taken) and the widest finger gap seen."""
+        self._c()
+        out: dict[str, float | int] = {"grasps": sum(1 for g in self._grasp_gaps if g.taken)}
+        if self._fingers:
+            touched = [g for g in self._grasp_gaps if g.touching]
+            out["grasps_with_finger_contact"] = len(touched)
+            gaps = [max(g.gaps) for g in self._grasp_gaps]
+            if gaps:
+                out["max_finger_gap_mm"] = round(1000 * max(gaps), 3)
+        return out
 
     def collision_report(self) -> CollisionReport:
         """Robot contacts and clearance since ``reset`` (:mod:`interfaces.pybullet_backend`)."""

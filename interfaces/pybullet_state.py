@@ -7,6 +7,7 @@ the world, the camera), which declares the state they share and checks the conne
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -39,6 +40,27 @@ def _pose(pos: Any, quat: Any) -> np.ndarray:
     t[:3, :3] = _mat_from_quat(quat)
     t[:3, 3] = pos
     return t
+
+
+#: A finger touches the part it closed on when at most this far from it [m]: the
+#: fingers stop on the part's faces (PyBullet leaves resting bodies 0..0.1 mm apart).
+FINGER_TOUCH_M = 5e-4
+
+
+@dataclass(frozen=True)
+class FingerGrasp:
+    """One close of the gripper on a part: each finger's distance from it [m] once the
+    fingers stopped (empty for a robot without finger joints) and whether the part was
+    taken (a robot with fingers takes it only if every finger touches it)."""
+
+    part: int
+    gaps: tuple[float, ...]
+    taken: bool
+
+    @property
+    def touching(self) -> bool:
+        """Whether every finger touches the part (False without fingers)."""
+        return bool(self.gaps) and max(self.gaps) <= FINGER_TOUCH_M
 
 
 class _PyBulletState:
@@ -78,6 +100,7 @@ class _PyBulletState:
     _tcp_offset: np.ndarray
     _forces: list[float]
     _finger_forces: list[float]
+    _finger_speeds: list[float]
     _target: np.ndarray
     _target_vel: list[float]
     _finger_target: list[float]
@@ -91,7 +114,8 @@ class _PyBulletState:
     _physics_steps: int
     _gripper_links: set[int]  # links rigidly attached to the TCP link, and the fingers
     _finger_links: set[int]
-    _pan_links: set[int]  # links only vertical-axis joints move (their table gap is fixed)
+    _standing: dict[int, float]  # robot link -> its distance from the table at home
+    _grasp_gaps: list[FingerGrasp]  # every close on a part since reset
     _ledger: ContactLedger
     _touching: set[tuple[str, str]]  # pairs in a counted contact at the last step
     _handled: int | None  # the part the current grasp/place move handles

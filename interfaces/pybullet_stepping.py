@@ -40,13 +40,24 @@ class _Stepping(_Contacts):
             velocityGains=[1.0] * len(self._arm),
             physicsClientId=c,
         )
-        if self._fingers:
-            pb.setJointMotorControlArray(
+        for j, q, f, v in zip(
+            self._fingers,
+            self._finger_target,
+            self._finger_forces,
+            self._finger_speeds,
+            strict=True,
+        ):
+            # Full gain at the URDF's speed limit: the fingers reach the part within one
+            # gripper command (the default gain of 0.1 left them 2 mm short after 0.2 s).
+            pb.setJointMotorControl2(
                 self._robot,
-                self._fingers,
+                j,
                 pb.POSITION_CONTROL,
-                targetPositions=self._finger_target,
-                forces=self._finger_forces,
+                targetPosition=q,
+                force=f,
+                positionGain=1.0,
+                velocityGain=1.0,
+                maxVelocity=v,
                 physicsClientId=c,
             )
 

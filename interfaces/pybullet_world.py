@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from interfaces._quiet_pybullet import pb
-from interfaces.pybullet_state import _mat_from_quat, _quat_from_mat
+from interfaces.pybullet_state import _quat_from_mat
 from interfaces.pybullet_stepping import _Stepping
 from interfaces.tracking import Tracking
 from sbc.kernel.contacts import ContactLedger
@@ -28,6 +28,8 @@ from sbc.kernel.feed import PartFeed
 _ENV, _PART, _ROBOT, _STATION = 1, 2, 4, 8
 _ALL = _ENV | _PART | _ROBOT | _STATION
 _PART_MASS_KG = 0.05
+#: Distances [m] beyond this are not measured as clearance (nothing is that close).
+_CLEARANCE_RANGE_M = 0.1
 
 log = logging.getLogger("sbc.interfaces.pybullet")
 
@@ -84,6 +86,7 @@ class _World(_Stepping):
         joints: dict[str, int] = {}
         links: dict[str, int] = {}
         efforts: dict[str, float] = {}
+        speeds: dict[str, float] = {}  # URDF velocity limits (none given: 1 m/s)
         robot_mask = _ENV | _PART | _STATION
         parent_of: dict[int, int] = {}
         fixed_joint: dict[int, bool] = {}
@@ -98,6 +101,7 @@ class _World(_Stepping):
             if info[2] == pb.JOINT_FIXED and info[16] in self._mount_links:
                 self._mount_links.add(i)
             efforts[info[1].decode()] = float(info[10])
+            speeds[info[1].decode()] = float(info[11]) if info[11] > 0 else 1.0
             parent_of[i] = int(info[16])
             fixed_joint[i] = info[2] == pb.JOINT_FIXED
             pb.setCollisionFilterGroupMask(self._robot, i, _ROBOT, robot_mask, physicsClientId=c)
@@ -114,12 +118,12 @@ class _World(_Stepping):
         self._fingers = [joints[n] for n in self.robot.gripper_joint_names]
         self._tcp_link = links[self.robot.tcp_link]
         self._tcp_offset = np.asarray(self.robot.tcp_offset, dtype=float)
-        self._pan_links = self._pan_only_links(parent_of, fixed_joint)
         self._gripper_links, self._finger_links = _gripper_links(
             self._tcp_link, self._fingers, parent_of, fixed_joint
         )
         self._forces = [max(efforts[n], 1.0) * self.force_scale for n in self._names]
         self._finger_forces = [max(efforts[n], 1.0) for n in self.robot.gripper_joint_names]
+        self._finger_speeds = [speeds[n] for n in self.robot.gripper_joint_names]
         self._target = self.home_rad.copy()
         self._target_vel = [0.0] * len(self._arm)
         self._finger_target = list(self.robot.gripper_open_positions)
@@ -127,6 +131,7 @@ class _World(_Stepping):
             pb.resetJointState(self._robot, j, float(q), 0.0, physicsClientId=c)
         for j, q in zip(self._fingers, self._finger_target, strict=True):
             pb.resetJointState(self._robot, j, float(q), 0.0, physicsClientId=c)
+        self._standing = self._standing_gaps()
         self._command()
         for link in self._mount_links:
             # The base stands on the table: a contact that never ends and never counts, but
@@ -146,6 +151,7 @@ class _World(_Stepping):
             self._shapes[p] = (col, vis)
         self._parts: dict[int, int] = {}  # body id -> part number
         self._grasp: tuple[int, int] | None = None  # (body, constraint) while holding
+        self._grasp_gaps = []  # every close on a part: its finger gaps (grasp_report)
         self._fixed: dict[int, int] = {}  # body -> fixture constraint at the station
         self._steps = 0
         self._physics_steps = 0
@@ -163,23 +169,16 @@ class _World(_Stepping):
                 self._spawn(p, k)
         self._wall0 = time.perf_counter()
 
-    def _pan_only_links(self, parent_of: dict[int, int], fixed: dict[int, bool]) -> set[int]:
-        """The links that only joints turning about the vertical move (a UR5's shoulder):
-        their distance from the table they stand over never changes during a task, so
-        the clearance figure leaves those pairs out (their contacts still count)."""
-        c = self._cid
-        out: set[int] = set()
-        for link in parent_of:
-            chain, ok = link, True
-            while chain >= 0 and ok:
-                if not fixed[chain]:
-                    info = pb.getJointInfo(self._robot, chain, physicsClientId=c)
-                    orn = pb.getLinkState(self._robot, chain, physicsClientId=c)[5]
-                    axis = _mat_from_quat(orn) @ np.asarray(info[13], float)
-                    ok = info[2] == pb.JOINT_REVOLUTE and abs(abs(axis[2]) - 1.0) < 1e-6
-                chain = parent_of[chain]
-            if ok:
-                out.add(link)
+    def _standing_gaps(self) -> dict[int, float]:
+        """Per robot link, its distance from the table at home (links farther than the
+        clearance range are left out): the robot's standing pose decides it, not a task,
+        so the clearance figure counts a link against the table only where a task
+        brings it closer (:func:`process_models.meter.standing_gaps`, the same rule)."""
+        out: dict[int, float] = {}
+        for pt in pb.getClosestPoints(
+            self._robot, self._table, _CLEARANCE_RANGE_M, physicsClientId=self._cid
+        ):
+            out[pt[3]] = min(out.get(pt[3], float("inf")), float(pt[8]))
         return out
 
     def _static_box(self, box: BoxSpec, *, group: int) -> int:

@@ -58,6 +58,13 @@ def tracking_report(iface: Interface) -> dict[str, Any]:
     return dict(report()) if callable(report) else {}
 
 
+def grasp_report(iface: Interface) -> dict[str, Any]:
+    """How many grasps took a part and on how many the fingers touched it, if the
+    backend measures it (``grasp_report()``: PyBullet)."""
+    report = getattr(iface, "grasp_report", None)
+    return dict(report()) if callable(report) else {}
+
+
 def task_log_text(records: Sequence[Any]) -> str:
     """A run's task log as JSON lines: cycle, state, action, task, simulated time."""
     lines = [

@@ -184,7 +184,7 @@ def _check_collisions(
 ) -> None:
     """The plan's collision clause, measured segment by segment."""
     ctx = transformer.context
-    meter = MotionMeter(ctx.world, ctx.layout)
+    meter = MotionMeter(ctx.world, ctx.layout, ctx.taught.home_rad)
     scene = scene_before(task, ctx.empty_scene if start is None else start)
     clearance = ctx.layout.clearance_m
     for i, step in enumerate(plan.steps):

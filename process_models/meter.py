@@ -35,6 +35,11 @@ from sbc.kernel.contracts import CellObservation, MotionReport, TrajectorySegmen
 
 #: Distances [m] beyond this are not measured as clearance.
 CLEARANCE_RANGE_M = 0.1
+#: A standing pair (:func:`standing_gaps`) counts when a task brings it this much closer
+#: than it is at home: the UR5's upper-arm housing over the table (0.08 mm as the lift
+#: joint turns) and its wrist_2_link against the hand (0.17 mm as wrist 3 turns) move
+#: by less, and say nothing about the task.
+STANDING_TOL_M = 1e-3
 #: The TCP handles a part when it lies inside the part's box grown by this (the
 #: backends' grasp margin).
 GRASP_MARGIN_M = 0.005
@@ -49,9 +54,11 @@ _TL_HEIGHT_M = 0.1
 class MotionMeter:
     """Measures segments in ``world`` (see the module docstring).
 
-    The clearance leaves out the pairs whose distance no task changes: a robot body
-    that only joints turning about the vertical move (a UR5's shoulder) against the
-    table (their contacts still count).
+    The clearance leaves out what the robot's standing pose already decides: a pair of
+    the robot's own bodies, or a robot body and the table it stands on, counts only
+    where a task brings it closer than it is at home (:func:`standing_gaps`; the
+    UR5's shoulder and upper-arm housing keep the same distance from the table
+    whatever the task). Their contacts still count; every other pair always counts.
 
     Each measurement samples the segment in time at the checks' resolution (its chord
     bound, at least 50 Hz), so any motion is measured, not only the planner's lines;
@@ -60,16 +67,17 @@ class MotionMeter:
     Args:
         world: The collision world.
         layout: The layout it was built from (part boxes, TLs, mount poses, supports).
+        home_rad: The robot's home configuration (the standing pose of the rule above).
     """
 
-    def __init__(self, world: CollisionWorld, layout: CellLayout) -> None:
+    def __init__(self, world: CollisionWorld, layout: CellLayout, home_rad: np.ndarray) -> None:
         self.world = world
         self.layout = layout
         self.data = create_data(world)
         self._probe = pin.GeometryData(world.geometry)  # margins set per measurement
         self._probe_margin = -1.0
         self._cache: dict[tuple, MotionReport] = {}
-        self._fixed_gap = _fixed_gap_pairs(world)
+        self._standing = standing_gaps(world, np.asarray(home_rad, float))
 
     def _set_probe(self, margin: float) -> None:
         if margin != self._probe_margin:
@@ -171,7 +179,7 @@ class MotionMeter:
                     depth[pair] = max(depth.get(pair, 0.0), -d)
                     if i in (0, n_cfg):
                         ends[0 if i == 0 else 1].add(pair)
-                if not self._fixed_gap[k]:
+                if d < self._standing[k] - STANDING_TOL_M:
                     best = min(best, d)
         return MotionReport(
             tuple(depth),
@@ -182,26 +190,31 @@ class MotionMeter:
         )
 
 
-def _fixed_gap_pairs(world: CollisionWorld) -> np.ndarray:
-    """Per pair, whether it is a robot body against the table that only revolute joints
-    about the world's vertical move (its distance from the table top never changes)."""
-    model = world.kin.model
-    md = model.createData()
-    pin.forwardKinematics(model, md, world.kin.q_template)
-    pan_only = np.zeros(model.njoints, dtype=bool)
-    pan_only[0] = True
-    for j in range(1, model.njoints):
-        name = model.joints[j].shortname()
-        axis = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}.get(name)
-        vertical = axis is not None and abs(abs(md.oMi[j].rotation[2, axis]) - 1.0) < 1e-6
-        pan_only[j] = bool(pan_only[model.parents[j]] and vertical)
+def standing_gaps(world: CollisionWorld, home_rad: np.ndarray) -> np.ndarray:
+    """Per pair, the distance below which it counts in the clearance figure: for a pair
+    of robot bodies, or a robot body and the table, its distance at ``home_rad``
+    (fingers open); for every other pair (parts, belt, station, obstacles, the held
+    part) infinity, so it always counts.
+
+    The robot with itself and with the table it stands on is the only pair whose
+    distance is there before any task (the layout's taught-point check keeps it above
+    the margin at home); a body that keeps its distance from the table whatever the
+    task (the UR5's shoulder, turned only about the vertical, and its upper-arm
+    housing round the lift axis) would otherwise be the figure on every run.
+    """
+    kin = world.kin
+    n_robot = len(kin.geometry.geometryObjects)
     table = world.names.index("table")
-    out = np.zeros(world.n_pairs, dtype=bool)
+    gd = pin.GeometryData(world.geometry)
+    md = kin.model.createData()
+    pin.computeDistances(
+        kin.model, md, world.geometry, gd, kin.full_configuration(home_rad, world.finger_open)
+    )
+    out = np.full(world.n_pairs, np.inf)
     for k in range(world.n_pairs):
         a, b = int(world.pair_first[k]), int(world.pair_second[k])
-        if table in (a, b) and world.pair_kind[k] == "cell":
-            robot = b if a == table else a
-            if robot < len(world.geometry.geometryObjects):
-                joint = int(world.geometry.geometryObjects[robot].parentJoint)
-                out[k] = bool(pan_only[joint]) and world.names[robot] != "table"
+        robot_pair = a < n_robot and b < n_robot
+        on_table = table in (a, b) and min(a, b) < n_robot
+        if robot_pair or on_table:
+            out[k] = float(gd.distanceResults[k].min_distance)
     return out

@@ -187,7 +187,7 @@ class ProcessModel(contracts.AbstractProcessModel):
         """The collision world as a measuring function for backends (one per model, so
         its cache serves every run)."""
         if self._meter is None:
-            self._meter = MotionMeter(self.context.world, self.layout)
+            self._meter = MotionMeter(self.context.world, self.layout, self.context.taught.home_rad)
         return self._meter
 
     # --- state mapping -------------------------------------------------------------

@@ -124,7 +124,12 @@ def run_on(
     ``inside`` is called with the interface still open after the run (a recorder
     finishing its film); its mapping joins the figures.
     """
-    from interfaces.reports import accuracy_report, collision_report, tracking_report
+    from interfaces.reports import (
+        accuracy_report,
+        collision_report,
+        grasp_report,
+        tracking_report,
+    )
     from sbc.kernel.runtime import run as run_model
 
     figures: dict[str, Any] = {}
@@ -137,6 +142,7 @@ def run_on(
         figures.update(accuracy_report(iface, cell, cm.product.n_parts))
         figures.update(collision_report(iface, cell))
         figures.update(tracking_report(iface))
+        figures.update(grasp_report(iface))
         if inside is not None:
             figures.update(inside())
     return Run(result, figures)

@@ -165,7 +165,7 @@ def test_wall_the_direct_move_would_hit_is_planned_around(pm_wall: ProcessModel)
     assert hit is not None and "obstacle 'wall'" in (hit.first, hit.second)
     state = (1, 0, 0, 0, 0, 0, 0, 0, 2, 0, 0)
     plan = pm.plan_action(1, state, pm.home_configuration_rad)
-    meter = MotionMeter(ctx.world, ctx.layout)
+    meter = MotionMeter(ctx.world, ctx.layout, ctx.taught.home_rad)
     held = 0
     belt = (2, 0, 0)
     for step in plan.steps:
