@@ -363,8 +363,9 @@ def _parse_robot(data: dict[str, Any], source: Path) -> RobotModel:
 
 
 def _find_srdf(rob: _Fields, urdf_path: Path, source: Path) -> Path | None:
-    """The SRDF whose disabled collision pairs apply (``robot.srdf``, else the one
-    example-robot-data ships beside the URDF: ``../srdf/<urdf stem>.srdf``)."""
+    """The SRDF whose disabled collision pairs apply (``robot.srdf``: relative to
+    example-robot-data's ``robots/``, the TOML file or the built-in robot directory;
+    else the one example-robot-data ships beside the URDF: ``../srdf/<urdf stem>.srdf``)."""
     rob.asked.add("srdf")
     ref = rob.data.get("srdf")
     if ref is None:
@@ -375,6 +376,10 @@ def _find_srdf(rob: _Fields, urdf_path: Path, source: Path) -> Path | None:
     path = Path(ref) if Path(ref).is_absolute() else urdf_files.robots_dir() / ref
     if not path.is_file():
         path = source.parent / ref
+    if not path.is_file():
+        # The built-in robot directory last, as for the URDF: a copied robot file that
+        # names a built-in SRDF (``ur5_franka_hand.srdf``) keeps working.
+        path = Path(str(resources.files("process_models").joinpath(f"data/robots/{ref}")))
     if not path.is_file():
         raise CellError(f"{rob.where('srdf')}: SRDF {ref!r} not found")
     return path

@@ -175,15 +175,20 @@ def test_pybullet_tracks_the_commanded_path_within_the_snap_slack(pm: ProcessMod
     assert figures["max_tracking_error_mm"] <= 1.0, figures
 
 
-def test_the_ur5_clearance_leaves_out_its_shoulder_against_the_table(product):
-    """Pairs whose distance no task changes (a body only the vertical pan joint turns,
-    against the table) are out of the clearance figure; every other pair is in."""
+def test_the_ur5_clearance_counts_standing_pairs_only_below_home(product):
+    """The robot against itself and against the table it stands on counts in the
+    clearance only below its distance at home (the shoulder, turned only about the
+    vertical, never gets there); parts, belt, station and the held part always count."""
     meter = ProcessModel.create(product, 3, robot="ur5").motion_meter()
     world = meter.world
-    left_out = {
-        tuple(sorted((world.names[world.pair_first[k]], world.names[world.pair_second[k]])))
-        for k in np.flatnonzero(meter._fixed_gap)
-    }
-    assert left_out and all("table" in pair for pair in left_out), left_out
-    assert any("shoulder" in a + b for a, b in left_out), left_out
-    assert not any("wrist" in a + b or "forearm" in a + b for a, b in left_out), left_out
+    n_robot = len(world.kin.geometry.geometryObjects)
+    standing = {}
+    for k in range(world.n_pairs):
+        a, b = world.names[world.pair_first[k]], world.names[world.pair_second[k]]
+        standing[tuple(sorted((a, b)))] = meter._standing[k]
+        robot_pair = world.pair_second[k] < n_robot
+        on_table = "table" in (a, b) and world.pair_first[k] < n_robot
+        assert np.isfinite(meter._standing[k]) == (robot_pair or on_table), (a, b)
+    assert 0.0 < standing[("shoulder_link", "table")] < 0.1
+    assert standing[("panda_hand", "wrist_1_link")] > 0.0
+    assert not np.isfinite(standing[("belt", "panda_leftfinger")])

@@ -42,7 +42,7 @@ def _empty(pm: ProcessModel) -> Scene:
 
 
 def test_robot_geometry_and_srdf_pairs(pm_panda: ProcessModel, pm_ur5: ProcessModel):
-    for pm, geoms, pairs in ((pm_panda, 17, 44), (pm_ur5, 11, 27)):
+    for pm, geoms, pairs in ((pm_panda, 17, 44), (pm_ur5, 18, 99)):
         world = pm.context.world
         assert len(pm.robot.kinematics.geometry.geometryObjects) == geoms
         assert len(world.group_index["self"]) == pairs + 0  # held-part pairs are per part

@@ -30,7 +30,7 @@ def test_panda_model_from_example_robot_data():
     np.testing.assert_allclose(robot.fk(robot.home_rad)[:3, 2], [0, 0, -1], atol=1e-6)
 
 
-@pytest.mark.parametrize("name,tcp", [("panda", "panda_hand_tcp"), ("ur5", "tool0")])
+@pytest.mark.parametrize("name,tcp", [("panda", "panda_hand_tcp"), ("ur5", "panda_hand_tcp")])
 def test_fk_matches_yourdfpy(name: str, tcp: str):
     robot = load_robot(name)
     urdf = yourdfpy.URDF.load(str(robot.urdf_path), load_meshes=False)
