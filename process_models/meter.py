@@ -79,11 +79,15 @@ class MotionMeter:
         self._cache: dict[tuple, MotionReport] = {}
         self._standing = standing_gaps(world, np.asarray(home_rad, float))
 
-    def _set_probe(self, margin: float) -> None:
-        if margin != self._probe_margin:
-            for req in self._probe.collisionRequests:
-                req.security_margin = margin
-            self._probe_margin = margin
+    def _set_probe(self, best: float) -> None:
+        """Let a sample through the probe only where a pair could beat ``best``: a
+        standing pair only below its standing gap (so a shoulder that always stands
+        23 mm over the table does not send every sample to the distances)."""
+        if best != self._probe_margin:
+            margins = np.maximum(np.minimum(best, self._standing - STANDING_TOL_M), 0.0)
+            for req, margin in zip(self._probe.collisionRequests, margins, strict=True):
+                req.security_margin = float(margin)
+            self._probe_margin = best
 
     def allowance(self, q0: np.ndarray, q1: np.ndarray, scene: Scene) -> Allowance:
         """The ``grasp`` and ``support`` rules of a grasp or place move from ``q0`` to
