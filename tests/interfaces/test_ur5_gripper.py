@@ -47,6 +47,10 @@ def test_the_ur5_fingers_close_on_the_part_they_grasp(ur5_pm):
         np.testing.assert_allclose(_finger_positions(iface), [0.0125, 0.0125], atol=2e-4)
         assert grasp_report(iface) == report
         assert iface.collision_report().collisions == 0  # type: ignore[attr-defined]
+        # Opened, they go back to 40 mm each (the URDF's upper limit) and let go.
+        iface.open_gripper()
+        np.testing.assert_allclose(_finger_positions(iface), [0.04, 0.04], atol=2e-4)
+        assert iface.observe().held_part == 0
 
 
 def test_a_grasp_whose_fingers_stop_short_takes_nothing(ur5_pm, ur5_motion):
