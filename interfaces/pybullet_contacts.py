@@ -155,13 +155,21 @@ class _Contacts(_PyBulletState):
 
     # -- grasps ---------------------------------------------------------------------------------
     def _finger_gaps(self, body: int) -> tuple[float, ...]:
-        """Per finger, its distance [m] from ``body`` (negative: pressed into it)."""
+        """Per finger (its links), its distance [m] from ``body`` (negative: pressed in)."""
         out = []
-        for link in self._fingers:
-            pts = pb.getClosestPoints(
-                self._robot, body, _CLEARANCE_RANGE_M, linkIndexA=link, physicsClientId=self._cid
-            )
-            out.append(min((float(pt[8]) for pt in pts), default=float("inf")))
+        for links in self._finger_groups:
+            gaps = [
+                float(pt[8])
+                for link in links
+                for pt in pb.getClosestPoints(
+                    self._robot,
+                    body,
+                    _CLEARANCE_RANGE_M,
+                    linkIndexA=link,
+                    physicsClientId=self._cid,
+                )
+            ]
+            out.append(min(gaps, default=float("inf")))
         return tuple(out)
 
     def grasp_report(self) -> dict[str, float | int]:

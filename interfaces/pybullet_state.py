@@ -114,6 +114,7 @@ class _PyBulletState:
     _physics_steps: int
     _gripper_links: set[int]  # links rigidly attached to the TCP link, and the fingers
     _finger_links: set[int]
+    _finger_groups: list[set[int]]  # per finger joint: its link and the links fixed to it
     _standing: dict[int, float]  # robot link -> its distance from the table at home
     _grasp_gaps: list[FingerGrasp]  # every close on a part since reset
     _ledger: ContactLedger

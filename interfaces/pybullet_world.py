@@ -118,7 +118,7 @@ class _World(_Stepping):
         self._fingers = [joints[n] for n in self.robot.gripper_joint_names]
         self._tcp_link = links[self.robot.tcp_link]
         self._tcp_offset = np.asarray(self.robot.tcp_offset, dtype=float)
-        self._gripper_links, self._finger_links = _gripper_links(
+        self._gripper_links, self._finger_links, self._finger_groups = _gripper_links(
             self._tcp_link, self._fingers, parent_of, fixed_joint
         )
         self._forces = [max(efforts[n], 1.0) * self.force_scale for n in self._names]
@@ -224,10 +224,11 @@ class _World(_Stepping):
 
 def _gripper_links(
     tcp_link: int, fingers: list[int], parent_of: dict[int, int], fixed: dict[int, bool]
-) -> tuple[set[int], set[int]]:
+) -> tuple[set[int], set[int], list[set[int]]]:
     """The gripper (the links rigidly attached to the TCP link, and the finger links with
-    everything fixed to them) and its fingers (the gripper itself for a robot without
-    finger joints). Link ``i`` is the child of joint ``i`` (PyBullet's numbering)."""
+    everything fixed to them), its fingers (the gripper itself for a robot without
+    finger joints) and each finger's links. Link ``i`` is the child of joint ``i``
+    (PyBullet's numbering)."""
     root = tcp_link
     while root >= 0 and fixed.get(root, False):
         root = parent_of[root]
@@ -241,8 +242,7 @@ def _gripper_links(
             grew = bool(new)
         return out
 
-    finger_links: set[int] = set()
-    for j in fingers:
-        finger_links |= rigid_below(j)
+    groups = [rigid_below(j) for j in fingers]
+    finger_links: set[int] = set().union(*groups)
     gripper = rigid_below(root) | finger_links
-    return gripper, finger_links or gripper
+    return gripper, finger_links or gripper, groups
