@@ -13,7 +13,9 @@ window layouts of ``examples/obstacles/``:
    each assembled, collisions, and the planning time per Pick&Place (median, worst), each
    run with a fresh process model (cold caches).
 
-Times are wall-clock seconds of this machine (they are measured, never used by a plan).
+Times are wall-clock seconds of this machine, and the process's CPU seconds beside them
+(on a shared machine the wall clock includes waiting for a core; neither is ever used by
+a plan). ``checks`` counts the line checks a detour search made.
 """
 
 from __future__ import annotations
@@ -52,8 +54,9 @@ def joint_length(start: np.ndarray, lines: list[np.ndarray]) -> float:
     return float(sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
 
 
-def plain_ompl(pm: ProcessModel, start, goal, scene) -> list[np.ndarray] | None:
-    """OMPL RRT-Connect + simplifyMax, our checks as validity and motion validator."""
+def plain_ompl(pm: ProcessModel, start, goal, scene, checks: list[int]) -> list[np.ndarray] | None:
+    """OMPL RRT-Connect + simplifyMax, our checks as validity and motion validator
+    (``checks[0]`` counts the line checks)."""
     ctx = pm.context
     world, data = ctx.world, ctx.detours.data
     q = query(world, scene)
@@ -63,7 +66,7 @@ def plain_ompl(pm: ProcessModel, start, goal, scene) -> list[np.ndarray] | None:
         ctx.detours.lower,
         ctx.detours.upper,
         lambda x: check_configuration(world, data, x, q) is None,
-        lambda a, b: check_line(world, data, a, b, q) is None,
+        counted(lambda a, b: check_line(world, data, a, b, q) is None, checks),
         query_seed(start, goal, scene.held),
     )
     if not problem.solve(pm.layout.planning_iterations):
@@ -94,41 +97,79 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--problems", type=int, default=2)
+    ap.add_argument("--layouts", nargs="*", default=list(LAYOUTS), choices=LAYOUTS)
+    ap.add_argument("--no-table", action="store_true", help="skip the per-problem table")
+    ap.add_argument("--no-runs", action="store_true", help="skip the per-layout runs")
     args = ap.parse_args()
     product = default_product()
-    print("| layout | problem | planner | success | time s | TCP path m | joint path rad |")
-    print("|---|---|---|---|---|---|---|")
-    for name in LAYOUTS:
+    if not args.no_table:
+        detour_table(product, args.layouts, args.problems)
+    if not args.no_runs:
+        run_table(product, args.layouts, args.seeds)
+
+
+def counted(fn, counter: list[int]):
+    """``fn`` counting its calls in ``counter[0]``."""
+
+    def wrapped(*a, **k):
+        counter[0] += 1
+        return fn(*a, **k)
+
+    return wrapped
+
+
+def detour_table(product, layouts, limit: int) -> None:
+    """Part 1 of the module docstring."""
+    print(
+        "| layout | problem | planner | success | time s | CPU s | checks | TCP path m "
+        "| joint path rad |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name in layouts:
         for label, start, goal, env in problems(
-            ProcessModel.create(product, 3, "panda", HERE / f"{name}.toml"), args.problems
+            ProcessModel.create(product, 3, "panda", HERE / f"{name}.toml"), limit
         ):
             for planner in ("ours", "ompl"):
                 pm = ProcessModel.create(product, 3, "panda", HERE / f"{name}.toml")
-                t = time.perf_counter()
+                checks = [0]
+                t, c = time.perf_counter(), time.process_time()
                 if planner == "ours":
                     lines = pm.context.detours.plan(start, goal, env)
                 else:
-                    lines = plain_ompl(pm, start, goal, env)
-                dt = time.perf_counter() - t
+                    lines = plain_ompl(pm, start, goal, env, checks)
+                dt, dc = time.perf_counter() - t, time.process_time() - c
                 ok = lines is not None
                 tcp = f"{tcp_length(pm, start, lines):.3f}" if ok else "-"
                 joint = f"{joint_length(start, lines):.3f}" if ok else "-"
-                print(f"| {name} | {label} | {planner} | {ok} | {dt:.2f} | {tcp} | {joint} |")
+                n = pm.context.detours.line_checks if planner == "ours" else checks[0]
+                print(
+                    f"| {name} | {label} | {planner} | {ok} | {dt:.2f} | {dc:.2f} | {n} | {tcp} "
+                    f"| {joint} |"
+                )
     print()
-    print("| layout | seeds assembled | collisions | Pick&Place planning median s | worst s |")
-    print("|---|---|---|---|---|")
-    for name in LAYOUTS:
+
+
+def run_table(product, layouts, seeds: int) -> None:
+    """Part 2 of the module docstring."""
+    print(
+        "| layout | seeds assembled | collisions | Pick&Place planning median s | worst s "
+        "| CPU median s | CPU worst s |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for name in layouts:
         times: list[float] = []
+        cpu: list[float] = []
         done = collisions = 0
-        for seed in range(args.seeds):
+        for seed in range(seeds):
             pm = ProcessModel.create(product, 3, "panda", HERE / f"{name}.toml")
             original = pm.plan_action
 
-            def timed(*a, _o=original, _t=times, **k):
-                t = time.perf_counter()
+            def timed(*a, _o=original, _t=times, _c=cpu, **k):
+                t, c = time.perf_counter(), time.process_time()
                 plan = _o(*a, **k)
                 if a[0] != 0:
                     _t.append(time.perf_counter() - t)
+                    _c.append(time.process_time() - c)
                 return plan
 
             pm.plan_action = timed  # type: ignore[method-assign]
@@ -144,8 +185,10 @@ def main() -> None:
                 collisions += iface.collision_report().collisions
             done += bool(result.assembled)
         print(
-            f"| {name} | {done}/{args.seeds} | {collisions} | "
-            f"{statistics.median(times):.2f} | {max(times):.2f} |"
+            f"| {name} | {done}/{seeds} | {collisions} | "
+            f"{statistics.median(times):.2f} | {max(times):.2f} | "
+            f"{statistics.median(cpu):.2f} | {max(cpu):.2f} |",
+            flush=True,
         )
 
 

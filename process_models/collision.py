@@ -251,17 +251,16 @@ def _reach(world: CollisionWorld, data: CollisionData, q: Query, q_arm: np.ndarr
     rows = np.array(
         [g not in world.held_geometry.values() or g == held for g in world.corner_geometry]
     )
-    pts = np.empty(world.corners.shape)
-    for r, g in enumerate(world.corner_geometry):
-        if rows[r]:
-            m = gd.oMg[int(g)]
-            pts[r] = world.corners[r] @ m.rotation.T + m.translation
-    out = np.zeros(kin.dof)
-    for j, jid in enumerate(kin.model.getJointId(n) for n in kin.joint_names):
-        sel = world.subtree_of_arm[j] & rows
-        origin = md.oMi[jid].translation
-        out[j] = float(np.max(np.linalg.norm(pts[sel] - origin, axis=2)))
-    return out
+    oMg = gd.oMg
+    h = np.array([oMg[int(g)].homogeneous for g in world.corner_geometry[rows]])
+    pts = np.einsum("kij,kcj->kci", h[:, :3, :3], world.corners[rows]) + h[:, None, :3, 3]
+    origins = np.array(
+        [md.oMi[kin.model.getJointId(n)].translation for n in kin.joint_names]
+    )  # (dof, 3)
+    # (dof, k): the farthest corner of each row from each joint's origin.
+    far = np.max(np.linalg.norm(pts[None] - origins[:, None, None, :], axis=3), axis=2)
+    sel = world.subtree_of_arm[:, rows]
+    return np.asarray(np.max(np.where(sel, far, 0.0), axis=1), dtype=float)
 
 
 def line_samples(

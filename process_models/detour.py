@@ -12,10 +12,14 @@ replaced by a detour (:meth:`DetourPlanner.plan`):
   part), never on what the belt happened to carry: ``sbc layout check`` plans exactly the
   detours a run can need. If none is found there (or the current scene is not inside the
   envelope, e.g. a hand-written task sequence), the detour is planned in the current scene.
-- **The best of two candidates.** Via home (one taught intermediate point), when both its
-  lines are free, and OMPL's RRT-Connect with simplification
-  (:mod:`process_models.ompl_planner`); the one the robot runs in less time (ruckig,
-  at rest at each waypoint) is taken, so a detour goes via home only when that is best.
+- **The best of several candidates.** Via home (one taught intermediate point), when both
+  its lines are free, and up to :data:`~process_models.ompl_planner.RESTARTS` RRT-Connect
+  paths (:mod:`process_models.ompl_planner`, one budget for all). Of these, the *short*
+  ones are those whose TCP path is at most :data:`NEAR_SHORTEST` longer than the shortest;
+  of those the one the robot runs in least time (ruckig, at rest at each waypoint) is
+  taken (:func:`pick`). An RRT-Connect path is then simplified by OMPL, and the simplified
+  path replaces it if it is picked over it by the same rule. So a detour is about as short
+  as the shortest found (what the TCP sweeps), and goes via home only when that is best.
 - **Deterministic.** OMPL is seeded from the query (:func:`~process_models.ompl_planner.query_seed`
   of start, goal and held part) and stops after ``motion.planning_iterations``
   iterations, so a plan never depends on the clock, the load or the backend.
@@ -23,6 +27,7 @@ replaced by a detour (:meth:`DetourPlanner.plan`):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -36,10 +41,17 @@ from process_models.collision import (
     query,
 )
 from process_models.motion import PathChecker
-from process_models.ompl_planner import plan_rrt_connect, query_seed
+from process_models.ompl_planner import query_seed, rrt_connect_candidates, simplify
 
 Lines = list[np.ndarray]
 Duration = Callable[[np.ndarray, np.ndarray], float]
+Position = Callable[[np.ndarray], np.ndarray]
+
+#: A candidate counts as short if its TCP path is at most this fraction longer than the
+#: shortest candidate's; the fastest short one is taken.
+NEAR_SHORTEST = 0.10
+#: TCP points per line for the TCP path length (chords of the joint-space line's image).
+TCP_SAMPLES = 16
 
 
 class DetourPlanner:
@@ -58,6 +70,7 @@ class DetourPlanner:
         upper: Joint upper limits.
         iterations: RRT-Connect iterations per search.
         duration: Robot time of one line, at rest at both ends.
+        tcp: The TCP position [m] at a configuration (for the TCP path length).
     """
 
     def __init__(
@@ -73,6 +86,7 @@ class DetourPlanner:
         upper: np.ndarray,
         iterations: int,
         duration: Duration,
+        tcp: Position,
     ) -> None:
         self.world = world
         self.checker = checker
@@ -85,9 +99,11 @@ class DetourPlanner:
         self.upper = np.asarray(upper, float)
         self.iterations = iterations
         self.duration = duration
+        self.tcp = tcp
         self.data = create_data(world)  # the planner's own workspace
         self._cache: dict[tuple, Lines | None] = {}
-        self.searches = 0  # OMPL searches run, for benchmarks
+        self.searches = 0  # detour searches run, for benchmarks
+        self.line_checks = 0  # line checks those searches made, for benchmarks
 
     def endpoint(self, q: np.ndarray) -> object:
         """The taught point ``q`` is (``"home"``, ``("tl", k)``, ``("station", p)``), or
@@ -144,6 +160,7 @@ class DetourPlanner:
             return check_configuration(world, data, x, q) is None
 
         def free(a: np.ndarray, b: np.ndarray) -> bool:
+            self.line_checks += 1
             return check_line(world, data, a, b, q) is None
 
         if not (valid(start) and valid(goal)):
@@ -152,7 +169,7 @@ class DetourPlanner:
         if free(start, self.home) and free(self.home, goal):
             candidates.append([self.home, np.asarray(goal, float)])
         self.searches += 1
-        found = plan_rrt_connect(
+        found = rrt_connect_candidates(
             start,
             goal,
             self.lower,
@@ -162,11 +179,37 @@ class DetourPlanner:
             query_seed(start, goal, scene.held),
             self.iterations,
         )
-        if found is not None:
-            candidates.append(found)
-        if not candidates:
+        if not found and not candidates:
             return None
-        return min(candidates, key=lambda lines: self.time(start, lines))
+        searched = [c.points[1:] for c in found]
+        best = self.pick(start, [*candidates, *searched])
+        if best >= len(candidates):  # an RRT-Connect path: polish it
+            rough = searched[best - len(candidates)]
+            smooth = simplify(found[best - len(candidates)], free)[1:]
+            return [rough, smooth][self.pick(start, [rough, smooth])]
+        return candidates[best]
+
+    def pick(self, start: np.ndarray, options: list[Lines]) -> int:
+        """Index of the fastest of the short ``options`` from ``start`` (module docstring;
+        the first of equals): TCP path within :data:`NEAR_SHORTEST` of the shortest, then
+        robot time."""
+        lengths = [self.tcp_length(start, lines) for lines in options]
+        short = min(lengths) * (1.0 + NEAR_SHORTEST)
+        times = [
+            self.time(start, lines) if length <= short else math.inf
+            for length, lines in zip(lengths, options, strict=True)
+        ]
+        return int(np.argmin(times))
+
+    def tcp_length(self, start: np.ndarray, lines: Lines) -> float:
+        """Length [m] of the TCP's path along ``start`` then ``lines`` (chords through
+        :data:`TCP_SAMPLES` points of each line)."""
+        total, a = 0.0, np.asarray(start, float)
+        for b in lines:
+            pts = np.array([self.tcp(a + (b - a) * s) for s in np.linspace(0.0, 1.0, TCP_SAMPLES)])
+            total += float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+            a = b
+        return total
 
     def time(self, start: np.ndarray, lines: Lines) -> float:
         """Robot time [s] of ``start`` then ``lines``, at rest at every waypoint."""

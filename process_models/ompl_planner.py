@@ -16,6 +16,14 @@ made after it; OMPL logs an error that sampling "already started", which is why 
 is switched off). The same query therefore gives the same path in every process, on
 every machine and under any load.
 
+Restarts. One RRT-Connect draw may go a long way round (through the window or round the
+wall: which side it finds first is chance), and shortcuts cannot change the side. So
+:func:`rrt_connect_candidates` runs up to :data:`RESTARTS` searches, restart ``k`` seeded
+with :func:`restart_seed` of the query's seed (restart 0 with the seed itself), all within
+one budget of ``iterations`` (each restart gets what the ones before it left), and hands
+back each found path after the cheap greedy pass; the caller picks one and
+:func:`simplify` polishes only that one (the costly part: most of a detour's line checks).
+
 Simplification: OMPL's ``reduceVertices``, ``ropeShortcutPath``, ``partialShortcutPath``
 and ``collapseCloseVertices``, repeated :data:`SIMPLIFY_ROUNDS` times, then a greedy pass that
 joins each waypoint to the farthest one it sees (every waypoint is a stop at rest, so
@@ -39,6 +47,8 @@ BOX_RAD = 1.5
 RANGE_RAD = 0.5
 #: Rounds of OMPL's simplifier (each: reduce vertices, rope and partial shortcuts, collapse).
 SIMPLIFY_ROUNDS = 3
+#: RRT-Connect searches per query (seeds by :func:`restart_seed`), within one budget.
+RESTARTS = 4
 
 ou.setLogLevel(ou.LOG_NONE)
 
@@ -52,6 +62,16 @@ def query_seed(start: np.ndarray, goal: np.ndarray, extra: int = 0) -> int:
     crc = zlib.crc32(np.ascontiguousarray(start, dtype=float).tobytes())
     crc = zlib.crc32(np.ascontiguousarray(goal, dtype=float).tobytes(), crc)
     crc = zlib.crc32(int(extra).to_bytes(8, "little", signed=True), crc)
+    return crc % (2**31 - 2) + 1
+
+
+def restart_seed(seed: int, k: int) -> int:
+    """The seed of restart ``k`` of a query seeded ``seed``: ``seed`` itself for ``k = 0``,
+    else a CRC-32 of both, in 1 .. 2**31 - 1."""
+    if k == 0:
+        return int(seed)
+    crc = zlib.crc32(int(seed).to_bytes(8, "little", signed=True))
+    crc = zlib.crc32(int(k).to_bytes(8, "little", signed=True), crc)
     return crc % (2**31 - 2) + 1
 
 
@@ -71,7 +91,20 @@ def _array(state, dof: int) -> np.ndarray:
     return np.array([state[i] for i in range(dof)], dtype=float)
 
 
-def plan_rrt_connect(
+class Candidate(NamedTuple):
+    """One RRT-Connect path of :func:`rrt_connect_candidates`."""
+
+    #: ``start``, the waypoints after the greedy pass, ``goal``.
+    points: list[np.ndarray]
+    #: The search it came from (its solution path is what :func:`simplify` polishes).
+    problem: Problem
+    #: The simplifier made for that search (before it, so the order of OMPL's RNGs holds).
+    simplifier: og.PathSimplifier
+    #: The restart it came from (0 .. :data:`RESTARTS` - 1).
+    restart: int
+
+
+def rrt_connect_candidates(
     start: np.ndarray,
     goal: np.ndarray,
     lower: np.ndarray,
@@ -80,8 +113,9 @@ def plan_rrt_connect(
     free: Free,
     seed: int,
     iterations: int,
-) -> list[np.ndarray] | None:
-    """A collision-free path from ``start`` to ``goal`` by RRT-Connect and simplification.
+    restarts: int = RESTARTS,
+) -> list[Candidate]:
+    """Collision-free paths from ``start`` to ``goal``, one per successful restart.
 
     Args:
         start: Start configuration (valid).
@@ -90,30 +124,49 @@ def plan_rrt_connect(
         upper: Joint upper limits.
         valid: Whether a configuration is free.
         free: Whether the straight joint-space line between two configurations is free.
-        seed: OMPL's seed (see :func:`query_seed`), > 0.
-        iterations: RRT-Connect iterations before the search gives up.
+        seed: The query's seed (see :func:`query_seed`), > 0.
+        iterations: RRT-Connect iterations of all restarts together.
+        restarts: At most this many searches.
 
     Returns:
-        The waypoints after ``start`` (``goal`` last), or None if none was found.
+        The paths found, in restart order (empty if none was found in the budget).
     """
     start = np.asarray(start, float)
     goal = np.asarray(goal, float)
-    problem = rrt_connect_problem(start, goal, lower, upper, valid, free, seed)
-    # Made before the search, as it always was: OMPL seeds each RNG from the seed
-    # generator in order of creation, so the order is part of the path.
-    simplifier = og.PathSimplifier(problem.si)
-    if not problem.solve(iterations):
-        return None
     dof = len(start)
-    path = problem.pdef.getSolutionPath()
+    out: list[Candidate] = []
+    left = int(iterations)
+    for k in range(restarts):
+        if left <= 0:
+            break
+        problem = rrt_connect_problem(start, goal, lower, upper, valid, free, restart_seed(seed, k))
+        # Made before the search, as it always was: OMPL seeds each RNG from the seed
+        # generator in order of creation, so the order is part of the path.
+        simplifier = og.PathSimplifier(problem.si)
+        found, used = problem.search(left)
+        left -= used
+        if not found:
+            continue
+        path = problem.pdef.getSolutionPath()
+        points = [_array(path.getState(i), dof) for i in range(path.getStateCount())]
+        points[0], points[-1] = start, goal
+        out.append(Candidate(greedy_shortcut(points, free), problem, simplifier, k))
+    return out
+
+
+def simplify(candidate: Candidate, free: Free) -> list[np.ndarray]:
+    """``candidate``'s search path after OMPL's simplification and the greedy pass:
+    ``start``, the waypoints, ``goal``."""
+    path = candidate.problem.pdef.getSolutionPath()
     for _ in range(SIMPLIFY_ROUNDS):
-        simplifier.reduceVertices(path)
-        simplifier.ropeShortcutPath(path)
-        simplifier.partialShortcutPath(path)
-        simplifier.collapseCloseVertices(path)
+        candidate.simplifier.reduceVertices(path)
+        candidate.simplifier.ropeShortcutPath(path)
+        candidate.simplifier.partialShortcutPath(path)
+        candidate.simplifier.collapseCloseVertices(path)
+    dof = len(candidate.points[0])
     points = [_array(path.getState(i), dof) for i in range(path.getStateCount())]
-    points[0], points[-1] = start, goal
-    return greedy_shortcut(points, free)[1:]
+    points[0], points[-1] = candidate.points[0], candidate.points[-1]
+    return greedy_shortcut(points, free)
 
 
 def rrt_connect_problem(
@@ -125,7 +178,7 @@ def rrt_connect_problem(
     free: Free,
     seed: int,
 ) -> Problem:
-    """OMPL's RRT-Connect set up for one query (arguments as :func:`plan_rrt_connect`):
+    """OMPL's RRT-Connect set up for one query (arguments as :func:`rrt_connect_candidates`):
     the joint space within :data:`BOX_RAD` of start and goal, our checks as its state
     and motion validators, OMPL's generator reseeded with ``seed`` first."""
     dof = len(start)
@@ -167,6 +220,10 @@ class Problem(NamedTuple):
     def solve(self, iterations: int) -> bool:
         """Search for at most ``iterations`` iterations (never a time); whether an exact
         solution was found (``pdef.getSolutionPath()``)."""
+        return self.search(iterations)[0]
+
+    def search(self, iterations: int) -> tuple[bool, int]:
+        """:meth:`solve`, and how many iterations it used."""
         count = [0]
 
         def stop() -> bool:
@@ -174,7 +231,7 @@ class Problem(NamedTuple):
             return count[0] > iterations
 
         self.planner.solve(ob.PlannerTerminationCondition(stop))
-        return bool(self.pdef.hasExactSolution())
+        return bool(self.pdef.hasExactSolution()), min(count[0], iterations)
 
 
 def greedy_shortcut(path: list[np.ndarray], free: Free) -> list[np.ndarray]:

@@ -243,6 +243,7 @@ class PlanningContext:
             np.asarray(robot.upper_rad),
             layout.planning_iterations,
             lambda a, b: float(self.generator.segment(a, b).duration_s),
+            lambda q: np.asarray(robot.fk(q)[:3, 3], dtype=float),
         )
 
     def endpoints(self) -> list[tuple[object, np.ndarray]]:

@@ -17,12 +17,21 @@ joint ``j`` moves any point by at most ``|dq_j| * R_j`` (``R_j``: the world's jo
 Pairs far apart, and robot pairs on neighbouring links, are skipped over most of a line.
 A pair whose distance is within :data:`TOLERANCE_M` of its margin is decided by coal's
 collision test with that margin, exactly as the full scan decides it.
+
+Broad phase. A visit does not ask coal for every due pair: the distance of the two
+bodies' bounding spheres (centre and half-diagonal of each geometry's local bounding box)
+bounds the pair's distance from below, and a lower bound is as good as the distance for
+the advancement (the pair is skipped less far, never wrongly). Only pairs whose spheres
+come within :data:`SPHERE_EXACT_M` of their margin get coal's distance. Most pairs of a
+crowded cell (every part on every TL against every link) are far apart, so this cuts the
+distance calls of a line several-fold and changes no answer.
 """
 
 from __future__ import annotations
 
 import math
 import weakref
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -36,9 +45,14 @@ TOLERANCE_M = 1e-4
 #: Pairs that would be due within this many samples are refreshed at a visit too.
 LOOK_AHEAD = 8
 
+#: A due pair whose bounding spheres are farther apart than its margin plus this [m] is
+#: advanced by the spheres' distance; nearer ones by coal's exact distance.
+SPHERE_EXACT_M = 0.05
+
 _ARM_INDEX: weakref.WeakKeyDictionary[CollisionWorld, tuple[np.ndarray, np.ndarray]] = (
     weakref.WeakKeyDictionary()
 )
+_SPHERES: weakref.WeakKeyDictionary[CollisionWorld, Spheres] = weakref.WeakKeyDictionary()
 
 
 def pair_joints(world: CollisionWorld) -> tuple[np.ndarray, np.ndarray]:
@@ -59,6 +73,41 @@ def pair_joints(world: CollisionWorld) -> tuple[np.ndarray, np.ndarray]:
     a, b = per_geom[world.pair_first], per_geom[world.pair_second]
     out = (np.minimum(a, b), np.maximum(a, b))
     _ARM_INDEX[world] = out
+    return out
+
+
+class Spheres(NamedTuple):
+    """Per geometry, a sphere that contains it: its local bounding box's centre and
+    half-diagonal; where each static one is, and which geometries move."""
+
+    #: Centres in homogeneous coordinates of the geometry's frame, (k, 4).
+    local: np.ndarray
+    #: Radii [m], (k,).
+    radius: np.ndarray
+    #: Whether the geometry moves with a joint, (k,).
+    moving: np.ndarray
+    #: World centres of the static geometries (zeros for the moving ones), (k, 3).
+    static: np.ndarray
+
+
+def bounding_spheres(world: CollisionWorld) -> Spheres:
+    """The bounding spheres of every geometry of ``world`` (cached per world)."""
+    cached = _SPHERES.get(world)
+    if cached is not None:
+        return cached
+    local, radius, moving, static = [], [], [], []
+    for obj in world.geometry.geometryObjects:
+        geo = obj.geometry
+        geo.computeLocalAABB()
+        lo, hi = np.asarray(geo.aabb_local.min_), np.asarray(geo.aabb_local.max_)
+        c = (lo + hi) / 2
+        local.append([*c, 1.0])
+        radius.append(float(np.linalg.norm(hi - lo)) / 2)
+        moving.append(obj.parentJoint != 0)
+        # A static geometry's placement is its world pose.
+        static.append(np.zeros(3) if moving[-1] else obj.placement.act(c))
+    out = Spheres(np.array(local), np.array(radius), np.array(moving), np.array(static))
+    _SPHERES[world] = out
     return out
 
 
@@ -98,21 +147,43 @@ def scan_segment(
     margins = margins_m[active]
     speed = approach_speeds(world, travel)[active]
     free_until = np.full(len(active), -1.0)  # pair proven free for s < free_until
+    # Bounding spheres: the static centres are known, the moving ones (only those the
+    # active pairs use) are placed at every visit.
+    spheres = bounding_spheres(world)
+    first, second = world.pair_first[active], world.pair_second[active]
+    reach = spheres.radius[first] + spheres.radius[second] + margins + TOLERANCE_M
+    used = np.unique(np.concatenate([first, second]))
+    moving = used[spheres.moving[used]]
+    moving_list = moving.tolist()
+    local = spheres.local[moving]
+    centre = spheres.static.copy()
+    # Plain lists: the exact loop below indexes them one pair at a time.
+    pair_list, margin_list, speed_list = active.tolist(), margins.tolist(), speed.tolist()
     full = world.kin.full_configuration(qa, fingers)
     arm = world.kin.arm_q
     delta = qb - qa
+    oMg = gd.oMg
     i = start
     while i <= n:
         s = i / n
         full[arm] = qa + delta * s
         pin.forwardKinematics(model, md, full)
         pin.updateGeometryPlacements(model, md, geom, gd)
+        if moving_list:
+            h = np.array([oMg[g].homogeneous for g in moving_list])
+            centre[moving] = np.einsum("kij,kj->ki", h[:, :3, :], local)
         # Refresh every pair due within the look-ahead, so that visits are spaced.
-        for r in np.flatnonzero(free_until < s + LOOK_AHEAD / n):
-            k = int(active[r])
-            slack = pin.computeDistance(geom, gd, k).min_distance - margins[r] - TOLERANCE_M
+        due = np.flatnonzero(free_until < s + LOOK_AHEAD / n)
+        bound = np.linalg.norm(centre[first[due]] - centre[second[due]], axis=1) - reach[due]
+        far = bound > SPHERE_EXACT_M
+        with np.errstate(divide="ignore"):
+            free_until[due[far]] = s + bound[far] / speed[due[far]]
+        for r in due[~far].tolist():
+            k = pair_list[r]
+            slack = pin.computeDistance(geom, gd, k).min_distance - margin_list[r] - TOLERANCE_M
             if slack > 0.0:
-                free_until[r] = s + slack / speed[r] if speed[r] > 0.0 else math.inf
+                v = speed_list[r]
+                free_until[r] = s + slack / v if v > 0.0 else math.inf
             elif pin.computeCollision(geom, gd, k):
                 return i
             else:
