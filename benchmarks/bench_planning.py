@@ -31,7 +31,7 @@ from ompl import geometric as og
 from control_models.baseline import GreedyStrategy
 from interfaces import create_interface
 from process_models import ProcessModel
-from process_models.collision import Scene, check_configuration, check_line, query
+from process_models.collision import Scene, check_configuration, line_free, query
 from process_models.move_check import transit_moves
 from process_models.ompl_planner import query_seed, rrt_connect_problem
 from sbc.kernel.product import default_product
@@ -66,7 +66,7 @@ def plain_ompl(pm: ProcessModel, start, goal, scene, checks: list[int]) -> list[
         ctx.detours.lower,
         ctx.detours.upper,
         lambda x: check_configuration(world, data, x, q) is None,
-        counted(lambda a, b: check_line(world, data, a, b, q) is None, checks),
+        counted(lambda a, b: line_free(world, data, a, b, q), checks),
         query_seed(start, goal, scene.held),
     )
     if not problem.solve(pm.layout.planning_iterations):

@@ -83,6 +83,7 @@ __all__ = [
     "check_line",
     "create_data",
     "joint_travel",
+    "line_free",
     "line_samples",
     "min_distance",
     "pair_mask",
@@ -228,12 +229,15 @@ def _contact_at(
 
 
 def check_configuration(
-    world: CollisionWorld, data: CollisionData, q_arm: np.ndarray, q: Query
+    world: CollisionWorld, data: CollisionData, q_arm: np.ndarray, q: Query, name: bool = True
 ) -> Contact | None:
-    """The first pair in collision (within its margin) at ``q_arm``, or None."""
+    """The first pair in collision (within its margin) at ``q_arm``, or None (``name``
+    False: a contact with the pair unnamed, "?", which saves a second pass)."""
     gd = _geometry_data(data, world, q)
     full = world.kin.full_configuration(np.asarray(q_arm, float), q.fingers)
     if pin.computeCollisions(world.kin.model, data.model_data, world.geometry, gd, full, True):
+        if not name:
+            return Contact("?", "?", 0.0)
         pin.computeCollisions(world.kin.model, data.model_data, world.geometry, gd, full, False)
         return _contact_at(world, gd, q.mask, 0.0)
     return None
@@ -317,6 +321,26 @@ def scan_line(
     margins = data.margins["contact" if q.contact else "transit"]
     i = scan_segment(world, data, gd, margins, q.mask, q.fingers, qa, qb, n, travel, start)
     return None if i is None else (i, n)
+
+
+def line_free(
+    world: CollisionWorld, data: CollisionData, qa: np.ndarray, qb: np.ndarray, q: Query
+) -> bool:
+    """Whether the line ``qa -> qb`` is free: the answer of :func:`scan_line` (None), got
+    sooner on a colliding line. A planner's extension usually ends inside the obstacle
+    it hits, or passes it halfway: the end sample and the middle one of the same grid are
+    checked first (one configuration check each, a fraction of a scan)."""
+    qa = np.asarray(qa, float)
+    qb = np.asarray(qb, float)
+    travel = joint_travel(world, data, qa, qb, q)
+    n = _intervals(travel, CONTACT_STEP_M if q.contact else STEP_M)
+    delta = qb - qa
+    for i in dict.fromkeys((n, n // 2)):
+        if check_configuration(world, data, qa + delta * (i / n), q, name=False) is not None:
+            return False
+    gd = _geometry_data(data, world, q)
+    margins = data.margins["contact" if q.contact else "transit"]
+    return scan_segment(world, data, gd, margins, q.mask, q.fingers, qa, qb, n, travel) is None
 
 
 def scan_line_every_sample(

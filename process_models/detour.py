@@ -20,6 +20,15 @@ replaced by a detour (:meth:`DetourPlanner.plan`):
   taken (:func:`pick`). An RRT-Connect path is then simplified by OMPL, and the simplified
   path replaces it if it is picked over it by the same rule. So a detour is about as short
   as the shortest found (what the TCP sweeps), and goes via home only when that is best.
+- **Canonical moves first.** The moves between the same TL and the station differ by a
+  few centimetres at the station and by the part held; searching each afresh costs most
+  of a run's planning. A move's *canonical* move (:meth:`DetourPlanner.canonical`) has
+  the same ends with the station's end taken as part :data:`CANONICAL_PART`'s, holds
+  nothing, and is planned in its own envelope. If the canonical detour's waypoints,
+  joined to the move's own start and goal, are free in the move's envelope (held part
+  included), they are the move's RRT candidate (greedily shortcut) and no search runs;
+  else the move is searched as above. The canonical move depends on the move alone,
+  never on which moves a run planned before, so the result does not either.
 - **Deterministic.** OMPL is seeded from the query (:func:`~process_models.ompl_planner.query_seed`
   of start, goal and held part) and stops after ``motion.planning_iterations``
   iterations, so a plan never depends on the clock, the load or the backend.
@@ -36,12 +45,17 @@ from process_models.collision import (
     CollisionWorld,
     Scene,
     check_configuration,
-    check_line,
     create_data,
+    line_free,
     query,
 )
 from process_models.motion import PathChecker
-from process_models.ompl_planner import query_seed, rrt_connect_candidates, simplify
+from process_models.ompl_planner import (
+    greedy_shortcut,
+    query_seed,
+    rrt_connect_candidates,
+    simplify,
+)
 
 Lines = list[np.ndarray]
 Duration = Callable[[np.ndarray, np.ndarray], float]
@@ -52,6 +66,8 @@ Position = Callable[[np.ndarray], np.ndarray]
 NEAR_SHORTEST = 0.10
 #: TCP points per line for the TCP path length (chords of the joint-space line's image).
 TCP_SAMPLES = 16
+#: The part whose station endpoint stands for every part's in a canonical move.
+CANONICAL_PART = 1
 
 
 class DetourPlanner:
@@ -104,6 +120,7 @@ class DetourPlanner:
         self._cache: dict[tuple, Lines | None] = {}
         self.searches = 0  # detour searches run, for benchmarks
         self.line_checks = 0  # line checks those searches made, for benchmarks
+        self.reused = 0  # detours made from a canonical move's, for benchmarks
 
     def endpoint(self, q: np.ndarray) -> object:
         """The taught point ``q`` is (``"home"``, ``("tl", k)``, ``("station", p)``), or
@@ -157,17 +174,21 @@ class DetourPlanner:
         q = query(world, scene)
 
         def valid(x: np.ndarray) -> bool:
-            return check_configuration(world, data, x, q) is None
+            return check_configuration(world, data, x, q, name=False) is None
 
         def free(a: np.ndarray, b: np.ndarray) -> bool:
             self.line_checks += 1
-            return check_line(world, data, a, b, q) is None
+            return line_free(world, data, a, b, q)
 
         if not (valid(start) and valid(goal)):
             return None
         candidates: list[Lines] = []
         if free(start, self.home) and free(self.home, goal):
             candidates.append([self.home, np.asarray(goal, float)])
+        reused = self._reuse(start, goal, scene.held, free)
+        if reused is not None:
+            candidates.append(reused)
+            return candidates[self.pick(start, candidates)]
         self.searches += 1
         found = rrt_connect_candidates(
             start,
@@ -188,6 +209,43 @@ class DetourPlanner:
             smooth = simplify(found[best - len(candidates)], free)[1:]
             return [rough, smooth][self.pick(start, [rough, smooth])]
         return candidates[best]
+
+    def canonical(self, start: np.ndarray, goal: np.ndarray, held: int) -> tuple | None:
+        """The canonical move of ``start -> goal`` holding ``held`` (module docstring):
+        ``(start, goal, scene)`` with every station endpoint replaced by the one of part
+        :data:`CANONICAL_PART` and nothing held; None if the move is canonical itself
+        or does not join taught points."""
+        ends = []
+        for q in (start, goal):
+            name = self.endpoint(q)
+            if name is None:
+                return None
+            if isinstance(name, tuple) and name[0] == "station":
+                name = ("station", CANONICAL_PART)
+            ends.append(dict(self._endpoints())[name])
+        a, b = (np.asarray(e, float) for e in ends)
+        if held == 0 and np.array_equal(a, start) and np.array_equal(b, goal):
+            return None
+        return a, b, self.envelope(a, b, Scene((0,) * self.tls))
+
+    def _reuse(self, start: np.ndarray, goal: np.ndarray, held: int, free) -> Lines | None:
+        """The canonical move's detour, joined to ``start`` and ``goal`` and shortcut
+        greedily, if all its lines are ``free``; else None."""
+        canonical = self.canonical(start, goal, held)
+        if canonical is None:
+            return None
+        a, b, where = canonical
+        key = (a.tobytes(), b.tobytes(), where)
+        if key not in self._cache:
+            self._cache[key] = self._search(a, b, where)
+        ref = self._cache[key]
+        if ref is None:
+            return None
+        points = [np.asarray(start, float), *ref[:-1], np.asarray(goal, float)]
+        if not all(free(p, q) for p, q in zip(points[:-1], points[1:], strict=True)):
+            return None
+        self.reused += 1
+        return greedy_shortcut(points, free)[1:]
 
     def pick(self, start: np.ndarray, options: list[Lines]) -> int:
         """Index of the fastest of the short ``options`` from ``start`` (module docstring;

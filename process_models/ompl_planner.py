@@ -20,8 +20,10 @@ Restarts. One RRT-Connect draw may go a long way round (through the window or ro
 wall: which side it finds first is chance), and shortcuts cannot change the side. So
 :func:`rrt_connect_candidates` runs up to :data:`RESTARTS` searches, restart ``k`` seeded
 with :func:`restart_seed` of the query's seed (restart 0 with the seed itself), all within
-one budget of ``iterations`` (each restart gets what the ones before it left), and hands
-back each found path after the cheap greedy pass; the caller picks one and
+one budget of ``iterations`` (each restart gets what the ones before it left); once a path
+is found, the further restarts share at most :data:`RESTART_ITERATIONS` iterations (a
+hard query does not pay its search many times over). It hands back each found path after
+the cheap greedy pass; the caller picks one and
 :func:`simplify` polishes only that one (the costly part: most of a detour's line checks).
 
 Simplification: OMPL's ``reduceVertices``, ``ropeShortcutPath``, ``partialShortcutPath``
@@ -48,7 +50,9 @@ RANGE_RAD = 0.5
 #: Rounds of OMPL's simplifier (each: reduce vertices, rope and partial shortcuts, collapse).
 SIMPLIFY_ROUNDS = 3
 #: RRT-Connect searches per query (seeds by :func:`restart_seed`), within one budget.
-RESTARTS = 4
+RESTARTS = 8
+#: Iterations the restarts after the first path share (at most).
+RESTART_ITERATIONS = 200
 
 ou.setLogLevel(ou.LOG_NONE)
 
@@ -114,6 +118,7 @@ def rrt_connect_candidates(
     seed: int,
     iterations: int,
     restarts: int = RESTARTS,
+    more_iterations: int = RESTART_ITERATIONS,
 ) -> list[Candidate]:
     """Collision-free paths from ``start`` to ``goal``, one per successful restart.
 
@@ -127,6 +132,8 @@ def rrt_connect_candidates(
         seed: The query's seed (see :func:`query_seed`), > 0.
         iterations: RRT-Connect iterations of all restarts together.
         restarts: At most this many searches.
+        more_iterations: At most this many iterations for the searches after the first
+            path was found (together).
 
     Returns:
         The paths found, in restart order (empty if none was found in the budget).
@@ -136,17 +143,23 @@ def rrt_connect_candidates(
     dof = len(start)
     out: list[Candidate] = []
     left = int(iterations)
+    extra: int | None = None  # what the restarts after the first path may still use
     for k in range(restarts):
-        if left <= 0:
+        budget = left if extra is None else min(left, extra)
+        if budget <= 0:
             break
         problem = rrt_connect_problem(start, goal, lower, upper, valid, free, restart_seed(seed, k))
         # Made before the search, as it always was: OMPL seeds each RNG from the seed
         # generator in order of creation, so the order is part of the path.
         simplifier = og.PathSimplifier(problem.si)
-        found, used = problem.search(left)
+        found, used = problem.search(budget)
         left -= used
+        if extra is not None:
+            extra -= used
         if not found:
             continue
+        if extra is None:
+            extra = int(more_iterations)
         path = problem.pdef.getSolutionPath()
         points = [_array(path.getState(i), dof) for i in range(path.getStateCount())]
         points[0], points[-1] = start, goal

@@ -1,5 +1,6 @@
 """The fast segment check (conservative advancement with a bounding-sphere broad phase)
-gives the answer of checking every sample, on free and colliding lines, transit and
+and the planner's yes/no line check (end and middle sample first) give the answer of
+checking every sample, on free and colliding lines, transit and
 grasp/place margins, in a crowded cell with obstacles."""
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from process_models import ProcessModel
 from process_models.collision import (
     Scene,
     create_data,
+    line_free,
     query,
     scan_line,
     scan_line_every_sample,
@@ -49,6 +51,7 @@ def test_fast_scan_agrees_with_every_sample(pm_window: ProcessModel):
         fast = scan_line(world, data, qa, qb, q)
         full = scan_line_every_sample(world, data, qa, qb, q)
         assert fast == full, (trial, fast, full)
+        assert line_free(world, data, qa, qb, q) == (full is None), trial
         outcomes["free" if full is None else "hit"] += 1
     # Both kinds of answer were compared (otherwise the agreement says little).
     assert outcomes["free"] >= 3 and outcomes["hit"] >= 3, outcomes
