@@ -31,6 +31,9 @@ against the cell) therefore keeps ``clearance`` over the whole line, and with ma
 carries the snap slack ``sum_j R_j * SNAP_TOL_RAD`` (about 0.5 mm), so a motion may
 start from a measured joint state within :data:`SNAP_TOL_RAD` of the checked start
 (every point of the executed line then stays within that slack of the checked one).
+Transit pairs against the cell carry :data:`TRACKING_M` (1 mm) more, the tracking
+allowance: the robot of a physics backend leaves its commanded path by up to that much
+(measured: 0.55 mm), so the *executed* clearance still keeps ``clearance``.
 
 Grasp and place moves (``contact=True``) are checked with a finer step
 (:data:`CONTACT_STEP_M`) and without the clearance: they must not touch anything except
@@ -57,6 +60,7 @@ from process_models.collision_world import (
     NO_ALLOWANCE,
     SNAP_TOL_RAD,
     STEP_M,
+    TRACKING_M,
     Allowance,
     CollisionData,
     CollisionWorld,
@@ -71,6 +75,7 @@ __all__ = [
     "NO_ALLOWANCE",
     "SNAP_TOL_RAD",
     "STEP_M",
+    "TRACKING_M",
     "Allowance",
     "CollisionData",
     "CollisionWorld",
@@ -99,7 +104,7 @@ def create_data(world: CollisionWorld) -> CollisionData:
     slack = world.snap_slack_m
     own = np.array([kind == "self" for kind in world.pair_kind], dtype=bool)
     margins = {
-        "transit": np.where(own, STEP_M, world.clearance_m + STEP_M / 2) + slack,
+        "transit": np.where(own, STEP_M, world.clearance_m + STEP_M / 2 + TRACKING_M) + slack,
         "contact": np.where(own, CONTACT_STEP_M, CONTACT_STEP_M / 2) + slack,
     }
     gds = {}

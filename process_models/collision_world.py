@@ -25,6 +25,12 @@ CONTACT_STEP_M = 0.004
 #: A start within this distance [rad] per joint of a checked configuration counts as it
 #: (PyBullet settles every segment end to 1e-4 rad).
 SNAP_TOL_RAD = 1e-4
+#: How far [m] the executed path may leave the commanded one, allowed for in the margin
+#: of every transit pair against the cell: a physics backend's robot follows its
+#: trajectory only as closely as its motors do (PyBullet's TCP: at most 0.55 mm off the
+#: commanded path and 0.65 mm from the commanded point on the acceptance runs of
+#: ``benchmarks/bench_tracking.py``), so the executed clearance keeps ``clearance_m``.
+TRACKING_M = 0.001
 
 Slot = tuple  # ("tl", k, part) | ("mount", part)
 #: A collision pair's group key: ``"self"``, ``("cell", key)``, a slot or

@@ -13,9 +13,10 @@ stack by design; it is checked without the layout's clearance, like the planner'
 and place moves.
 
 The margins are the planner's (:func:`applied_margins`): a point above the cell must be
-``clearance_m + STEP_M / 2 + snap slack`` from everything (10.5 mm with the default 5 mm
-clearance: the line checks keep ``clearance_m`` between samples 1 cm apart, from starts
-within :data:`~process_models.collision.SNAP_TOL_RAD` of the point), a grasp or place pose
+``clearance_m + STEP_M / 2 + TRACKING_M + snap slack`` from everything (11.5 mm with the
+default 5 mm clearance: the line checks keep ``clearance_m`` between samples 1 cm apart,
+for a robot within :data:`~process_models.collision.TRACKING_M` of its commanded path,
+from starts within :data:`~process_models.collision.SNAP_TOL_RAD` of the point), a grasp or place pose
 ``CONTACT_STEP_M / 2 + snap slack``; messages and figures state those numbers.
 
 When every taught point is usable, :func:`check_layout` then plans every move a run can
@@ -34,6 +35,7 @@ import numpy as np
 from process_models.collision import (
     CONTACT_STEP_M,
     STEP_M,
+    TRACKING_M,
     CollisionWorld,
     Scene,
     min_distance,
@@ -178,7 +180,7 @@ def applied_margins(world: CollisionWorld) -> tuple[float, float]:
     """The margins [m] the planner keeps at a taught point above the cell and at a grasp
     or place pose (module docstring)."""
     slack = world.snap_slack_m
-    return world.clearance_m + STEP_M / 2 + slack, CONTACT_STEP_M / 2 + slack
+    return world.clearance_m + STEP_M / 2 + TRACKING_M + slack, CONTACT_STEP_M / 2 + slack
 
 
 class _Points:
@@ -226,7 +228,8 @@ class _Points:
                 why = (
                     "the grasp/place margin: half the 4 mm check step"
                     if near
-                    else f"clearance_m {lay.clearance_m * 1000:g} mm + half the 10 mm check step"
+                    else f"clearance_m {lay.clearance_m * 1000:g} mm + half the 10 mm check step "
+                    f"+ {TRACKING_M * 1000:g} mm tracking allowance"
                 )
                 reason = (
                     f"too close to {hit} ({closest[0]} - {closest[1]} "

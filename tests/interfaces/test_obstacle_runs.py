@@ -5,6 +5,7 @@ clock), and neither run collides."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +14,7 @@ import pytest
 from control_models.baseline import GreedyStrategy as Greedy
 from interfaces import create_interface
 from process_models import ProcessModel
+from process_models.collision import TRACKING_M
 from sbc.kernel.contracts import GripperCommand
 from sbc.kernel.runtime import run
 
@@ -21,7 +23,7 @@ PILLAR = Path(__file__).parents[2] / "examples" / "obstacles" / "pillar.toml"
 CYCLES = 8
 
 
-def _run(name: str, product, seed: int):
+def _run(name: str, product, seed: int, cycles: int = CYCLES):
     pm = ProcessModel.create(product, 3, "panda", PILLAR)
     plans: list = []
     original = pm.plan_action
@@ -39,9 +41,10 @@ def _run(name: str, product, seed: int):
     with iface:
         # The first cycles (four Pick&Places, each around the pillar): every detour is
         # planned afresh by each process model, as on two machines.
-        result = run(Greedy(pm.product, 3), pm, iface, seed=seed, max_cycles=CYCLES)
+        result = run(Greedy(pm.product, 3), pm, iface, seed=seed, max_cycles=cycles)
         report = iface.collision_report()
-    return result, report, plans, pm
+        tracking = getattr(iface, "tracking_report", dict)()
+    return result, report, plans, pm, tracking
 
 
 def _ends(plans) -> list[bytes]:
@@ -55,10 +58,23 @@ def _ends(plans) -> list[bytes]:
 
 @pytest.mark.slow
 def test_pillar_runs_give_the_same_task_log_on_both_backends(product):
-    k_result, k_report, k_plans, k_pm = _run("kinematic", product, 0)
-    p_result, p_report, p_plans, _ = _run("pybullet", product, 0)
+    k_result, k_report, k_plans, k_pm, _ = _run("kinematic", product, 0)
+    p_result, p_report, p_plans, _, _ = _run("pybullet", product, 0)
     assert k_pm.context.detours.searches > 0  # the pillar was planned around
     assert [r.key() for r in p_result.log] == [r.key() for r in k_result.log]
     assert p_result.cycles == k_result.cycles
     assert _ends(p_plans) == _ends(k_plans)  # the same paths, waypoint by waypoint
     assert k_report.collisions == 0 and p_report.collisions == 0
+
+
+@pytest.mark.slow
+def test_the_executed_clearance_keeps_the_planning_margin(product):
+    """PyBullet's robot, as it really moved around the pillar (its closest transit pass,
+    about 10 mm, is the planner's margin there), keeps the layout's clearance, and left
+    the commanded path by less than the tracking allowance the margin carries."""
+    _, report, _, pm, tracking = _run("pybullet", product, 1, cycles=4)
+    assert pm.context.detours.searches > 0  # the runs went round the pillar
+    assert report.collisions == 0
+    assert math.isfinite(report.min_clearance_m)
+    assert report.min_clearance_m >= pm.cell_spec().clearance_m, report
+    assert tracking["max_path_deviation_mm"] <= 1000 * TRACKING_M, tracking
