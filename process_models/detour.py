@@ -68,6 +68,8 @@ NEAR_SHORTEST = 0.10
 TCP_SAMPLES = 16
 #: The part whose station endpoint stands for every part's in a canonical move.
 CANONICAL_PART = 1
+#: The TL whose taught point stands for every TL's in a canonical move.
+CANONICAL_TL = 1
 
 
 class DetourPlanner:
@@ -220,8 +222,8 @@ class DetourPlanner:
             name = self.endpoint(q)
             if name is None:
                 return None
-            if isinstance(name, tuple) and name[0] == "station":
-                name = ("station", CANONICAL_PART)
+            if isinstance(name, tuple):
+                name = (name[0], CANONICAL_PART if name[0] == "station" else CANONICAL_TL)
             ends.append(dict(self._endpoints())[name])
         a, b = (np.asarray(e, float) for e in ends)
         if held == 0 and np.array_equal(a, start) and np.array_equal(b, goal):

@@ -50,9 +50,9 @@ RANGE_RAD = 0.5
 #: Rounds of OMPL's simplifier (each: reduce vertices, rope and partial shortcuts, collapse).
 SIMPLIFY_ROUNDS = 3
 #: RRT-Connect searches per query (seeds by :func:`restart_seed`), within one budget.
-RESTARTS = 8
+RESTARTS = 6
 #: Iterations the restarts after the first path share (at most).
-RESTART_ITERATIONS = 200
+RESTART_ITERATIONS = 100
 
 ou.setLogLevel(ou.LOG_NONE)
 

@@ -80,8 +80,10 @@ class Spheres(NamedTuple):
     """Per geometry, a sphere that contains it: its local bounding box's centre and
     half-diagonal; where each static one is, and which geometries move."""
 
-    #: Centres in homogeneous coordinates of the geometry's frame, (k, 4).
+    #: Centres in homogeneous coordinates of the parent joint's frame, (k, 4).
     local: np.ndarray
+    #: The parent joint of each geometry, (k,).
+    joint: np.ndarray
     #: Radii [m], (k,).
     radius: np.ndarray
     #: Whether the geometry moves with a joint, (k,).
@@ -95,18 +97,22 @@ def bounding_spheres(world: CollisionWorld) -> Spheres:
     cached = _SPHERES.get(world)
     if cached is not None:
         return cached
-    local, radius, moving, static = [], [], [], []
+    local, joint, radius, moving, static = [], [], [], [], []
     for obj in world.geometry.geometryObjects:
         geo = obj.geometry
         geo.computeLocalAABB()
         lo, hi = np.asarray(geo.aabb_local.min_), np.asarray(geo.aabb_local.max_)
-        c = (lo + hi) / 2
+        # The placement maps the geometry's frame into its parent joint's (the world's
+        # for a static geometry).
+        c = obj.placement.act((lo + hi) / 2)
         local.append([*c, 1.0])
+        joint.append(int(obj.parentJoint))
         radius.append(float(np.linalg.norm(hi - lo)) / 2)
         moving.append(obj.parentJoint != 0)
-        # A static geometry's placement is its world pose.
-        static.append(np.zeros(3) if moving[-1] else obj.placement.act(c))
-    out = Spheres(np.array(local), np.array(radius), np.array(moving), np.array(static))
+        static.append(np.zeros(3) if moving[-1] else c)
+    out = Spheres(
+        np.array(local), np.array(joint), np.array(radius), np.array(moving), np.array(static)
+    )
     _SPHERES[world] = out
     return out
 
@@ -154,7 +160,9 @@ def scan_segment(
     reach = spheres.radius[first] + spheres.radius[second] + margins + TOLERANCE_M
     used = np.unique(np.concatenate([first, second]))
     moving = used[spheres.moving[used]]
-    moving_list = moving.tolist()
+    # Placed by their parent joints (fewer than the geometries).
+    joints, row = np.unique(spheres.joint[moving], return_inverse=True)
+    joint_list = joints.tolist()
     local = spheres.local[moving]
     centre = spheres.static.copy()
     # Plain lists: the exact loop below indexes them one pair at a time.
@@ -162,16 +170,16 @@ def scan_segment(
     full = world.kin.full_configuration(qa, fingers)
     arm = world.kin.arm_q
     delta = qb - qa
-    oMg = gd.oMg
+    oMi = md.oMi
     i = start
     while i <= n:
         s = i / n
         full[arm] = qa + delta * s
         pin.forwardKinematics(model, md, full)
         pin.updateGeometryPlacements(model, md, geom, gd)
-        if moving_list:
-            h = np.array([oMg[g].homogeneous for g in moving_list])
-            centre[moving] = np.einsum("kij,kj->ki", h[:, :3, :], local)
+        if joint_list:
+            h = np.array([oMi[j].homogeneous for j in joint_list])
+            centre[moving] = np.einsum("kij,kj->ki", h[row, :3, :], local)
         # Refresh every pair due within the look-ahead, so that visits are spaced.
         due = np.flatnonzero(free_until < s + LOOK_AHEAD / n)
         bound = np.linalg.norm(centre[first[due]] - centre[second[due]], axis=1) - reach[due]
