@@ -19,8 +19,9 @@ from sbc.kernel.contracts import GripperCommand
 from sbc.kernel.runtime import run
 
 PILLAR = Path(__file__).parents[2] / "examples" / "obstacles" / "pillar.toml"
-#: Belt cycles of each run (a whole assembly plans some 60 detours per backend: minutes).
-CYCLES = 8
+#: Belt cycles at most (a whole assembly: most detours reuse their canonical move's, so
+#: a run searches about five times).
+CYCLES = 400
 
 
 def _run(name: str, product, seed: int, cycles: int = CYCLES):
@@ -39,8 +40,8 @@ def _run(name: str, product, seed: int, cycles: int = CYCLES):
         motion=pm.motion_model(),
     )  # fmt: skip
     with iface:
-        # The first cycles (four Pick&Places, each around the pillar): every detour is
-        # planned afresh by each process model, as on two machines.
+        # A whole assembly (every Pick&Place around the pillar): every detour is planned
+        # afresh by each process model, as on two machines.
         result = run(Greedy(pm.product, 3), pm, iface, seed=seed, max_cycles=cycles)
         report = iface.collision_report()
         tracking = getattr(iface, "tracking_report", dict)()
@@ -63,6 +64,7 @@ def test_pillar_runs_give_the_same_task_log_on_both_backends(product):
     assert k_pm.context.detours.searches > 0  # the pillar was planned around
     assert [r.key() for r in p_result.log] == [r.key() for r in k_result.log]
     assert p_result.cycles == k_result.cycles
+    assert k_result.assembled and p_result.assembled
     assert _ends(p_plans) == _ends(k_plans)  # the same paths, waypoint by waypoint
     assert k_report.collisions == 0 and p_report.collisions == 0
 
