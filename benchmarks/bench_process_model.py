@@ -37,7 +37,7 @@ def _cases(product, tls: int) -> list[tuple[int, tuple[int, ...]]]:
 
 def _clear(pm: ProcessModel) -> None:
     pm.context.checker._cache.clear()
-    pm.context._detours.clear()
+    pm.context.detours._cache.clear()  # detours too: a cold plan searches them again
 
 
 def _measure(pm: ProcessModel, cases, repeat: int, cold_repeat: int, prefix: str) -> None:
@@ -117,8 +117,9 @@ def main() -> None:
     _measure(
         wall, _cases(product, args.tls), max(200, args.repeat // 10), args.cold_repeat, "wall_"
     )
-    routed = sum(len(d) for d in wall.context._detours.values())
-    print(f"wall_detour_waypoints: {routed} in {len(wall.context._detours)} detours")
+    found = [d for d in wall.context.detours._cache.values() if d]
+    routed = sum(len(d) for d in found)
+    print(f"wall_detour_waypoints: {routed} in {len(found)} detours")
 
 
 if __name__ == "__main__":

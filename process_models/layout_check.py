@@ -16,8 +16,9 @@ The margins are the planner's (:func:`applied_margins`): a point above the cell 
 ``clearance_m + STEP_M / 2 + TRACKING_M + snap slack`` from everything (11.5 mm with the
 default 5 mm clearance: the line checks keep ``clearance_m`` between samples 1 cm apart,
 for a robot within :data:`~process_models.collision.TRACKING_M` of its commanded path,
-from starts within :data:`~process_models.collision.SNAP_TOL_RAD` of the point), a grasp or place pose
-``CONTACT_STEP_M / 2 + snap slack``; messages and figures state those numbers.
+from starts within :data:`~process_models.collision.SNAP_TOL_RAD` of the point), a grasp
+or place pose ``CONTACT_STEP_M / 2 + snap slack``; messages and figures state those
+numbers.
 
 When every taught point is usable, :func:`check_layout` then plans every move a run can
 need (:mod:`process_models.move_check`), so a layout that passes does not fail mid-run.
