@@ -12,7 +12,8 @@ kinematic backend, and prints per run:
 - ``grasp`` (PyBullet's smallest distance on grasp and place moves from every body their
   rules do not allow);
 - ``tracking`` (TCP against the commanded point at the same instant, lag included) and
-  ``deviation`` (TCP against the commanded TCP path), both PyBullet's worst.
+  ``deviation`` (TCP against the commanded TCP path), both PyBullet's worst;
+- ``same log``: whether the two backends' task logs are identical.
 
 The acceptance set (issue 24): the default layout on seeds 0-9, the pillar, window and
 wall layouts of ``examples/obstacles`` on seeds 0-4 (``--seeds`` caps both). The last
@@ -35,8 +36,9 @@ HERE = Path(__file__).parents[1] / "examples" / "obstacles"
 SEEDS = {"default": 10, "pillar": 5, "window": 5, "wall": 5}
 
 
-def one_run(name: str, seed: int, backend: str) -> dict[str, float]:
-    """One run of ``name`` (``default`` or an obstacle layout) on ``backend``."""
+def one_run(name: str, seed: int, backend: str) -> tuple[dict[str, float], list[object]]:
+    """One run of ``name`` (``default`` or an obstacle layout) on ``backend``: its figures
+    and its task log."""
     product = default_product()
     layout = None if name == "default" else HERE / f"{name}.toml"
     pm = ProcessModel.create(product, 3, "panda", layout)
@@ -49,9 +51,9 @@ def one_run(name: str, seed: int, backend: str) -> dict[str, float]:
     )
     with iface:
         result = run(GreedyStrategy(product, 3), pm, iface, seed=seed, max_cycles=400)
-        report = iface.collision_report()
-        tracking = getattr(iface, "tracking_report", dict)()
-    return {
+        report = iface.collision_report()  # type: ignore[attr-defined]
+        tracking: dict[str, float] = getattr(iface, "tracking_report", dict)()
+    figures = {
         "assembled": float(bool(result.assembled)),
         "collisions": float(report.collisions),
         "clearance": 1000 * float(pm.cell_spec().clearance_m),
@@ -60,6 +62,7 @@ def one_run(name: str, seed: int, backend: str) -> dict[str, float]:
         "tracking": float(tracking.get("max_tracking_error_mm", math.nan)),
         "deviation": float(tracking.get("max_path_deviation_mm", math.nan)),
     }
+    return figures, [r.key() for r in result.log]
 
 
 def main() -> None:
@@ -69,19 +72,20 @@ def main() -> None:
     args = ap.parse_args()
     print(
         "| layout | seed | assembled | collisions | clearance mm | executed mm | commanded mm "
-        "| grasp mm | tracking mm | deviation mm |"
+        "| grasp mm | tracking mm | deviation mm | same log |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     worst_margin = math.inf
     worst = (0.0, 0.0)
     for name in args.layouts:
         for seed in range(min(SEEDS[name], args.seeds)):
-            pb = one_run(name, seed, "pybullet")
-            kin = one_run(name, seed, "kinematic")
+            pb, pb_log = one_run(name, seed, "pybullet")
+            kin, kin_log = one_run(name, seed, "kinematic")
             print(
                 f"| {name} | {seed} | {bool(pb['assembled'])} | {int(pb['collisions'])} "
                 f"| {pb['clearance']:.2f} | {pb['min']:.2f} | {kin['min']:.2f} "
-                f"| {pb['grasp']:.2f} | {pb['tracking']:.2f} | {pb['deviation']:.2f} |",
+                f"| {pb['grasp']:.2f} | {pb['tracking']:.2f} | {pb['deviation']:.2f} "
+                f"| {pb_log == kin_log} |",
                 flush=True,
             )
             worst_margin = min(worst_margin, pb["min"] - pb["clearance"])
