@@ -31,6 +31,9 @@ against the cell) therefore keeps ``clearance`` over the whole line, and with ma
 carries the snap slack ``sum_j R_j * SNAP_TOL_RAD`` (about 0.5 mm), so a motion may
 start from a measured joint state within :data:`SNAP_TOL_RAD` of the checked start
 (every point of the executed line then stays within that slack of the checked one).
+Transit pairs against the cell carry :data:`TRACKING_M` (1 mm) more, the tracking
+allowance: the robot of a physics backend leaves its commanded path by up to that much
+(measured: 0.55 mm), so the *executed* clearance still keeps ``clearance``.
 
 Grasp and place moves (``contact=True``) are checked with a finer step
 (:data:`CONTACT_STEP_M`) and without the clearance: they must not touch anything except
@@ -57,6 +60,7 @@ from process_models.collision_world import (
     NO_ALLOWANCE,
     SNAP_TOL_RAD,
     STEP_M,
+    TRACKING_M,
     Allowance,
     CollisionData,
     CollisionWorld,
@@ -71,6 +75,7 @@ __all__ = [
     "NO_ALLOWANCE",
     "SNAP_TOL_RAD",
     "STEP_M",
+    "TRACKING_M",
     "Allowance",
     "CollisionData",
     "CollisionWorld",
@@ -83,6 +88,7 @@ __all__ = [
     "check_line",
     "create_data",
     "joint_travel",
+    "line_free",
     "line_samples",
     "min_distance",
     "pair_mask",
@@ -98,7 +104,7 @@ def create_data(world: CollisionWorld) -> CollisionData:
     slack = world.snap_slack_m
     own = np.array([kind == "self" for kind in world.pair_kind], dtype=bool)
     margins = {
-        "transit": np.where(own, STEP_M, world.clearance_m + STEP_M / 2) + slack,
+        "transit": np.where(own, STEP_M, world.clearance_m + STEP_M / 2 + TRACKING_M) + slack,
         "contact": np.where(own, CONTACT_STEP_M, CONTACT_STEP_M / 2) + slack,
     }
     gds = {}
@@ -228,12 +234,15 @@ def _contact_at(
 
 
 def check_configuration(
-    world: CollisionWorld, data: CollisionData, q_arm: np.ndarray, q: Query
+    world: CollisionWorld, data: CollisionData, q_arm: np.ndarray, q: Query, name: bool = True
 ) -> Contact | None:
-    """The first pair in collision (within its margin) at ``q_arm``, or None."""
+    """The first pair in collision (within its margin) at ``q_arm``, or None (``name``
+    False: a contact with the pair unnamed, "?", which saves a second pass)."""
     gd = _geometry_data(data, world, q)
     full = world.kin.full_configuration(np.asarray(q_arm, float), q.fingers)
     if pin.computeCollisions(world.kin.model, data.model_data, world.geometry, gd, full, True):
+        if not name:
+            return Contact("?", "?", 0.0)
         pin.computeCollisions(world.kin.model, data.model_data, world.geometry, gd, full, False)
         return _contact_at(world, gd, q.mask, 0.0)
     return None
@@ -251,17 +260,16 @@ def _reach(world: CollisionWorld, data: CollisionData, q: Query, q_arm: np.ndarr
     rows = np.array(
         [g not in world.held_geometry.values() or g == held for g in world.corner_geometry]
     )
-    pts = np.empty(world.corners.shape)
-    for r, g in enumerate(world.corner_geometry):
-        if rows[r]:
-            m = gd.oMg[int(g)]
-            pts[r] = world.corners[r] @ m.rotation.T + m.translation
-    out = np.zeros(kin.dof)
-    for j, jid in enumerate(kin.model.getJointId(n) for n in kin.joint_names):
-        sel = world.subtree_of_arm[j] & rows
-        origin = md.oMi[jid].translation
-        out[j] = float(np.max(np.linalg.norm(pts[sel] - origin, axis=2)))
-    return out
+    oMg = gd.oMg
+    h = np.array([oMg[int(g)].homogeneous for g in world.corner_geometry[rows]])
+    pts = np.einsum("kij,kcj->kci", h[:, :3, :3], world.corners[rows]) + h[:, None, :3, 3]
+    origins = np.array(
+        [md.oMi[kin.model.getJointId(n)].translation for n in kin.joint_names]
+    )  # (dof, 3)
+    # (dof, k): the farthest corner of each row from each joint's origin.
+    far = np.max(np.linalg.norm(pts[None] - origins[:, None, None, :], axis=3), axis=2)
+    sel = world.subtree_of_arm[:, rows]
+    return np.asarray(np.max(np.where(sel, far, 0.0), axis=1), dtype=float)
 
 
 def line_samples(
@@ -318,6 +326,26 @@ def scan_line(
     margins = data.margins["contact" if q.contact else "transit"]
     i = scan_segment(world, data, gd, margins, q.mask, q.fingers, qa, qb, n, travel, start)
     return None if i is None else (i, n)
+
+
+def line_free(
+    world: CollisionWorld, data: CollisionData, qa: np.ndarray, qb: np.ndarray, q: Query
+) -> bool:
+    """Whether the line ``qa -> qb`` is free: the answer of :func:`scan_line` (None), got
+    sooner on a colliding line. A planner's extension usually ends inside the obstacle
+    it hits, or passes it halfway: the end sample and the middle one of the same grid are
+    checked first (one configuration check each, a fraction of a scan)."""
+    qa = np.asarray(qa, float)
+    qb = np.asarray(qb, float)
+    travel = joint_travel(world, data, qa, qb, q)
+    n = _intervals(travel, CONTACT_STEP_M if q.contact else STEP_M)
+    delta = qb - qa
+    for i in dict.fromkeys((n, n // 2)):
+        if check_configuration(world, data, qa + delta * (i / n), q, name=False) is not None:
+            return False
+    gd = _geometry_data(data, world, q)
+    margins = data.margins["contact" if q.contact else "transit"]
+    return scan_segment(world, data, gd, margins, q.mask, q.fingers, qa, qb, n, travel) is None
 
 
 def scan_line_every_sample(
