@@ -90,14 +90,7 @@ def test_a_pan_move_measures_no_standing_distance(backend, ur5_pm):
 @pytest.mark.parametrize("seed", range(5))
 def test_the_ur5_assembles_with_finger_contact_on_every_grasp(seed, ur5_pm):
     pm = ur5_pm
-    iface = create_interface(
-        "pybullet",
-        product=pm.product,
-        cell=pm.cell_spec(),
-        robot=pm.robot_spec(),
-        motion=pm.motion_model(),
-    )
-    with iface:
+    with running("pybullet", pm, seed) as iface:
         result = run(Greedy(pm.product, 3), pm, iface, seed=seed, max_cycles=400)
         grasps = iface.grasp_report()
         collisions = iface.collision_report()
