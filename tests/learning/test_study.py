@@ -66,6 +66,13 @@ def serial_results() -> dict:
         return run_study(tiny(), executor)
 
 
+@pytest.fixture(scope="module")
+def small_results() -> dict:
+    """A valid results file of one small trial (for the tests that edit one)."""
+    with SerialExecutor() as executor:
+        return run_study(tiny(parts={"chain": (3,)}, tls=(1,), seeds=(1,)), executor)
+
+
 # -- grid and plan ------------------------------------------------------------------------
 def test_checkpoints_are_geometric_and_end_at_the_budget():
     cps = G.checkpoints(10, 2**0.25, 1000)
@@ -642,11 +649,11 @@ _EDITS = {
 
 @pytest.mark.parametrize("name", list(_EDITS))
 def test_replot_of_an_edited_results_file_is_one_line_and_writes_nothing(
-    serial_results, tmp_path, capsys, name
+    small_results, tmp_path, capsys, name
 ):
     import copy
 
-    doc = [1, 2] if _EDITS[name] is None else copy.deepcopy(serial_results)
+    doc = [1, 2] if _EDITS[name] is None else copy.deepcopy(small_results)
     if _EDITS[name] is not None:
         _EDITS[name](doc)
     src = tmp_path / "edited.json"
@@ -656,3 +663,11 @@ def test_replot_of_an_edited_results_file_is_one_line_and_writes_nothing(
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "edited.json" in err[0] and "Traceback" not in err[0]
     assert not out.exists()
+
+
+def test_the_unedited_small_results_replot(small_results, tmp_path):
+    # the control of the test above: the file it edits replots as it is
+    src = tmp_path / "small.json"
+    src.write_text(json.dumps(small_results))
+    assert main(["study", "complexity", "--replot", str(src), "--out", str(tmp_path / "out")]) == 0
+    assert (tmp_path / "out").is_dir()
