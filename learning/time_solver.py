@@ -73,6 +73,7 @@ def _solve(space: StateSpace, timing: CellTiming, tol: float, max_iter: int):  #
     n_masks = len(space.masks)
     full = n_masks - 1
     seconds_t, shifts_t = timing.tables()
+    reach = timing.reachable_table()
     b = np.arange(belts, dtype=np.int64)
     digits = space.digits(b)
     none_block = b % (belts // m)
@@ -86,7 +87,7 @@ def _solve(space: StateSpace, timing: CellTiming, tol: float, max_iter: int):  #
         for k in range(c):
             part = digits[:, k]
             j = np.where(part > 0, space.up[mi, np.maximum(part - 1, 0)], -1)
-            ok = j >= 0
+            ok = (j >= 0) & reach[first, k + 1, part]  # the rules and the belt's reach
             done = (j == full).astype(np.int64)
             sec = seconds_t[first, done, k + 1, part]
             level = np.minimum(shifts_t[first, done, k + 1, part], c)

@@ -352,3 +352,12 @@ def check_timing(
             f"timing {timing.source!r}: made for c = {timing.tls} and {timing.n_parts} "
             f"parts, not c = {tls} and {product.n_parts}"
         )
+    if timing is not None and not timing.tasks.all_reachable:
+        # The compiled kernels know the product's rules only; the exact solver and
+        # evaluation (learning.time_solver, time_exact) do exclude such picks.
+        f, k, p = (int(x) for x in np.argwhere(~np.asarray(timing.tasks.reachable))[0])
+        raise ConfigError(
+            f"timing {timing.source!r}: part {p + 1} leaves the continuous belt from TL "
+            f"{k + 1} before the robot can grasp it ({'first' if f else 'a later'} Pick&Place), "
+            "and the learners cannot yet leave such picks out: lengthen 'belt.margin_m'"
+        )

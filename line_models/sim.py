@@ -331,7 +331,10 @@ class Line:
         if not 0 < action <= self.c:
             return False
         part = self.belt[action - 1]
-        return part > 0 and self.product.can_mount(part, self.mask)
+        if not (part > 0 and self.product.can_mount(part, self.mask)):
+            return False
+        # On a continuous belt the robot must also reach the part before it leaves.
+        return self.timing.reachable(self.mask == 0, action, part)
 
     def _decide(self, state: State):  # noqa: ANN202  (a generator: yields while asked)
         if self._policy is not None:

@@ -128,6 +128,7 @@ class CellLayout:
         belt_mode: How the belt moves: ``"indexed"`` (it waits for the robot, the
             paper's belt) or ``"continuous"`` (its own clock); see :mod:`sbc.kernel.timing`.
         belt_cycle_s: Seconds the belt takes to move one TL pitch.
+        belt_pitch_m: Distance between neighbouring TLs (the belt moves it per cycle).
     """
 
     source: str
@@ -153,6 +154,7 @@ class CellLayout:
     sibling_gap_m: float = 0.012
     belt_mode: str = "indexed"
     belt_cycle_s: float = 1.0
+    belt_pitch_m: float = 0.1
 
     @property
     def robot_base_pose(self) -> np.ndarray:

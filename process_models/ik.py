@@ -87,6 +87,7 @@ def solve_ik(
     seed: np.ndarray,
     name: str = "pose",
     max_iter: int = 200,
+    turn: bool = True,
 ) -> np.ndarray:
     """Joint positions within the limits that put the TCP at ``target``.
 
@@ -96,6 +97,9 @@ def solve_ik(
         seed: Start configuration; the solution stays on its branch.
         name: Name of the pose for the error message.
         max_iter: Iterations per seed.
+        turn: Try the seed turned to face the target first (a taught point); False
+            starts from the seed alone (a path of nearby poses solved one after
+            another, which must not jump between the 7-DoF arm's solutions).
 
     Returns:
         The configuration, position error <= 1 mm, orientation error <= 0.5 degrees.
@@ -116,7 +120,7 @@ def solve_ik(
     turned = seed.copy()
     turned[0] += delta
     turned[-1] += delta
-    seeds = [np.clip(turned, robot.lower_rad, robot.upper_rad), seed]
+    seeds = [np.clip(turned, robot.lower_rad, robot.upper_rad), seed] if turn else [seed]
     best = (np.inf, np.inf)
     for s in seeds:
         q, pos, rot = _dls(robot, target, s, max_iter)

@@ -297,6 +297,7 @@ def parse_layout(data: dict[str, Any], source: str, product: Product, tls: int) 
         sibling_gap_m=sibling_gap,
         belt_mode=belt_mode,
         belt_cycle_s=belt_cycle_s,
+        belt_pitch_m=float(pitch),
     )
     if "planning_budget_s" in motion.data:
         motion.num("planning_budget_s")  # still range-checked, then ignored

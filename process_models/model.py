@@ -11,6 +11,7 @@ from process_models import guard, state
 from process_models.cell import Box, rgba4, vec3
 from process_models.collision import Scene
 from process_models.contract import TaskTransformer, final_configuration
+from process_models.intercept import belt_motion, plan_pick_place
 from process_models.layout import CellLayout, load_layout
 from process_models.meter import MotionMeter
 from process_models.planning import PlanningContext, scene_after
@@ -237,7 +238,16 @@ class ProcessModel(contracts.AbstractProcessModel):
         self.check_action(action, state_vector)
         belt = tuple(int(v) for v in tuple(state_vector)[self.product.n_parts :])
         tasks = action_tasks(int(action), belt)
-        return self.plan_tasks(tasks, joint_state, self.scene_of(state_vector))
+        moving = belt_motion(self.layout)
+        if moving is None or action == 0:
+            return self.plan_tasks(tasks, joint_state, self.scene_of(state_vector))
+        # A continuous belt: the pick intercepts the moving part (process_models.intercept);
+        # the decision is at a belt tick, the part then exactly on its TL.
+        k = int(action)
+        grip = float(self.robot.gripper_actuation_s)
+        return plan_pick_place(self.context, k, belt[k - 1], self._start(joint_state),
+                               self.scene_of(state_vector), grip, moving,
+                               lambda q, scene: self.plan_tasks(tasks[2:], q, scene))  # fmt: skip
 
     def scene_of(self, state_vector: Sequence[int]) -> Scene:
         """The collision scene of a state vector: parts on the belt, mounted parts, and

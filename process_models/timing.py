@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from sbc.kernel.contracts import CellObservation, GripperCommand, MotionPlan
+from sbc.kernel.errors import CellError, ForbiddenTaskError
 from sbc.kernel.timing import BeltClock, CellTiming, TaskTimes
 
 __all__ = [
@@ -38,8 +39,9 @@ def plan_end(plan: MotionPlan, start: np.ndarray) -> np.ndarray:
     """The joint configuration where a plan leaves the robot (``start`` if it moves not)."""
     q = np.asarray(start, dtype=float)
     for step in plan.steps:
-        if not isinstance(step, GripperCommand):
-            q = np.asarray(step.sample(step.duration_s)[0], dtype=float)
+        seg = step.motion if isinstance(step, GripperCommand) else step
+        if seg is not None:
+            q = np.asarray(seg.sample(seg.duration_s)[0], dtype=float)
     return q
 
 
@@ -66,22 +68,39 @@ def task_times(pm) -> TaskTimes:  # noqa: ANN001  (a process_models.ProcessModel
     grip = float(getattr(pm.robot, "gripper_actuation_s", 0.0))
     home = np.asarray(pm.home_configuration_rad, dtype=float)
     # Above each mount pose: where a Pick&Place of that part ends.
-    above = [
-        plan_end(pm.plan_action(1, pick_place_state(pm.product, c, 1, p), home), home)
-        for p in range(1, n + 1)
-    ]
+    above = [plan_end(_first_plan(pm, p, home), home) for p in range(1, n + 1)]
     pp = np.zeros((2, c, n))
+    ok = np.ones((2, c, n), dtype=bool)
     for k in range(1, c + 1):
         for p in range(1, n + 1):
             state = pick_place_state(pm.product, c, k, p)
-            pp[0, k - 1, p - 1] = plan_seconds(pm.plan_action(k, state, above[p - 1]), grip)
-            pp[1, k - 1, p - 1] = plan_seconds(pm.plan_action(k, state, home), grip)
+            for f, start in ((0, above[p - 1]), (1, home)):
+                try:
+                    pp[f, k - 1, p - 1] = plan_seconds(pm.plan_action(k, state, start), grip)
+                except ForbiddenTaskError:
+                    # The state is permitted by the rules: on a continuous belt the part
+                    # leaves the belt before the robot can grasp it (not permitted).
+                    ok[f, k - 1, p - 1] = False
     stop = np.zeros(n)  # 0 for a part that is never the last (the entry is never read)
     done = CellObservation(tl_parts=(0,) * c, mounted_parts=tuple(range(1, n + 1)))
     finished = pm.state_vector(done)  # the stop is checked in the cell of the finished module
     for p in last_parts(pm.product):
         stop[p - 1] = plan_seconds(pm.plan_stop(finished, above[p - 1]), grip)
-    return TaskTimes(pp, stop)
+    return TaskTimes(pp, stop, ok)
+
+
+def _first_plan(pm, part: int, home: np.ndarray) -> MotionPlan:  # noqa: ANN001
+    """A Pick&Place of ``part`` from home (the first TL the robot can intercept it on)."""
+    c = pm.tls
+    for k in range(1, c + 1):
+        try:
+            return pm.plan_action(k, pick_place_state(pm.product, c, k, part), home)
+        except ForbiddenTaskError:
+            continue
+    raise CellError(
+        f"{pm.layout.source}: part {part} leaves the continuous belt before the robot can "
+        "grasp it from any TL (field 'belt.margin_m' too short, or 'belt.cycle_s' too short)"
+    )
 
 
 def last_parts(product) -> list[int]:  # noqa: ANN001

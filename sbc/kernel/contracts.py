@@ -42,6 +42,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from sbc.kernel.contacts import ALLOWED_CONTACTS, CollisionEvent, ContactLedger
+from sbc.kernel.errors import InterfaceError
 from sbc.kernel.observer import RunObserver
 from sbc.kernel.product import Product
 from sbc.kernel.specs import (
@@ -191,12 +192,31 @@ class Interface(abc.ABC):
         """Execute every step of ``plan`` in order."""
         for step in plan.steps:
             if isinstance(step, GripperCommand):
-                if step.close:
+                if step.motion is not None:
+                    self.grip_moving(step)
+                elif step.close:
                     self.close_gripper(step.part)
                 else:
                     self.open_gripper()
             else:
                 self.execute_segment(step)
+
+    def grip_moving(self, command: GripperCommand) -> None:
+        """Act with the gripper while the arm follows ``command.motion`` (a pick from a
+        continuous belt: the gripper closes moving with the part).
+
+        The default refuses: a backend whose belt does not move its parts while the
+        robot works cannot carry out an interception, and doing the motion and then the
+        grasp would grasp where the part no longer is.
+
+        Raises:
+            InterfaceError: always, unless the backend overrides it.
+        """
+        raise InterfaceError(
+            f"interface {self.name or type(self).__name__!r}: cannot move the arm while the "
+            "gripper acts (a pick from a continuous belt); its belt does not run on its own "
+            'clock, so run it with an indexed belt (belt.mode = "indexed")'
+        )
 
     def __enter__(self) -> Interface:
         try:

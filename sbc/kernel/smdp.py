@@ -77,6 +77,20 @@ class TimedCellModel(CellModel):
             )
         self.timing = timing
 
+    def forbidden_reason(self, state: Sequence[int], action: int) -> str | None:
+        """Rules 1-6, and on a continuous belt whether the robot can intercept the part
+        before it leaves the belt (:attr:`sbc.kernel.timing.TaskTimes.reachable`)."""
+        reason = super().forbidden_reason(state, action)
+        if reason is not None or action == 0:
+            return reason
+        part = int(state[self.n_parts + action - 1])
+        if not self.timing.reachable(self.mask_of(state) == 0, action, part):
+            return (
+                f"action {action}: part {part} on TL {action} leaves the belt before the "
+                "robot can grasp it"
+            )
+        return None
+
     def step_time(self, state: Sequence[int], action: int) -> StepTime:
         """Duration and shifts of a permitted ``action`` in ``state``."""
         n = self.n_parts
@@ -146,7 +160,7 @@ def timed_transitions(
         actions: The strategy's action in every dense state; -1 where it has none.
         timing: Belt clock and task times of the cell.
     """
-    kind, _ = transitions(space, actions)  # kinds do not depend on time
+    kind, _ = transitions(space, actions)  # the rules' kinds, then the belt's reach
     c, m, belts = space.tls, space.n_parts + 1, space.belts
     act = np.asarray(actions, dtype=np.int64).ravel()
     idx = np.arange(space.size, dtype=np.int64)
@@ -155,6 +169,9 @@ def timed_transitions(
     pick = act > 0
     a0 = np.clip(act - 1, 0, c - 1)
     part = np.where(pick, tl[idx, a0], 0)
+    first0 = (space.masks[i] == 0).astype(np.int64)
+    lost = pick & ~timing.reachable_table()[first0, np.where(pick, act, 0), part]
+    kind = np.where(lost & ((kind == NORMAL) | (kind == COMPLETES)), FORBIDDEN, kind)
     j = np.where(pick & (part > 0), space.up[i, np.maximum(part - 1, 0)], i)
     seconds_t, shifts_t = timing.tables()
     robot_t = np.zeros_like(seconds_t)

@@ -119,10 +119,15 @@ class GripperCommand:
     Attributes:
         close: True to grasp, False to release.
         part: The part being grasped or released (0 if none).
+        motion: What the arm follows while the gripper acts (None: it holds still). A
+            pick on a continuous belt closes the gripper while the arm moves with the
+            part (:mod:`process_models.intercept`); the motion lasts the gripper's
+            actuation time and starts where the previous segment ended, moving.
     """
 
     close: bool
     part: int = 0
+    motion: TrajectorySegment | None = None
 
 
 #: One step of a plan: a trajectory segment or a gripper event.

@@ -99,10 +99,15 @@ class TaskTimes:
             (from home).
         stop_s: ``(n,)``: the ``stop`` after mounting part p (from above its mount pose
             back to home); 0 for a part that is never the last one.
+        reachable: ``(2, c, n)`` booleans like ``pick_place_s`` (None: all True):
+            whether the robot can intercept part p from TL k before it leaves a
+            continuous belt (:mod:`process_models.intercept`); a Pick&Place it cannot is
+            not permitted in the time-aware model (its time entry is 0, never used).
     """
 
     pick_place_s: np.ndarray
     stop_s: np.ndarray
+    reachable: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         pp = np.asarray(self.pick_place_s, dtype=float)
@@ -110,6 +115,12 @@ class TaskTimes:
             raise CellError(f"pick_place_s: expected shape (2, c, n), got {pp.shape}")
         object.__setattr__(self, "pick_place_s", _times(pp, pp.shape, "pick_place_s"))
         object.__setattr__(self, "stop_s", _times(self.stop_s, (pp.shape[2],), "stop_s"))
+        ok = np.ones(pp.shape, dtype=bool) if self.reachable is None else self.reachable
+        arr = np.array(ok)
+        if arr.shape != pp.shape or arr.dtype != bool:
+            raise CellError(f"reachable: expected {pp.shape} booleans")
+        arr.flags.writeable = False
+        object.__setattr__(self, "reachable", arr)
 
     @property
     def tls(self) -> int:
@@ -119,8 +130,19 @@ class TaskTimes:
     def n_parts(self) -> int:
         return int(self.pick_place_s.shape[2])
 
+    @property
+    def all_reachable(self) -> bool:
+        """Whether every Pick&Place can be intercepted (always on an indexed belt)."""
+        return bool(np.all(self.reachable))
+
     def to_dict(self) -> dict[str, object]:
-        return {"pick_place_s": self.pick_place_s.tolist(), "stop_s": self.stop_s.tolist()}
+        out: dict[str, object] = {
+            "pick_place_s": self.pick_place_s.tolist(),
+            "stop_s": self.stop_s.tolist(),
+        }
+        if not self.all_reachable:  # absent when all are (indexed files stay unchanged)
+            out["reachable"] = np.asarray(self.reachable).tolist()
+        return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -159,6 +181,21 @@ class CellTiming:
     @property
     def n_parts(self) -> int:
         return self.tasks.n_parts
+
+    def reachable(self, first: bool, action: int, part: int) -> bool:
+        """Whether the robot can intercept ``part`` on TL ``action`` (None: always)."""
+        if action == 0:
+            return True
+        return bool(self.tasks.reachable[1 if first else 0, action - 1, part - 1])  # type: ignore[index]
+
+    def reachable_table(self) -> np.ndarray:
+        """:meth:`reachable` as booleans ``(2, c + 1, n + 1)`` indexed ``[first, action,
+        part]``; action 0 (None) True, part 0 (an empty TL) False for a Pick&Place."""
+        c, n = self.tls, self.n_parts
+        out = np.zeros((2, c + 1, n + 1), dtype=bool)
+        out[:, 0, :] = True
+        out[:, 1:, 1:] = np.asarray(self.tasks.reachable)
+        return out
 
     def robot_seconds(self, first: bool, action: int, part: int, completes: bool) -> float:
         """Robot time of ``action`` (0 None: 0 s) on ``part``, ``stop`` included when
@@ -234,7 +271,12 @@ class CellTiming:
             raise CellError(f"{where}: expected an object with 'belt', 'pick_place_s', 'stop_s'")
         try:
             belt = BeltClock(**data["belt"])
-            tasks = TaskTimes(np.array(data["pick_place_s"], dtype=float), data["stop_s"])
+            ok = data.get("reachable")
+            tasks = TaskTimes(
+                np.array(data["pick_place_s"], dtype=float),
+                data["stop_s"],
+                None if ok is None else np.array(ok),
+            )
         except (TypeError, ValueError, KeyError) as exc:
             raise CellError(f"{where}: malformed timing ({exc})") from None
         except CellError as exc:

@@ -77,7 +77,12 @@ def test_a_continuous_layout(tmp_path, product):
     lay = load_layout(path, product, 3)
     assert (lay.belt_mode, lay.belt_cycle_s) == ("continuous", 1.5)
     pm = ProcessModel(product, lay, load_robot("panda"))
-    assert cell_timing(pm).step(False, 3, 1, False).shifts == 3  # ~4.2 s on a 1.5 s belt
+    t = cell_timing(pm)
+    # ~4.4 s on a 1.5 s belt; the part travels 0.07 m/s meanwhile and is grasped moving
+    assert t.step(False, 1, 1, False).shifts == 3
+    # the default belt ends 0.08 m past TL 3: a part there leaves it before the grasp
+    assert t.reachable(False, 1, 1) and not t.reachable(False, 3, 1)
+    assert not t.tasks.all_reachable
 
 
 @pytest.mark.parametrize(
