@@ -75,6 +75,32 @@ class CellGeometry:
         )
         #: A part lies on TL k when its centre is this close (horizontally) to TL k.
         self.tl_radius_m = min(0.4 * pitch, 0.03)
+        # The belt's own clock (used only when cell.belt_continuous).
+        d = np.asarray(cell.belt_direction, dtype=float)
+        self.belt_direction = d / float(np.linalg.norm(d))
+        self.belt_pitch_m = float(cell.belt_pitch_m) if self.tls == 1 else pitch
+        self.belt_speed_m_s = self.belt_pitch_m / float(cell.belt_cycle_s)
+        # The belt box spans the TLs and the same margin beyond TL 1 and TL c
+        # (process_models.layout), so its end lies half the rest of its length past TL c.
+        span = (self.tls - 1) * self.belt_pitch_m
+        self.belt_end_m = span + 0.5 * (float(cell.belt.size_m[0]) - span)
+
+    def moving_part_pose(self, part: int, travel_m: float) -> np.ndarray:
+        """Pose of ``part`` on a continuous belt, ``travel_m`` along it from TL 1."""
+        t = self.tl_part_pose(1, part)
+        t[:3, 3] += travel_m * self.belt_direction
+        return t
+
+    def past_belt_end(self, travel_m: float) -> bool:
+        """Whether a part ``travel_m`` along the belt from TL 1 has its centre at or past
+        the belt's end (it would tip off there: the belt removes it)."""
+        return travel_m >= self.belt_end_m - 1e-9
+
+    def tl_at(self, travel_m: float) -> int:
+        """The TL (1-based) a part ``travel_m`` along a continuous belt lies on, or 0."""
+        k = int(round(travel_m / self.belt_pitch_m))
+        near = abs(travel_m - k * self.belt_pitch_m) <= self.tl_radius_m
+        return k + 1 if near and 0 <= k < self.tls else 0
 
     def tl_part_pose(self, tl: int, part: int) -> np.ndarray:
         """Pose of ``part`` lying on transfer location ``tl`` (1-based)."""

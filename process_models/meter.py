@@ -94,6 +94,8 @@ class MotionMeter:
                     dz = centre[2] - tl[2]
                     if np.hypot(*(centre[:2] - tl[:2])) <= TL_RADIUS_M and 0 <= dz <= _TL_HEIGHT_M:
                         held.add("belt")
+                if lay.belt_mode == "continuous" and self._over_belt(h, centre):
+                    held.add("belt")  # a moving part is picked wherever the belt has taken it
                 mount = np.asarray(lay.mount_part_center_m(h), float)
                 if np.linalg.norm(centre - mount) <= CAPTURE_M:
                     held.update(lay.supports(h))
@@ -104,6 +106,19 @@ class MotionMeter:
                 if self._inside(slot, tcp):
                     return Allowance(fingers=frozenset({slot}))
         return NO_ALLOWANCE
+
+    def _over_belt(self, part: int, centre: np.ndarray) -> bool:
+        """Whether ``part``'s centre lies over the belt's surface, at most
+        ``_TL_HEIGHT_M`` above where it rests on it (a continuous belt's support)."""
+        belt = self.layout.belt
+        yaw = float(belt.yaw_rad)
+        rel = np.asarray(centre, float) - np.asarray(belt.center_xyz_m, float)
+        along = np.cos(yaw) * rel[0] + np.sin(yaw) * rel[1]
+        across = -np.sin(yaw) * rel[0] + np.cos(yaw) * rel[1]
+        rest = np.asarray(self.layout.tl_part_center_m(1, part), float)[2]
+        size = np.asarray(belt.size_m, float)
+        flat = abs(along) <= size[0] / 2 and abs(across) <= size[1] / 2
+        return bool(flat and -1e-6 <= centre[2] - rest <= _TL_HEIGHT_M)  # rounding of the IK
 
     def _inside(self, slot: Slot, point: np.ndarray) -> bool:
         part = int(slot[-1])

@@ -134,6 +134,7 @@ class ProcessModel(contracts.AbstractProcessModel):
         """The cell as plain data for a backend (see :class:`sbc.kernel.contracts.CellSpec`)."""
         lay = self.layout
         n = self.product.n_parts
+        moving = belt_motion(lay)
         return CellSpec(
             source=str(lay.source),
             tls=lay.tls,
@@ -157,6 +158,10 @@ class ProcessModel(contracts.AbstractProcessModel):
                 for ob in lay.obstacles
             ),
             clearance_m=float(lay.clearance_m),
+            belt_mode=str(lay.belt_mode),
+            belt_cycle_s=float(lay.belt_cycle_s),
+            belt_direction=vec3(float(x) for x in moving.direction) if moving else (1.0, 0.0, 0.0),
+            belt_pitch_m=float(lay.belt_pitch_m),
         )
 
     def robot_spec(self) -> RobotSpec:
@@ -177,6 +182,7 @@ class ProcessModel(contracts.AbstractProcessModel):
             gripper_closed_positions=tuple(r.gripper_closed_positions),
             base_pose=np.asarray(r.base_pose, dtype=float),
             home_rad=tuple(map(float, self.home_configuration_rad)),
+            gripper_actuation_s=float(r.gripper_actuation_s),
         )
 
     def motion_model(self) -> _MotionModel:

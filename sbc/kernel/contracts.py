@@ -104,6 +104,7 @@ __all__ = [
     "ReportsPartPoses",
     "RobotSpec",
     "RunObserver",
+    "RunsBeltClock",
     "SampledSegment",
     "State",
     "Strategy",
@@ -268,6 +269,30 @@ class ReportsPartPoses(abc.ABC):
     @abc.abstractmethod
     def loose_parts(self) -> list[tuple[int, np.ndarray]]:
         """Parts neither on a TL, nor held, nor at the station (dropped), with poses."""
+
+
+class RunsBeltClock(abc.ABC):
+    """Capability: the backend's belt runs on its own clock (``CellSpec.belt_mode =
+    "continuous"``): it moves its parts at ``pitch / belt_cycle_s`` every instant, a new
+    part from the seeded feed arrives on TL 1 at every tick (every ``belt_cycle_s``
+    from ``reset``) and a part leaves at the belt's end. The runtime then never calls
+    ``advance_belt``; it waits for the belt's next tick, where the time-aware model
+    (:mod:`sbc.kernel.smdp`) takes its decisions."""
+
+    @property
+    @abc.abstractmethod
+    def belt_continuous(self) -> bool:
+        """Whether this run's belt is continuous (False: ``advance_belt`` indexes it)."""
+
+    @abc.abstractmethod
+    def await_belt_tick(self, decided_s: float) -> int:
+        """Hold the robot still until the first belt tick later than ``decided_s`` (the
+        tick of the last decision) and not before now (a task that ended within
+        :data:`sbc.kernel.timing.TICK_TOL_S` of a tick ends at it).
+
+        Returns:
+            How many ticks passed since ``decided_s`` (the step's belt shifts).
+        """
 
 
 class ReportsCollisions(abc.ABC):

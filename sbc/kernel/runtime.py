@@ -5,6 +5,15 @@ Each cycle::
     observe (IM) -> state vector (PM) -> action (CM) -> guard + plan (PM) -> execute (IM)
     -> belt advances (IM)
 
+On a continuous belt (an interface that :class:`~sbc.kernel.contracts.RunsBeltClock`
+with ``belt_continuous``) the belt moves on its own clock, so the runtime never advances
+it: after a plan it waits for the belt's next tick (``await_belt_tick``) and decides
+there, at the instants the time-aware model (:mod:`sbc.kernel.smdp`) decides at: a task
+of ``d`` robot seconds lasts ``ceil(d / cycle_s)`` ticks, a None one. The Pick&Place that
+completes the module is followed directly by the ``stop`` (the model times them as one
+step), and the run ends at the tick after the robot is home, so its ``sim_seconds`` are
+the model's seconds for the module.
+
 A run starts with ``interface.reset(seed)``. When the observed state is the target
 (every part mounted), the process model's stop plan (robot to home) is executed and the
 run ends. The loop depends only on the contracts of :mod:`sbc.kernel.contracts`, never on a
@@ -25,6 +34,7 @@ from sbc.kernel.contracts import (
     Interface,
     MotionPlan,
     RunObserver,
+    RunsBeltClock,
     Strategy,
 )
 from sbc.kernel.errors import (
@@ -36,7 +46,7 @@ from sbc.kernel.errors import (
     SBCError,
 )
 from sbc.kernel.feed import check_seed
-from sbc.kernel.mdp import is_target, matches
+from sbc.kernel.mdp import UNKNOWN_PART, is_target, matches
 from sbc.kernel.tasks import Task
 
 log = logging.getLogger("sbc.kernel.runtime")
@@ -153,6 +163,12 @@ def run(
     deviations: list[int] = []
     cycle = 0
     _call(0, "reset", lambda: interface.reset(seed))
+    clock = interface if isinstance(interface, RunsBeltClock) else None
+    continuous = clock is not None and bool(
+        _call(0, "belt_continuous", lambda: clock.belt_continuous)
+    )
+    decided = 0.0  # sim time of the last decision (a belt tick on a continuous belt)
+    owed = False  # a tick wait deferred: the module's last Pick&Place, then its stop
     for o in observers:
         o.run_started(interface, seed)
 
@@ -164,11 +180,22 @@ def run(
             o.plan_started(cycle, state, action, plan, t)
         _send(cycle, state, action, plan, interface, records, t)
 
+    def wait_tick() -> int:
+        assert clock is not None  # only called on a continuous belt
+        return int(_call(cycle, "await_belt_tick", lambda: clock.await_belt_tick(decided)))
+
     start_wall = time.perf_counter()
     while cycle < max_cycles:
         cycle += 1
         obs = _call(cycle, "observe", interface.observe)
         state = tuple(int(x) for x in process_model.state_vector(obs))
+        if owed and not is_target(product, state):
+            # The completing Pick&Place did not complete: decide at the tick, as always.
+            owed = False
+            shifts = wait_tick()
+            expected = None if expected is None else _shifted(expected, product.n_parts, shifts - 1)
+            obs = _call(cycle, "observe", interface.observe)
+            state = tuple(int(x) for x in process_model.state_vector(obs))
         if expected is not None and not matches(state, expected):
             # Measured, not predicted: the cell did not do what the plan should have done.
             log.warning("cycle %d: observed state %s, expected %s", cycle, list(state), expected)
@@ -181,6 +208,9 @@ def run(
         if is_target(product, state):
             plan = _plan(cycle, partial(process_model.plan_stop, state, joints))
             send(STOP_ACTION, plan)
+            if owed:
+                # The stop ends the module's last step: the run ends at the tick after it.
+                wait_tick()
             assembled = True
             break
         try:
@@ -198,9 +228,20 @@ def run(
             raise ForbiddenTaskError(
                 f"cycle {cycle}: state {list(state)}: action {action} refused: {exc}"
             ) from exc
+        decided = float(_call(cycle, "sim_time_s", lambda: interface.sim_time_s))
         send(action, plan)
-        _call(cycle, "advance_belt", interface.advance_belt)
         expected = tuple(int(x) for x in process_model.expected_state(state, action))
+        if not continuous:
+            _call(cycle, "advance_belt", interface.advance_belt)
+        elif is_target(product, expected):
+            # The stop follows at once (see the module doc); the belt is then observed
+            # between its ticks, so only the assembly is expected.
+            owed = True
+            expected = expected[: product.n_parts] + (UNKNOWN_PART,) * (
+                len(expected) - product.n_parts
+            )
+        else:
+            expected = _shifted(expected, product.n_parts, wait_tick() - 1)
     wall = time.perf_counter() - start_wall
     sim = float(_call(cycle, "sim_time_s", lambda: interface.sim_time_s))
     if not assembled:
@@ -217,6 +258,14 @@ def run(
         final_state=state,
         deviations=deviations,
     )
+
+
+def _shifted(expected: tuple[int, ...], n_parts: int, shifts: int) -> tuple[int, ...]:
+    """``expected`` after ``shifts`` more belt shifts (new parts unknown)."""
+    head, belt = expected[:n_parts], expected[n_parts:]
+    for _ in range(shifts):
+        belt = (UNKNOWN_PART, *belt[:-1])
+    return head + belt
 
 
 def _send(

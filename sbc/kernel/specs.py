@@ -236,6 +236,14 @@ class CellSpec:
         part_rgba: Per part, its colour.
         mount_centers_m: Per part, its box centre when mounted at the station.
         obstacles: Further static boxes of the cell.
+        clearance_m: Distance transit moves keep from every body.
+        belt_mode: ``"indexed"`` (the belt waits for the robot and indexes once per
+            cycle) or ``"continuous"`` (it moves its parts at ``pitch / belt_cycle_s``
+            on its own clock, ticking one TL every ``belt_cycle_s``: see
+            :class:`sbc.kernel.timing.BeltClock`).
+        belt_cycle_s: Seconds the belt takes for one TL pitch (continuous belt).
+        belt_direction: Unit vector of the belt's travel (TL 1 -> TL c).
+        belt_pitch_m: Distance between neighbouring TLs.
     """
 
     source: str
@@ -249,6 +257,15 @@ class CellSpec:
     mount_centers_m: tuple[tuple[float, float, float], ...]
     obstacles: tuple[BoxSpec, ...] = ()
     clearance_m: float = 0.0
+    belt_mode: str = "indexed"
+    belt_cycle_s: float = 1.0
+    belt_direction: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    belt_pitch_m: float = 0.1
+
+    @property
+    def belt_continuous(self) -> bool:
+        """Whether the belt moves its parts while the robot works."""
+        return self.belt_mode == "continuous"
 
     @property
     def n_parts(self) -> int:
@@ -278,6 +295,9 @@ class RobotSpec:
         gripper_closed_positions: Finger positions when fully closed.
         base_pose: 4x4 world pose of the URDF root link.
         home_rad: Where the robot starts and ends.
+        gripper_actuation_s: Seconds one close or open takes in the process model's
+            plans and task times (0: not modelled); a backend running a continuous
+            belt lets its gripper events last this, so its clock stays on the plan's.
 
     Plain data only: what computes (forward kinematics, the collision world) is the
     process model's :class:`MotionModel`, handed to a backend next to this.
@@ -296,6 +316,7 @@ class RobotSpec:
     gripper_closed_positions: tuple[float, ...]
     base_pose: np.ndarray
     home_rad: tuple[float, ...]
+    gripper_actuation_s: float = 0.0
 
 
 @runtime_checkable
