@@ -96,6 +96,19 @@ class CellGeometry:
         the belt's end (it would tip off there: the belt removes it)."""
         return travel_m >= self.belt_end_m - 1e-9
 
+    def over_belt(self, part: int, part_pose: np.ndarray) -> bool:
+        """Whether ``part``'s centre lies over the belt's surface, at most 0.1 m above
+        where it rests on it (what a continuous belt supports, anywhere along it); 5 mm
+        below it too, where a simulated contact presses it in."""
+        belt = self.cell.belt
+        yaw = float(belt.yaw_rad)
+        rel = np.asarray(part_pose[:3, 3], float) - np.asarray(belt.center_xyz_m, float)
+        along = math.cos(yaw) * rel[0] + math.sin(yaw) * rel[1]
+        across = -math.sin(yaw) * rel[0] + math.cos(yaw) * rel[1]
+        rest = float(self.tl_part_pose(1, part)[2, 3])
+        flat = abs(along) <= belt.size_m[0] / 2 and abs(across) <= belt.size_m[1] / 2
+        return bool(flat and -0.005 <= rel[2] + belt.center_xyz_m[2] - rest <= 0.1)
+
     def tl_at(self, travel_m: float) -> int:
         """The TL (1-based) a part ``travel_m`` along a continuous belt lies on, or 0."""
         k = int(round(travel_m / self.belt_pitch_m))

@@ -21,6 +21,17 @@ simulation is for):
   constraint at the pose where it was released, so placed parts stay where they were
   put (mounting is then *measured*: within 5 mm / 3 degrees of the mount pose).
 - No sleeps in DIRECT mode; in GUI mode the loop is paced to real time.
+- A continuous belt (``CellSpec.belt_continuous``) runs on its own clock: before every
+  physics step each part on it is put where the belt has carried it (``v (t - t_1)``
+  along the belt from TL 1, its sideways offset, height and turn as physics left them,
+  moving at the belt's velocity over a frictionless belt surface, so the robot's
+  contacts with it are physical), and at every tick (every ``cycle_s``, an exact number
+  of steps) a part from the seeded feed arrives on TL 1 and a part whose centre has
+  reached the belt's end is removed. A plan runs on one timeline (every segment sampled
+  at plan time, no settling between segments, gripper events of the robot's actuation
+  time), so the moving grasp (:meth:`PyBulletInterface.grip_moving`: the fingers close
+  while the arm follows the part) happens at the planned instant, and the runtime
+  decides at the ticks (:meth:`PyBulletInterface.await_belt_tick`).
 
 The backend is built in layers, one file each, on the shared state of
 :mod:`interfaces.pybullet_state`: contacts and clearance
@@ -50,19 +61,23 @@ from interfaces.pybullet_world import _World
 from sbc.kernel.contracts import (
     CellObservation,
     CellSpec,
+    GripperCommand,
     Interface,
     JointState,
     MotionModel,
+    MotionPlan,
     NotifiesSteps,
     Renders,
     ReportsCollisions,
     ReportsPartPoses,
     RobotSpec,
+    RunsBeltClock,
     TrajectorySegment,
     check_segment,
 )
 from sbc.kernel.errors import ConfigError, ConnectionLostError, InterfaceError
 from sbc.kernel.product import Product
+from sbc.kernel.timing import TICK_TOL_S
 
 __all__ = ["REACH_TOL_RAD", "SETTLE_MAX_S", "SETTLE_TOL_RAD", "PyBulletInterface", "fit_camera"]
 
@@ -79,7 +94,14 @@ REACH_TOL_RAD = 5e-3
 
 
 class PyBulletInterface(
-    _World, _Camera, Interface, Renders, NotifiesSteps, ReportsPartPoses, ReportsCollisions
+    _World,
+    _Camera,
+    Interface,
+    Renders,
+    NotifiesSteps,
+    ReportsPartPoses,
+    ReportsCollisions,
+    RunsBeltClock,
 ):
     """The cell simulated in PyBullet.
 
@@ -153,7 +175,20 @@ class PyBulletInterface(
         self.gripper_s = float(gripper_s)
         self.position_gain = float(position_gain)
         self.force_scale = float(force_scale)
-        self.skip_rest = bool(skip_rest) and not self.gui
+        self.continuous = bool(cell.belt_continuous)
+        # A continuous belt never rests, and its ticks must fall on physics steps.
+        self.skip_rest = bool(skip_rest) and not self.gui and not self.continuous
+        self._tick_steps = max(1, int(round(float(cell.belt_cycle_s) / self.dt)))
+        if self.continuous:
+            if abs(self._tick_steps * self.dt - float(cell.belt_cycle_s)) > 1e-9:
+                raise ConfigError(
+                    f"pybullet interface: belt.cycle_s = {cell.belt_cycle_s} s of {cell.source} "
+                    f"is not a whole number of physics steps of {self.dt:g} s (rate_hz)"
+                )
+            if float(robot.gripper_actuation_s) > 0:
+                self.gripper_s = float(robot.gripper_actuation_s)  # the plans' own
+        self._clock: float | None = None  # plan time [s] of a plan on one timeline
+        self._on_belt: dict[int, int] = {}  # body -> physics step it stood on TL 1
         self._names = tuple(robot.joint_names)
         self._cid: int | None = None
         self._listeners: list[Callable[[float], None]] = []
@@ -184,6 +219,7 @@ class PyBulletInterface(
         self._seeded = False
         try:
             self._build(seed)
+            self._start_belt()
         except pb.error as exc:
             self.close()
             raise InterfaceError(f"pybullet: cannot build the cell: {exc}") from None
@@ -224,10 +260,9 @@ class PyBulletInterface(
             check_segment(segment, self.robot, self._q())
             self._begin_move(segment)
             duration = float(segment.duration_s)
-            n = int(math.ceil(duration / self.dt - 1e-9))
             commanded, measured = [], []
-            for i in range(1, n + 1):
-                q, dq, _ = segment.sample(min(i * self.dt, duration))
+            for tau in self._plan_times(duration):
+                q, dq, _ = segment.sample(tau)
                 # PyBullet's position motor drives a joint to the velocity
                 # kp (q* - q) / dt + kd (v* - v) + v, so with kp = kd = 1 the step ends
                 # at q* + dt v*: a target of q - dt dq with the feed-forward velocity dq
@@ -239,16 +274,23 @@ class PyBulletInterface(
                 commanded.append(np.asarray(self.motion.tcp_pose(q))[:3, 3])
                 measured.append(self.tcp_pose()[:3, 3])
             self._tracking.add(np.array(commanded), np.array(measured))
-            # Hold the end point until the joints have settled on it.
-            self._target_vel = [0.0] * len(self._arm)
-            self._command()
-            for _ in range(int(SETTLE_MAX_S / self.dt)):
-                if float(np.max(np.abs(self._q() - self._target))) <= SETTLE_TOL_RAD:
-                    break
-                self._step()
-            # Report what was measured, not what was commanded.
-            q_end = self._q()
-            k = int(np.argmax(np.abs(q_end - self._target)))
+            if self._clock is not None:
+                # One timeline: the next step goes on at once (it starts where this one
+                # ends, moving); judged against the commanded end point.
+                q_end = self._q()
+                self._target = np.asarray(segment.sample(duration)[0], dtype=float)
+                k = int(np.argmax(np.abs(q_end - self._target)))
+            else:
+                # Hold the end point until the joints have settled on it.
+                self._target_vel = [0.0] * len(self._arm)
+                self._command()
+                for _ in range(int(SETTLE_MAX_S / self.dt)):
+                    if float(np.max(np.abs(self._q() - self._target))) <= SETTLE_TOL_RAD:
+                        break
+                    self._step()
+                # Report what was measured, not what was commanded.
+                q_end = self._q()
+                k = int(np.argmax(np.abs(q_end - self._target)))
         except pb.error as exc:
             raise InterfaceError(f"pybullet: execute_segment: {exc}") from None
         finally:
@@ -273,10 +315,10 @@ class PyBulletInterface(
         return _pose(pos, orn)
 
     def close_gripper(self, part: int) -> None:
-        c = self._c()
+        self._c()
         try:
             if self._grasp is not None:
-                self._hold(self.gripper_s)
+                self._hold_for(self.gripper_s)
                 return
             tcp = self.tcp_pose()
             found = None
@@ -295,36 +337,42 @@ class PyBulletInterface(
                 ]
             elif self._fingers:
                 self._finger_target = list(self.robot.gripper_closed_positions)
-            self._hold(self.gripper_s)
+            self._hold_for(self.gripper_s)
             if found is None:
                 if part:
                     log.warning("close_gripper(%d): no part under the TCP; closed empty", part)
                 return
             if part and self._parts[found] != part:
                 log.warning("close_gripper(%d): grasped part %d instead", part, self._parts[found])
-            # Fixed constraint in the TCP link's inertial frame, at the current relative pose.
-            st = pb.getLinkState(
-                self._robot, self._tcp_link, computeForwardKinematics=True, physicsClientId=c
-            )
-            link = _pose(st[0], st[1])
-            rel = np.linalg.inv(link) @ self._body_pose(found)
-            cons = pb.createConstraint(
-                self._robot,
-                self._tcp_link,
-                found,
-                -1,
-                pb.JOINT_FIXED,
-                [0, 0, 0],
-                rel[:3, 3].tolist(),
-                [0, 0, 0],
-                parentFrameOrientation=_quat_from_mat(rel[:3, :3]),
-                physicsClientId=c,
-            )
-            pb.changeConstraint(cons, maxForce=1000.0, physicsClientId=c)
-            self._wake(found)
-            self._grasp = (found, cons)
+            self._attach(found)
         except pb.error as exc:
             raise InterfaceError(f"pybullet: close_gripper: {exc}") from None
+
+    def _attach(self, found: int) -> None:
+        """Hold ``found`` by the gripper: the belt lets go of it."""
+        c = self._cid
+        self._on_belt.pop(found, None)
+        # Fixed constraint in the TCP link's inertial frame, at the current relative pose.
+        st = pb.getLinkState(
+            self._robot, self._tcp_link, computeForwardKinematics=True, physicsClientId=c
+        )
+        link = _pose(st[0], st[1])
+        rel = np.linalg.inv(link) @ self._body_pose(found)
+        cons = pb.createConstraint(
+            self._robot,
+            self._tcp_link,
+            found,
+            -1,
+            pb.JOINT_FIXED,
+            [0, 0, 0],
+            rel[:3, 3].tolist(),
+            [0, 0, 0],
+            parentFrameOrientation=_quat_from_mat(rel[:3, :3]),
+            physicsClientId=c,
+        )
+        pb.changeConstraint(cons, maxForce=1000.0, physicsClientId=c)
+        self._wake(found)
+        self._grasp = (found, cons)
 
     def open_gripper(self) -> None:
         c = self._c()
@@ -357,7 +405,7 @@ class PyBulletInterface(
                     self._fixed[body] = fix
                 else:
                     log.warning("open_gripper: part %d released away from its mount pose", part)
-            self._hold(self.gripper_s)
+            self._hold_for(self.gripper_s)
         except pb.error as exc:
             raise InterfaceError(f"pybullet: open_gripper: {exc}") from None
 
@@ -419,6 +467,11 @@ class PyBulletInterface(
 
     def advance_belt(self) -> None:
         c = self._c()
+        if self.continuous:
+            raise InterfaceError(
+                "pybullet: the belt is continuous: it moves on its own clock "
+                "(await_belt_tick), it cannot be indexed"
+            )
         self._begin_move(None)  # a grasp's rules end before the belt moves
         try:
             on_tl = self._free_parts_on_tls()
@@ -444,6 +497,154 @@ class PyBulletInterface(
         except pb.error as exc:
             raise InterfaceError(f"pybullet: advance_belt: {exc}") from None
         self._ledger.advance_cycle()
+
+    # -- the continuous belt -------------------------------------------------------------
+    @property
+    def belt_continuous(self) -> bool:
+        return self.continuous
+
+    def _start_belt(self) -> None:
+        """A continuous belt: its parts (the feed's first allocation) move from now on,
+        over a frictionless surface (the belt's motion is imposed, not dragged)."""
+        self._on_belt = {}
+        self._clock = None
+        if not self.continuous:
+            return
+        c = self._cid
+        pb.changeDynamics(self._belt_body, -1, lateralFriction=0.0, physicsClientId=c)
+        for body, p in self._parts.items():
+            k = self.geometry.tl_of(p, self._body_pose(body))
+            self._carry(body, -(k - 1) * self._tick_steps)
+
+    def _carry(self, body: int, since_step: int) -> None:
+        self._on_belt[body] = since_step
+        pb.changeDynamics(
+            body, -1, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING,
+            physicsClientId=self._cid,
+        )  # fmt: skip
+
+    def _travel(self, body: int, step: int) -> float:
+        return self.geometry.belt_speed_m_s * (step - self._on_belt[body]) * self.dt
+
+    def _belt_before_step(self) -> None:
+        if not self._on_belt:
+            return
+        c, d = self._cid, self.geometry.belt_direction
+        v = self.geometry.belt_speed_m_s
+        origin = self.geometry.tl_surface[0]
+        for body in self._on_belt:
+            pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=c)
+            p = np.asarray(pos, dtype=float)
+            p += (self._travel(body, self._steps) - float((p - origin) @ d)) * d
+            lin, ang = pb.getBaseVelocity(body, physicsClientId=c)
+            w = np.asarray(lin, dtype=float)
+            w += (v - float(w @ d)) * d
+            pb.resetBasePositionAndOrientation(body, p.tolist(), orn, physicsClientId=c)
+            pb.resetBaseVelocity(body, w.tolist(), ang, physicsClientId=c)
+
+    def _belt_after_step(self) -> None:
+        if not self.continuous or self._steps % self._tick_steps:
+            return
+        c = self._cid
+        for body in [b for b in self._on_belt if self.geometry.past_belt_end(
+                self._travel(b, self._steps))]:  # fmt: skip
+            del self._on_belt[body]
+            pb.removeBody(body, physicsClientId=c)
+            del self._parts[body]
+        p = self._feed.next_part()
+        if p:
+            self._carry(self._spawn(p, 1), self._steps)
+        self._ledger.advance_cycle()
+
+    def _pose_after(self, body: int, seconds: float) -> np.ndarray:
+        pose = self._body_pose(body)
+        if body in self._on_belt:
+            pose[:3, 3] += self.geometry.belt_speed_m_s * seconds * self.geometry.belt_direction
+        return pose
+
+    def _plan_times(self, duration: float) -> list[float]:
+        """Sample times of a segment of ``duration``, one per physics step: from its own
+        start (indexed belt), or on the plan's timeline (continuous belt)."""
+        if self._clock is None:
+            n = int(math.ceil(duration / self.dt - 1e-9))
+            return [min(i * self.dt, duration) for i in range(1, n + 1)]
+        t0 = self._clock
+        self._clock = t0 + duration
+        n = int(math.ceil(self._clock / self.dt - 1e-9)) - self._steps
+        return [min(max((self._steps + i) * self.dt - t0, 0.0), duration) for i in range(1, n + 1)]
+
+    def _hold_for(self, duration: float) -> None:
+        """Hold still for ``duration`` of plan time (a gripper event)."""
+        if self._clock is None:
+            self._hold(duration)
+            return
+        self._hold(len(self._plan_times(duration)) * self.dt)
+
+    def execute(self, plan: MotionPlan) -> None:
+        """Every step of ``plan``; on a continuous belt on one timeline from now."""
+        self._c()
+        self._clock = self._steps * self.dt if self.continuous else None
+        try:
+            super().execute(plan)
+        finally:
+            self._clock = None
+
+    def grip_moving(self, command: GripperCommand) -> None:
+        """Close the gripper while the arm follows ``command.motion`` (a pick from the
+        continuous belt): the fingers close on the moving part whose box holds the TCP
+        as the motion starts, and the same fixed grasp as at rest holds it from the
+        motion's end (the gripper has closed).
+
+        Raises:
+            InterfaceError: on an indexed belt or for an opening with motion.
+        """
+        self._c()
+        if not self.continuous or not command.close or command.motion is None:
+            super().grip_moving(command)
+            return
+        try:
+            tcp = self.tcp_pose()
+            found = None
+            if self._grasp is None:
+                for body in self._on_belt:
+                    if self.geometry.tcp_in_part(self._parts[body], self._body_pose(body), tcp):
+                        found = body
+                        break
+            if self._fingers:
+                closed = list(self.robot.gripper_closed_positions)
+                if found is not None:
+                    width = float(min(self.geometry.sizes[self._parts[found]][:2]))
+                    lo, hi = closed, self.robot.gripper_open_positions
+                    closed = [float(min(max(width / 2, a), b)) for a, b in zip(lo, hi, strict=True)]
+                self._finger_target = closed
+            self.execute_segment(command.motion)
+            if found is None:
+                if command.part and self._grasp is None:
+                    log.warning(
+                        "grip_moving(%d): no part under the TCP; closed empty", command.part
+                    )
+                return
+            if command.part and self._parts[found] != command.part:
+                log.warning("grip_moving(%d): grasped part %d instead", command.part,
+                            self._parts[found])  # fmt: skip
+            self._attach(found)
+        except pb.error as exc:
+            raise InterfaceError(f"pybullet: grip_moving: {exc}") from None
+
+    def await_belt_tick(self, decided_s: float) -> int:
+        """Hold still until the belt's next tick (see :class:`RunsBeltClock`)."""
+        self._c()
+        if not self.continuous:
+            raise InterfaceError("pybullet: the belt is indexed (advance_belt)")
+        cycle = float(self.cell.belt_cycle_s)
+        first = math.floor((decided_s + TICK_TOL_S) / cycle)
+        tick = max(first + 1, math.ceil((self._steps * self.dt - TICK_TOL_S) / cycle))
+        self._begin_move(None)  # a grasp's rules end before the belt goes on
+        try:
+            self._hold((tick * self._tick_steps - self._steps) * self.dt)
+        except pb.error as exc:
+            raise InterfaceError(f"pybullet: await_belt_tick: {exc}") from None
+        return tick - first
 
     def tracking_report(self) -> dict[str, float]:
         """The TCP's worst tracking error since ``reset``: from the commanded point at

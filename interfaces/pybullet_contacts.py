@@ -65,14 +65,21 @@ class _Contacts(_PyBulletState):
             part = self._parts[body]
             self._handled = body
             for pose in (now, tcp1 @ np.linalg.inv(tcp0) @ now):
-                if self.geometry.tl_of(part, pose):
+                if self.geometry.tl_of(part, pose) or (
+                    self.cell.belt_continuous and self.geometry.over_belt(part, pose)
+                ):
                     self._support.add(self._belt_body)
                 if self.geometry.is_captured(part, pose):
                     self._support |= self._support_bodies(part)
             return
+        duration = float(segment.duration_s)
         for body, part in self._parts.items():
             pose = self._body_pose(body)
-            if any(self.geometry.tcp_in_part(part, pose, t) for t in (tcp0, tcp1)):
+            # At the move's end a part on a moving belt is where the belt has taken it.
+            later = self._pose_after(body, duration)
+            if self.geometry.tcp_in_part(part, pose, tcp0) or self.geometry.tcp_in_part(
+                part, later, tcp1
+            ):
                 self._handled = body
                 return
 

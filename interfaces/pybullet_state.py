@@ -103,6 +103,18 @@ class _PyBulletState:
     _feed: PartFeed
     _wall0: float
 
+    # A continuous belt (interfaces.pybullet_backend) moves its parts around every
+    # physics step; an indexed one does nothing here.
+    def _belt_before_step(self) -> None:
+        """Before a physics step: the belt carries its parts (continuous belt)."""
+
+    def _belt_after_step(self) -> None:
+        """After a physics step: the belt's tick, if it is one (continuous belt)."""
+
+    def _pose_after(self, body: int, seconds: float) -> np.ndarray:
+        """Where ``body`` will be after ``seconds`` if nothing but the belt moves it."""
+        return self._body_pose(body)
+
     def _c(self, seeded: bool = True) -> int:
         if self._cid is None:
             raise InterfaceError("pybullet interface: not connected (call connect() first)")

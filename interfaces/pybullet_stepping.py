@@ -51,9 +51,11 @@ class _Stepping(_Contacts):
             )
 
     def _step(self) -> None:
+        self._belt_before_step()
         pb.stepSimulation(physicsClientId=self._cid)
         self._steps += 1
         self._physics_steps += 1
+        self._belt_after_step()
         self._count_contacts()
         if self._phase != "hold":
             self._measure_clearance()
