@@ -24,8 +24,8 @@ simulation is for):
 - A continuous belt (``CellSpec.belt_continuous``) runs on its own clock: before every
   physics step each part on it is put where the belt has carried it (``v (t - t_1)``
   along the belt from TL 1, its sideways offset, height and turn as physics left them,
-  moving at the belt's velocity over a frictionless belt surface, so the robot's
-  contacts with it are physical), and at every tick (every ``cycle_s``, an exact number
+  starting the step at the belt's velocity without turning: the belt's grip, over a
+  frictionless surface; the robot's contacts with it are physical), and at every tick (every ``cycle_s``, an exact number
   of steps) a part from the seeded feed arrives on TL 1 and a part whose centre has
   reached the belt's end is removed. A plan runs on one timeline (every segment sampled
   at plan time, no settling between segments, gripper events of the robot's actuation
@@ -536,11 +536,14 @@ class PyBulletInterface(
             pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=c)
             p = np.asarray(pos, dtype=float)
             p += (self._travel(body, self._steps) - float((p - origin) @ d)) * d
-            lin, ang = pb.getBaseVelocity(body, physicsClientId=c)
-            w = np.asarray(lin, dtype=float)
-            w += (v - float(w @ d)) * d
+            # The belt's grip: every step starts at the belt's velocity (vertical speed as
+            # physics left it) and without turning, so a push moves or turns a part only
+            # while it lasts, as static friction would; the frictionless surface then adds
+            # no drag of its own.
+            lin = pb.getBaseVelocity(body, physicsClientId=c)[0]
+            w = v * d + np.array([0.0, 0.0, float(lin[2])])
             pb.resetBasePositionAndOrientation(body, p.tolist(), orn, physicsClientId=c)
-            pb.resetBaseVelocity(body, w.tolist(), ang, physicsClientId=c)
+            pb.resetBaseVelocity(body, w.tolist(), [0.0, 0.0, 0.0], physicsClientId=c)
 
     def _belt_after_step(self) -> None:
         if not self.continuous or self._steps % self._tick_steps:
