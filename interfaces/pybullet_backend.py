@@ -22,10 +22,11 @@ simulation is for):
   put (mounting is then *measured*: within 5 mm / 3 degrees of the mount pose).
 - No sleeps in DIRECT mode; in GUI mode the loop is paced to real time.
 - A continuous belt (``CellSpec.belt_continuous``) runs on its own clock: before every
-  physics step each part on it is put where the belt has carried it (``v (t - t_1)``
-  along the belt from TL 1, its sideways offset, height and turn as physics left them,
-  starting the step at the belt's velocity without turning: the belt's grip, over a
-  frictionless surface; the robot's contacts with it are physical), and at every tick (every ``cycle_s``, an exact number
+  physics step each part on it is put where the belt has carried it (its pose as it
+  arrived, moved ``v (t - t_1)`` along the belt, at the belt's velocity, over a
+  frictionless surface: the belt holds its parts as a fixture would, so a narrow part
+  cannot tip over on it; the robot's contacts with a carried part are measured and
+  counted, it cannot push it), and at every tick (every ``cycle_s``, an exact number
   of steps) a part from the seeded feed arrives on TL 1 and a part whose centre has
   reached the belt's end is removed. A plan runs on one timeline (every segment sampled
   at plan time, no settling between segments, gripper events of the robot's actuation
@@ -189,6 +190,8 @@ class PyBulletInterface(
                 self.gripper_s = float(robot.gripper_actuation_s)  # the plans' own
         self._clock: float | None = None  # plan time [s] of a plan on one timeline
         self._on_belt: dict[int, int] = {}  # body -> physics step it stood on TL 1
+        # body -> its pose (position less the belt's travel, orientation) as it arrived
+        self._belt_poses: dict[int, tuple[np.ndarray, tuple[float, ...]]] = {}
         self._names = tuple(robot.joint_names)
         self._cid: int | None = None
         self._listeners: list[Callable[[float], None]] = []
@@ -261,7 +264,8 @@ class PyBulletInterface(
             self._begin_move(segment)
             duration = float(segment.duration_s)
             commanded, measured = [], []
-            for tau in self._plan_times(duration):
+            taus = self._plan_times(duration)
+            for tau in taus:
                 q, dq, _ = segment.sample(tau)
                 # PyBullet's position motor drives a joint to the velocity
                 # kp (q* - q) / dt + kd (v* - v) + v, so with kp = kd = 1 the step ends
@@ -276,9 +280,11 @@ class PyBulletInterface(
             self._tracking.add(np.array(commanded), np.array(measured))
             if self._clock is not None:
                 # One timeline: the next step goes on at once (it starts where this one
-                # ends, moving); judged against the commanded end point.
+                # ends, moving); judged against the point commanded last (the segment's
+                # end up to the part of a step that the next segment's first step takes).
                 q_end = self._q()
-                self._target = np.asarray(segment.sample(duration)[0], dtype=float)
+                if taus:
+                    self._target = np.asarray(segment.sample(taus[-1])[0], dtype=float)
                 k = int(np.argmax(np.abs(q_end - self._target)))
             else:
                 # Hold the end point until the joints have settled on it.
@@ -351,7 +357,7 @@ class PyBulletInterface(
     def _attach(self, found: int) -> None:
         """Hold ``found`` by the gripper: the belt lets go of it."""
         c = self._cid
-        self._on_belt.pop(found, None)
+        self._release_from_belt(found)
         # Fixed constraint in the TCP link's inertial frame, at the current relative pose.
         st = pb.getLinkState(
             self._robot, self._tcp_link, computeForwardKinematics=True, physicsClientId=c
@@ -507,6 +513,7 @@ class PyBulletInterface(
         """A continuous belt: its parts (the feed's first allocation) move from now on,
         over a frictionless surface (the belt's motion is imposed, not dragged)."""
         self._on_belt = {}
+        self._belt_poses = {}
         self._clock = None
         if not self.continuous:
             return
@@ -517,11 +524,23 @@ class PyBulletInterface(
             self._carry(body, -(k - 1) * self._tick_steps)
 
     def _carry(self, body: int, since_step: int) -> None:
+        """Let the belt carry ``body`` from now on, as it lies now (it stood on TL 1 at
+        physics step ``since_step``)."""
         self._on_belt[body] = since_step
+        pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=self._cid)
+        base = (
+            np.asarray(pos, dtype=float)
+            - self._travel(body, self._steps) * self.geometry.belt_direction
+        )
+        self._belt_poses[body] = (base, tuple(orn))
         pb.changeDynamics(
             body, -1, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING,
             physicsClientId=self._cid,
         )  # fmt: skip
+
+    def _release_from_belt(self, body: int) -> None:
+        self._on_belt.pop(body, None)
+        self._belt_poses.pop(body, None)
 
     def _travel(self, body: int, step: int) -> float:
         return self.geometry.belt_speed_m_s * (step - self._on_belt[body]) * self.dt
@@ -530,20 +549,18 @@ class PyBulletInterface(
         if not self._on_belt:
             return
         c, d = self._cid, self.geometry.belt_direction
-        v = self.geometry.belt_speed_m_s
-        origin = self.geometry.tl_surface[0]
+        w = (self.geometry.belt_speed_m_s * d).tolist()
         for body in self._on_belt:
-            pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=c)
-            p = np.asarray(pos, dtype=float)
-            p += (self._travel(body, self._steps) - float((p - origin) @ d)) * d
-            # The belt's grip: every step starts at the belt's velocity (vertical speed as
-            # physics left it) and without turning, so a push moves or turns a part only
-            # while it lasts, as static friction would; the frictionless surface then adds
-            # no drag of its own.
-            lin = pb.getBaseVelocity(body, physicsClientId=c)[0]
-            w = v * d + np.array([0.0, 0.0, float(lin[2])])
+            # The belt holds what it carries as it arrived, moved by the belt's travel,
+            # at the belt's velocity. Left to physics on a frictionless surface with its
+            # velocity reset every step, a part drifted and a narrow one (the 12 mm pins)
+            # tipped over by up to 20 degrees within two pitches: the fingers then closed
+            # on a tilted part and it was mounted 13 degrees off. The robot's contacts
+            # with a carried part are still measured (and counted); it just cannot push it.
+            base, orn = self._belt_poses[body]
+            p = base + self._travel(body, self._steps) * d
             pb.resetBasePositionAndOrientation(body, p.tolist(), orn, physicsClientId=c)
-            pb.resetBaseVelocity(body, w.tolist(), [0.0, 0.0, 0.0], physicsClientId=c)
+            pb.resetBaseVelocity(body, w, [0.0, 0.0, 0.0], physicsClientId=c)
 
     def _belt_after_step(self) -> None:
         if not self.continuous or self._steps % self._tick_steps:
@@ -551,7 +568,7 @@ class PyBulletInterface(
         c = self._cid
         for body in [b for b in self._on_belt if self.geometry.past_belt_end(
                 self._travel(b, self._steps))]:  # fmt: skip
-            del self._on_belt[body]
+            self._release_from_belt(body)
             pb.removeBody(body, physicsClientId=c)
             del self._parts[body]
         p = self._feed.next_part()
@@ -573,7 +590,12 @@ class PyBulletInterface(
             return [min(i * self.dt, duration) for i in range(1, n + 1)]
         t0 = self._clock
         self._clock = t0 + duration
-        n = int(math.ceil(self._clock / self.dt - 1e-9)) - self._steps
+        # The steps that end within the segment; the one across its end belongs to the
+        # next step of the plan. Rounding up instead made that step sample this
+        # segment's end point while the belt went on: the TCP lagged the moving part by
+        # up to one step of belt travel (0.83 mm) at every segment end, and a moving
+        # grasp froze that lag into the grasp.
+        n = int(math.floor(self._clock / self.dt + 1e-9)) - self._steps
         return [min(max((self._steps + i) * self.dt - t0, 0.0), duration) for i in range(1, n + 1)]
 
     def _hold_for(self, duration: float) -> None:

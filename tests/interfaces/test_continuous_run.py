@@ -5,8 +5,10 @@ running the same plans on the same feed, take the same seconds)."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from learning.time_solver import TimedSolution, solve_time
@@ -45,7 +47,9 @@ def _run(name: str):  # noqa: ANN202
     assert out.result.assembled
     assert out.result.deviations == []
     assert out.figures["collisions"] == 0
-    assert out.figures["max_mount_error_mm"] <= 5.0
+    # Every grasp at the moving part: mounted as on the indexed belt, within a millimetre
+    # (the station's mount tolerance is 5 mm; a part tilted in the gripper misses it).
+    assert out.figures["max_mount_error_mm"] <= 1.0
     cycles = out.result.sim_seconds / timing.belt.cycle_s
     assert abs(cycles - round(cycles)) < 1e-6  # the run ends at a belt tick
     return out.result.sim_seconds
@@ -57,10 +61,44 @@ def test_the_continuous_belt_runs_on_the_kinematic_backend():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 25, open: after a moving grasp PyBullet releases pins 4/5 away from "
-    "their mount poses with this strategy on seed 0 (the learned model's seed 0 assembles)",
-)
 def test_the_continuous_belt_runs_on_pybullet_as_on_the_kinematic_backend():
+    # The same plans on the same feed, deciding at the same belt ticks: the same seconds.
     assert _run("pybullet") == pytest.approx(_run("kinematic"), abs=1e-6)
+
+
+def test_the_pybullet_belt_carries_its_parts_upright_and_on_time():
+    # The 12 mm pins are the narrowest parts: left to physics between the belt's
+    # impositions they tipped over by up to 20 degrees within two pitches, and the
+    # fingers then closed on a tilted part. Seed 0's feed brings pins within 4 cycles.
+    from interfaces import create_interface
+    from interfaces._quiet_pybullet import pb
+
+    product = default_product()
+    pm = ProcessModel.create(product, 3, layout_path=LAYOUT)
+    iface = create_interface("pybullet", product=product, cell=pm.cell_spec(),
+                             robot=pm.robot_spec(), motion=pm.motion_model())  # fmt: skip
+    worst = {"tilt_deg": 0.0}
+    seen: set[int] = set()
+
+    def measure(_t: float) -> None:
+        for body in list(iface._on_belt):  # noqa: SLF001 - the parts the belt carries
+            part = iface._parts[body]  # noqa: SLF001
+            seen.add(part)
+            orn = pb.getBasePositionAndOrientation(body, physicsClientId=iface._cid)[1]  # noqa: SLF001
+            up = float(np.asarray(pb.getMatrixFromQuaternion(orn))[8])
+            worst["tilt_deg"] = max(worst["tilt_deg"], math.degrees(math.acos(min(1.0, up))))
+
+    with iface:
+        iface.reset(0)
+        iface.add_step_listener(measure)
+        decided = 0.0
+        for _ in range(4):
+            iface.await_belt_tick(decided)
+            decided = iface.sim_time_s
+            # At a tick every part the belt carries stands on its TL (measured).
+            obs = iface.observe()
+            assert sum(1 for p in obs.tl_parts if p) == len(
+                [b for b in iface._on_belt if iface._travel(b, iface._steps) <= 0.2 + 1e-9]  # noqa: SLF001
+            )
+    assert {4, 5} & seen, "seed 0's feed brought no pin within 4 cycles"
+    assert worst["tilt_deg"] < 0.1
