@@ -26,7 +26,6 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from control_models.strategy import table_from_policy
 from learning.time_exact import evaluate_timed
 from process_models.timing import cell_timing
 from sbc.api.cell import as_model
@@ -50,11 +49,17 @@ def main() -> None:
     pm = ProcessModel.create(cm.product, cm.tls, layout_path=args.layout)
     timing = cell_timing(pm)
     space = state_space(cm.product, cm.tls)
-    actions = dense_actions(space, table_from_policy(cm.product, cm.tls, cm.action_for))
+    # The model's own table, as `sbc learn` and `sbc simulate` evaluate it (a table made
+    # by asking ``action_for`` in every non-target state leaves the target states at
+    # action 0, "None", instead of "no action": the exact evaluation then came out at
+    # 79.86 s instead of 78.10 s for the example's learned model).
+    actions = dense_actions(space, cm.strategy)
     exact = evaluate_timed(space, actions, timing).mean_seconds
     print(f"layout {args.layout}; belt {timing.belt.mode}, {timing.belt.cycle_s:g} s per cycle")
-    print("| seed | PyBullet s | kinematic s | collisions | max mount error mm / deg | wall s |")
-    print("|---|---|---|---|---|---|")
+    print(
+        "| seed | PyBullet s | kinematic s | deviations | collisions | max mount error mm / deg | wall s |"
+    )
+    print("|---|---|---|---|---|---|---|")
     secs = []
     for seed in range(args.seeds):
         t0 = time.perf_counter()
@@ -63,11 +68,11 @@ def main() -> None:
         k = run(cm, interface="kinematic", layout=args.layout, seed=seed)
         f = r.figures
         if not r.result.assembled:
-            print(f"| {seed} | not assembled | | | | |")
+            print(f"| {seed} | not assembled | | | | | |")
             continue
         secs.append(r.result.sim_seconds)
         print(f"| {seed} | {r.result.sim_seconds:.3f} | {k.result.sim_seconds:.3f} | "
-              f"{f.get('collisions')} | {f.get('max_mount_error_mm')} / "
+              f"{len(r.result.deviations)} | {f.get('collisions')} | {f.get('max_mount_error_mm')} / "
               f"{f.get('max_mount_error_deg')} | {wall:.1f} |")  # fmt: skip
     a = np.asarray(secs, dtype=float)
     half = (
@@ -83,10 +88,21 @@ def main() -> None:
          "--hours", str(args.hours), "--plot", "none"],
         capture_output=True, text=True, check=False,
     )  # fmt: skip
-    lines = [ln for ln in out.stdout.splitlines() if "second" in ln or "module" in ln]
-    print(f"sbc simulate --hours {args.hours:g}:")
-    for ln in lines or [out.stderr.strip()]:
-        print("   ", ln)
+    figures = dict(ln.split(": ", 1) for ln in out.stdout.splitlines() if ": " in ln)
+    if "seconds_per_module" not in figures:
+        print(f"sbc simulate failed: {out.stderr.strip()}")
+        return
+    sim, sim_half = float(figures["seconds_per_module"]), float(figures["seconds_per_module_ci95"])
+    # A line runs modules in a row: it is judged against the model's long run of the
+    # line (the same strategy from where the last module left the belt).
+    try:
+        model = float(figures.get("model_seconds_per_module", ""))
+    except ValueError:
+        model = exact
+    print(f"sbc simulate --hours {args.hours:g}: {sim:.2f} s per module, 95 % CI "
+          f"{sim - sim_half:.2f}..{sim + sim_half:.2f} ({figures.get('modules')} modules; the "
+          f"model's long run of the line: {model:.2f} s, "
+          f"{'inside' if abs(model - sim) <= sim_half else 'OUTSIDE'} the CI)")  # fmt: skip
 
 
 if __name__ == "__main__":
