@@ -15,22 +15,23 @@ time optimum differs from the greedy rule (the README's "Production-aware contro
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from pathlib import Path
 
 import numpy as np
 
-from control_models.baseline import GreedyStrategy
-from control_models.strategy import table_from_policy
+from control_models.baseline import greedy_actions
 from learning.config import LearnerConfig
 from learning.solver import solve
 from learning.time_exact import evaluate_timed, long_run
 from learning.time_solver import solve_time
 from learning.trainer import Learner
 from process_models import ProcessModel
+from process_models.robot import load_robot
 from process_models.timing import cell_timing
-from sbc.kernel.mdp import dense_actions, state_space
-from sbc.kernel.product import default_product
+from sbc.kernel.mdp import StateSpace, state_space
+from sbc.kernel.product import Product, default_product
 from sbc.kernel.smdp import reachable_timed, timed_transitions
 from sbc.kernel.timing import BeltClock, CellTiming
 
@@ -67,15 +68,16 @@ def learners(timing: CellTiming, seeds: int) -> None:
 def layouts(timings: list[CellTiming]) -> None:
     product, c = default_product(), 3
     space = state_space(product, c)
-    greedy = dense_actions(
-        space, table_from_policy(product, c, GreedyStrategy(product, c).action_for)
-    )
+    # The rule in every dense state (a table asked of the rule over the states the
+    # paper's model meets lacks the states a continuous belt's multi-TL steps lead to).
+    plain = greedy_actions(product, space)
     cycle_opt = solve(product, c).policy.ravel().astype(np.int64)
     print()
     print("| belt | time optimum s | greedy s (+%) | cycle-optimal s (+%) | states differing "
           "from greedy | long run: optimum / greedy s |")  # fmt: skip
     print("|---|---|---|---|---|---|")
     for t in timings:
+        greedy = plain if t.tasks.all_reachable else reaching_greedy(product, space, t)
         opt = solve_time(product, c, t)
         best = opt.optimal_mean_seconds
         g = evaluate_timed(space, greedy, t).mean_seconds
@@ -104,9 +106,36 @@ def main() -> None:
     if not args.skip_learners:
         learners(base, args.seeds)
     tasks = base.tasks
-    belts = [("indexed", 1.0), ("indexed", 0.5), ("indexed", 2.0), ("continuous", 0.7),
-             ("continuous", 1.0), ("continuous", 1.5), ("continuous", 2.5)]  # fmt: skip
-    layouts([CellTiming(BeltClock(m, s), tasks, base.source) for m, s in belts])
+    indexed = [CellTiming(BeltClock("indexed", s), tasks, base.source) for s in (1.0, 0.5, 2.0)]
+    layouts(indexed + [continuous(product, c, s) for s in (0.7, 1.0, 1.5, 2.5)])
+
+
+def reaching_greedy(product: Product, space: StateSpace, timing: CellTiming) -> np.ndarray:
+    """The greedy rule among the picks the robot can make: on a continuous belt a part
+    it cannot intercept before the belt's end is not a choice (the line and the models
+    forbid it), so the highest TL holding a part that fits and can be reached."""
+    idx = np.arange(space.size)
+    masks = space.masks[idx // space.belts]
+    tl = space.digits(idx)
+    pre = np.array(product.prerequisite_masks, dtype=np.int64)
+    ok = timing.reachable_table()  # [first, action, part]
+    first = (masks == 0).astype(np.int64)
+    act = np.zeros(space.size, dtype=np.int64)
+    for k in range(space.tls):  # low to high: the highest permitted TL is written last
+        part = tl[:, k]
+        p0 = np.maximum(part - 1, 0)
+        fits = (part > 0) & ((masks >> p0) & 1 == 0) & ((masks & pre[p0]) == pre[p0])
+        act[fits & ok[first, k + 1, part]] = k + 1
+    return act
+
+
+def continuous(product: Product, c: int, cycle_s: float) -> CellTiming:
+    """The timing of ``examples/line/layout_continuous.toml`` at ``cycle_s`` per pitch:
+    every Pick&Place planned as the interception of the part moving at that speed (the
+    task times and the picks that cannot be intercepted depend on it)."""
+    pm = ProcessModel.create(product, c, layout_path=EXAMPLES / "layout_continuous.toml")
+    layout = dataclasses.replace(pm.layout, belt_cycle_s=cycle_s)
+    return cell_timing(ProcessModel(product, layout, load_robot("panda")))
 
 
 if __name__ == "__main__":
