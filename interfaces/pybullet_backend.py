@@ -611,6 +611,14 @@ class PyBulletInterface(
         self._clock = self._steps * self.dt if self.continuous else None
         try:
             super().execute(plan)
+            if self._clock is not None:
+                # The plan ends at its own end, within a step after it as before (each
+                # step samples the segment it ends in, so the last one may be short of
+                # it): a plan ending just past a belt tick ends past it, as the model
+                # and the kinematic backend count it.
+                rest = math.ceil(self._clock / self.dt - 1e-9) - self._steps
+                if rest > 0:
+                    self._hold(rest * self.dt)
         finally:
             self._clock = None
 
