@@ -47,9 +47,12 @@ def _run(name: str):  # noqa: ANN202
     assert out.result.assembled
     assert out.result.deviations == []
     assert out.figures["collisions"] == 0
-    # Every grasp at the moving part: mounted as on the indexed belt, within a millimetre
-    # (the station's mount tolerance is 5 mm; a part tilted in the gripper misses it).
-    assert out.figures["max_mount_error_mm"] <= 1.0
+    # Every grasp at the moving part: mounted as on the indexed belt (0.05 mm there).
+    # A pin tilted in the gripper missed the station's capture (5 degrees); the TCP's lag
+    # of up to a step of belt travel at a segment's end, frozen into the grasp, left
+    # parts 0.7 mm off; both are fixed (0.08 mm).
+    assert out.figures["max_mount_error_mm"] <= 0.25
+    assert out.figures["max_mount_error_deg"] <= 0.5
     cycles = out.result.sim_seconds / timing.belt.cycle_s
     assert abs(cycles - round(cycles)) < 1e-6  # the run ends at a belt tick
     return out.result.sim_seconds
