@@ -30,7 +30,7 @@ from learning.trainer import Learner
 from process_models import ProcessModel
 from process_models.robot import load_robot
 from process_models.timing import cell_timing
-from sbc.kernel.mdp import StateSpace, state_space
+from sbc.kernel.mdp import state_space
 from sbc.kernel.product import Product, default_product
 from sbc.kernel.smdp import reachable_timed, timed_transitions
 from sbc.kernel.timing import BeltClock, CellTiming
@@ -68,16 +68,16 @@ def learners(timing: CellTiming, seeds: int) -> None:
 def layouts(timings: list[CellTiming]) -> None:
     product, c = default_product(), 3
     space = state_space(product, c)
-    # The rule in every dense state (a table asked of the rule over the states the
-    # paper's model meets lacks the states a continuous belt's multi-TL steps lead to).
-    plain = greedy_actions(product, space)
     cycle_opt = solve(product, c).policy.ravel().astype(np.int64)
     print()
     print("| belt | time optimum s | greedy s (+%) | cycle-optimal s (+%) | states differing "
           "from greedy | long run: optimum / greedy s |")  # fmt: skip
     print("|---|---|---|---|---|---|")
     for t in timings:
-        greedy = plain if t.tasks.all_reachable else reaching_greedy(product, space, t)
+        # The rule in every dense state (a table asked of the rule over the states the
+        # paper's model meets lacks the states a continuous belt's multi-TL steps lead
+        # to), among the picks the robot can make.
+        greedy = greedy_actions(product, space, t)
         opt = solve_time(product, c, t)
         best = opt.optimal_mean_seconds
         g = evaluate_timed(space, greedy, t).mean_seconds
@@ -108,25 +108,6 @@ def main() -> None:
     tasks = base.tasks
     indexed = [CellTiming(BeltClock("indexed", s), tasks, base.source) for s in (1.0, 0.5, 2.0)]
     layouts(indexed + [continuous(product, c, s) for s in (0.7, 1.0, 1.5, 2.5)])
-
-
-def reaching_greedy(product: Product, space: StateSpace, timing: CellTiming) -> np.ndarray:
-    """The greedy rule among the picks the robot can make: on a continuous belt a part
-    it cannot intercept before the belt's end is not a choice (the line and the models
-    forbid it), so the highest TL holding a part that fits and can be reached."""
-    idx = np.arange(space.size)
-    masks = space.masks[idx // space.belts]
-    tl = space.digits(idx)
-    pre = np.array(product.prerequisite_masks, dtype=np.int64)
-    ok = timing.reachable_table()  # [first, action, part]
-    first = (masks == 0).astype(np.int64)
-    act = np.zeros(space.size, dtype=np.int64)
-    for k in range(space.tls):  # low to high: the highest permitted TL is written last
-        part = tl[:, k]
-        p0 = np.maximum(part - 1, 0)
-        fits = (part > 0) & ((masks >> p0) & 1 == 0) & ((masks & pre[p0]) == pre[p0])
-        act[fits & ok[first, k + 1, part]] = k + 1
-    return act
 
 
 def continuous(product: Product, c: int, cycle_s: float) -> CellTiming:

@@ -136,7 +136,8 @@ def optimum_and_greedy(cell: Cell) -> tuple[float, float, int]:
         optimum = solve_time(product, cell.tls, timing).optimal_mean_seconds
     from control_models.baseline import greedy_actions
 
-    mean = exact_mean(product, cell.tls, greedy_actions(product, space), timing)
+    # Among the picks the robot can make (a continuous belt's reach).
+    mean = exact_mean(product, cell.tls, greedy_actions(product, space, timing), timing)
     return optimum, float("nan") if mean is None else mean, space.size
 
 

@@ -53,3 +53,22 @@ def test_the_recorded_timing_keeps_the_reach(chain3):
     bad = {**lost.to_dict(), "reachable": [[[1] * 3] * 3] * 2}
     with pytest.raises(CellError, match="reachable"):
         CellTiming.from_dict(bad, "cm.json")
+
+
+def test_the_greedy_rule_chooses_among_the_picks_the_robot_can_make(chain3):
+    from control_models.baseline import greedy_actions
+    from learning.time_exact import evaluate_timed
+
+    space = state_space(chain3, 3)
+    lost = _timing(3, 3, lost_tl=3)
+    plain, reaching = greedy_actions(chain3, space), greedy_actions(chain3, space, lost)
+    assert np.any(plain == 3) and not np.any(reaching == 3)  # TL 3 is never a choice
+    assert np.array_equal(greedy_actions(chain3, space, _timing(3, 3, None)), plain)
+    # Where TL 3 would have been the rule's pick the next fitting TL below is (or None).
+    moved = plain == 3
+    assert np.all(reaching[moved] < 3)
+    assert np.array_equal(reaching[~moved], plain[~moved])
+    # The plain rule picks a part it cannot reach; among the reachable picks it succeeds.
+    assert evaluate_timed(space, plain, lost).forbidden_probability > 0
+    ev = evaluate_timed(space, reaching, lost)
+    assert ev.forbidden_probability == 0 and ev.always_succeeds
