@@ -14,23 +14,26 @@ hardly beat.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import shutil
-import statistics
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 SBC = [sys.executable, "-m", "sbc.cli"]
+#: The reference a command can hardly beat.
+FLOOR = "python -c 'import numba, numpy'"
 
 
 def commands(work: Path) -> list[tuple[str, list[str]]]:
     cm = str(work / "cm3m.json")
     return [
-        ("python -c 'import numba, numpy'", [sys.executable, "-c", "import numba, numpy"]),
+        (FLOOR, [sys.executable, "-c", "import numba, numpy"]),
         ("sbc states --tls 1", [*SBC, "states", "--tls", "1"]),
         ("sbc states --tls 3", [*SBC, "states", "--tls", "3"]),
         ("sbc solve --tls 3", [*SBC, "solve", "--tls", "3"]),
@@ -45,6 +48,21 @@ def commands(work: Path) -> list[tuple[str, list[str]]]:
         (
             "sbc learn --tls 3 --agents multi",
             [*SBC, "learn", "--tls", "3", "--agents", "multi", "--out", cm],
+        ),  # fmt: skip
+        (
+            "sbc learn --tls 3 --agents multi --steps 100000",
+            [
+                *SBC,
+                "learn",
+                "--tls",
+                "3",
+                "--agents",
+                "multi",
+                "--steps",
+                "100000",
+                "--out",
+                str(work / "tiny.json"),
+            ],
         ),  # fmt: skip
         (
             "sbc learn --tls 3 --agents multi --shared-q",
@@ -74,8 +92,17 @@ def commands(work: Path) -> list[tuple[str, list[str]]]:
     ]
 
 
-def timed(argv: list[str], env: dict[str, str]) -> tuple[float, str, float]:
-    """Wall time, first stderr line and when it appeared [s] (nan: none)."""
+class Timing(NamedTuple):
+    """One command's run: its wall time, first stderr line and when that appeared [s]
+    (nan: none)."""
+
+    wall_s: float
+    first_line: str
+    first_s: float
+
+
+def timed(argv: list[str], env: dict[str, str]) -> Timing:
+    """Run ``argv`` once in a fresh process and time it."""
     with tempfile.TemporaryFile("w+") as stdout:
         t0 = time.perf_counter()
         proc = subprocess.Popen(argv, env=env, stdout=stdout, stderr=subprocess.PIPE, text=True)
@@ -87,7 +114,7 @@ def timed(argv: list[str], env: dict[str, str]) -> tuple[float, str, float]:
         wall = time.perf_counter() - t0
     if code != 0:
         raise SystemExit(f"{' '.join(argv)} failed ({code}): {(first_line + rest).strip()}")
-    return wall, first_line.strip(), first_s
+    return Timing(wall, first_line.strip(), first_s)
 
 
 def main() -> None:
@@ -111,17 +138,43 @@ def main() -> None:
     print(f"machine: {platform.machine()}, {os.cpu_count()} CPUs, Python "
           f"{platform.python_version()}, load average {os.getloadavg()[0]:.2f}")  # fmt: skip
     print(f"{'command':<46}{'warm s':>8}{'cold s':>8}{'line s':>8}  first stderr line (cold)")
+    rows: dict[str, tuple[Timing, Timing | None]] = {}
     for name, argv in todo:
-        warm = statistics.median(timed(argv, env)[0] for _ in range(args.repeat))
-        cold, line, first_s = (float("nan"), "", float("nan"))
+        runs = sorted((timed(argv, env) for _ in range(args.repeat)), key=lambda t: t.wall_s)
+        warm = runs[len(runs) // 2]
+        cold = None
         if not args.no_cold:
             cache = tempfile.mkdtemp(prefix="sbc-numba-cold-")
             try:
-                cold, line, first_s = timed(argv, dict(env, NUMBA_CACHE_DIR=cache))
+                cold = timed(argv, dict(env, NUMBA_CACHE_DIR=cache))
             finally:
                 shutil.rmtree(cache, ignore_errors=True)
-        print(f"{name:<46}{warm:>8.2f}{cold:>8.2f}{first_s:>8.2f}  {line[:60]}", flush=True)
+        rows[name] = (warm, cold)
+        c_wall, c_first, c_line = (
+            (cold.wall_s, cold.first_s, cold.first_line) if cold else (math.nan,) * 2 + ("",)
+        )
+        print(
+            f"{name:<46}{warm.wall_s:>8.2f}{c_wall:>8.2f}{c_first:>8.2f}  {c_line[:60]}", flush=True
+        )
+    ratios(rows)
     shutil.rmtree(work, ignore_errors=True)
+
+
+def ratios(rows: dict[str, tuple[Timing, Timing | None]]) -> None:
+    """Each learning command's time over the import floor, warm and cold. The row with a
+    100,000-step budget (10 ms of training) is the per-process cost of ``sbc learn`` (start-up, imports, loading
+    or compiling the kernels, the exact optimum and evaluation, the files) without the
+    training, which is the learner's budget in steps (README "Learning")."""
+    floor = rows.get(FLOOR)
+    if floor is None:
+        return
+    base = floor[0].wall_s
+    print(f"\nratios to the import floor ({base:.2f} s warm):")
+    print(f"{'command':<46}{'warm':>7}{'cold':>7}")
+    for name, (warm, cold) in rows.items():
+        if " learn " in name:
+            cold_x = cold.wall_s / base if cold else math.nan
+            print(f"{name:<46}{warm.wall_s / base:>6.1f}x{cold_x:>6.1f}x")
 
 
 if __name__ == "__main__":

@@ -47,7 +47,7 @@ def _run(name: str):  # noqa: ANN202
     assert out.result.assembled
     assert out.result.deviations == []
     assert out.figures["collisions"] == 0
-    # Every grasp at the moving part: mounted as on the indexed belt (0.05 mm there).
+    # Every grasp at the moving part: mounted as on the indexed belt (0.055 mm there).
     # A pin tilted in the gripper missed the station's capture (5 degrees); the TCP's lag
     # of up to a step of belt travel at a segment's end, frozen into the grasp, left
     # parts 0.7 mm off; both are fixed (0.08 mm).

@@ -42,7 +42,7 @@ def _empty(pm: ProcessModel) -> Scene:
 
 
 def test_robot_geometry_and_srdf_pairs(pm_panda: ProcessModel, pm_ur5: ProcessModel):
-    for pm, geoms, pairs in ((pm_panda, 17, 44), (pm_ur5, 11, 27)):
+    for pm, geoms, pairs in ((pm_panda, 17, 44), (pm_ur5, 18, 99)):
         world = pm.context.world
         assert len(pm.robot.kinematics.geometry.geometryObjects) == geoms
         assert len(world.group_index["self"]) == pairs + 0  # held-part pairs are per part
@@ -165,7 +165,7 @@ def test_wall_the_direct_move_would_hit_is_planned_around(pm_wall: ProcessModel)
     assert hit is not None and "obstacle 'wall'" in (hit.first, hit.second)
     state = (1, 0, 0, 0, 0, 0, 0, 0, 2, 0, 0)
     plan = pm.plan_action(1, state, pm.home_configuration_rad)
-    meter = MotionMeter(ctx.world, ctx.layout)
+    meter = MotionMeter(ctx.world, ctx.layout, ctx.taught.home_rad)
     held = 0
     belt = (2, 0, 0)
     for step in plan.steps:
