@@ -11,6 +11,7 @@ from process_models import guard, state
 from process_models.cell import Box, rgba4, vec3
 from process_models.collision import Scene
 from process_models.contract import TaskTransformer, final_configuration
+from process_models.intercept import belt_motion, plan_pick_place
 from process_models.layout import CellLayout, load_layout
 from process_models.meter import MotionMeter
 from process_models.planning import PlanningContext, scene_after
@@ -133,6 +134,7 @@ class ProcessModel(contracts.AbstractProcessModel):
         """The cell as plain data for a backend (see :class:`sbc.kernel.contracts.CellSpec`)."""
         lay = self.layout
         n = self.product.n_parts
+        moving = belt_motion(lay)
         return CellSpec(
             source=str(lay.source),
             tls=lay.tls,
@@ -156,6 +158,10 @@ class ProcessModel(contracts.AbstractProcessModel):
                 for ob in lay.obstacles
             ),
             clearance_m=float(lay.clearance_m),
+            belt_mode=str(lay.belt_mode),
+            belt_cycle_s=float(lay.belt_cycle_s),
+            belt_direction=vec3(float(x) for x in moving.direction) if moving else (1.0, 0.0, 0.0),
+            belt_pitch_m=float(lay.belt_pitch_m),
         )
 
     def robot_spec(self) -> RobotSpec:
@@ -176,6 +182,7 @@ class ProcessModel(contracts.AbstractProcessModel):
             gripper_closed_positions=tuple(r.gripper_closed_positions),
             base_pose=np.asarray(r.base_pose, dtype=float),
             home_rad=tuple(map(float, self.home_configuration_rad)),
+            gripper_actuation_s=float(r.gripper_actuation_s),
         )
 
     def motion_model(self) -> _MotionModel:
@@ -237,7 +244,16 @@ class ProcessModel(contracts.AbstractProcessModel):
         self.check_action(action, state_vector)
         belt = tuple(int(v) for v in tuple(state_vector)[self.product.n_parts :])
         tasks = action_tasks(int(action), belt)
-        return self.plan_tasks(tasks, joint_state, self.scene_of(state_vector))
+        moving = belt_motion(self.layout)
+        if moving is None or action == 0:
+            return self.plan_tasks(tasks, joint_state, self.scene_of(state_vector))
+        # A continuous belt: the pick intercepts the moving part (process_models.intercept);
+        # the decision is at a belt tick, the part then exactly on its TL.
+        k = int(action)
+        grip = float(self.robot.gripper_actuation_s)
+        return plan_pick_place(self.context, k, belt[k - 1], self._start(joint_state),
+                               self.scene_of(state_vector), grip, moving,
+                               lambda q, scene: self.plan_tasks(tasks[2:], q, scene))  # fmt: skip
 
     def scene_of(self, state_vector: Sequence[int]) -> Scene:
         """The collision scene of a state vector: parts on the belt, mounted parts, and

@@ -42,6 +42,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from sbc.kernel.contacts import ALLOWED_CONTACTS, CollisionEvent, ContactLedger
+from sbc.kernel.errors import InterfaceError
 from sbc.kernel.observer import RunObserver
 from sbc.kernel.product import Product
 from sbc.kernel.specs import (
@@ -103,6 +104,7 @@ __all__ = [
     "ReportsPartPoses",
     "RobotSpec",
     "RunObserver",
+    "RunsBeltClock",
     "SampledSegment",
     "State",
     "Strategy",
@@ -191,12 +193,31 @@ class Interface(abc.ABC):
         """Execute every step of ``plan`` in order."""
         for step in plan.steps:
             if isinstance(step, GripperCommand):
-                if step.close:
+                if step.motion is not None:
+                    self.grip_moving(step)
+                elif step.close:
                     self.close_gripper(step.part)
                 else:
                     self.open_gripper()
             else:
                 self.execute_segment(step)
+
+    def grip_moving(self, command: GripperCommand) -> None:
+        """Act with the gripper while the arm follows ``command.motion`` (a pick from a
+        continuous belt: the gripper closes moving with the part).
+
+        The default refuses: a backend whose belt does not move its parts while the
+        robot works cannot carry out an interception, and doing the motion and then the
+        grasp would grasp where the part no longer is.
+
+        Raises:
+            InterfaceError: always, unless the backend overrides it.
+        """
+        raise InterfaceError(
+            f"interface {self.name or type(self).__name__!r}: cannot move the arm while the "
+            "gripper acts (a pick from a continuous belt); its belt does not run on its own "
+            'clock, so run it with an indexed belt (belt.mode = "indexed")'
+        )
 
     def __enter__(self) -> Interface:
         try:
@@ -248,6 +269,30 @@ class ReportsPartPoses(abc.ABC):
     @abc.abstractmethod
     def loose_parts(self) -> list[tuple[int, np.ndarray]]:
         """Parts neither on a TL, nor held, nor at the station (dropped), with poses."""
+
+
+class RunsBeltClock(abc.ABC):
+    """Capability: the backend's belt runs on its own clock (``CellSpec.belt_mode =
+    "continuous"``): it moves its parts at ``pitch / belt_cycle_s`` every instant, a new
+    part from the seeded feed arrives on TL 1 at every tick (every ``belt_cycle_s``
+    from ``reset``) and a part leaves at the belt's end. The runtime then never calls
+    ``advance_belt``; it waits for the belt's next tick, where the time-aware model
+    (:mod:`sbc.kernel.smdp`) takes its decisions."""
+
+    @property
+    @abc.abstractmethod
+    def belt_continuous(self) -> bool:
+        """Whether this run's belt is continuous (False: ``advance_belt`` indexes it)."""
+
+    @abc.abstractmethod
+    def await_belt_tick(self, decided_s: float) -> int:
+        """Hold the robot still until the first belt tick later than ``decided_s`` (the
+        tick of the last decision) and not before now (a task that ended within
+        :data:`sbc.kernel.timing.TICK_TOL_S` of a tick ends at it).
+
+        Returns:
+            How many ticks passed since ``decided_s`` (the step's belt shifts).
+        """
 
 
 class ReportsCollisions(abc.ABC):
