@@ -28,12 +28,26 @@ from typing import NamedTuple
 SBC = [sys.executable, "-m", "sbc.cli"]
 #: The reference a command can hardly beat.
 FLOOR = "python -c 'import numba, numpy'"
+#: numba's own cost of a first call in a fresh process: one cached function.
+NUMBA_FIRST_USE = "python one_njit.py (one cached numba function)"
+
+
+def _one_njit(work: Path) -> Path:
+    """A script that calls one cached numba function once."""
+    path = work / "one_njit.py"
+    path.write_text(
+        "import numpy as np\nfrom numba import njit\n\n\n@njit(cache=True)\n"
+        "def total(a):\n    s = 0.0\n    for x in a:\n        s += x\n    return s\n\n\n"
+        "print(total(np.ones(3)))\n"
+    )
+    return path
 
 
 def commands(work: Path) -> list[tuple[str, list[str]]]:
     cm = str(work / "cm3m.json")
     return [
         (FLOOR, [sys.executable, "-c", "import numba, numpy"]),
+        (NUMBA_FIRST_USE, [sys.executable, str(_one_njit(work))]),
         ("sbc states --tls 1", [*SBC, "states", "--tls", "1"]),
         ("sbc states --tls 3", [*SBC, "states", "--tls", "3"]),
         ("sbc solve --tls 3", [*SBC, "solve", "--tls", "3"]),
@@ -172,7 +186,7 @@ def ratios(rows: dict[str, tuple[Timing, Timing | None]]) -> None:
     print(f"\nratios to the import floor ({base:.2f} s warm):")
     print(f"{'command':<46}{'warm':>7}{'cold':>7}")
     for name, (warm, cold) in rows.items():
-        if " learn " in name:
+        if " learn " in name or name == NUMBA_FIRST_USE:
             cold_x = cold.wall_s / base if cold else math.nan
             print(f"{name:<46}{warm.wall_s / base:>6.1f}x{cold_x:>6.1f}x")
 

@@ -33,40 +33,43 @@ class _Optimal:
         return self.solution.action(mask, list(state[n:]))
 
 
-def _run(name: str):  # noqa: ANN202
-    from interfaces import create_interface
-
+@pytest.fixture(scope="module")
+def cell():  # noqa: ANN201
+    """The example continuous cell, its timing (every Pick&Place planned as an
+    interception) and its exact time optimum as a strategy: built once."""
     product = default_product()
     pm = ProcessModel.create(product, 3, layout_path=LAYOUT)
     timing = cell_timing(pm)
-    strategy = _Optimal(product, 3, solve_time(product, 3, timing))
-    iface = create_interface(name, product=product, cell=pm.cell_spec(),
+    return pm, timing, _Optimal(product, 3, solve_time(product, 3, timing))
+
+
+def _run(name: str, cell) -> float:  # noqa: ANN001
+    from interfaces import create_interface
+
+    pm, timing, strategy = cell
+    iface = create_interface(name, product=pm.product, cell=pm.cell_spec(),
                              robot=pm.robot_spec(), motion=pm.motion_model())  # fmt: skip
     with iface:
         out = run_on(strategy, pm, iface, seed=0, max_cycles=200)  # type: ignore[arg-type]
-    assert out.result.assembled
-    assert out.result.deviations == []
-    assert out.figures["collisions"] == 0
+    assert out.result.assembled, name
+    assert out.result.deviations == [], name
+    assert out.figures["collisions"] == 0, name
     # Every grasp at the moving part: mounted as on the indexed belt (0.055 mm there).
     # A pin tilted in the gripper missed the station's capture (5 degrees); the TCP's lag
     # of up to a step of belt travel at a segment's end, frozen into the grasp, left
     # parts 0.7 mm off; both are fixed (0.08 mm).
-    assert out.figures["max_mount_error_mm"] <= 0.25
-    assert out.figures["max_mount_error_deg"] <= 0.5
+    assert out.figures["max_mount_error_mm"] <= 0.25, name
+    assert out.figures["max_mount_error_deg"] <= 0.5, name
     cycles = out.result.sim_seconds / timing.belt.cycle_s
-    assert abs(cycles - round(cycles)) < 1e-6  # the run ends at a belt tick
+    assert abs(cycles - round(cycles)) < 1e-6, name  # the run ends at a belt tick
     return out.result.sim_seconds
 
 
 @pytest.mark.slow
-def test_the_continuous_belt_runs_on_the_kinematic_backend():
-    _run("kinematic")
-
-
-@pytest.mark.slow
-def test_the_continuous_belt_runs_on_pybullet_as_on_the_kinematic_backend():
+def test_the_continuous_belt_runs_on_pybullet_as_on_the_kinematic_backend(cell):
     # The same plans on the same feed, deciding at the same belt ticks: the same seconds.
-    assert _run("pybullet") == pytest.approx(_run("kinematic"), abs=1e-6)
+    kinematic = _run("kinematic", cell)
+    assert _run("pybullet", cell) == pytest.approx(kinematic, abs=1e-6)
 
 
 def test_the_pybullet_belt_carries_its_parts_upright_and_on_time():
