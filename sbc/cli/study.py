@@ -60,6 +60,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _known_names(flag: str, kind: str, text: str, known: Any) -> tuple[str, ...]:
+    """The comma-separated names of ``text``, each one of ``known`` (else a one-line error)."""
+    names = tuple(x.strip() for x in text.split(",") if x.strip())
+    for name in names:
+        if name not in known:
+            raise ConfigError(f"{flag}: unknown {kind} {name!r} (known: {', '.join(known)})")
+    return names
+
+
 def _grid(args: argparse.Namespace):  # noqa: ANN202
     from learning.study.grid import full_grid, quick_grid
 
@@ -70,36 +79,20 @@ def _grid(args: argparse.Namespace):  # noqa: ANN202
     if args.families:
         from learning.families import FAMILIES
 
-        names = [x.strip() for x in args.families.split(",") if x.strip()]
-        for name in names:
-            if name not in FAMILIES:
-                raise ConfigError(
-                    f"--families: unknown family {name!r} (known: {', '.join(FAMILIES)})"
-                )
+        names = _known_names("--families", "family", args.families, FAMILIES)
         full = full_grid().parts
         changes["parts"] = {name: grid.parts.get(name, full[name]) for name in names}
     if args.learners:
         from learning.study.grid import LEARNERS
 
-        chosen = tuple(x.strip() for x in args.learners.split(",") if x.strip())
-        for name in chosen:
-            if name not in LEARNERS:
-                raise ConfigError(
-                    f"--learners: unknown learner {name!r} (known: {', '.join(LEARNERS)})"
-                )
-        changes["learners"] = chosen
+        changes["learners"] = _known_names("--learners", "learner", args.learners, LEARNERS)
     if args.belt_sizes:
-        try:
-            tls = tuple(int(x) for x in args.belt_sizes.split(","))
-        except ValueError:
-            raise ConfigError(
-                f"--belt-sizes: expected comma-separated integers 1..8, got {args.belt_sizes!r}"
-            ) from None
-        if not tls or any(not 1 <= c <= 8 for c in tls):
+        words = args.belt_sizes.split(",")
+        if not all(w.strip().isdigit() and 1 <= int(w) <= 8 for w in words):
             raise ConfigError(
                 f"--belt-sizes: expected comma-separated integers 1..8, got {args.belt_sizes!r}"
             )
-        changes["tls"] = tls
+        changes["tls"] = tuple(int(w) for w in words)
     if args.max_parts is not None:
         in_range("--max-parts", args.max_parts, "study --max-parts")
         parts = changes.get("parts", grid.parts)
