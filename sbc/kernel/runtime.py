@@ -228,7 +228,8 @@ def run(
             raise ForbiddenTaskError(
                 f"cycle {cycle}: state {list(state)}: action {action} refused: {exc}"
             ) from exc
-        decided = float(_call(cycle, "sim_time_s", lambda: interface.sim_time_s))
+        if continuous:  # an indexed belt needs no clock (a controller's round trip saved)
+            decided = float(_call(cycle, "sim_time_s", lambda: interface.sim_time_s))
         send(action, plan)
         expected = tuple(int(x) for x in process_model.expected_state(state, action))
         if not continuous:
@@ -262,10 +263,9 @@ def run(
 
 def _shifted(expected: tuple[int, ...], n_parts: int, shifts: int) -> tuple[int, ...]:
     """``expected`` after ``shifts`` more belt shifts (new parts unknown)."""
-    head, belt = expected[:n_parts], expected[n_parts:]
-    for _ in range(shifts):
-        belt = (UNKNOWN_PART, *belt[:-1])
-    return head + belt
+    belt = expected[n_parts:]
+    k = min(max(shifts, 0), len(belt))
+    return expected[:n_parts] + (UNKNOWN_PART,) * k + belt[: len(belt) - k]
 
 
 def _send(
