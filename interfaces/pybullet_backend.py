@@ -59,7 +59,7 @@ from interfaces._cell import CellGeometry
 from interfaces._quiet_pybullet import connect as quiet_connect
 from interfaces._quiet_pybullet import pb
 from interfaces.pybullet_camera import _Camera, fit_camera
-from interfaces.pybullet_state import FINGER_TOUCH_M, FingerGrasp, _pose, _quat_from_mat
+from interfaces.pybullet_state import FingerGrasp, _pose, _quat_from_mat
 from interfaces.pybullet_world import _World
 from sbc.kernel.contracts import (
     CellObservation,
@@ -360,7 +360,7 @@ class PyBulletInterface(
         """Grasp ``found`` if the fingers are on it (the constraint stands in for their
         friction): a finger that stopped short leaves it where it is."""
         gaps = self._finger_gaps(found) if self._fingers else ()
-        grasp = FingerGrasp(self._parts[found], gaps, not gaps or max(gaps) <= FINGER_TOUCH_M)
+        grasp = FingerGrasp(self._parts[found], gaps)
         self._grasp_gaps.append(grasp)
         if not grasp.taken:
             log.warning(

@@ -55,12 +55,16 @@ class FingerGrasp:
 
     part: int
     gaps: tuple[float, ...]
-    taken: bool
 
     @property
     def touching(self) -> bool:
         """Whether every finger touches the part (False without fingers)."""
         return bool(self.gaps) and max(self.gaps) <= FINGER_TOUCH_M
+
+    @property
+    def taken(self) -> bool:
+        """Whether the part was taken: a robot without fingers always takes it."""
+        return not self.gaps or self.touching
 
 
 class _PyBulletState:

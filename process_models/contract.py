@@ -16,6 +16,7 @@ import numpy as np
 from process_models.collision import Scene
 from process_models.meter import MotionMeter
 from process_models.planning import PlanningContext, scene_after, scene_before
+from process_models.timing import plan_end
 from sbc.kernel.contracts import (
     CellObservation,
     GripperCommand,
@@ -86,11 +87,9 @@ class TaskTransformer(abc.ABC):
 
 
 def final_configuration(plan: MotionPlan, start_rad: np.ndarray) -> np.ndarray:
-    """Where the robot is after ``plan`` (``start_rad`` if it has no motion)."""
-    for step in reversed(plan.steps):
-        if not isinstance(step, GripperCommand):
-            return step.sample(step.duration_s)[0]
-    return np.asarray(start_rad, dtype=float)
+    """Where the robot is after ``plan`` (``start_rad`` if it has no motion):
+    :func:`process_models.timing.plan_end`, which follows a gripper command's motion."""
+    return plan_end(plan, start_rad)
 
 
 def check_transformer(

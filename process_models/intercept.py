@@ -45,6 +45,7 @@ from process_models.collision import Allowance, Scene
 from process_models.ik import solve_ik
 from process_models.layout import CellLayout
 from process_models.planning import PlanningContext, Step, scene_after, scene_before
+from process_models.timing import plan_end
 from sbc.kernel.contracts import GripperCommand, MotionPlan, SampledSegment, TrajectorySegment
 from sbc.kernel.errors import ForbiddenTaskError, PlanningError
 from sbc.kernel.tasks import Move, Pick
@@ -299,18 +300,9 @@ def plan_pick_place(
     ``plan_rest(q, scene)`` (the transit to the mount pose and the place) from where the
     tracking ended, in the cell after the pick."""
     plan, _ = plan_interception(ctx, tl, part, start, scene, gripper_s, moving)
-    end = _plan_end(plan, start)
+    end = plan_end(plan, start)
     after = scene_after(Pick(tl, part), scene_before(Pick(tl, part), scene))
     return plan.then(plan_rest(end, after))
-
-
-def _plan_end(plan: MotionPlan, start: np.ndarray) -> np.ndarray:
-    q = np.asarray(start, dtype=float)
-    for step in plan.steps:
-        seg: TrajectorySegment | None = step.motion if isinstance(step, GripperCommand) else step
-        if seg is not None:
-            q = np.asarray(seg.sample(seg.duration_s)[0], dtype=float)
-    return q
 
 
 def _seconds(steps: Sequence[Step]) -> float:

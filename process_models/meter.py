@@ -78,13 +78,15 @@ class MotionMeter:
         self._probe_margin = -1.0
         self._cache: dict[tuple, MotionReport] = {}
         self._standing = standing_gaps(world, np.asarray(home_rad, float))
+        # a pair counts in the clearance below this distance (the rule above)
+        self._counted_below = self._standing - STANDING_TOL_M
 
     def _set_probe(self, best: float) -> None:
         """Let a sample through the probe only where a pair could beat ``best``: a
         standing pair only below its standing gap (so a shoulder that always stands
         23 mm over the table does not send every sample to the distances)."""
         if best != self._probe_margin:
-            margins = np.maximum(np.minimum(best, self._standing - STANDING_TOL_M), 0.0)
+            margins = np.maximum(np.minimum(best, self._counted_below), 0.0)
             for req, margin in zip(self._probe.collisionRequests, margins, strict=True):
                 req.security_margin = float(margin)
             self._probe_margin = best
@@ -198,7 +200,7 @@ class MotionMeter:
                     depth[pair] = max(depth.get(pair, 0.0), -d)
                     if i in (0, n_cfg):
                         ends[0 if i == 0 else 1].add(pair)
-                if d < self._standing[k] - STANDING_TOL_M:
+                if d < self._counted_below[k]:
                     best = min(best, d)
         return MotionReport(
             tuple(depth),

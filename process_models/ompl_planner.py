@@ -104,8 +104,6 @@ class Candidate(NamedTuple):
     problem: Problem
     #: The simplifier made for that search (before it, so the order of OMPL's RNGs holds).
     simplifier: og.PathSimplifier
-    #: The restart it came from (0 .. :data:`RESTARTS` - 1).
-    restart: int
 
 
 def rrt_connect_candidates(
@@ -163,7 +161,7 @@ def rrt_connect_candidates(
         path = problem.pdef.getSolutionPath()
         points = [_array(path.getState(i), dof) for i in range(path.getStateCount())]
         points[0], points[-1] = start, goal
-        out.append(Candidate(greedy_shortcut(points, free), problem, simplifier, k))
+        out.append(Candidate(greedy_shortcut(points, free), problem, simplifier))
     return out
 
 

@@ -176,7 +176,6 @@ def scan_segment(
         s = i / n
         full[arm] = qa + delta * s
         pin.forwardKinematics(model, md, full)
-        pin.updateGeometryPlacements(model, md, geom, gd)
         if joint_list:
             h = np.array([oMi[j].homogeneous for j in joint_list])
             centre[moving] = np.einsum("kij,kj->ki", h[row, :3, :], local)
@@ -186,7 +185,10 @@ def scan_segment(
         far = bound > SPHERE_EXACT_M
         with np.errstate(divide="ignore"):
             free_until[due[far]] = s + bound[far] / speed[due[far]]
-        for r in due[~far].tolist():
+        near = due[~far]
+        if len(near):  # the spheres need only the joints; coal needs the placements
+            pin.updateGeometryPlacements(model, md, geom, gd)
+        for r in near.tolist():
             k = pair_list[r]
             slack = pin.computeDistance(geom, gd, k).min_distance - margin_list[r] - TOLERANCE_M
             if slack > 0.0:
