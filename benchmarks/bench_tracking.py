@@ -28,6 +28,7 @@ from pathlib import Path
 
 from control_models.baseline import GreedyStrategy
 from interfaces import create_interface
+from interfaces.reports import tracking_report
 from process_models import ProcessModel
 from sbc.kernel.product import default_product
 from sbc.kernel.runtime import run
@@ -52,7 +53,7 @@ def one_run(name: str, seed: int, backend: str) -> tuple[dict[str, float], list[
     with iface:
         result = run(GreedyStrategy(product, 3), pm, iface, seed=seed, max_cycles=400)
         report = iface.collision_report()  # type: ignore[attr-defined]
-        tracking: dict[str, float] = getattr(iface, "tracking_report", dict)()
+        tracking: dict[str, float] = tracking_report(iface)
     figures = {
         "assembled": float(bool(result.assembled)),
         "collisions": float(report.collisions),

@@ -25,7 +25,6 @@ with the robot are measured by the PyBullet backend only.
 from __future__ import annotations
 
 import logging
-import math
 
 import numpy as np
 
@@ -50,7 +49,7 @@ from sbc.kernel.contracts import (
 from sbc.kernel.errors import ConfigError, InterfaceError
 from sbc.kernel.feed import PartFeed, shift_belt
 from sbc.kernel.product import Product
-from sbc.kernel.timing import TICK_TOL_S
+from sbc.kernel.timing import TICK_TOL_S, next_tick
 
 log = logging.getLogger("sbc.interfaces.kinematic")
 
@@ -298,8 +297,7 @@ class KinematicInterface(Interface, ReportsPartPoses, ReportsCollisions, RunsBel
         if not self.continuous:
             raise InterfaceError(f"{self.name} interface: the belt is indexed (advance_belt)")
         cycle = float(self.geometry.cell.belt_cycle_s)
-        first = math.floor((decided_s + TICK_TOL_S) / cycle)
-        tick = max(first + 1, math.ceil((self._t - TICK_TOL_S) / cycle))
+        first, tick = next_tick(decided_s, self._t, cycle)
         self._ledger.end_move()
         self._pass(max(0.0, tick * cycle - self._t))
         self._t = tick * cycle

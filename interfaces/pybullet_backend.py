@@ -80,7 +80,7 @@ from sbc.kernel.contracts import (
 )
 from sbc.kernel.errors import ConfigError, ConnectionLostError, InterfaceError
 from sbc.kernel.product import Product
-from sbc.kernel.timing import TICK_TOL_S
+from sbc.kernel.timing import next_tick
 
 __all__ = ["REACH_TOL_RAD", "SETTLE_MAX_S", "SETTLE_TOL_RAD", "PyBulletInterface", "fit_camera"]
 
@@ -689,8 +689,7 @@ class PyBulletInterface(
         if not self.continuous:
             raise InterfaceError("pybullet: the belt is indexed (advance_belt)")
         cycle = float(self.cell.belt_cycle_s)
-        first = math.floor((decided_s + TICK_TOL_S) / cycle)
-        tick = max(first + 1, math.ceil((self._steps * self.dt - TICK_TOL_S) / cycle))
+        first, tick = next_tick(decided_s, self._steps * self.dt, cycle)
         self._begin_move(None)  # a grasp's rules end before the belt goes on
         try:
             self._hold((tick * self._tick_steps - self._steps) * self.dt)

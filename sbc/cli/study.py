@@ -9,6 +9,7 @@ from typing import Any
 from sbc.cli._common import Stages, in_range
 from sbc.kernel.atomic import make_folder
 from sbc.kernel.errors import ConfigError
+from sbc.kernel.product import MAX_TLS
 
 HELP = (
     "complexity study: states explored and time to learn against parts n and TLs c (tables, plots)"
@@ -88,9 +89,10 @@ def _grid(args: argparse.Namespace):  # noqa: ANN202
         changes["learners"] = _known_names("--learners", "learner", args.learners, LEARNERS)
     if args.belt_sizes:
         words = args.belt_sizes.split(",")
-        if not all(w.strip().isdigit() and 1 <= int(w) <= 8 for w in words):
+        if not all(w.strip().isdigit() and 1 <= int(w) <= MAX_TLS for w in words):
             raise ConfigError(
-                f"--belt-sizes: expected comma-separated integers 1..8, got {args.belt_sizes!r}"
+                f"--belt-sizes: expected comma-separated integers 1..{MAX_TLS}, "
+                f"got {args.belt_sizes!r}"
             )
         changes["tls"] = tuple(int(w) for w in words)
     if args.max_parts is not None:

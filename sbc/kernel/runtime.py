@@ -172,13 +172,15 @@ def run(
     for o in observers:
         o.run_started(interface, seed)
 
-    def send(action: int, plan: MotionPlan) -> None:
+    def send(action: int, plan: MotionPlan) -> float:
+        """Execute ``plan``; returns the sim time it started at (a decision's instant)."""
         if on_cycle is not None:
             on_cycle(cycle, state, action)
         t = float(_call(cycle, "sim_time_s", lambda: interface.sim_time_s))
         for o in observers:
             o.plan_started(cycle, state, action, plan, t)
         _send(cycle, state, action, plan, interface, records, t)
+        return t
 
     def wait_tick() -> int:
         assert clock is not None  # only called on a continuous belt
@@ -192,8 +194,7 @@ def run(
         if owed and not is_target(product, state):
             # The completing Pick&Place did not complete: decide at the tick, as always.
             owed = False
-            shifts = wait_tick()
-            expected = None if expected is None else _shifted(expected, product.n_parts, shifts - 1)
+            wait_tick()  # (its belt is expected unknown already: no shift to apply)
             obs = _call(cycle, "observe", interface.observe)
             state = tuple(int(x) for x in process_model.state_vector(obs))
         if expected is not None and not matches(state, expected):
@@ -228,9 +229,7 @@ def run(
             raise ForbiddenTaskError(
                 f"cycle {cycle}: state {list(state)}: action {action} refused: {exc}"
             ) from exc
-        if continuous:  # an indexed belt needs no clock (a controller's round trip saved)
-            decided = float(_call(cycle, "sim_time_s", lambda: interface.sim_time_s))
-        send(action, plan)
+        decided = send(action, plan)
         expected = tuple(int(x) for x in process_model.expected_state(state, action))
         if not continuous:
             _call(cycle, "advance_belt", interface.advance_belt)

@@ -169,8 +169,9 @@ def timed_transitions(
     pick = act > 0
     a0 = np.clip(act - 1, 0, c - 1)
     part = np.where(pick, tl[idx, a0], 0)
-    first0 = (space.masks[i] == 0).astype(np.int64)
-    lost = pick & ~timing.reachable_table()[first0, np.where(pick, act, 0), part]
+    first = (space.masks[i] == 0).astype(np.int64)
+    aa = np.where(pick, act, 0)
+    lost = pick & ~timing.reachable_table()[first, aa, part]
     kind = np.where(lost & ((kind == NORMAL) | (kind == COMPLETES)), FORBIDDEN, kind)
     j = np.where(pick & (part > 0), space.up[i, np.maximum(part - 1, 0)], i)
     seconds_t, shifts_t = timing.tables()
@@ -180,9 +181,7 @@ def timed_transitions(
             for a in range(1, c + 1):
                 for p in range(1, space.n_parts + 1):
                     robot_t[f, d, a, p] = timing.robot_seconds(bool(f), a, p, bool(d))
-    first = (space.masks[i] == 0).astype(np.int64)
     done = (kind == COMPLETES).astype(np.int64)
-    aa = np.where(pick, act, 0)
     seconds = seconds_t[first, done, aa, part]
     robot = robot_t[first, done, aa, part]
     shifts = shifts_t[first, done, aa, part]

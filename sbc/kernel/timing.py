@@ -54,6 +54,14 @@ CYCLE_S = Range(0.001, 3600.0, "s")
 MAX_SHIFTS = 1000
 
 
+def next_tick(decided_s: float, now_s: float, cycle_s: float) -> tuple[int, int]:
+    """The belt ticks of a wait on a continuous belt: ``(first, tick)``, the tick the
+    decision at ``decided_s`` was made at and the first tick after it not before
+    ``now_s`` (the tick to decide at next; ``tick - first`` belt shifts lie between)."""
+    first = math.floor((decided_s + TICK_TOL_S) / cycle_s)
+    return first, max(first + 1, math.ceil((now_s - TICK_TOL_S) / cycle_s))
+
+
 def belt_shifts(robot_s: float, cycle_s: float) -> int:
     """Belt cycles a task of ``robot_s`` seconds lasts on a continuous belt (at least 1):
     the robot decides again at the first tick after it is done."""
