@@ -51,7 +51,7 @@ import logging
 import math
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 
 import numpy as np
 
@@ -328,37 +328,44 @@ class PyBulletInterface(
             if self._grasp is not None:
                 self._hold_for(self.gripper_s)
                 return
-            tcp = self.tcp_pose()
-            found = None
-            for body, p in self._parts.items():
-                if body in self._fixed:
-                    continue
-                if self.geometry.tcp_in_part(p, self._body_pose(body), tcp):
-                    found = body
-                    break
-            if found is not None and self._fingers:
-                # Close the fingers onto the part's faces rather than through it.
-                width = float(min(self.geometry.sizes[self._parts[found]][:2]))
-                lo, hi = self.robot.gripper_closed_positions, self.robot.gripper_open_positions
-                self._finger_target = [
-                    float(min(max(width / 2, a), b)) for a, b in zip(lo, hi, strict=True)
-                ]
-            elif self._fingers:
-                self._finger_target = list(self.robot.gripper_closed_positions)
+            found = self._part_under_tcp(b for b in self._parts if b not in self._fixed)
+            self._close_fingers_on(found)
             self._hold_for(self.gripper_s)
             if found is None:
                 if part:
                     log.warning("close_gripper(%d): no part under the TCP; closed empty", part)
                 return
-            if part and self._parts[found] != part:
-                log.warning("close_gripper(%d): grasped part %d instead", part, self._parts[found])
             self._take(found, part, "close_gripper")
         except pb.error as exc:
             raise InterfaceError(f"pybullet: close_gripper: {exc}") from None
 
+    def _part_under_tcp(self, bodies: Iterable[int]) -> int | None:
+        """The first of ``bodies`` whose box holds the TCP (None: none)."""
+        tcp = self.tcp_pose()
+        for body in bodies:
+            if self.geometry.tcp_in_part(self._parts[body], self._body_pose(body), tcp):
+                return body
+        return None
+
+    def _close_fingers_on(self, found: int | None) -> None:
+        """Close the fingers onto the faces of ``found`` rather than through it (fully,
+        with nothing to grasp)."""
+        if not self._fingers:
+            return
+        lo, hi = self.robot.gripper_closed_positions, self.robot.gripper_open_positions
+        if found is None:
+            self._finger_target = list(lo)
+            return
+        width = float(min(self.geometry.sizes[self._parts[found]][:2]))
+        self._finger_target = [
+            float(min(max(width / 2, a), b)) for a, b in zip(lo, hi, strict=True)
+        ]
+
     def _take(self, found: int, part: int, what: str) -> None:
         """Grasp ``found`` if the fingers are on it (the constraint stands in for their
         friction): a finger that stopped short leaves it where it is."""
+        if part and self._parts[found] != part:
+            log.warning("%s(%d): grasped part %d instead", what, part, self._parts[found])
         gaps = self._finger_gaps(found) if self._fingers else ()
         grasp = FingerGrasp(self._parts[found], gaps)
         self._grasp_gaps.append(grasp)
@@ -655,20 +662,8 @@ class PyBulletInterface(
             super().grip_moving(command)
             return
         try:
-            tcp = self.tcp_pose()
-            found = None
-            if self._grasp is None:
-                for body in self._on_belt:
-                    if self.geometry.tcp_in_part(self._parts[body], self._body_pose(body), tcp):
-                        found = body
-                        break
-            if self._fingers:
-                closed = list(self.robot.gripper_closed_positions)
-                if found is not None:
-                    width = float(min(self.geometry.sizes[self._parts[found]][:2]))
-                    lo, hi = closed, self.robot.gripper_open_positions
-                    closed = [float(min(max(width / 2, a), b)) for a, b in zip(lo, hi, strict=True)]
-                self._finger_target = closed
+            found = self._part_under_tcp(list(self._on_belt)) if self._grasp is None else None
+            self._close_fingers_on(found)
             self.execute_segment(command.motion)
             if found is None:
                 if command.part and self._grasp is None:
@@ -676,9 +671,6 @@ class PyBulletInterface(
                         "grip_moving(%d): no part under the TCP; closed empty", command.part
                     )
                 return
-            if command.part and self._parts[found] != command.part:
-                log.warning("grip_moving(%d): grasped part %d instead", command.part,
-                            self._parts[found])  # fmt: skip
             self._take(found, command.part, "grip_moving")
         except pb.error as exc:
             raise InterfaceError(f"pybullet: grip_moving: {exc}") from None
