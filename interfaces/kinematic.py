@@ -224,22 +224,14 @@ class KinematicInterface(Interface, ReportsPartPoses, ReportsCollisions, RunsBel
             return
         seg = command.motion
         check_segment(seg, self.robot, self._q)
-        tcp0 = self.tcp_pose()
-        found, since = 0, 0
-        for i, (p, j) in enumerate(self._moving):
-            if not self._held and self.geometry.tcp_in_part(p, self._moving_pose(p, j), tcp0):
-                found, since = p, j
-                del self._moving[i]
-                break
+        found, since = (None if self._held else self._pop_moving_under(self.tcp_pose())) or (0, 0)
         if not found and command.part and not self._held:
             log.warning(
                 "grip_moving(%d): no part under the TCP; gripper closed empty", command.part
             )
         elif found and command.part and found != command.part:
             log.warning("grip_moving(%d): grasped part %d instead", command.part, found)
-        self._measure(seg)
-        self._q = np.asarray(seg.sample(seg.duration_s)[0], dtype=float).copy()
-        self._pass(float(seg.duration_s))
+        self.execute_segment(seg)
         if found:
             # The part moved with the belt until the fingers closed on it (and the TCP
             # moved with it): it is held from where both are now.
@@ -251,13 +243,22 @@ class KinematicInterface(Interface, ReportsPartPoses, ReportsCollisions, RunsBel
         if self._held:
             return
         tcp = self.tcp_pose()
-        for i, (p, j) in enumerate(self._moving):
-            if self.geometry.tcp_in_part(p, self._moving_pose(p, j), tcp):
-                self._held, self._held_offset = p, np.linalg.inv(tcp) @ self._moving_pose(p, j)
-                del self._moving[i]
-                return
+        under = self._pop_moving_under(tcp)
+        if under is not None:
+            p, j = under
+            self._held, self._held_offset = p, np.linalg.inv(tcp) @ self._moving_pose(p, j)
+            return
         if part:
             log.warning("close_gripper(%d): no part under the TCP; gripper closed empty", part)
+
+    def _pop_moving_under(self, tcp: np.ndarray) -> tuple[int, int] | None:
+        """The moving part ``(part, tick it arrived)`` whose box holds ``tcp``, taken off
+        the belt (None: none)."""
+        for i, (p, j) in enumerate(self._moving):
+            if self.geometry.tcp_in_part(p, self._moving_pose(p, j), tcp):
+                del self._moving[i]
+                return p, j
+        return None
 
     def _moving_pose(self, part: int, tick: int) -> np.ndarray:
         return self.geometry.moving_part_pose(part, self._travel(tick))
