@@ -51,7 +51,6 @@ from learning.kernel import (
     ST_STEPS,
     ST_SUCCESS,
     ST_TRUNCATED,
-    belt_digits,
     find_row,
     get_row,
     rand_float,
@@ -265,10 +264,10 @@ def deferral_action(
 
 @njit(cache=True)
 def deferral_actions(
-    keys, rows, q, n, s2, rkeys, rrows, rule, shift, rshift, masks, nn, c, bits, omega, z, near
+    keys, rows, q, n, s2, rkeys, rrows, rule, shift, rshift, masks, digits, nn, bits, omega, z, near
 ):  # noqa: ANN001
-    """The derived strategy in every dense state (:func:`sbc.kernel.mdp.state_space` order)."""
-    digits = belt_digits(nn, c)
+    """The derived strategy in every dense state (:func:`sbc.kernel.mdp.state_space` order;
+    ``digits``: :func:`learning.kernel_core.belt_digits`)."""
     belts = digits.shape[0]
     out = np.empty(masks.shape[0] * belts, dtype=np.int64)
     for i in range(masks.shape[0]):

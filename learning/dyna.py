@@ -51,7 +51,6 @@ from learning.kernel import (
     ST_SUCCESS,
     ST_TRUNCATED,
     _more_parts,
-    belt_digits,
     find_row,
     get_row,
     packed_step,
@@ -394,9 +393,11 @@ def dyna_action(keys, rows, q, n, margin, rkeys, rrows, rule, shift, rshift, mas
 
 
 @njit(cache=True)
-def dyna_actions(keys, rows, q, n, margin, rkeys, rrows, rule, shift, rshift, masks, nn, c, bits):  # noqa: ANN001
-    """:func:`dyna_action` in every dense state (:func:`sbc.kernel.mdp.state_space` order)."""
-    digits = belt_digits(nn, c)
+def dyna_actions(
+    keys, rows, q, n, margin, rkeys, rrows, rule, shift, rshift, masks, digits, nn, bits
+):  # noqa: ANN001, E501
+    """:func:`dyna_action` in every dense state (:func:`sbc.kernel.mdp.state_space` order;
+    ``digits``: :func:`learning.kernel_core.belt_digits`)."""
     belts = digits.shape[0]
     out = np.empty(masks.shape[0] * belts, dtype=np.int64)
     for i in range(masks.shape[0]):

@@ -14,7 +14,7 @@ its state as named arrays (:meth:`arrays`) for checkpoints and is rebuilt from t
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -24,6 +24,7 @@ from learning import kernel as K
 from learning.config import ARBITER_CODES, NONE_STEP_CODES, LearnerConfig
 from learning.costs import CostRun, make_cost_run
 from learning.ds import DS, grown
+from learning.kernel_core import belt_digits
 from learning.qtable import QTables
 from sbc.kernel.errors import ConfigError
 from sbc.kernel.mdp import StateSpace
@@ -204,7 +205,7 @@ class DynaEngine:
         return DY.dyna_actions(
             self.ds.keys, self.ds.rows, q, self.n, margin, self.rules.keys, self.rules.rows,
             self.rule, self.ds.shift, self.rules.shift, space.masks.astype(np.int64),
-            learner.n_parts, learner.tls, learner.bits,
+            belt_digits(learner.n_parts, learner.tls), learner.n_parts, learner.bits,
         )  # fmt: skip
 
     def action(self, learner: Learner, mask: int, tls: np.ndarray) -> int:
@@ -310,8 +311,9 @@ class DeferralEngine:
     def dense_actions(self, learner: Learner, space: StateSpace) -> np.ndarray:
         cfg = learner.config
         return DF.deferral_actions(
-            *self._args(learner), space.masks.astype(np.int64), learner.n_parts, learner.tls,
-            learner.bits, cfg.rate_exponent, self.z(learner), self.near(learner),
+            *self._args(learner), space.masks.astype(np.int64),
+            belt_digits(learner.n_parts, learner.tls), learner.n_parts, learner.bits,
+            cfg.rate_exponent, self.z(learner), self.near(learner),
         )  # fmt: skip
 
     def action(self, learner: Learner, mask: int, tls: np.ndarray) -> int:
@@ -326,6 +328,23 @@ class DeferralEngine:
 
 
 Engine = PaperEngine | DynaEngine | DeferralEngine
+
+
+def compiled_kernels(learner: Learner) -> tuple[Any, ...]:
+    """The compiled kernels a run of ``learner`` calls (what its first run compiles): its
+    engine's training and strategy kernels and the exact evaluator of its objective."""
+    from learning import exact, time_exact
+
+    engine = learner.engine
+    own: tuple[Any, ...]
+    if isinstance(engine, PaperEngine):
+        train = K.train_multi if learner.config.agents == "multi" else K.train_single
+        own = (train, exact.dense_policy)
+    elif isinstance(engine, DynaEngine):
+        own = (DY.train_dyna, DY.sweep, DY.standard_errors, DY.dyna_actions)
+    else:
+        own = (DF.train_deferral, DF.deferral_actions)
+    return (*own, exact._iterate if learner.timing is None else time_exact._iterate_timed)
 
 
 def create_engine(config: LearnerConfig, tls: int) -> Engine:

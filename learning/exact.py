@@ -51,9 +51,9 @@ from sbc.kernel.mdp import (
 
 
 @njit(cache=True)
-def dense_policy(pol, masks, n, c, bits):  # noqa: ANN001
-    """A derived strategy's action in every dense state (-1 where a table lacks it)."""
-    digits = K.belt_digits(n, c)
+def dense_policy(pol, masks, digits, n, bits):  # noqa: ANN001
+    """A derived strategy's action in every dense state (-1 where a table lacks it;
+    ``digits``: :func:`learning.kernel_core.belt_digits`)."""
     belts = digits.shape[0]
     act = np.empty(masks.shape[0] * belts, dtype=np.int64)
     for i in range(masks.shape[0]):
@@ -64,9 +64,12 @@ def dense_policy(pol, masks, n, c, bits):  # noqa: ANN001
 
 
 @njit(cache=True)
-def _iterate(kind, block, absorbing, n, c, max_cycles):  # noqa: ANN001
+def _iterate(kind, normal, target, absorbing, n, c, max_cycles):  # noqa: ANN001
     """Finite-horizon evaluation of P(reach a state of kind ``absorbing``) and of
-    ``E[cycles * 1{reached}]``, from the start distribution (module doc).
+    ``E[cycles * 1{reached}]``, from the start distribution (module doc); ``normal``:
+    the states of kind NORMAL, ``target``: the block each of them moves to. Plain loops
+    only (no array expressions): each numpy feature used here costs compile time on a
+    first run.
 
     Returns:
         ``(probability, expected cycles * indicator, iterations)``.
@@ -78,8 +81,6 @@ def _iterate(kind, block, absorbing, n, c, max_cycles):  # noqa: ANN001
     g = np.zeros(size)
     sp = np.zeros(nb)
     sg = np.zeros(nb)
-    normal = np.flatnonzero(kind == NORMAL)
-    tg = block[normal]
     for s in range(size):
         if kind[s] == absorbing:
             p[s] = 1.0
@@ -100,7 +101,7 @@ def _iterate(kind, block, absorbing, n, c, max_cycles):  # noqa: ANN001
         change = 0.0
         for i in range(normal.shape[0]):
             s = normal[i]
-            blk = tg[i]
+            blk = target[i]
             ps = sp[blk] * inv
             gs = sg[blk] * inv
             if check:
@@ -112,8 +113,15 @@ def _iterate(kind, block, absorbing, n, c, max_cycles):  # noqa: ANN001
         t += 1
         if check and change <= 1e-15:
             break
-    belts = m**c
-    return p[:belts].sum() / belts, g[:belts].sum() / belts, t
+    belts = 1
+    for _ in range(c):
+        belts *= m
+    total_p = 0.0
+    total_g = 0.0
+    for s in range(belts):
+        total_p += p[s]
+        total_g += g[s]
+    return total_p / belts, total_g / belts, t
 
 
 def evaluate_actions(
@@ -134,12 +142,22 @@ def evaluate_actions(
     """
     n, c = space.n_parts, space.tls
     kind, block = transitions(space, actions)
-    ps, gs, _ = _iterate(kind, block, COMPLETES, n, c, max_cycles)
+    normal = np.flatnonzero(kind == NORMAL)
+    target = np.ascontiguousarray(block[normal])
+    ps, gs, _ = _iterate(kind, normal, target, COMPLETES, n, c, max_cycles)
     mean = gs / ps if ps > 0 else math.nan
     if not detail:
         return ExactEvaluation(ps, mean, math.nan, math.nan, math.nan, max_cycles, -1)
-    fs = _iterate(kind, block, FORBIDDEN, n, c, max_cycles)[0] if (kind == FORBIDDEN).any() else 0.0
-    xs = _iterate(kind, block, MISSING, n, c, max_cycles)[0] if (kind == MISSING).any() else 0.0
+    fs = (
+        _iterate(kind, normal, target, FORBIDDEN, n, c, max_cycles)[0]
+        if (kind == FORBIDDEN).any()
+        else 0.0
+    )
+    xs = (
+        _iterate(kind, normal, target, MISSING, n, c, max_cycles)[0]
+        if (kind == MISSING).any()
+        else 0.0
+    )
     seen = reachable(space, kind, block)
     reach = int((seen & (kind != TARGET)).sum())
     trunc = max(0.0, 1.0 - ps - fs - xs)
@@ -149,4 +167,5 @@ def evaluate_actions(
 def policy_actions(space: StateSpace, pol: K.Policy) -> np.ndarray:
     """A kernel policy's action in every dense state."""
     n = space.n_parts
-    return dense_policy(pol, space.masks, n, space.tls, int(n).bit_length())
+    digits = K.belt_digits(n, space.tls)
+    return dense_policy(pol, space.masks, digits, n, int(n).bit_length())

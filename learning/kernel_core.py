@@ -106,19 +106,15 @@ def get_row(
     return rows[t, i]
 
 
-@njit(cache=True)
 def belt_digits(n: int, c: int) -> np.ndarray:
     """``(belts, c)``: the TL contents of every belt index of the dense state order
-    (:func:`sbc.kernel.mdp.state_space`; TL 1 the lowest digit in base ``n + 1``)."""
+    (:func:`sbc.kernel.mdp.state_space`; TL 1 the lowest digit in base ``n + 1``).
+
+    Plain numpy, passed into the kernels that walk every state: one compiled entry point
+    fewer on a first run."""
     m = n + 1
-    belts = m**c
-    out = np.empty((belts, c), dtype=np.int64)
-    for b in range(belts):
-        rem = b
-        for k in range(c):
-            out[b, k] = rem % m
-            rem //= m
-    return out
+    b = np.arange(m**c, dtype=np.int64)
+    return np.ascontiguousarray(np.stack([(b // m**k) % m for k in range(c)], axis=1))
 
 
 @njit(cache=True, inline="always")

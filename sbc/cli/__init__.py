@@ -113,9 +113,18 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     ``wall_seconds`` in the results is the whole command: from the process's start for
     the ``sbc`` program (``argv`` None: interpreter start-up and imports included), from
-    this call when ``argv`` is given (a call from Python).
+    this call when ``argv`` is given (a call from Python). The program (``argv`` None)
+    ends its process itself once the results are out, without returning.
     """
-    started = process_started() if argv is None else time.time()
+    if argv is None:  # the program: its process is its own (see sbc.cli._process)
+        from sbc.cli import _process
+
+        _process.start_lean()
+        _process.end_now(_main(None, process_started()))
+    return _main(argv, time.time())
+
+
+def _main(argv: Sequence[str] | None, started: float) -> int:
     parser, mods = build_parser(argv)
     args, extras = parser.parse_known_args(argv)
     if extras:

@@ -237,27 +237,26 @@ def compilation_message(use: str) -> str:
     return f"compiling {_COMPILED[use]} (its first use; cached for later runs)..."
 
 
-def _default_kernels() -> tuple[Any, ...]:
-    from learning import deferral, dyna
-
-    return (dyna.train_dyna, deferral.train_deferral)
-
-
-def announce_compilation(use: str = "learning") -> None:
+def announce_compilation(use: str = "learning", kernels: tuple[Any, ...] = ()) -> None:
     """One line on stderr (terminal or not) before the first run compiles the kernels
-    a command needs (``use``: ``"learning"``, ``"exact"`` or ``"sampled"``), so a
-    first-time user knows what the wait is. Printed at most once per process."""
+    a command needs (``use``: ``"learning"``, ``"exact"`` or ``"sampled"``; ``kernels``:
+    the ones it will call, default those of the default learner), so a first-time user
+    knows what the wait is. Printed at most once per process, and only when one of them
+    is not in numba's cache."""
     global _announced
     import sys
 
-    from learning import exact
+    from learning import deferral, exact
     from learning import kernel as K
 
-    kernels = {
-        "learning": (K.train_single, K.train_multi, *_default_kernels()),
-        "exact": (exact.dense_policy, exact._iterate),
-        "sampled": (K.evaluate,),
-    }[use]
+    kernels = (
+        kernels
+        or {
+            "learning": (deferral.train_deferral, deferral.deferral_actions, exact._iterate),
+            "exact": (exact.dense_policy, exact._iterate),
+            "sampled": (K.evaluate,),
+        }[use]
+    )
     if not _announced and K.cache_is_cold(*kernels):
         _announced = True
         sys.stderr.write(f"sbc: {compilation_message(use)}\n")

@@ -212,7 +212,10 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
     else:
         every = max(1, learner.budget // 10)
     made_default = not ckpt.exists() and ckpt == default_ckpt and not args.checkpoint
-    announce_compilation()  # every option has been checked: the work starts
+    from learning.engines import compiled_kernels
+
+    # every option has been checked: the work starts
+    announce_compilation(kernels=compiled_kernels(learner))
     try:
         return _learn(
             args, learner, product, tls, config, outs, out, curve_path, ckpt, every, stages

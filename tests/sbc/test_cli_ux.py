@@ -374,3 +374,26 @@ def test_the_default_camera_shows_the_module_large():
                         for dz in (-1, 1)])  # fmt: skip
     px = project(corners, eye, target, CAMERA_FOV_RAD)
     assert (px.max(axis=0) - px.min(axis=0)).min() >= 100  # the 12 cm station, 800x560 px
+
+
+def test_the_compile_notice_looks_only_at_the_kernels_the_run_calls(module, monkeypatch, capsys):
+    from learning import deferral, dyna, exact
+    from learning import kernel as K
+    from learning.config import LearnerConfig
+    from learning.engines import compiled_kernels
+    from learning.trainer import Learner
+    from sbc.cli import _common
+
+    def kernels(agents: str, preset: str = "sbc") -> tuple:
+        config = LearnerConfig(preset=preset, agents=agents, episodes=10)
+        return compiled_kernels(Learner.create(module, 3, config))
+
+    assert kernels("multi") == (deferral.train_deferral, deferral.deferral_actions, exact._iterate)
+    assert dyna.train_dyna in kernels("single") and deferral.train_deferral not in kernels("single")
+    assert kernels("single", "paper")[0] is K.train_single
+    asked: list[tuple] = []
+    monkeypatch.setattr(K, "cache_is_cold", lambda *fns: asked.append(fns) or False)
+    monkeypatch.setattr(_common, "_announced", False)
+    _common.announce_compilation(kernels=kernels("multi"))
+    assert asked == [kernels("multi")]  # a cold single-agent kernel is not this run's wait
+    assert capsys.readouterr().err == ""
