@@ -8,7 +8,7 @@ after installing), with the time its first stderr line appeared (``line s``: wha
 first-time user sees before the compilation). ``python -c "import numba, numpy"`` is the reference a command can
 hardly beat.
 
-    python benchmarks/bench_cli.py [--repeat 3] [--no-cold] [--only learn,states]
+    python benchmarks/bench_cli.py [--repeat 5] [--no-cold] [--only learn,states]
 """
 
 from __future__ import annotations
@@ -133,12 +133,17 @@ def timed(argv: list[str], env: dict[str, str]) -> Timing:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--no-cold", action="store_true", help="warm runs only")
     ap.add_argument("--only", help="comma-separated substrings of the commands to run")
     args = ap.parse_args()
     work = Path(tempfile.mkdtemp(prefix="sbc-bench-cli-"))
-    env = dict(os.environ, MPLBACKEND="Agg")
+    # Python's default: modules cache their bytecode. Some environments (this project's
+    # development machine among them) set PYTHONDONTWRITEBYTECODE, which recompiles the
+    # source of every module not installed as bytecode (SBC's, in an editable install) at
+    # each start, ~0.1 s a command that a user's Python does not pay.
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["MPLBACKEND"] = "Agg"
     todo = commands(work)
     if args.only:
         keys = [k.strip() for k in args.only.split(",")]
@@ -150,7 +155,8 @@ def main() -> None:
                    str(work / "cm3m.json")], env)  # fmt: skip
         timed(argv, env)
     print(f"machine: {platform.machine()}, {os.cpu_count()} CPUs, Python "
-          f"{platform.python_version()}, load average {os.getloadavg()[0]:.2f}")  # fmt: skip
+          f"{platform.python_version()}, load average {os.getloadavg()[0]:.2f}; bytecode "
+          f"cached (PYTHONDONTWRITEBYTECODE unset), warm = median of {args.repeat}")  # fmt: skip
     print(f"{'command':<46}{'warm s':>8}{'cold s':>8}{'line s':>8}  first stderr line (cold)")
     rows: dict[str, tuple[Timing, Timing | None]] = {}
     for name, argv in todo:

@@ -233,6 +233,7 @@ class DeferralEngine:
         self.s2 = np.zeros((c, rows, 2))
         self.n = np.zeros((c, rows, 2), dtype=np.int64)
         self.rule = np.zeros((c, self.rules.capacity), dtype=np.int8)
+        self._rates: tuple[float, np.ndarray] | None = None
 
     def _grow(self, max_cycles: int) -> None:
         margin = max_cycles + 2
@@ -246,12 +247,20 @@ class DeferralEngine:
             self.rules.grow()
             self.rule = grown(self.rule, 1, self.rules.capacity)
 
+    def _rate_table(self, exponent: float) -> np.ndarray:
+        """``k ** -exponent`` for ``k < 2**20`` (entry 0 is 1), made once per run (a batch
+        would otherwise spend more on it than on its steps)."""
+        made = self._rates
+        if made is None or made[0] != exponent:
+            k = np.arange(_RATE_TABLE, dtype=np.float64)
+            k[0] = 1.0
+            made = self._rates = (exponent, k**-exponent)
+        return made[1]
+
     def run(self, learner: Learner, until: int) -> None:
         cfg = learner.config
         run = cost_run(learner)
-        k = np.arange(_RATE_TABLE, dtype=np.float64)
-        k[0] = 1.0
-        rates = k**-cfg.rate_exponent
+        rates = self._rate_table(cfg.rate_exponent)
         c = learner.tls
         buf = np.zeros(((cfg.max_cycles + 1) * c, 3), dtype=np.int64)
         tbuf = np.zeros((cfg.max_cycles + 1) * c)

@@ -237,12 +237,12 @@ def compilation_message(use: str) -> str:
     return f"compiling {_COMPILED[use]} (its first use; cached for later runs)..."
 
 
-def announce_compilation(use: str = "learning", kernels: tuple[Any, ...] = ()) -> None:
+def announce_compilation(use: str = "learning", kernels: tuple[Any, ...] = ()) -> bool:
     """One line on stderr (terminal or not) before the first run compiles the kernels
     a command needs (``use``: ``"learning"``, ``"exact"`` or ``"sampled"``; ``kernels``:
     the ones it will call, default those of the default learner), so a first-time user
     knows what the wait is. Printed at most once per process, and only when one of them
-    is not in numba's cache."""
+    is not in numba's cache; returns whether one is not."""
     global _announced
     import sys
 
@@ -257,10 +257,12 @@ def announce_compilation(use: str = "learning", kernels: tuple[Any, ...] = ()) -
             "sampled": (K.evaluate,),
         }[use]
     )
-    if not _announced and K.cache_is_cold(*kernels):
+    cold = K.cache_is_cold(*kernels)
+    if cold and not _announced:
         _announced = True
         sys.stderr.write(f"sbc: {compilation_message(use)}\n")
         sys.stderr.flush()
+    return cold
 
 
 @contextlib.contextmanager

@@ -51,8 +51,14 @@ class _HiddenFromNumbaProbes(importlib.abc.MetaPathFinder):
 
 def start_lean() -> None:
     """Hide scipy and cffi from numba's probes in this process (idempotent)."""
-    if not any(isinstance(f, _HiddenFromNumbaProbes) for f in sys.meta_path):
+    if not is_program():
         sys.meta_path.insert(0, _HiddenFromNumbaProbes())
+
+
+def is_program() -> bool:
+    """Whether this process is the ``sbc`` program's own (:func:`start_lean` ran): only
+    then may a command fork it (a first run's parallel compile)."""
+    return any(isinstance(f, _HiddenFromNumbaProbes) for f in sys.meta_path)
 
 
 def end_now(code: int) -> NoReturn:

@@ -213,9 +213,13 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         every = max(1, learner.budget // 10)
     made_default = not ckpt.exists() and ckpt == default_ckpt and not args.checkpoint
     from learning.engines import compiled_kernels
+    from sbc.cli import _process
 
     # every option has been checked: the work starts
-    announce_compilation(kernels=compiled_kernels(learner))
+    if announce_compilation(kernels=compiled_kernels(learner)) and _process.is_program():
+        from learning.first_compile import compile_on_two_cores
+
+        compile_on_two_cores(learner)
     try:
         return _learn(
             args, learner, product, tls, config, outs, out, curve_path, ckpt, every, stages

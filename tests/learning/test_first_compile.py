@@ -1,0 +1,56 @@
+"""A first run's kernels compiled on two cores: all of them land in the cache, the run's
+results do not change."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).parents[2]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork is used on Linux only")
+@pytest.mark.parametrize("agents", ["multi", "single"])
+def test_every_kernel_is_cached_and_the_run_is_unchanged(tmp_path: Path, agents: str) -> None:
+    code = textwrap.dedent(
+        f"""
+        import sys
+        sys.path.insert(0, {str(ROOT)!r})
+        import numpy as np
+        from learning import kernel as K
+        from learning.config import LearnerConfig
+        from learning.engines import compiled_kernels
+        from learning.first_compile import compile_on_two_cores
+        from learning.trainer import Learner
+        from sbc.kernel.product import default_product
+
+        def learner():
+            config = LearnerConfig(agents={agents!r}, steps=20_000, curve_points=2)
+            return Learner.create(default_product(), 2, config)
+
+        first = learner()
+        kernels = compiled_kernels(first)
+        assert K.cache_is_cold(*kernels)
+        assert compile_on_two_cores(first)
+        assert first.done == 0 and not first.curve  # the learner is as it was
+        assert not K.cache_is_cold(*kernels), "a kernel is not in the cache"
+        first.train()
+        plain = learner()
+        plain.train()
+        assert np.array_equal(first.dense_actions(), plain.dense_actions())
+        assert first.evaluate_exact() == plain.evaluate_exact()
+        print("ok")
+        """
+    )
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=600, env=env
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip() == "ok"
