@@ -65,16 +65,6 @@ def test_readme_learning_curve_is_drawn_by_the_current_code():
 
 
 @pytest.mark.slow
-def test_readme_learning_curve_is_what_sbc_learn_draws(tmp_path, capsys):
-    # the picture of `sbc learn --tls 3 --agents multi --seed 1` (seeded: the same bytes)
-    curve = tmp_path / "curve.png"
-    argv = ["learn", "--tls", "3", "--agents", "multi", "--seed", "1",
-            "--out", str(tmp_path / "cm.json"), "--curve", str(curve)]  # fmt: skip
-    assert main(argv) == 0
-    assert curve.read_bytes() == (ROOT / "docs" / "images" / "learning_curve.png").read_bytes()
-
-
-@pytest.mark.slow
 def test_gym_example_prints_what_docs_gymnasium_shows():
     text = (ROOT / "docs" / "gymnasium.md").read_text()
     shown = next(b for _, b in _blocks(text) if b.startswith("$ python examples/gym_qlearning"))

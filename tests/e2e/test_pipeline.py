@@ -128,6 +128,10 @@ def test_demo_writes_everything(capsys, tmp_path):
     assert 0 <= float(res["gap_percent"]) <= 1
     for name in ("control_model.json", "learning_curve.png", "assembly.gif", "task_log.jsonl"):
         assert (out / name).stat().st_size > 0, name
+    # The README's picture is the demo's curve: `sbc learn --tls 3 --agents multi --seed 1`
+    # (the same learner; test_api checks that the CLI and the API draw the same bytes).
+    readme_curve = Path(__file__).parents[2] / "docs" / "images" / "learning_curve.png"
+    assert (out / "learning_curve.png").read_bytes() == readme_curve.read_bytes()
     from PIL import Image
 
     with Image.open(out / "assembly.gif") as gif:

@@ -16,8 +16,8 @@ ROOT = Path(__file__).parents[2]
 
 @pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork is used on Linux only")
-@pytest.mark.parametrize("agents", ["multi", "single"])
-def test_every_kernel_is_cached_and_the_run_is_unchanged(tmp_path: Path, agents: str) -> None:
+def test_every_kernel_is_cached_and_the_run_is_unchanged(tmp_path: Path) -> None:
+    # The default learner (c agents); which kernels each learner calls: test_cli_ux.
     code = textwrap.dedent(
         f"""
         import sys
@@ -31,7 +31,7 @@ def test_every_kernel_is_cached_and_the_run_is_unchanged(tmp_path: Path, agents:
         from sbc.kernel.product import default_product
 
         def learner():
-            config = LearnerConfig(agents={agents!r}, steps=20_000, curve_points=2)
+            config = LearnerConfig(agents="multi", steps=20_000, curve_points=2)
             return Learner.create(default_product(), 2, config)
 
         first = learner()
