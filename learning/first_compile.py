@@ -9,8 +9,9 @@ tables, with the run's own argument types); both land in numba's on-disk cache, 
 the run then loads. Nothing is computed twice except the child's one step, and the run's
 draws and results are those of a run without it (tested).
 
-Only where ``fork`` is the platform's way (Linux): elsewhere it does nothing and the
-kernels compile on first use as before.
+Only where ``fork`` is the platform's way (Linux), and only in the ``sbc`` program's own
+process (:func:`allow_fork`): elsewhere it does nothing and the kernels compile on first
+use as before.
 """
 
 from __future__ import annotations
@@ -19,15 +20,31 @@ import os
 import sys
 from typing import TYPE_CHECKING
 
-from learning.exact import evaluate_actions
-from learning.time_exact import evaluate_timed
-from sbc.kernel.mdp import state_space
-
 if TYPE_CHECKING:
     from learning.trainer import Learner
 
 #: Cycles of the throw-away evaluation: enough to compile the evaluator's loop.
 _CYCLES = 2
+#: Whether this process may fork (only the ``sbc`` program's own process says so).
+_allowed = False
+
+
+def allow_fork() -> None:
+    """Let :func:`compile_if_cold` fork this process: called by the ``sbc`` program,
+    whose process is its own; a library call from a user's process never forks it."""
+    global _allowed
+    _allowed = True
+
+
+def compile_if_cold(learner: Learner) -> bool:
+    """:func:`compile_on_two_cores` where it is allowed (:func:`allow_fork`) and one of
+    ``learner``'s kernels is not in numba's cache; returns whether it forked."""
+    if not _allowed:
+        return False
+    from learning import kernel as K
+    from learning.engines import compiled_kernels
+
+    return K.cache_is_cold(*compiled_kernels(learner)) and compile_on_two_cores(learner)
 
 
 def compile_on_two_cores(learner: Learner) -> bool:
@@ -46,6 +63,10 @@ def compile_on_two_cores(learner: Learner) -> bool:
             code = 0
         finally:
             os._exit(code)
+    from learning.exact import evaluate_actions
+    from learning.time_exact import evaluate_timed
+    from sbc.kernel.mdp import state_space
+
     try:
         space = state_space(learner.product, learner.tls)
         actions = learner.dense_actions()

@@ -149,6 +149,7 @@ def learn(
     Returns:
         The control model; its ``metadata`` holds the exact evaluation and optimum.
     """
+    from learning.first_compile import compile_if_cold
     from learning.pipeline import cell_optimum, finish
     from learning.trainer import Learner
 
@@ -158,6 +159,7 @@ def learn(
         hyper["objective"] = "time"
     config = learner_config(agents, preset, management, seed, **hyper)
     learner = Learner.create(prod, c, config, timing)
+    compile_if_cold(learner)  # a first run of the sbc program compiles on two cores
     optimum = cell_optimum(learner)
     if progress:
         from tqdm import tqdm

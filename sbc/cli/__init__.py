@@ -117,9 +117,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ends its process itself once the results are out, without returning.
     """
     if argv is None:  # the program: its process is its own (see sbc.cli._process)
+        from learning import first_compile
         from sbc.cli import _process
 
         _process.start_lean()
+        first_compile.allow_fork()
         _process.end_now(_main(None, process_started()))
     return _main(argv, time.time())
 

@@ -213,13 +213,10 @@ def execute(args: argparse.Namespace) -> dict[str, Any]:
         every = max(1, learner.budget // 10)
     made_default = not ckpt.exists() and ckpt == default_ckpt and not args.checkpoint
     from learning.engines import compiled_kernels
-    from sbc.cli import _process
+    from learning.first_compile import compile_if_cold
 
-    # every option has been checked: the work starts
-    if announce_compilation(kernels=compiled_kernels(learner)) and _process.is_program():
-        from learning.first_compile import compile_on_two_cores
-
-        compile_on_two_cores(learner)
+    announce_compilation(kernels=compiled_kernels(learner))  # the options are checked
+    compile_if_cold(learner)
     try:
         return _learn(
             args, learner, product, tls, config, outs, out, curve_path, ckpt, every, stages

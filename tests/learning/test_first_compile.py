@@ -54,3 +54,19 @@ def test_every_kernel_is_cached_and_the_run_is_unchanged(tmp_path: Path) -> None
     )
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.strip() == "ok"
+
+
+def test_a_library_call_never_forks(monkeypatch: pytest.MonkeyPatch, module) -> None:
+    from learning import first_compile
+    from learning import kernel as K
+    from learning.config import LearnerConfig
+    from learning.trainer import Learner
+
+    def no_fork() -> int:
+        raise AssertionError("a user's process was forked")
+
+    monkeypatch.setattr(os, "fork", no_fork)
+    monkeypatch.setattr(K, "cache_is_cold", lambda *kernels: True)  # as on a first run
+    learner = Learner.create(module, 2, LearnerConfig(agents="multi", steps=1000))
+    assert first_compile._allowed is False  # only the sbc program allows it
+    assert first_compile.compile_if_cold(learner) is False
