@@ -2,9 +2,18 @@
 
 from __future__ import annotations
 
+import os
+import sys
+
 import pytest
 
 from sbc.kernel.product import Product, default_product, parse_product
+
+# The tests' processes (workers, sbc commands, servers, examples) cache their bytecode as
+# Python does by default: an environment that sets PYTHONDONTWRITEBYTECODE (the project's
+# development machine does) would recompile SBC's sources in every process a test starts.
+os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+sys.dont_write_bytecode = False
 
 
 def make_product(n: int, rules: list[str], name: str = "test") -> Product:

@@ -122,7 +122,10 @@ class LocalExecutor(cf.ProcessPoolExecutor):
             if proc.is_alive():
                 proc.terminate()
         for proc in procs:
-            proc.join(timeout=5)
+            proc.join(timeout=2)
+            if proc.is_alive():  # seen: a worker still alive after SIGTERM and a join
+                proc.kill()
+                proc.join(timeout=5)
 
 
 class RayExecutor(cf.Executor):

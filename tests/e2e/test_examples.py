@@ -24,8 +24,8 @@ def test_there_are_numbered_examples_using_only_the_public_api():
 
 
 #: The examples in groups that run apart (on separate workers): within a group in order,
-#: as a user runs them (03 and 05 run the control model 01 saved).
-GROUPS = [("01", "03", "05"), ("02",), ("04",)]
+#: as a user runs them (02, 03 and 05 use the control model 01 saved).
+GROUPS = [("01", "02", "03", "05"), ("04",)]
 
 
 def test_the_groups_hold_every_example_once():

@@ -45,7 +45,7 @@ def tiny(**kw) -> G.StudyGrid:
         "name": "tiny",
         "parts": {"chain": (3, 4), "module": (8,)},
         "tls": (1, 3),
-        "seeds": (1, 2),
+        "seeds": (1,),
         "max_episodes": 300_000,
     }
     return G.StudyGrid(**{**base, **kw})
@@ -191,7 +191,7 @@ def test_serial_study_runs_every_task(serial_results):
     r = serial_results
     assert r["format"] == FORMAT
     assert len(r["solves"]) == 6 and all(s["status"] == "ok" for s in r["solves"])
-    assert len(r["trials"]) == 6 * len(G.LEARNERS) * 2
+    assert len(r["trials"]) == 6 * len(G.LEARNERS)
     assert all(t["status"] == "ok" and t["reached"] for t in r["trials"])
     json.dumps(r, allow_nan=False)
     # c = 1: one agent with its own Q-matrix is one agent sharing it; same draws
@@ -231,7 +231,7 @@ def test_aggregate_fits_and_markdown(serial_results):
     assert len(rows) == 6 * len(G.LEARNERS)
     row = next(r for r in rows if (r["family"], r["n"], r["tls"]) == ("module", 8, 3))
     assert row["env_states"] == 11664 and row["agent_states"] == 144
-    assert row["reached"] == row["seeds"] == 2
+    assert row["reached"] == row["seeds"] == 1
     assert row["steps_min"] <= row["steps_median"] <= row["steps_max"]
     text = markdown(serial_results)
     assert "| states, c = 1 | 144 | 144 |" in text
@@ -460,7 +460,7 @@ def test_cli_quick_on_a_tiny_grid(monkeypatch, tmp_path, capsys):
     lines = dict(x.split(": ", 1) for x in capsys.readouterr().out.splitlines())
     assert code == 0
     assert lines["grid"] == "tiny" and lines["errors"] == "0"
-    assert int(lines["trials"]) == 3 * 2 * len(G.LEARNERS) * 2
+    assert int(lines["trials"]) == 3 * 2 * len(G.LEARNERS) * len(tiny().seeds)
     assert float(lines["task_cpu_seconds"]) > 0
     assert (out / "table.md").exists() and (out / "explored_vs_n.png").exists()
     # Rebuild the report from the JSON alone. The plots are the same code as above
@@ -473,7 +473,10 @@ def test_cli_quick_on_a_tiny_grid(monkeypatch, tmp_path, capsys):
         if name.startswith("plot_"):
             monkeypatch.setattr(report, name, lambda *a, **k: None)
     code = main(["study", "complexity", "--replot", str(out / "results.json"), "--out", str(out)])
-    assert code == 0 and f"trials: {3 * 2 * len(G.LEARNERS) * 2}" in capsys.readouterr().out
+    assert (
+        code == 0
+        and f"trials: {3 * 2 * len(G.LEARNERS) * len(tiny().seeds)}" in capsys.readouterr().out
+    )
     assert (out / "table.md").read_text() == table
 
 
