@@ -46,6 +46,13 @@ SUBSTITUTE = {" P.toml": " examples/gearbox/product.toml", "[LAYOUT]": ""}
 OPTIONAL = {"[--shared-q]": ("", "--shared-q"), "[--line line.toml]": ("", "--line examples/line/line.toml")}  # fmt: skip
 
 
+def _beside_python(script: str) -> str:
+    """A console script of this Python's environment (an unactivated venv has it beside
+    the interpreter, not on PATH), else the one on PATH."""
+    here = Path(sys.executable).with_name(script)
+    return str(here) if here.exists() else shutil.which(script) or script
+
+
 @dataclass
 class Command:
     """One documented command and what its doc says it prints."""
@@ -139,7 +146,7 @@ def main() -> int:
     work = Path(tempfile.mkdtemp(prefix="sbc-docs-"))
     (work / "examples").symlink_to(ROOT / "examples")
     env = dict(os.environ, MPLBACKEND="Agg", SBC_OPCUA_PASSWORD="docs-check-password")
-    exe = {"sbc": [sys.executable, "-m", "sbc.cli"], "uaread": [shutil.which("uaread") or "uaread"]}
+    exe = {"sbc": [sys.executable, "-m", "sbc.cli"], "uaread": [_beside_python("uaread")]}
     servers: dict[tuple[str, int], subprocess.Popen[str]] = {}
     failed = 0
     print(f"{'doc:line':<18}{'rc':>4}{'s':>7}  command")
