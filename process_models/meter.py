@@ -81,14 +81,17 @@ class MotionMeter:
         # a pair counts in the clearance below this distance (the rule above)
         self._counted_below = self._standing - STANDING_TOL_M
 
-    def _set_probe(self, best: float) -> None:
+    def _set_probe(self, best: float, active: np.ndarray) -> None:
         """Let a sample through the probe only where a pair could beat ``best``: a
         standing pair only below its standing gap (so a shoulder that always stands
-        23 mm over the table does not send every sample to the distances)."""
+        23 mm over the table does not send every sample to the distances). Only the
+        ``active`` pairs' requests are set (the probe computes no other); a measurement
+        starts with ``_probe_margin`` reset, so a pair it activates is always set."""
         if best != self._probe_margin:
-            margins = np.maximum(np.minimum(best, self._counted_below), 0.0)
-            for req, margin in zip(self._probe.collisionRequests, margins, strict=True):
-                req.security_margin = float(margin)
+            margins = np.maximum(np.minimum(best, self._counted_below[active]), 0.0)
+            requests = self._probe.collisionRequests
+            for k, margin in zip(active.tolist(), margins.tolist(), strict=True):
+                requests[k].security_margin = margin
             self._probe_margin = best
 
     def allowance(self, q0: np.ndarray, q1: np.ndarray, scene: Scene) -> Allowance:
@@ -181,6 +184,9 @@ class MotionMeter:
         cmap = np.zeros((len(world.names), len(world.names)), dtype=bool)
         cmap[world.pair_first[q.mask], world.pair_second[q.mask]] = True
         self._probe.setActiveCollisionPairs(world.geometry, cmap, True)
+        active = np.flatnonzero(q.mask)
+        counted_below = self._counted_below[active].tolist()
+        self._probe_margin = -1.0  # this measurement's active pairs get their margins
         depth: dict[tuple[str, str], float] = {}
         ends: tuple[set[tuple[str, str]], set[tuple[str, str]]] = (set(), set())
         best = CLEARANCE_RANGE_M
@@ -189,18 +195,19 @@ class MotionMeter:
             qi = np.asarray(segment.sample(duration * i / n_cfg)[0], float)
             full = kin.full_configuration(qi, q.fingers)
             # Only a sample with a pair closer than the best so far needs distances.
-            self._set_probe(max(best, 0.0))
+            self._set_probe(max(best, 0.0), active)
             if not pin.computeCollisions(kin.model, md, world.geometry, self._probe, full, True):
                 continue
             pin.computeDistances(kin.model, md, world.geometry, self._probe, full)
-            for k in np.flatnonzero(q.mask):
-                d = float(self._probe.distanceResults[int(k)].min_distance)
+            results = self._probe.distanceResults
+            for j, k in enumerate(active.tolist()):
+                d = float(results[k].min_distance)
                 if d <= 0.0:
-                    pair = pair_names(world, int(k))
+                    pair = pair_names(world, k)
                     depth[pair] = max(depth.get(pair, 0.0), -d)
                     if i in (0, n_cfg):
                         ends[0 if i == 0 else 1].add(pair)
-                if d < self._counted_below[k]:
+                if d < counted_below[j]:
                     best = min(best, d)
         return MotionReport(
             tuple(depth),
