@@ -395,7 +395,7 @@ def dyna_action(keys, rows, q, n, margin, rkeys, rrows, rule, shift, rshift, mas
 @njit(cache=True)
 def dyna_actions(
     keys, rows, q, n, margin, rkeys, rrows, rule, shift, rshift, masks, digits, nn, bits
-):  # noqa: ANN001, E501
+):  # noqa: ANN001
     """:func:`dyna_action` in every dense state (:func:`sbc.kernel.mdp.state_space` order;
     ``digits``: :func:`learning.kernel_core.belt_digits`)."""
     belts = digits.shape[0]

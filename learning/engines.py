@@ -117,10 +117,20 @@ class PaperEngine:
     def explored_states(self) -> list[int]:
         return [int(x) for x in self.tables.n_rows]
 
+    def kernels(self, learner: Learner) -> tuple[Any, ...]:
+        """The compiled kernels this engine's run calls (training, strategy)."""
+        from learning import exact
+
+        train = K.train_multi if learner.config.agents == "multi" else K.train_single
+        return (train, exact.dense_policy)
+
 
 class DynaEngine:
     """One agent's table over full states, its learned model and its rule knowledge
     (the arrays of :func:`learning.dyna.train_dyna`)."""
+
+    #: The compiled kernels its run calls (training, decision tables, strategy).
+    KERNELS = (DY.train_dyna, DY.sweep, DY.standard_errors, DY.dyna_actions)
 
     def __init__(self, actions: int) -> None:
         self.actions = actions
@@ -219,10 +229,17 @@ class DynaEngine:
     def explored_states(self) -> list[int]:
         return [int(self.ds.n_rows[0])]
 
+    def kernels(self, learner: Learner) -> tuple[Any, ...]:
+        """The compiled kernels this engine's run calls."""
+        return self.KERNELS
+
 
 class DeferralEngine:
     """c agents' tables over ``[a, tl_i, U_i, W_i, N_i]`` and their rule tables (the arrays of
     :func:`learning.deferral.train_deferral`)."""
+
+    #: The compiled kernels its run calls (training, strategy).
+    KERNELS = (DF.train_deferral, DF.deferral_actions)
 
     def __init__(self, agents: int) -> None:
         self.agents = agents
@@ -335,6 +352,10 @@ class DeferralEngine:
     def explored_states(self) -> list[int]:
         return [int(x) for x in self.ds.n_rows]
 
+    def kernels(self, learner: Learner) -> tuple[Any, ...]:
+        """The compiled kernels this engine's run calls."""
+        return self.KERNELS
+
 
 Engine = PaperEngine | DynaEngine | DeferralEngine
 
@@ -344,15 +365,7 @@ def compiled_kernels(learner: Learner) -> tuple[Any, ...]:
     engine's training and strategy kernels and the exact evaluator of its objective."""
     from learning import exact, time_exact
 
-    engine = learner.engine
-    own: tuple[Any, ...]
-    if isinstance(engine, PaperEngine):
-        train = K.train_multi if learner.config.agents == "multi" else K.train_single
-        own = (train, exact.dense_policy)
-    elif isinstance(engine, DynaEngine):
-        own = (DY.train_dyna, DY.sweep, DY.standard_errors, DY.dyna_actions)
-    else:
-        own = (DF.train_deferral, DF.deferral_actions)
+    own = learner.engine.kernels(learner)
     return (*own, exact._iterate if learner.timing is None else time_exact._iterate_timed)
 
 

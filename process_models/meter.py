@@ -81,16 +81,17 @@ class MotionMeter:
         # a pair counts in the clearance below this distance (the rule above)
         self._counted_below = self._standing - STANDING_TOL_M
 
-    def _set_probe(self, best: float, active: np.ndarray) -> None:
+    def _set_probe(self, best: float, active: list[int], below: np.ndarray) -> None:
         """Let a sample through the probe only where a pair could beat ``best``: a
         standing pair only below its standing gap (so a shoulder that always stands
         23 mm over the table does not send every sample to the distances). Only the
-        ``active`` pairs' requests are set (the probe computes no other); a measurement
-        starts with ``_probe_margin`` reset, so a pair it activates is always set."""
+        ``active`` pairs' requests are set (``below``: their ``_counted_below``; the
+        probe computes no other pair); a measurement starts with ``_probe_margin``
+        reset, so a pair it activates is always set."""
         if best != self._probe_margin:
-            margins = np.maximum(np.minimum(best, self._counted_below[active]), 0.0)
+            margins = np.maximum(np.minimum(best, below), 0.0)
             requests = self._probe.collisionRequests
-            for k, margin in zip(active.tolist(), margins.tolist(), strict=True):
+            for k, margin in zip(active, margins.tolist(), strict=True):
                 requests[k].security_margin = margin
             self._probe_margin = best
 
@@ -184,8 +185,9 @@ class MotionMeter:
         cmap = np.zeros((len(world.names), len(world.names)), dtype=bool)
         cmap[world.pair_first[q.mask], world.pair_second[q.mask]] = True
         self._probe.setActiveCollisionPairs(world.geometry, cmap, True)
-        active = np.flatnonzero(q.mask)
-        counted_below = self._counted_below[active].tolist()
+        active = np.flatnonzero(q.mask).tolist()
+        below = self._counted_below[active]
+        counted_below = below.tolist()
         self._probe_margin = -1.0  # this measurement's active pairs get their margins
         depth: dict[tuple[str, str], float] = {}
         ends: tuple[set[tuple[str, str]], set[tuple[str, str]]] = (set(), set())
@@ -195,12 +197,12 @@ class MotionMeter:
             qi = np.asarray(segment.sample(duration * i / n_cfg)[0], float)
             full = kin.full_configuration(qi, q.fingers)
             # Only a sample with a pair closer than the best so far needs distances.
-            self._set_probe(max(best, 0.0), active)
+            self._set_probe(max(best, 0.0), active, below)
             if not pin.computeCollisions(kin.model, md, world.geometry, self._probe, full, True):
                 continue
             pin.computeDistances(kin.model, md, world.geometry, self._probe, full)
             results = self._probe.distanceResults
-            for j, k in enumerate(active.tolist()):
+            for j, k in enumerate(active):
                 d = float(results[k].min_distance)
                 if d <= 0.0:
                     pair = pair_names(world, k)

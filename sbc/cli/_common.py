@@ -246,13 +246,14 @@ def announce_compilation(use: str = "learning", kernels: tuple[Any, ...] = ()) -
     global _announced
     import sys
 
-    from learning import deferral, exact
+    from learning import exact
     from learning import kernel as K
+    from learning.engines import DeferralEngine
 
     kernels = (
         kernels
         or {
-            "learning": (deferral.train_deferral, deferral.deferral_actions, exact._iterate),
+            "learning": (*DeferralEngine.KERNELS, exact._iterate),  # the default learner
             "exact": (exact.dense_policy, exact._iterate),
             "sampled": (K.evaluate,),
         }[use]
