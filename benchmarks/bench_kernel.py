@@ -214,7 +214,8 @@ def bench_kernel(episodes: int) -> None:
 
     product, tls = default_product(), 3
     cfg = LearnerConfig(preset="paper", episodes=episodes, curve_points=1, seed=1)
-    Learner.create(product, tls, LearnerConfig(preset="paper", episodes=100)).train()  # warm-up
+    # warm-up: compile or load the kernel and the tables' growth outside the timing
+    Learner.create(product, tls, LearnerConfig(preset="paper", episodes=20_000)).train()
     space = state_space(product, tls)
     # up[i, p]: index of the mask after mounting part p on mask i, -1 where forbidden
     up = np.concatenate([np.full((len(space.masks), 1), -1), space.up], axis=1)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from learning.kernel import get_row
+from learning.kernel import ROW_DTYPE, get_row
 from learning.qtable import _rehash
 
 #: Initial rows per table.
@@ -28,7 +28,7 @@ class DS:
     def __init__(self, tables: int, row_capacity: int = INITIAL_ROWS) -> None:
         self.capacity = row_capacity
         self.keys = np.full((tables, 2 * row_capacity), -1, dtype=np.int64)
-        self.rows = np.zeros((tables, 2 * row_capacity), dtype=np.int64)
+        self.rows = np.zeros((tables, 2 * row_capacity), dtype=ROW_DTYPE)
         self.n_rows = np.zeros(tables, dtype=np.int64)
 
     @property
@@ -41,7 +41,7 @@ class DS:
         old_keys, old_rows = self.keys, self.rows
         self.capacity *= 2
         self.keys = np.full((old_keys.shape[0], 2 * self.capacity), -1, dtype=np.int64)
-        self.rows = np.zeros(self.keys.shape, dtype=np.int64)
+        self.rows = np.zeros(self.keys.shape, dtype=ROW_DTYPE)
         _rehash(old_keys, old_rows, self.keys, self.rows, self.n_rows, self.shift)
 
     def keys_in_row_order(self) -> np.ndarray:

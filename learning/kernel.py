@@ -35,6 +35,7 @@ from learning.kernel_core import (
     NONE_LAST,
     NONE_NOBODY,
     NONE_RANDOM,
+    ROW_DTYPE,
     ST_CYCLES,
     ST_CYCLES_SQ,
     ST_EPISODES,
@@ -81,6 +82,7 @@ __all__ = [
     "NONE_LAST",
     "NONE_NOBODY",
     "NONE_RANDOM",
+    "ROW_DTYPE",
     "N_STATS",
     "ST_CYCLES",
     "ST_CYCLES_SQ",
@@ -129,8 +131,15 @@ def cache_is_cold(*kernels: Any) -> bool:
 
     for fn in kernels or (train_single, train_multi):
         try:
-            if not os.path.exists(fn._cache._cache_file._index_path):
+            cache_file = fn._cache._cache_file
+            if not os.path.exists(cache_file._index_path):
                 return True
+            # An index written for an older source of the function is stale: numba
+            # recompiles (after an upgrade, or an edit of an editable install).
+            if not cache_file._load_index():
+                return True
+        except (OSError, EOFError, ValueError):  # an unreadable index: numba recompiles
+            return True
         except AttributeError:  # another numba layout: assume compiled, say nothing
             return False
     return False

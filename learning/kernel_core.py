@@ -19,6 +19,10 @@ _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
 _INV53 = 1.0 / 9007199254740992.0
 
+#: dtype of DS's ``rows`` (the row of the key in each hash slot; 2^31 rows is far more
+#: than memory holds Q-values for).
+ROW_DTYPE = np.int32
+
 # indices into the stats array
 ST_EPISODES, ST_STEPS, ST_SUCCESS, ST_FORBIDDEN, ST_TRUNCATED, ST_CYCLES, ST_MISSING = range(7)
 ST_CYCLES_SQ = 7
@@ -88,22 +92,28 @@ def _slot(keys: np.ndarray, t: int, key: np.int64, shift: int) -> int:
 def find_row(keys: np.ndarray, rows: np.ndarray, t: int, key: np.int64, shift: int) -> int:
     """Row of ``key`` in table ``t``, or -1 if the state is unexplored."""
     i = _slot(keys, t, key, shift)
-    if keys[t, i] == -1:
-        return -1
-    return rows[t, i]
+    row = np.int64(rows[t, i])  # on every path (see permitted); a free slot holds 0
+    return row if keys[t, i] != -1 else -1
 
 
 @njit(cache=True, inline="always")
 def get_row(
     keys: np.ndarray, rows: np.ndarray, n_rows: np.ndarray, t: int, key: np.int64, shift: int
 ) -> int:
-    """Row of ``key`` in table ``t``; a new state gets the next (zeroed) row."""
+    """Row of ``key`` in table ``t``; a new state gets the next (zeroed) row.
+
+    ``rows`` holds int32 row numbers (:data:`ROW_DTYPE`)."""
     i = _slot(keys, t, key, shift)
-    if keys[t, i] == -1:
-        keys[t, i] = key
-        rows[t, i] = n_rows[t]
-        n_rows[t] += 1
-    return rows[t, i]
+    if keys[t, i] != -1:
+        return np.int64(rows[t, i])
+    # The new row's number comes from the counter, not read back from ``rows``: read
+    # back from int64 rows, numba kept its reference counting of the tables in every
+    # step of the loops that inline this (tests/learning/test_kernel_codegen.py).
+    new = n_rows[t]
+    keys[t, i] = key
+    rows[t, i] = new
+    n_rows[t] = new + 1
+    return new
 
 
 def belt_digits(n: int, c: int) -> np.ndarray:
@@ -120,12 +130,14 @@ def belt_digits(n: int, c: int) -> np.ndarray:
 @njit(cache=True, inline="always")
 def permitted(part: int, mask: int, prereq: np.ndarray) -> bool:
     """Rules 1-6 for a Pick&Place of ``part`` (0 = empty TL) onto ``mask``."""
+    # ``prereq`` is read before any branch. An array that a helper inlined into a loop
+    # reads on some paths only keeps numba's reference counting (two atomic calls) in
+    # every step: the training loops ran at ~60 % of their speed.
+    need = prereq[part - 1 if part > 0 else 0]
     if part == 0:
         return False
-    bit = np.int64(1) << np.int64(part - 1)
-    if mask & bit:
+    if mask & (np.int64(1) << np.int64(part - 1)):
         return False
-    need = prereq[part - 1]
     return (mask & need) == need
 
 
@@ -144,9 +156,10 @@ def env_step(mask: int, tls: np.ndarray, action: int, new_part: int, prereq: np.
     Returns:
         ``(mask', reward, status)`` with status 0 = running, 1 = complete, 2 = forbidden.
     """
+    part = tls[action - 1] if action > 0 else 0
+    ok = permitted(part, mask, prereq)  # on every path: see permitted
     if action > 0:
-        part = tls[action - 1]
-        if not permitted(part, mask, prereq):
+        if not ok:
             return mask, 0.0, 2
         mask |= np.int64(1) << np.int64(part - 1)
         tls[action - 1] = 0
@@ -164,10 +177,11 @@ def packed_step(mask, belt, action, new_part, prereq, full, bits, belt_mask):  #
         ``(mask', belt', status)`` with status 0 = running, 1 = complete, 2 = forbidden.
     """
     tl_mask = (np.int64(1) << bits) - 1
+    sh = (action - 1) * bits if action > 0 else 0
+    part = (belt >> sh) & tl_mask if action > 0 else np.int64(0)
+    ok = permitted(part, mask, prereq)  # on every path: see permitted
     if action > 0:
-        sh = (action - 1) * bits
-        part = (belt >> sh) & tl_mask
-        if not permitted(part, mask, prereq):
+        if not ok:
             return mask, belt, 2
         mask |= np.int64(1) << (part - 1)
         belt &= ~(tl_mask << sh)

@@ -74,13 +74,13 @@ def agent_proposal(pol, t, mask, part, n):  # noqa: ANN001
     greedy, an unexplored state gets None; on a tie, Pick&Place if ``pol.tie_pick`` and
     it was ever tried there (the management prefers Pick&Place), else None."""
     row = find_row(pol.keys, pol.rows, t, encode_agent(mask, part, n), pol.shift)
-    if row < 0:
-        return 0
-    q0 = pol.q[t, row, 0]
-    q1 = pol.q[t, row, 1]
-    if q1 > q0 or (pol.tie_pick and q1 == q0 and pol.visits[t, row, 1] > 0):
-        return 1
-    return 0
+    # Every array is read on every path (see kernel_core.permitted); row 0 stands in
+    # for an unexplored state, whose proposal is None.
+    r = row if row >= 0 else 0
+    q0 = pol.q[t, r, 0]
+    q1 = pol.q[t, r, 1]
+    tried = pol.visits[t, r, 1] > 0
+    return 1 if row >= 0 and (q1 > q0 or (pol.tie_pick and q1 == q0 and tried)) else 0
 
 
 @njit(cache=True, inline="always")

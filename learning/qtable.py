@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from learning.kernel import Policy, get_row
+from learning.kernel import ROW_DTYPE, Policy, get_row
 
 #: Initial rows per table; tables double when a batch of episodes might overflow them.
 INITIAL_ROWS = 2048
@@ -48,7 +48,7 @@ class QTables:
         # Twice as many slots as rows keeps the load factor <= 0.5 (short probes).
         slots = 2 * row_capacity
         self.keys = np.full((self.q.shape[0], slots), -1, dtype=np.int64)
-        self.rows = np.zeros((self.q.shape[0], slots), dtype=np.int64)
+        self.rows = np.zeros((self.q.shape[0], slots), dtype=ROW_DTYPE)
 
     @property
     def shift(self) -> int:

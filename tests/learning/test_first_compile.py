@@ -70,3 +70,18 @@ def test_a_library_call_never_forks(monkeypatch: pytest.MonkeyPatch, module) -> 
     learner = Learner.create(module, 2, LearnerConfig(agents="multi", steps=1000))
     assert first_compile._allowed is False  # only the sbc program allows it
     assert first_compile.compile_if_cold(learner) is False
+
+
+def test_an_index_of_an_older_source_counts_as_cold(monkeypatch: pytest.MonkeyPatch) -> None:
+    from learning import kernel as K
+    from learning.config import LearnerConfig
+    from learning.trainer import Learner
+    from sbc.kernel.product import default_product
+
+    Learner.create(default_product(), 1, LearnerConfig(preset="paper", episodes=10)).train()
+    cache_file = K.train_single._cache._cache_file
+    assert not K.cache_is_cold(K.train_single)  # just compiled or loaded: in the cache
+    # numba stamps its index with the source file's mtime and size; an edit or an
+    # upgrade changes them, and numba then recompiles although the index exists
+    monkeypatch.setattr(cache_file, "_source_stamp", (0.0, 0))
+    assert K.cache_is_cold(K.train_single)
