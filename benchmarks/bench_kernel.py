@@ -154,9 +154,14 @@ def bench_solver() -> None:
 
 # -- 4. the learning kernel against a plain Q-learner -------------------------------------------
 @njit(cache=False)
-def plain_q_learning(up, n, c, full, episodes, sched, max_cycles, forbidden_reward, seed, ties):  # noqa: ANN001, ANN201
+def plain_q_learning(
+    up, n, c, full, episodes, sched, max_cycles, forbidden_reward, seed, ties, loops=False
+):  # noqa: ANN001, ANN201
     """Textbook tabular Q-learning on dense state indices ``mask index * (n+1)^c + belt``;
-    greedy ties broken at random when ``ties``, else to the first maximum (``argmax``)."""
+    greedy ties broken at random when ``ties``, else to the first maximum (``argmax``).
+
+    ``loops``: the next state's best value by a loop over its row instead of
+    ``q[s'].max()``, whose row view costs numba two reference-counting calls per step."""
     np.random.seed(seed)
     m = n + 1
     belts = m**c
@@ -201,7 +206,14 @@ def plain_q_learning(up, n, c, full, episodes, sched, max_cycles, forbidden_rewa
             if mi == full:
                 q[s, a] += alpha * (1.0 - q[s, a])
                 break
-            q[s, a] += alpha * (gamma * q[mi * belts + belt].max() - q[s, a])
+            s2 = mi * belts + belt
+            if loops:
+                best = q[s2, 0]
+                for k in range(1, c + 1):
+                    best = max(best, q[s2, k])
+            else:
+                best = q[s2].max()
+            q[s, a] += alpha * (gamma * best - q[s, a])
     return steps
 
 
@@ -229,7 +241,8 @@ def bench_kernel(episodes: int) -> None:
     )  # fmt: skip
     args = (up, product.n_parts, tls, full, episodes, sched, cfg.max_cycles, cfg.forbidden_reward)
     plain_q_learning(*args[:4], 10, *args[5:], 1, True)  # compile outside the timing
-    kernel, plain, argmax, kernel_len, plain_len = [], [], [], 0.0, 0.0
+    plain_q_learning(*args[:4], 10, *args[5:], 1, True, True)
+    kernel, plain, argmax, loops, kernel_len, plain_len = [], [], [], [], 0.0, 0.0
     for seed in range(1, 2 * ROUNDS):  # interleaved, so that both see the same load
         learner = Learner.create(product, tls, dataclasses.replace(cfg, seed=seed))
         learner.train()
@@ -241,6 +254,8 @@ def bench_kernel(episodes: int) -> None:
         plain_len = plain_steps / episodes
         t0 = time.perf_counter()
         argmax.append(plain_q_learning(*args, seed, False) / (time.perf_counter() - t0))
+        t0 = time.perf_counter()
+        loops.append(plain_q_learning(*args, seed, True, True) / (time.perf_counter() - t0))
     k, p = statistics.median(kernel), statistics.median(plain)
     print(
         f"kernel_steps_per_s (paper preset, 3 TLs, {episodes:,} episodes, {len(kernel)} seeds): "
@@ -254,6 +269,11 @@ def bench_kernel(episodes: int) -> None:
     print(
         f"kernel_over_plain: {k / p:.2f} (ratio of medians; per seed {ratios[0]:.2f}.."
         f"{ratios[-1]:.2f}; issue 26 asks >= 1.2)"
+    )
+    g = statistics.median(loops)
+    print(
+        f"kernel_over_plain_loops: {k / g:.2f} (the plain learner taking the next state's "
+        f"best value by a loop, not a row view: median {g:,.0f} steps/s)"
     )
     g = statistics.median(argmax)
     print(
