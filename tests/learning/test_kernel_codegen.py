@@ -133,7 +133,8 @@ from sbc.kernel.product import default_product
 product = default_product()
 for kw in (dict(agents="single", preset="paper"), dict(agents="multi", preset="paper"),
            dict(agents="multi")):
-    Learner.create(product, 3, LearnerConfig(episodes=200, **kw)).train()
+    learner = Learner.create(product, 3, LearnerConfig(episodes=200, **kw))
+    learner.engine.run(learner, 200)  # the training kernel only: no exact evaluation
 envs = AssemblyCellVectorEnv(num_envs=4, tls=3)
 envs.reset(seed=0)
 envs.step(np.zeros(4, dtype=np.int64))
