@@ -117,15 +117,21 @@ class LocalExecutor(cf.ProcessPoolExecutor):
         # Our own worker processes only; the executor has no public handle on them
         # before Python 3.14 (terminate_workers).
         procs = list((getattr(self, "_processes", None) or {}).values())
+        manager = getattr(self, "_executor_manager_thread", None)
         self.shutdown(wait=False, cancel_futures=True)
         for proc in procs:
             if proc.is_alive():
                 proc.terminate()
         for proc in procs:
             proc.join(timeout=2)
-            if proc.is_alive():  # seen: a worker still alive after SIGTERM and a join
+            if proc.is_alive():
                 proc.kill()
                 proc.join(timeout=5)
+        # The executor's own thread joins the workers too. Until it has recorded their
+        # exit codes a worker it has reaped looks alive to everyone else (waitpid finds
+        # no child): wait for it, so that no caller sees a finished worker as running.
+        if manager is not None:
+            manager.join(timeout=10)
 
 
 class RayExecutor(cf.Executor):
