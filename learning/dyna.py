@@ -86,20 +86,26 @@ def _refresh(q, qp, n, v, vp, row, n_actions):  # noqa: ANN001
 @njit(cache=True, inline="always")
 def _count(succ, cnt, nxt, n_blocks, b, nrow):  # noqa: ANN001
     """One more observation of successor ``nrow`` in the chain of blocks from ``b``."""
-    while True:
+    # One exit, every array used the same way on every path: inlined into the training
+    # loop, a helper that returns early keeps numba's reference counting in every step
+    # (see kernel_core.permitted).
+    last = n_blocks[0]
+    slot = -1
+    while slot < 0:
         for k in range(succ.shape[1]):
             s = succ[b, k]
-            if s == nrow:
-                cnt[b, k] += 1
-                return
-            if s == -1:
-                succ[b, k] = nrow
-                cnt[b, k] = 1
-                return
-        if nxt[b] < 0:
-            nxt[b] = n_blocks[0]
-            n_blocks[0] += 1
-        b = nxt[b]
+            if s == nrow or s == -1:
+                slot = k
+                break
+        if slot < 0:
+            if nxt[b] < 0:
+                nxt[b] = last
+                last += 1
+            b = nxt[b]
+    n_blocks[0] = last
+    fresh = succ[b, slot] == -1
+    succ[b, slot] = nrow
+    cnt[b, slot] = 1 if fresh else cnt[b, slot] + 1
 
 
 @njit(cache=True, inline="always")
@@ -143,7 +149,10 @@ def _backup(q, qp, qm, n, cost, blk, succ, cnt, nxt, v, vp, row, a, bonus):  # n
     qp[row, a] = opt if opt > 0.0 else 0.0
 
 
-@njit(cache=True)
+# error_model="numpy": no division here can be by zero (every divisor is a count of
+# tries >= 1, or 1 + |x|), and the raise paths of Python's model kept numba's reference
+# counting of the tables in every step (tests/learning/test_kernel_codegen.py).
+@njit(cache=True, error_model="numpy")
 def train_dyna(
     run,
     rng,
@@ -282,7 +291,7 @@ def train_dyna(
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")  # as train_dyna
 def sweep(q, qp, qm, n, cost, blk, succ, cnt, nxt, v, vp, n_rows, n_actions, sweeps, tol):  # noqa: ANN001
     """Plain expected backups over every explored (state, action) until no value moves
     by more than ``tol`` (relative); returns the sweeps made. The states are taken in

@@ -23,11 +23,12 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 
 #: The kernels that run every training step (the bound of benchmarks/bench_kernel.py and
-#: the default learner of ``sbc learn``).
+#: the default learners of ``sbc learn``) and the vector environment's step.
 KERNELS = (
     "learning.kernel_train.train_single",
     "learning.kernel_train.train_multi",
     "learning.deferral.train_deferral",
+    "learning.dyna.train_dyna",
     "learning.vector_kernel.step_all",
 )
 
@@ -132,7 +133,7 @@ from sbc.kernel.product import default_product
 
 product = default_product()
 for kw in (dict(agents="single", preset="paper"), dict(agents="multi", preset="paper"),
-           dict(agents="multi")):
+           dict(agents="multi"), dict(agents="single")):
     learner = Learner.create(product, 3, LearnerConfig(episodes=200, **kw))
     learner.engine.run(learner, 200)  # the training kernel only: no exact evaluation
 envs = AssemblyCellVectorEnv(num_envs=4, tls=3)
