@@ -86,7 +86,7 @@ def test_sbc_run_view_follows_a_kinematic_run(tmp_path):
     port = free_port()
     cmd = Command(
         "run", str(cm), "--interface", "kinematic", "--seed", "4", "--view",
-        "--view-port", str(port), "--view-speed", "20",
+        "--view-port", str(port), "--view-speed", "60",
     )  # fmt: skip
     try:
         cmd.wait_for("waiting for a browser")
