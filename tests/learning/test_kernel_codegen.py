@@ -160,6 +160,8 @@ def test_the_training_loops_keep_no_reference_counting_in_their_loops(tmp_path: 
     found = {}
     for kernel, irs in modules.items():
         assert irs, f"{kernel} was not compiled by the probe"
+        # the calls exist under the names looked for (outside the loops: arguments)
+        assert any(_NRT.search(ir) for ir in irs), f"{kernel}: no NRT call found at all"
         for ir in irs:
             for name, body in functions(ir).items():
                 if name.startswith(("cpython.", "NRT_")):
