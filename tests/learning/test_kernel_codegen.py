@@ -164,8 +164,8 @@ def test_the_training_loops_keep_no_reference_counting_in_their_loops(tmp_path: 
         assert any(_NRT.search(ir) for ir in irs), f"{kernel}: no NRT call found at all"
         for ir in irs:
             for name, body in functions(ir).items():
-                if name.startswith(("cpython.", "NRT_")):
-                    continue  # the Python wrapper boxes and unboxes: not the loop
+                if name.startswith(("_ZN7cpython", "cfunc.", "NRT_")):
+                    continue  # the Python and C wrappers (boxing), and NRT itself
                 calls = [
                     ln.strip() for lines in blocks_in_loops(body).values() for ln in lines
                     if _NRT.search(ln)
