@@ -11,6 +11,7 @@ import numpy as np
 
 from interfaces._quiet_pybullet import pb
 from interfaces.pybullet_state import _PyBulletState
+from interfaces.pybullet_visuals import RobotVisuals
 from sbc.kernel.contracts import CAMERA_VIEWS, Camera
 from sbc.kernel.errors import ConfigError, InterfaceError
 
@@ -123,6 +124,10 @@ class _Camera(_PyBulletState):
         """An RGB image (h, w, 3) from a camera (see :meth:`camera`), rendered with
         TinyRenderer."""
         c = self._c()
+        if not self.gui:
+            if self._visuals is None:
+                self._visuals = RobotVisuals(c, self._robot, self._urdf)
+            self._visuals.follow()
         eye, target, fov = self.camera(view, width / height)
         up = [0, 0, 1] if abs(eye[0] - target[0]) + abs(eye[1] - target[1]) > 1e-2 else [1, 0, 0]
         vm = pb.computeViewMatrix(eye, target, up, physicsClientId=c)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from trimesh import transformations
@@ -21,6 +21,9 @@ from sbc.kernel.contracts import CellSpec, MotionModel, RobotSpec
 from sbc.kernel.errors import ConnectionLostError, InterfaceError
 from sbc.kernel.feed import PartFeed
 from sbc.kernel.product import Product
+
+if TYPE_CHECKING:
+    from interfaces.pybullet_visuals import RobotVisuals
 
 
 def _mat_from_quat(q: Any) -> np.ndarray:
@@ -96,6 +99,7 @@ class _PyBulletState:
     _station: int
     _names_of: dict[int, str]
     _robot: int
+    _visuals: RobotVisuals | None  # the robot's looks, once a picture was taken
     _mount_links: set[int]
     _link_names: dict[int, str]
     _arm: list[int]

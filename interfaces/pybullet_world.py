@@ -15,6 +15,11 @@ import numpy as np
 from interfaces._quiet_pybullet import pb
 from interfaces.pybullet_state import _quat_from_mat
 from interfaces.pybullet_stepping import _Stepping
+from interfaces.pybullet_visuals import (
+    URDF_FLAGS_WITH_VISUALS,
+    URDF_FLAGS_WITHOUT_VISUALS,
+    hide_shapes,
+)
 from interfaces.tracking import Tracking
 from sbc.kernel.contacts import ContactLedger
 from sbc.kernel.contracts import BoxSpec
@@ -80,9 +85,12 @@ class _World(_Stepping):
             basePosition=base[:3, 3].tolist(),
             baseOrientation=_quat_from_mat(base[:3, :3]),
             useFixedBase=True,
-            flags=pb.URDF_ENABLE_CACHED_GRAPHICS_SHAPES,
+            flags=URDF_FLAGS_WITH_VISUALS if self.gui else URDF_FLAGS_WITHOUT_VISUALS,
             physicsClientId=c,
         )
+        self._visuals = None  # built by the first picture (interfaces.pybullet_visuals)
+        if not self.gui:
+            hide_shapes(self._c(seeded=False), self._robot)
         joints: dict[str, int] = {}
         links: dict[str, int] = {}
         efforts: dict[str, float] = {}
