@@ -76,23 +76,26 @@ class MotionMeter:
         self.data = create_data(world)
         self._probe = pin.GeometryData(world.geometry)  # margins set per measurement
         self._probe_margin = -1.0
+        # Every pair's request and result, looked up once here and not per sample (the
+        # lookups were a third of a measurement's time).
+        self._requests = list(self._probe.collisionRequests)
+        self._results = list(self._probe.distanceResults)
         self._cache: dict[tuple, MotionReport] = {}
         self._standing = standing_gaps(world, np.asarray(home_rad, float))
         # a pair counts in the clearance below this distance (the rule above)
         self._counted_below = self._standing - STANDING_TOL_M
 
-    def _set_probe(self, best: float, active: list[int], below: np.ndarray) -> None:
+    def _set_probe(self, best: float, requests: list, below: np.ndarray) -> None:
         """Let a sample through the probe only where a pair could beat ``best``: a
         standing pair only below its standing gap (so a shoulder that always stands
         23 mm over the table does not send every sample to the distances). Only the
-        ``active`` pairs' requests are set (``below``: their ``_counted_below``; the
+        active pairs' ``requests`` are set (``below``: their ``_counted_below``; the
         probe computes no other pair); a measurement starts with ``_probe_margin``
         reset, so a pair it activates is always set."""
         if best != self._probe_margin:
             margins = np.maximum(np.minimum(best, below), 0.0)
-            requests = self._probe.collisionRequests
-            for k, margin in zip(active, margins.tolist(), strict=True):
-                requests[k].security_margin = margin
+            for request, margin in zip(requests, margins.tolist(), strict=True):
+                request.security_margin = margin
             self._probe_margin = best
 
     def allowance(self, q0: np.ndarray, q1: np.ndarray, scene: Scene) -> Allowance:
@@ -187,7 +190,8 @@ class MotionMeter:
         self._probe.setActiveCollisionPairs(world.geometry, cmap, True)
         active = np.flatnonzero(q.mask).tolist()
         below = self._counted_below[active]
-        counted_below = below.tolist()
+        requests = [self._requests[k] for k in active]
+        results = [self._results[k] for k in active]
         self._probe_margin = -1.0  # this measurement's active pairs get their margins
         depth: dict[tuple[str, str], float] = {}
         ends: tuple[set[tuple[str, str]], set[tuple[str, str]]] = (set(), set())
@@ -197,20 +201,19 @@ class MotionMeter:
             qi = np.asarray(segment.sample(duration * i / n_cfg)[0], float)
             full = kin.full_configuration(qi, q.fingers)
             # Only a sample with a pair closer than the best so far needs distances.
-            self._set_probe(max(best, 0.0), active, below)
+            self._set_probe(max(best, 0.0), requests, below)
             if not pin.computeCollisions(kin.model, md, world.geometry, self._probe, full, True):
                 continue
             pin.computeDistances(kin.model, md, world.geometry, self._probe, full)
-            results = self._probe.distanceResults
-            for j, k in enumerate(active):
-                d = float(results[k].min_distance)
-                if d <= 0.0:
-                    pair = pair_names(world, k)
-                    depth[pair] = max(depth.get(pair, 0.0), -d)
-                    if i in (0, n_cfg):
-                        ends[0 if i == 0 else 1].add(pair)
-                if d < counted_below[j]:
-                    best = min(best, d)
+            d = np.fromiter((r.min_distance for r in results), float, count=len(results))
+            for j in np.flatnonzero(d <= 0.0).tolist():
+                pair = pair_names(world, active[j])
+                depth[pair] = max(depth.get(pair, 0.0), -float(d[j]))
+                if i in (0, n_cfg):
+                    ends[0 if i == 0 else 1].add(pair)
+            counted = d[d < below]
+            if counted.size:
+                best = min(best, float(counted.min()))
         return MotionReport(
             tuple(depth),
             float(best),
