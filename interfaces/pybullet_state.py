@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from trimesh import transformations
 
 from interfaces._cell import CellGeometry
 from interfaces._quiet_pybullet import pb
@@ -31,10 +30,27 @@ def _mat_from_quat(q: Any) -> np.ndarray:
 
 
 def _quat_from_mat(r: np.ndarray) -> tuple[float, float, float, float]:
-    """PyBullet's quaternion (x, y, z, w) of a 3x3 rotation matrix."""
-    m = np.eye(4)
-    m[:3, :3] = r
-    w, x, y, z = transformations.quaternion_from_matrix(m)
+    """PyBullet's quaternion (x, y, z, w) of a 3x3 rotation matrix.
+
+    Bar-Itzhack's method: the unit quaternion is the eigenvector of the largest
+    eigenvalue of a symmetric 4x4 matrix of ``r``'s entries, which holds also for a
+    matrix that is orthonormal only to rounding (a product of poses); w >= 0.
+    """
+    (a, b, c), (d, e, f), (g, h, i) = np.asarray(r, dtype=float)[:3, :3]
+    # The lower triangle (eigh reads no other), scaled by 1/3: eigenvalues in [-1, 1].
+    k = np.array(
+        [
+            [a - e - i, 0.0, 0.0, 0.0],
+            [b + d, e - a - i, 0.0, 0.0],
+            [c + g, f + h, i - a - e, 0.0],
+            [h - f, c - g, d - b, a + e + i],
+        ]
+    )
+    k /= 3.0
+    values, vectors = np.linalg.eigh(k)
+    x, y, z, w = vectors[:, int(np.argmax(values))]
+    if w < 0.0:
+        x, y, z, w = -x, -y, -z, -w
     return (float(x), float(y), float(z), float(w))
 
 

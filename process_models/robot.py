@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
+from xml.etree import ElementTree
 
 import numpy as np
-import yourdfpy
 
 from process_models import urdf as urdf_files
 from process_models.kinematics import (
@@ -267,6 +267,60 @@ def _find_urdf(ref: str, source: Path) -> Path:
     return path
 
 
+@dataclass(frozen=True)
+class _Limit:
+    lower: float
+    upper: float
+    velocity: float
+
+
+@dataclass(frozen=True)
+class _Joint:
+    name: str
+    type: str
+    limit: _Limit | None
+
+
+def _urdf_joints(urdf_path: Path) -> dict[str, _Joint]:
+    """The joints of a URDF by name, with their ``<limit>``.
+
+    Only the robot's own ``<joint>`` elements: a ``<transmission>`` names joints too.
+    The URDF's kinematics are read by pinocchio (:func:`build_kinematics`); this needs
+    the joints' names, types and limits, which the XML gives directly (yourdfpy would
+    also build the robot's scene, and importing it costs 0.9 s of every command).
+    """
+    try:
+        root = ElementTree.parse(urdf_path).getroot()
+    except (ElementTree.ParseError, OSError) as exc:
+        raise CellError(f"{urdf_path}: cannot parse URDF ({exc})") from None
+    if root.tag != "robot":
+        raise CellError(f"{urdf_path}: not a URDF (its root is <{root.tag}>, expected <robot>)")
+    joints: dict[str, _Joint] = {}
+    for element in root.findall("joint"):
+        name, kind = element.get("name"), element.get("type")
+        if not name or not kind:
+            raise CellError(f"{urdf_path}: a <joint> without a name or a type")
+        limit = element.find("limit")
+        # No bound given: 0 (the format's default), a continuous joint's a whole turn.
+        low, high = (-math.pi, math.pi) if kind == "continuous" else (0.0, 0.0)
+        try:
+            bounds = (
+                None
+                if limit is None
+                else _Limit(
+                    float(limit.get("lower", low)),
+                    float(limit.get("upper", high)),
+                    float(limit.get("velocity", 0.0)),
+                )
+            )
+        except ValueError:
+            raise CellError(
+                f"{urdf_path}: joint {name!r}: a <limit> value is not a number"
+            ) from None
+        joints[name] = _Joint(name, kind, bounds)
+    return joints
+
+
 def _parse_robot(data: dict[str, Any], source: Path) -> RobotModel:
     kind = file_kind(data)
     if kind not in (None, "robot"):
@@ -276,20 +330,11 @@ def _parse_robot(data: dict[str, Any], source: Path) -> RobotModel:
     lim = _Fields(data.get("limits", {}), "limits", source)
     grip = _Fields(data.get("gripper", {}), "gripper", source)
     urdf_path = _find_urdf(rob.text("urdf"), source)
-    try:
-        model = yourdfpy.URDF.load(
-            str(urdf_path),
-            build_scene_graph=False,
-            build_collision_scene_graph=False,
-            load_meshes=False,
-            load_collision_meshes=False,
-        )
-    except Exception as exc:  # yourdfpy raises assorted XML/validation errors
-        raise CellError(f"{urdf_path}: cannot parse URDF ({exc})") from None
+    joint_map = _urdf_joints(urdf_path)
     joints = rob.texts("arm_joints")
     m = len(joints)
     for name in joints:
-        if name not in model.joint_map:
+        if name not in joint_map:
             raise CellError(f"{rob.where('arm_joints')}: joint {name!r} not in {urdf_path.name}")
     base = pose_from_xyz_rpy(
         tuple(rob.floats("base_xyz_m", 3, [0.0, 0.0, 0.0])),
@@ -302,7 +347,7 @@ def _parse_robot(data: dict[str, Any], source: Path) -> RobotModel:
     tcp_link = rob.text("tcp_link")
     g_joints = grip.texts("joints", [])
     for name in g_joints:
-        if name not in model.joint_map:
+        if name not in joint_map:
             raise CellError(f"{grip.where('joints')}: joint {name!r} not in {urdf_path.name}")
     g_open = grip.floats("open", len(g_joints), [])
     g_closed = grip.floats("closed", len(g_joints), [])
@@ -317,7 +362,7 @@ def _parse_robot(data: dict[str, Any], source: Path) -> RobotModel:
         base,
         str(source),
     )
-    urdf_joints = [model.joint_map[n] for n in joints]
+    urdf_joints = [joint_map[n] for n in joints]
     for j in urdf_joints:
         if j.limit is None and j.type != "continuous":
             raise CellError(f"{urdf_path}: joint {j.name!r} has no <limit>")

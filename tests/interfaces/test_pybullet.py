@@ -154,3 +154,25 @@ def test_gui_without_display_fails_cleanly(pm, monkeypatch):
     with pytest.raises(InterfaceError, match="needs a display"):
         iface.connect()
     iface.close()
+
+
+def test_quaternions_of_rotation_matrices_are_trimeshs_to_the_bit() -> None:
+    # The backend's own conversion (trimesh's import costs a command 0.9 s); poses it
+    # gives PyBullet must not change by a bit, or every run's physics would.
+    from trimesh import transformations
+
+    from interfaces.pybullet_state import _quat_from_mat
+
+    rng = np.random.default_rng(7)
+    for n in range(500):
+        q = rng.normal(size=4)
+        m = transformations.quaternion_matrix(q / np.linalg.norm(q))
+        if n % 3 == 0:  # a product of poses: orthonormal only to rounding
+            m[:3, :3] = np.round(m[:3, :3], 3)
+        w, x, y, z = transformations.quaternion_from_matrix(m)
+        assert _quat_from_mat(m[:3, :3]) == (float(x), float(y), float(z), float(w))
+        back = np.reshape(pb.getMatrixFromQuaternion(_quat_from_mat(m[:3, :3])), (3, 3))
+        if n % 3:
+            assert np.allclose(back, m[:3, :3], atol=1e-12)
+    for flip in (np.eye(3), np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0])):
+        assert abs(np.linalg.norm(_quat_from_mat(flip)) - 1.0) < 1e-12
