@@ -40,3 +40,10 @@ def chain3() -> Product:
 def free2() -> Product:
     """Two parts, no rules."""
     return make_product(2, [], "free2")
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    # A first run's kernels, compiled once between the workers (tests/kernel_warmup.py).
+    from tests.kernel_warmup import warm_up
+
+    warm_up(len(session.items))
