@@ -63,7 +63,9 @@ def _table(raw: Any, where: str, model: CellModel, agent: bool = False) -> dict[
     if not isinstance(raw, list):
         raise ControlModelError(f"{where}: expected a list of {{state, action}} entries")
     n, c = model.n_parts, model.tls
-    masks = set(feasible_masks(model.product))
+    product = model.product
+    masks = set(feasible_masks(product))
+    full = (1 << n) - 1
     max_action = 1 if agent else c
     table: dict[State, int] = {}
     for i, e in enumerate(raw):
@@ -84,13 +86,16 @@ def _table(raw: Any, where: str, model: CellModel, agent: bool = False) -> dict[
                     f"{w}.state[{n + k}]: expected a part 0..{n}, got {s[n + k]}"
                 )
         state = tuple(s)
-        if model.mask_of(state) not in masks:
+        mask = model.mask_of(state)
+        if mask not in masks:
             raise ControlModelError(f"{w}.state: assembly {s[:n]} breaks the precedence rules")
-        if model.is_target(state):
+        if mask == full:
             raise ControlModelError(f"{w}.state: the target state needs no entry")
         if type(a) is not int or not 0 <= a <= max_action:
             raise ControlModelError(f"{w}.action: expected an integer 0..{max_action}, got {a!r}")
-        if not agent and model.forbidden_reason(state, a) is not None:
+        # The rules of model.forbidden_reason on the state checked above (its message
+        # only when they refuse: it checks the state once more, a third of the load).
+        if not agent and a and not (s[n + a - 1] and product.can_mount(s[n + a - 1], mask)):
             raise ControlModelError(
                 f"{w}.action: {a} is forbidden here ({model.forbidden_reason(state, a)})"
             )

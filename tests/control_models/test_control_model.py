@@ -143,6 +143,25 @@ def test_forbidden_action_in_file_is_refused(cm, tmp_path):
         load_control_model(_corrupt(cm, tmp_path, mutate))
 
 
+def test_a_part_mounted_too_early_names_its_rule(cm, tmp_path):
+    def mutate(doc):
+        for e in doc["strategy"]:
+            if not any(e["state"][:8]) and e["state"][8] not in (0, 1):  # nothing mounted
+                e["action"] = 1  # mount the part on TL 1 first: not the base plate
+                return
+
+    with pytest.raises(ControlModelError, match=r"forbidden here \(part \d needs parts \[1\]"):
+        load_control_model(_corrupt(cm, tmp_path, mutate))
+
+
+def test_an_entry_for_the_finished_module_is_refused(cm, tmp_path):
+    def mutate(doc):
+        doc["strategy"].append({"state": [1, 2, 3, 4, 5, 6, 7, 8, 0, 0], "action": 0})
+
+    with pytest.raises(ControlModelError, match="the target state needs no entry"):
+        load_control_model(_corrupt(cm, tmp_path, mutate))
+
+
 @pytest.mark.parametrize("text", ["not json", '{"format": NaN}', "[1, 2]", '{"a": Infinity}'])
 def test_not_json_or_non_finite(tmp_path, text):
     path = tmp_path / "x.json"
