@@ -17,6 +17,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from control_models import build_control_model, save_control_model
+from control_models.baseline import GreedyStrategy
+from sbc.kernel.product import default_product
 from tests.browser import Command, chromium, free_port, grey_pixels, robot_box, screenshot_when
 
 pytest.importorskip("viser")
@@ -77,12 +80,11 @@ def test_sbc_view_shows_the_layout_and_the_robot(tmp_path):
 
 def test_sbc_run_view_follows_a_kinematic_run(tmp_path):
     chromium()
+    # The greedy rule's control model (the view is the subject, not the learning).
+    product = default_product()
     cm = tmp_path / "cm.json"
-    learn = Command(
-        "learn", "--tls", "3", "--agents", "multi", "--episodes", "3000", "--seed", "1",
-        "--out", str(cm), "--curve", str(tmp_path / "cm.png"),
-    )  # fmt: skip
-    assert learn.proc.wait(timeout=120) == 0, "".join(learn.err)
+    strategy = GreedyStrategy(product, 3).action_for
+    save_control_model(build_control_model(product, 3, strategy, seed=0), cm)
     port = free_port()
     cmd = Command(
         "run", str(cm), "--interface", "kinematic", "--seed", "4", "--view",
