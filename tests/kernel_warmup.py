@@ -19,8 +19,6 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 
-import numpy as np
-
 #: A run of fewer tests compiles only the kernels it uses.
 MIN_TESTS = 200
 
@@ -29,14 +27,12 @@ def _learner(tls: int, timed: bool = False, **config: object) -> None:
     from learning.config import LearnerConfig
     from learning.trainer import Learner
     from sbc.kernel.product import default_product
-    from sbc.kernel.timing import BeltClock, CellTiming, TaskTimes
+    from sbc.kernel.timing import uniform_timing
 
     product = default_product()
     timing = None
     if timed:
-        n = product.n_parts
-        pp = np.stack([np.full((tls, n), 2.5), np.full((tls, n), 3.0)])
-        timing = CellTiming(BeltClock("indexed", 1.0), TaskTimes(pp, np.full(n, 0.5)), "warm-up")
+        timing = uniform_timing(product.n_parts, tls, 2.5)
         config["objective"] = "time"
     learner = Learner.create(product, tls, LearnerConfig(**config), timing=timing)  # type: ignore[arg-type]
     learner.train()

@@ -15,7 +15,6 @@ from interfaces.pybullet_visuals import (
     RobotVisuals,
     hide_shapes,
 )
-from process_models import ProcessModel
 from sbc.kernel.runtime import run
 
 BASE_XYZ = [0.1, -0.2, 0.05]
@@ -51,9 +50,9 @@ def _robot(urdf: str, flags: int) -> tuple[int, int]:
     return cid, body
 
 
-@pytest.mark.parametrize("robot", ["panda", "ur5"])
-def test_the_pictures_are_pybullets_own(module, robot: str) -> None:
-    urdf = str(ProcessModel.create(module, 3, robot=robot).robot_spec().urdf_path)
+@pytest.mark.parametrize("robot", ["panda", "ur5"])  # the robot specs of conftest.py
+def test_the_pictures_are_pybullets_own(request, robot: str) -> None:
+    urdf = str(request.getfixturevalue(robot).urdf_path)
     cid, body = _robot(urdf, URDF_FLAGS_WITH_VISUALS)
     try:
         own = _picture(cid)
@@ -80,8 +79,8 @@ def test_the_pictures_are_pybullets_own(module, robot: str) -> None:
 
 
 @pytest.mark.slow  # two PyBullet runs (> 2.5 s)
-def test_taking_pictures_changes_nothing_in_the_run(module) -> None:
-    pm = ProcessModel.create(module, 3, robot="panda")
+def test_taking_pictures_changes_nothing_in_the_run(pm) -> None:
+    module = pm.product
     finals = []
     for pictures in (False, True):
         iface = create_interface(
